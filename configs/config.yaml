@@ -1,0 +1,36 @@
+# rich_ocp configuration: every key with its default (SI units unless the key says _deg/_mm).
+# The JSON schema configs/schema.json is generated from rich_ocp/config.py (the single
+# source of truth for types, ranges and defaults); a test checks this file equals the defaults.
+# Override: `snakemake --configfile configs/quick.yaml`, `snakemake --config friction='{mu: 0.8}'`,
+# or per stage `rich-ocp <stage> --set friction.mu=0.8`.
+
+seed: 0                        # int >= 0: random seed of every stage
+
+hand:
+  description: configs/hand/rich_hand.yaml   # hand description YAML, relative to the repo root or absolute
+  writing_fingers: [thumb, index, middle]    # exactly 3 distinct of thumb, index, middle, ring (registration order)
+  internal_finger: index                     # thumb | index | middle | ring: its knuckle carries the palm contact
+  internal_normal_hint: [0.0, 1.0, 0.0]      # 3-vector, non-zero: approximate outward normal of the internal link
+
+pen:
+  length: 0.14          # m, (0.02, 0.5]
+  radius: 0.005         # m, (0.001, 0.03]
+  mass: 0.02            # kg, (0, 1]
+  tip_offset: 0.045     # m, (0, 0.3]: tip distance beyond the workspace centre along the pen axis
+
+paper:
+  normal: [-1.0, 0.0, 0.0]   # 3-vector, non-zero: paper normal pointing towards the pen (world frame)
+  c0: 0.05              # N, [0, 10]: Coulomb friction of the paper on the tip
+  cv: 0.5               # N s/m, [0, 100]: viscous friction
+  normal_force: 0.5     # N, [0, 50]: desired normal force on the paper
+  eps_v: 0.001          # m/s, (0, 1]: regularisation of v/|v|
+  gravity: 9.81         # m/s^2, [0, 20]: gravity points along -normal
+
+friction:
+  mu: 1.0               # (0, 5]: fingertip friction coefficient
+  c_max: 10.0           # N, (0, 1000]: maximum normal force per fingertip
+  model: pyramid        # pyramid (linearised, the paper's) | cone (exact)
+
+workspace:
+  step_deg: 10.0        # deg, (0.5, 90]: joint-angle sampling step
+  cell_mm: 5.0          # mm, (0.5, 50]: voxel edge of the common workspace

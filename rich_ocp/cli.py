@@ -1,0 +1,292 @@
+"""The `rich-ocp` command line: one subcommand per pipeline stage.
+
+Thin by design: parse the arguments, load and validate the config, call the stage's
+library function with a typed `Config`, and publish its outputs atomically. Stage modules
+are imported lazily inside their subcommand, so `rich-ocp schema` (and the Snakefile,
+which imports `STAGES`) never pays for MuJoCo or CasADi.
+
+Adding a stage (see docs/design.md, "Adding a stage")::
+
+    @stage("grasp", help="grasp-quality samples (Fig. 5)",
+           blocks=("seed", "hand", "pen", "friction", "grasp"),
+           default_out="results/grasp")
+    def _grasp(args, cfg, out_dir):
+        from rich_ocp import grasp
+        return grasp.run(cfg, out_dir, workspace_dir=args.workspace)
+
+with an optional `arguments=` callback adding the stage's own options. `blocks` lists every
+top-level config entry the stage reads: Snakemake passes exactly those (so it reruns the
+stage when one of them changes) and the stage sees every other block as an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich_ocp import config as C
+from rich_ocp.errors import UserError
+
+log = logging.getLogger("rich_ocp")
+
+StageFn = Callable[[argparse.Namespace, C.Config, Path], "dict[str, Any] | None"]
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A CLI subcommand that runs one pipeline stage."""
+
+    name: str
+    help: str
+    blocks: tuple[str, ...]
+    fn: StageFn
+    default_out: str
+    group: str | None = None  # e.g. "figure": invoked as `rich-ocp figure <name>`
+    arguments: Callable[[argparse.ArgumentParser], None] | None = None
+
+
+STAGES: dict[str, Stage] = {}
+GROUPS: dict[str, str] = {"figure": "make a figure of the paper (PNG, PDF and the plotted data as CSV)"}
+
+
+def stage(
+    name: str,
+    *,
+    help: str,  # noqa: A002
+    blocks: Sequence[str],
+    default_out: str,
+    group: str | None = None,
+    arguments: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> Callable[[StageFn], StageFn]:
+    """Register a stage subcommand (decorator). Names are unique across groups."""
+
+    def deco(fn: StageFn) -> StageFn:
+        if name in STAGES:
+            raise ValueError(f"stage {name!r} registered twice")
+        C.select_blocks(C.Config(), blocks)  # fails early on a misspelt block name
+        STAGES[name] = Stage(name, help, tuple(blocks), fn, default_out, group, arguments)
+        return fn
+
+    return deco
+
+
+def stage_blocks(name: str) -> tuple[str, ...]:
+    """The config entries stage `name` reads (used by workflow/rules/common.smk)."""
+    return STAGES[name].blocks
+
+
+# --------------------------------------------------------------------------------------
+# Stages
+# --------------------------------------------------------------------------------------
+@stage(
+    "workspace",
+    help="common-workspace search and pen registration (Sec. III-A, Fig. 4)",
+    blocks=("seed", "hand", "pen", "paper", "friction", "workspace"),
+    default_out="results/workspace",
+)
+def _workspace(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import workspace
+
+    return workspace.run(cfg, out_dir)
+
+
+def _fig4_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--workspace",
+        type=Path,
+        default=Path("results/workspace"),
+        metavar="DIR",
+        help="directory with the workspace stage's outputs (default: %(default)s)",
+    )
+
+
+@stage(
+    "fig4",
+    group="figure",
+    help="Fig. 4: finger workspaces, the common workspace and the registered pen",
+    blocks=("hand", "pen", "workspace"),
+    default_out="results/figures",
+    arguments=_fig4_args,
+)
+def _fig4(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig4
+
+    return fig4.make(args.workspace, out_dir, cfg)
+
+
+# --------------------------------------------------------------------------------------
+# Parser
+# --------------------------------------------------------------------------------------
+def _common_options() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(add_help=False)
+    g = p.add_argument_group("configuration and output")
+    g.add_argument(
+        "--config",
+        dest="config_files",
+        action="append",
+        type=Path,
+        metavar="FILE",
+        help=f"YAML/JSON config file; repeatable, later files override earlier ones "
+        f"(default: {C.DEFAULT_CONFIG_PATH} if it exists, else the built-in defaults)",
+    )
+    g.add_argument(
+        "--config-json",
+        metavar="JSON",
+        help="a JSON object merged after the files (Snakemake passes the stage's blocks this way)",
+    )
+    g.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one value, merged last, e.g. --set friction.mu=0.8 "
+        "(YAML value: --set 'hand.writing_fingers=[thumb, index, ring]'); repeatable",
+    )
+    g.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: the stage's, given in the description above)")
+    v = p.add_argument_group("logging")
+    v.add_argument("-v", "--verbose", action="count", default=0, help="more log output (debug)")
+    v.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors; no progress")
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rich-ocp",
+        description="RICH robotic handwriting: run one pipeline stage (Snakemake chains them).",
+    )
+    subs = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    sp = subs.add_parser("schema", help="print or write the JSON schema of the configuration")
+    sp.add_argument("--out", type=Path, metavar="FILE", help="write the schema to FILE instead of stdout")
+    sp.add_argument(
+        "--check",
+        type=Path,
+        metavar="FILE",
+        help="exit 1 if FILE differs from the generated schema (e.g. configs/schema.json)",
+    )
+    sp.set_defaults(handler=_cmd_schema)
+
+    sp = subs.add_parser("show-config", help="print the merged, validated configuration as YAML",
+                         parents=[_common_options()])
+    sp.set_defaults(handler=_cmd_show_config)
+
+    common = _common_options()
+    group_subs: dict[str, Any] = {}
+    for st in STAGES.values():
+        if st.group is None:
+            container = subs
+        else:
+            if st.group not in group_subs:
+                gp = subs.add_parser(st.group, help=GROUPS.get(st.group, st.group))
+                group_subs[st.group] = gp.add_subparsers(dest="item", metavar=st.group.upper(), required=True)
+            container = group_subs[st.group]
+        sp = container.add_parser(
+            st.name,
+            help=st.help,
+            description=f"{st.help}. Reads config: {', '.join(st.blocks) or 'nothing'}. "
+            f"Default output directory: {st.default_out}.",
+            parents=[common],
+        )
+        if st.arguments is not None:
+            st.arguments(sp)
+        sp.set_defaults(handler=_run_stage, stage=st)
+    return parser
+
+
+# --------------------------------------------------------------------------------------
+# Handlers
+# --------------------------------------------------------------------------------------
+def config_from_args(args: argparse.Namespace) -> C.Config:
+    """Files (default configs/config.yaml if present), then --config-json, then --set."""
+    files = args.config_files
+    if files is None:
+        files = [C.DEFAULT_CONFIG_PATH] if C.DEFAULT_CONFIG_PATH.exists() else []
+    data = C.merged_dict(files)
+    if args.config_json:
+        try:
+            extra = json.loads(args.config_json)
+        except json.JSONDecodeError as exc:
+            raise C.ConfigError(f"--config-json is not valid JSON: {exc}") from None
+        if not isinstance(extra, dict):
+            raise C.ConfigError("--config-json must be a JSON object")
+        data = C.deep_merge(data, extra)
+    data = C.deep_merge(data, C.parse_overrides(args.overrides))
+    return C.from_dict(data)
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    text = C.schema_text()
+    if args.check is not None:
+        current = args.check.read_text(encoding="utf-8") if args.check.exists() else ""
+        if current != text:
+            print(f"{args.check} differs from the schema generated from rich_ocp/config.py; "
+                  f"run: rich-ocp schema --out {args.check}", file=sys.stderr)
+            return 1
+        return 0
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text, encoding="utf-8")
+        log.info("wrote %s", args.out)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def _cmd_show_config(args: argparse.Namespace) -> int:
+    import yaml
+
+    cfg = config_from_args(args)
+    sys.stdout.write(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    return 0
+
+
+def _run_stage(args: argparse.Namespace) -> int:
+    from rich_ocp.io import atomic_outputs
+
+    st: Stage = args.stage
+    cfg = C.restrict(config_from_args(args), st.blocks, st.name)
+    out_dir = args.out if args.out is not None else Path(st.default_out)
+    log.info("%s: writing to %s", st.name, out_dir)
+    t0 = time.perf_counter()
+    with atomic_outputs(out_dir) as tmp:
+        summary = st.fn(args, cfg, tmp)
+    log.info("%s: done in %.1f s", st.name, time.perf_counter() - t0)
+    if summary is not None and not args.quiet:
+        from rich_ocp.io import to_jsonable
+
+        print(json.dumps(to_jsonable(summary), sort_keys=True))
+    return 0
+
+
+def _setup_logging(args: argparse.Namespace) -> None:
+    verbose = getattr(args, "verbose", 0)
+    quiet = getattr(args, "quiet", False)
+    level = logging.WARNING if quiet else (logging.DEBUG if verbose else logging.INFO)
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `rich-ocp` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _setup_logging(args)
+    try:
+        return args.handler(args)
+    except UserError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

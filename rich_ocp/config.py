@@ -1,0 +1,754 @@
+"""Typed, validated configuration.
+
+Every config block is a frozen dataclass whose fields are declared with `param(...)`, which
+stores the field's documentation, unit and constraints (numeric range, allowed values,
+vector length, ...) in the field metadata. From these declarations alone this module:
+
+* builds and validates the dataclasses from plain dicts (`from_dict`), with one-line
+  `ConfigError` messages that name the full dotted key, the value and what is allowed;
+* merges YAML/JSON files and overrides (`load_config`);
+* generates the JSON schema (`json_schema`, committed as `configs/schema.json`, used by
+  the Snakefile's `validate`).
+
+Adding a block: write a `@block` dataclass and add one field to `Config`, e.g.
+``grasp: GraspConfig = sub(GraspConfig)``. Supported field types: `bool`, `int`, `float`,
+`str`, `pathlib.Path`, `typing.Literal[...]`, `X | None`, a nested block, and
+`tuple[T, ...]` of any of these (vectors, lists of strings, lists of sub-blocks).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import re
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from rich_ocp.errors import ConfigError
+
+__all__ = [
+    "ConfigError",
+    "Range",
+    "param",
+    "sub",
+    "block",
+    "Config",
+    "from_dict",
+    "to_dict",
+    "load_config",
+    "parse_overrides",
+    "deep_merge",
+    "select_blocks",
+    "restrict",
+    "coerce_scalars",
+    "json_schema",
+    "schema_text",
+    "load_yaml",
+    "SCHEMA_PATH",
+    "DEFAULT_CONFIG_PATH",
+]
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SCHEMA_PATH = REPO_ROOT / "configs" / "schema.json"
+DEFAULT_CONFIG_PATH = Path("configs") / "config.yaml"
+
+FINGERS = ("thumb", "index", "middle", "ring")
+Finger = Literal["thumb", "index", "middle", "ring"]
+
+
+# --------------------------------------------------------------------------------------
+# YAML with YAML-1.2 floats (PyYAML reads `1e-3` as a string otherwise)
+# --------------------------------------------------------------------------------------
+class _Loader(yaml.SafeLoader):
+    pass
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text (safe loader; `1e-3` is a float, as in YAML 1.2 and JSON)."""
+    return yaml.load(text, Loader=_Loader)
+
+
+# --------------------------------------------------------------------------------------
+# Field declarations
+# --------------------------------------------------------------------------------------
+_RANGE_RE = re.compile(r"^\s*([\[(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\])])\s*$")
+
+
+@dataclass(frozen=True)
+class Range:
+    """A numeric interval; `Range.parse("(0, 5]")` is 0 < x <= 5, `inf` allowed."""
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = True
+    hi_open: bool = True
+
+    @classmethod
+    def parse(cls, text: str) -> Range:
+        m = _RANGE_RE.match(text)
+        if not m:
+            raise ValueError(f"bad range {text!r}; write e.g. '(0, 5]' or '[0, inf)'")
+        lo, hi = float(m.group(2)), float(m.group(3))
+        return cls(lo, hi, m.group(1) == "(", m.group(4) == ")")
+
+    def contains(self, x: float) -> bool:
+        if math.isnan(x):
+            return False
+        lo_ok = x > self.lo if self.lo_open else x >= self.lo
+        hi_ok = x < self.hi if self.hi_open else x <= self.hi
+        return lo_ok and hi_ok
+
+    def __str__(self) -> str:
+        def num(v: float) -> str:
+            if math.isinf(v):
+                return "inf" if v > 0 else "-inf"
+            return f"{v:g}"
+
+        return f"{'(' if self.lo_open else '['}{num(self.lo)}, {num(self.hi)}{')' if self.hi_open else ']'}"
+
+
+_META = "rich_ocp"
+
+
+@dataclass(frozen=True)
+class FieldInfo:
+    doc: str
+    unit: str = ""
+    range: Range | None = None
+    choices: tuple[Any, ...] | None = None
+    length: int | None = None
+    min_length: int | None = None
+    max_length: int | None = None
+    distinct: bool = False
+    nonzero: bool = False
+
+
+def param(
+    default: Any = dataclasses.MISSING,
+    doc: str = "",
+    *,
+    unit: str = "",
+    range: str | None = None,  # noqa: A002 - reads well at the call site
+    choices: Sequence[Any] | None = None,
+    length: int | None = None,
+    min_length: int | None = None,
+    max_length: int | None = None,
+    distinct: bool = False,
+    nonzero: bool = False,
+) -> Any:
+    """Declare a config field with its documentation and constraints.
+
+    `range` applies to a number or to every element of a vector (e.g. ``"(0, 5]"``);
+    `choices` restricts a string (or each element) beyond what a `Literal` says; `length`
+    fixes a tuple's length; `distinct` forbids repeated elements; `nonzero` forbids the
+    zero vector. Omit `default` for a required field (e.g. inside list items).
+    """
+    if not doc:
+        raise TypeError("every config field needs a doc string")
+    info = FieldInfo(
+        doc=doc,
+        unit=unit,
+        range=Range.parse(range) if range is not None else None,
+        choices=tuple(choices) if choices is not None else None,
+        length=length,
+        min_length=min_length,
+        max_length=max_length,
+        distinct=distinct,
+        nonzero=nonzero,
+    )
+    if isinstance(default, (list, dict, set)):
+        raise TypeError("config defaults must be immutable: use a tuple")
+    return field(default=default, metadata={_META: info})
+
+
+def sub(cls: type, doc: str | None = None) -> Any:
+    """A nested block field whose default is the block's defaults."""
+    doc = doc or (cls.__doc__ or cls.__name__).strip().splitlines()[0]
+    return field(default_factory=cls, metadata={_META: FieldInfo(doc=doc)})
+
+
+def block(cls: type) -> type:
+    """Decorator for a config block: a frozen, keyword-only dataclass.
+
+    A block may define ``check(self) -> None`` for cross-field checks; it should raise
+    `ConfigError` with a message naming the keys (relative to the block; `from_dict` adds
+    the block's dotted prefix).
+    """
+    return dataclass(frozen=True, kw_only=True)(cls)
+
+
+# --------------------------------------------------------------------------------------
+# The blocks
+# --------------------------------------------------------------------------------------
+@block
+class HandConfig:
+    """The hand model and the roles of its fingers."""
+
+    description: Path = param(
+        Path("configs/hand/rich_hand.yaml"),
+        "hand description YAML (joint limits, link lengths); relative to the working "
+        "directory (the repository root) or absolute; its existence is checked by the stage",
+    )
+    writing_fingers: tuple[Finger, ...] = param(
+        ("thumb", "index", "middle"),
+        "the three fingers whose fingertips hold the pen, in registration order",
+        length=3,
+        distinct=True,
+    )
+    internal_finger: Finger = param(
+        "index", "finger whose base link (knuckle) carries the internal (palm) contact"
+    )
+    internal_normal_hint: tuple[float, ...] = param(
+        (0.0, 1.0, 0.0),
+        "approximate outward normal of the internal link at the contact (palm frame)",
+        length=3,
+        nonzero=True,
+    )
+
+
+@block
+class PenConfig:
+    """The pen: a uniform cylinder."""
+
+    length: float = param(0.14, "pen length", unit="m", range="(0.02, 0.5]")
+    radius: float = param(0.005, "pen radius", unit="m", range="(0.001, 0.03]")
+    mass: float = param(0.02, "pen mass", unit="kg", range="(0, 1]")
+    tip_offset: float = param(
+        0.045,
+        "distance of the pen tip beyond the workspace centre along the pen axis",
+        unit="m",
+        range="(0, 0.3]",
+    )
+
+
+@block
+class PaperConfig:
+    """The writing surface and its friction on the pen tip (eq. 17)."""
+
+    normal: tuple[float, ...] = param(
+        (-1.0, 0.0, 0.0),
+        "paper normal pointing towards the pen, world (palm) frame",
+        length=3,
+        nonzero=True,
+    )
+    c0: float = param(0.05, "Coulomb friction of the paper on the tip", unit="N", range="[0, 10]")
+    cv: float = param(0.5, "viscous friction of the paper on the tip", unit="N s/m", range="[0, 100]")
+    normal_force: float = param(0.5, "desired normal force of the tip on the paper", unit="N", range="[0, 50]")
+    eps_v: float = param(
+        0.001, "regularisation of v/|v| in the friction law", unit="m/s", range="(0, 1]"
+    )
+    gravity: float = param(
+        9.81, "gravitational acceleration; gravity points along -normal", unit="m/s^2", range="[0, 20]"
+    )
+
+
+@block
+class FrictionConfig:
+    """Fingertip friction constraints (Appendix A)."""
+
+    mu: float = param(1.0, "fingertip friction coefficient", range="(0, 5]")
+    c_max: float = param(10.0, "maximum normal force per fingertip", unit="N", range="(0, 1000]")
+    model: Literal["pyramid", "cone"] = param(
+        "pyramid", "friction model: linearised pyramid (A.8, the paper's) or exact cone"
+    )
+
+
+@block
+class WorkspaceConfig:
+    """Common-workspace search (Sec. III-A, Fig. 4)."""
+
+    step_deg: float = param(10.0, "joint-angle sampling step", unit="deg", range="(0.5, 90]")
+    cell_mm: float = param(5.0, "edge of the voxel cells of the common workspace", unit="mm", range="(0.5, 50]")
+
+
+@block
+class Config:
+    """rich_ocp configuration (all blocks)."""
+
+    seed: int = param(0, "random seed of every stage", range="[0, inf)")
+    hand: HandConfig = sub(HandConfig)
+    pen: PenConfig = sub(PenConfig)
+    paper: PaperConfig = sub(PaperConfig)
+    friction: FrictionConfig = sub(FrictionConfig)
+    workspace: WorkspaceConfig = sub(WorkspaceConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""
+        return to_dict(self)
+
+
+# --------------------------------------------------------------------------------------
+# Type introspection
+# --------------------------------------------------------------------------------------
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _info(f: dataclasses.Field) -> FieldInfo:
+    info = f.metadata.get(_META)
+    if info is None:
+        raise TypeError(f"config field {f.name!r} must be declared with param() or sub()")
+    return info
+
+
+def _is_block(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _strip_optional(tp: Any) -> tuple[Any, bool]:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1 and len(typing.get_args(tp)) == 2:
+            return args[0], True
+        raise TypeError(f"unsupported union type {tp!r} in config")
+    return tp, False
+
+
+def _tuple_elem(tp: Any) -> Any | None:
+    if typing.get_origin(tp) is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return args[0]
+        raise TypeError(f"config tuples must be tuple[T, ...], got {tp!r}")
+    return None
+
+
+def _fields(cls: type) -> list[tuple[dataclasses.Field, Any, FieldInfo]]:
+    hints = _hints(cls)
+    return [(f, hints[f.name], _info(f)) for f in dataclasses.fields(cls)]
+
+
+# --------------------------------------------------------------------------------------
+# Building from dicts
+# --------------------------------------------------------------------------------------
+def _show(value: Any) -> str:
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _number_from_str(value: str) -> Any:
+    """Parse a numeric string the way YAML 1.2 would (Snakemake passes strings)."""
+    try:
+        return load_yaml(value)
+    except yaml.YAMLError:
+        return value
+
+
+def _describe(tp: Any, info: FieldInfo) -> str:
+    """What a scalar type allows, for error messages."""
+    if typing.get_origin(tp) is Literal:
+        return "one of: " + ", ".join(str(c) for c in typing.get_args(tp))
+    if info.choices is not None:
+        return "one of: " + ", ".join(str(c) for c in info.choices)
+    name = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", Path: "a path string"}.get(
+        tp, str(tp)
+    )
+    if info.range is not None and tp in (int, float):
+        name += f" in {info.range}"
+    return name
+
+
+def _scalar(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    want = _describe(tp, info)
+    if origin is Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed or isinstance(value, bool) != any(isinstance(a, bool) for a in allowed):
+            raise ConfigError(f"{key} = {_show(value)} is not allowed; must be {want}")
+        out = value
+    elif tp is bool:
+        if isinstance(value, str):
+            value = _number_from_str(value)
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
+        out = value
+    elif tp in (int, float):
+        if isinstance(value, str):
+            value = _number_from_str(value)
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if tp is int and ok and isinstance(value, float):
+            ok = value.is_integer()
+        if not ok:
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
+        out = tp(value)
+        if info.range is not None and not info.range.contains(float(out)):
+            raise ConfigError(f"{key} = {_show(value)} is out of range; must be {want}")
+    elif tp is str or tp is Path:
+        if not isinstance(value, str) and not (tp is Path and isinstance(value, Path)):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
+        out = Path(value) if tp is Path else value
+    else:
+        raise TypeError(f"unsupported config type {tp!r} at {key}")
+    if info.choices is not None and out not in info.choices:
+        raise ConfigError(f"{key} = {_show(value)} is not allowed; must be {want}")
+    return out
+
+
+def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
+    tp, optional = _strip_optional(tp)
+    if value is None:
+        if optional:
+            return None
+        raise ConfigError(f"{key} must not be empty (null); must be {_describe(tp, info)}")
+    if _is_block(tp):
+        return _build(tp, value, key)
+    elem = _tuple_elem(tp)
+    if elem is None:
+        return _scalar(tp, info, value, key)
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {_describe_list(elem, info)}")
+    n = len(value)
+    if info.length is not None and n != info.length:
+        raise ConfigError(
+            f"{key} = {_show(value)} has {n} elements; must be {_describe_list(elem, info)}"
+        )
+    if info.min_length is not None and n < info.min_length:
+        raise ConfigError(f"{key} has {n} elements; must have at least {info.min_length}")
+    if info.max_length is not None and n > info.max_length:
+        raise ConfigError(f"{key} has {n} elements; must have at most {info.max_length}")
+    elem_info = dataclasses.replace(info, length=None, min_length=None, max_length=None, distinct=False, nonzero=False)
+    out = tuple(_value(elem, elem_info, v, f"{key}[{i}]") for i, v in enumerate(value))
+    if info.distinct and len(set(out)) != len(out):
+        raise ConfigError(f"{key} = {_show(value)} has repeated elements; they must be distinct")
+    if info.nonzero and all(v == 0 for v in out):
+        raise ConfigError(f"{key} = {_show(value)} is the zero vector; must be non-zero")
+    return out
+
+
+def _describe_list(elem: Any, info: FieldInfo) -> str:
+    count = f"{info.length} " if info.length is not None else ""
+    if _is_block(elem):
+        return f"a list of {count}{elem.__name__} mappings"
+    return f"a list of {count}elements, each {_describe(_strip_optional(elem)[0], info)}"
+
+
+def _build(cls: type, data: Any, prefix: str) -> Any:
+    where = f"'{prefix}'" if prefix else "the top level"
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{prefix or 'config'} = {_show(data)} has the wrong type; must be a mapping (keys: "
+                          f"{', '.join(f.name for f in dataclasses.fields(cls))})")
+    fields = _fields(cls)
+    names = [f.name for f, _, _ in fields]
+    for k in data:
+        if k not in names:
+            full = f"{prefix}.{k}" if prefix else str(k)
+            raise ConfigError(f"unknown key '{full}'; allowed keys at {where}: {', '.join(sorted(names))}")
+    kwargs = {}
+    for f, tp, info in fields:
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        if f.name in data:
+            kwargs[f.name] = _value(tp, info, data[f.name], key)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"missing required key '{key}' ({info.doc})")
+    obj = cls(**kwargs)
+    check = getattr(obj, "check", None)
+    if callable(check):
+        try:
+            check()
+        except ConfigError as exc:
+            raise ConfigError(f"{prefix}.{exc}" if prefix else str(exc)) from None
+    return obj
+
+
+def from_dict(data: Mapping[str, Any] | None, cls: type = Config) -> Any:
+    """Build and validate a config block (default: the whole `Config`) from a plain dict."""
+    return _build(cls, {} if data is None else data, "")
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain data (dicts, lists, str, numbers) from a config block."""
+    if isinstance(obj, _Undeclared):
+        raise TypeError("undeclared block")
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {
+            f.name: to_dict(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if not isinstance(getattr(obj, f.name), _Undeclared)
+        }
+    if isinstance(obj, (tuple, list)):
+        return [to_dict(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def coerce_scalars(data: Any, cls: type = Config) -> Any:
+    """Copy of `data` with numeric/boolean strings at numeric/boolean fields parsed.
+
+    Snakemake's `--config key='{a: 1}'` passes nested values as strings; `from_dict`
+    accepts such strings, and the Snakefile calls this before its JSON-schema validation so
+    that both accept the same inputs. Anything else is left for validation to reject.
+    """
+
+    def walk(tp: Any, value: Any) -> Any:
+        tp, _ = _strip_optional(tp)
+        if _is_block(tp) and isinstance(value, Mapping):
+            hints = _hints(tp)
+            return {k: walk(hints[k], v) if k in hints else v for k, v in value.items()}
+        elem = _tuple_elem(tp)
+        if elem is not None and isinstance(value, list):
+            return [walk(elem, v) for v in value]
+        if tp in (int, float, bool) and isinstance(value, str):
+            parsed = _number_from_str(value)
+            if isinstance(parsed, (int, float, bool)):
+                return parsed
+        return value
+
+    return walk(cls, data)
+
+
+# --------------------------------------------------------------------------------------
+# Loading and merging
+# --------------------------------------------------------------------------------------
+def deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """Recursive merge: mappings merge key by key, anything else (lists too) replaces."""
+    out = dict(copy.deepcopy(base))
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """`["friction.mu=0.8", "hand.writing_fingers=[thumb, index, ring]"]` -> nested dict.
+
+    The value is parsed as YAML (so `0.8` is a number, `[a, b]` a list, `1e-3` a float).
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"bad override {item!r}; write key.sub=value, e.g. friction.mu=0.8")
+        parts = key.split(".")
+        if any(not p for p in parts):
+            raise ConfigError(f"bad override key {key!r}; write key.sub=value, e.g. friction.mu=0.8")
+        try:
+            value = load_yaml(text) if text.strip() else None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"override {key}: value {text!r} is not valid YAML ({_oneline(exc)})") from None
+        node = out
+        for p in parts[:-1]:
+            nxt = node.setdefault(p, {})
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"override {key!r} conflicts with an earlier override of {p!r}")
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def _oneline(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Read one YAML or JSON config file into a dict (an empty file is `{}`)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {path}: {_oneline(exc)}") from None
+    try:
+        data = json.loads(text) if path.suffix == ".json" else load_yaml(text)
+    except (yaml.YAMLError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"config file {path} is not valid YAML/JSON: {_oneline(exc)}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"config file {path} must contain a mapping at the top level, got {type(data).__name__}")
+    return dict(data)
+
+
+def merged_dict(
+    files: Sequence[str | Path] = (),
+    overrides: Sequence[str] | Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The merged plain dict of `load_config`, before validation."""
+    data: dict[str, Any] = {}
+    for f in files:
+        data = deep_merge(data, read_config_file(f))
+    if overrides:
+        if isinstance(overrides, Mapping):
+            data = deep_merge(data, overrides)
+        else:
+            data = deep_merge(data, parse_overrides(list(overrides)))
+    return data
+
+
+def load_config(
+    files: Sequence[str | Path] = (),
+    overrides: Sequence[str] | Mapping[str, Any] | None = None,
+) -> Config:
+    """Deep-merge the files in order, then the overrides, then validate into a `Config`.
+
+    `overrides` is a list of `key.sub=value` strings (YAML-parsed values) or a nested dict.
+    Missing keys take the dataclass defaults.
+    """
+    return from_dict(merged_dict(files, overrides))
+
+
+def select_blocks(cfg: Config | Mapping[str, Any], names: Sequence[str]) -> dict[str, Any]:
+    """The named top-level entries (blocks or scalars) of a config, as a plain dict."""
+    data = to_dict(cfg) if dataclasses.is_dataclass(cfg) else dict(cfg)
+    allowed = [f.name for f in dataclasses.fields(Config)]
+    out = {}
+    for n in names:
+        if n not in allowed:
+            raise ConfigError(f"unknown config block '{n}'; allowed: {', '.join(allowed)}")
+        if n in data:
+            out[n] = copy.deepcopy(data[n])
+    return out
+
+
+class UndeclaredBlockError(RuntimeError):
+    """A stage read a config block it did not declare (a programming error)."""
+
+
+class _Undeclared:
+    """Placeholder for a config block a stage did not declare (see `restrict`)."""
+
+    __slots__ = ("_name", "_stage")
+
+    def __init__(self, name: str, stage: str):
+        object.__setattr__(self, "_name", name)
+        object.__setattr__(self, "_stage", stage)
+
+    def _fail(self, *_: Any, **__: Any) -> typing.NoReturn:
+        raise UndeclaredBlockError(
+            f"stage '{self._stage}' read config '{self._name}' without declaring it: add "
+            f"'{self._name}' to the stage's blocks in rich_ocp/cli.py (so that Snakemake "
+            f"passes it and reruns the stage when it changes)"
+        )
+
+    def __getattr__(self, item: str) -> Any:
+        self._fail()
+
+    __int__ = __float__ = __index__ = __bool__ = __iter__ = __len__ = __getitem__ = _fail
+    __add__ = __radd__ = __sub__ = __rsub__ = __mul__ = __rmul__ = __truediv__ = _fail
+
+    def __repr__(self) -> str:
+        return f"<config '{self._name}' not declared by stage '{self._stage}'>"
+
+
+def restrict(cfg: Config, names: Sequence[str], stage: str) -> Config:
+    """A copy of `cfg` where every top-level entry not in `names` raises when used."""
+    select_blocks(cfg, names)  # validates the names
+    hidden = {f.name: _Undeclared(f.name, stage) for f in dataclasses.fields(cfg) if f.name not in names}
+    return dataclasses.replace(cfg, **hidden)
+
+
+# --------------------------------------------------------------------------------------
+# JSON schema
+# --------------------------------------------------------------------------------------
+def _scalar_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
+    if typing.get_origin(tp) is Literal:
+        s: dict[str, Any] = {"enum": list(typing.get_args(tp))}
+        if info.choices is not None:
+            s["enum"] = [c for c in s["enum"] if c in info.choices]
+        return s
+    s = {{bool: "boolean", int: "integer", float: "number", str: "string", Path: "string"}[tp]}
+    s = {"type": s.pop()}
+    if info.choices is not None:
+        s["enum"] = list(info.choices)
+    r = info.range
+    if r is not None and tp in (int, float):
+        if not math.isinf(r.lo):
+            s["exclusiveMinimum" if r.lo_open else "minimum"] = int(r.lo) if tp is int else r.lo
+        if not math.isinf(r.hi):
+            s["exclusiveMaximum" if r.hi_open else "maximum"] = int(r.hi) if tp is int else r.hi
+    return s
+
+
+def _type_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
+    tp, optional = _strip_optional(tp)
+    if _is_block(tp):
+        s = _block_schema(tp)
+    elif (elem := _tuple_elem(tp)) is not None:
+        elem_info = dataclasses.replace(info, length=None, min_length=None, max_length=None, distinct=False, nonzero=False)
+        s = {"type": "array", "items": _type_schema(elem, elem_info)}
+        lo = info.length if info.length is not None else info.min_length
+        hi = info.length if info.length is not None else info.max_length
+        if lo is not None:
+            s["minItems"] = lo
+        if hi is not None:
+            s["maxItems"] = hi
+        if info.distinct:
+            s["uniqueItems"] = True
+        if info.nonzero:
+            s["not"] = {"items": {"const": 0}}
+    else:
+        s = _scalar_schema(tp, info)
+    if optional:
+        s = {"anyOf": [s, {"type": "null"}]}
+    return s
+
+
+def _block_schema(cls: type) -> dict[str, Any]:
+    props: dict[str, Any] = {}
+    required = []
+    for f, tp, info in _fields(cls):
+        s = _type_schema(tp, info)
+        desc = info.doc + (f" [{info.unit}]" if info.unit else "")
+        s = {"description": desc, **s}
+        if f.default is not dataclasses.MISSING:
+            s["default"] = to_dict(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            s["default"] = to_dict(f.default_factory())
+        else:
+            required.append(f.name)
+        props[f.name] = s
+    out: dict[str, Any] = {
+        "type": "object",
+        "description": (cls.__doc__ or cls.__name__).strip().splitlines()[0],
+        "properties": props,
+        "additionalProperties": False,
+    }
+    if required:
+        out["required"] = required
+    return out
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON schema (draft 2020-12) of `Config`, generated from the dataclasses."""
+    s = _block_schema(Config)
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "rich_ocp configuration",
+        "$comment": "Generated from rich_ocp/config.py by `rich-ocp schema --out configs/schema.json`; do not edit.",
+        **s,
+    }
+
+
+def schema_text() -> str:
+    """`json_schema()` as the exact text committed in `configs/schema.json`."""
+    return json.dumps(json_schema(), indent=2) + "\n"
