@@ -1,0 +1,353 @@
+"""Common-workspace search and pen registration (paper Sec. III-A, Fig. 4).
+
+Steps (all in the world = palm frame, SI units):
+
+1. **Uniform joint-space samples** of the writing fingers: a full grid over each joint's
+   Table-I range with step ``workspace.step_deg`` (both ends included), fingertip sphere
+   centres by vectorised forward kinematics.
+2. **Voxel tessellation**: cubic cells of edge ``workspace.cell_mm`` aligned with the world
+   origin; the *common workspace* is the set of cells that hold at least one sample of every
+   writing finger; its *centre* is the centroid of those cells' centres.
+3. **Pen registration** (NOTES.md): the internal link is a sphere (radius ``R``) on the palm,
+   centred at the internal finger's base joint ``k``. The pen axis passes through the
+   workspace centre ``c`` and touches that sphere tangentially, i.e. it passes through
+   ``p_r + r n_r`` where ``p_r = k + R n_r`` lies on the sphere and ``n_r`` (its outward
+   normal) is perpendicular to the axis; so ``p_r`` lies exactly on the pen surface. Of the
+   circle of such tangent lines, the one whose ``n_r`` is closest to
+   ``hand.internal_normal_hint`` is taken. ``z_o`` (``pen_axis``) points from the tip
+   towards ``p_r``; ``x_o = -n_r``. The tip lies ``pen.tip_offset`` beyond ``c`` (on the far
+   side of the fingertips from ``p_r``); the pen is a uniform cylinder, so its centre of mass
+   is half its length from the tip.
+4. **Nominal contacts** (Fig. 4(d)): for each writing finger a point on the pen surface, at
+   angle ``theta`` about ``z_o`` (from ``x_o`` towards ``y_o``) and axial offset ``s`` from
+   the workspace centre, chosen closest to the side of the pen that the finger's workspace
+   faces, such that the fingertip sphere (centre ``axis + (r + r_tip) e_r``) is reachable by
+   inverse kinematics within the joint limits (residual < 1e-6 m... in practice ~1e-12) and
+   the three fingertip spheres do not overlap.
+
+Outputs (``run``), schema in ``docs/data.md``:
+``samples.csv`` (finger, q1..q4 [rad], x, y, z [m]), ``common_cells.csv`` (x, y, z [m] cell
+centres, and per-finger sample counts), ``registration.json``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from rich_ocp.errors import UserError
+from rich_ocp.hand import (
+    HandDescription,
+    fk_tip_batch,
+    ik_tip,
+    load_hand_description,
+)
+
+log = logging.getLogger(__name__)
+
+IK_TOL = 1e-9  # m, accepted IK residual of a nominal contact (the acceptance bound is 1e-6)
+
+
+class WorkspaceError(UserError):
+    """The workspace search or the registration cannot be carried out for this input."""
+
+
+# --------------------------------------------------------------------------------------
+# 1-2. Samples and the common workspace
+# --------------------------------------------------------------------------------------
+
+
+def joint_grid(limits: np.ndarray, step: float) -> np.ndarray:
+    """All grid configurations (N,4) over the joint ranges, both ends included."""
+    axes = []
+    for lo, hi in limits:
+        n = max(1, int(np.floor((hi - lo) / step + 1e-9)))
+        axes.append(np.linspace(lo, lo + n * step, n + 1) if lo + n * step <= hi + 1e-12 else np.linspace(lo, hi, n + 1))
+    return np.array(list(itertools.product(*axes)), dtype=float)
+
+
+def sample_workspace(desc: HandDescription, fingers: Sequence[str], step: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Joint grid samples and fingertip positions per finger: {finger: (Q (N,4), P (N,3))}."""
+    out = {}
+    for f in fingers:
+        Q = joint_grid(desc.finger(f).limits, step)
+        out[f] = (Q, fk_tip_batch(desc, f, Q))
+    return out
+
+
+def voxel_keys(P: np.ndarray, cell: float) -> np.ndarray:
+    return np.floor(P / cell).astype(np.int64)
+
+
+def common_workspace(points: dict[str, np.ndarray], cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cells holding samples of every finger.
+
+    Returns (centres (M,3), counts (M, n_fingers)) sorted by cell index (deterministic)."""
+    names = list(points)
+    per = []
+    for f in names:
+        keys, cnt = np.unique(voxel_keys(points[f], cell), axis=0, return_counts=True)
+        per.append({tuple(k): int(c) for k, c in zip(keys, cnt)})
+    common = set(per[0])
+    for d in per[1:]:
+        common &= set(d)
+    keys = np.array(sorted(common), dtype=np.int64).reshape(-1, 3)
+    counts = np.array([[d[tuple(k)] for d in per] for k in keys], dtype=int).reshape(-1, len(names))
+    return (keys + 0.5) * cell, counts
+
+
+# --------------------------------------------------------------------------------------
+# 3. Pen registration
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PenGeometry:
+    length: float
+    radius: float
+    mass: float
+    tip_offset: float
+
+
+def register_pen(desc: HandDescription, center: np.ndarray, pen: PenGeometry, normal_hint: Sequence[float]) -> dict:
+    """Place the pen axis through ``center`` tangent to the internal-link sphere (see module doc)."""
+    k = desc.internal_center
+    R = desc.internal_radius
+    rho = R + pen.radius
+    d = np.asarray(center, float) - k
+    D = float(np.linalg.norm(d))
+    if D <= rho * 1.05:
+        raise WorkspaceError(
+            f"registration: the workspace centre is {D * 1000:.1f} mm from the internal link, "
+            f"closer than internal radius + pen radius ({rho * 1000:.1f} mm)"
+        )
+    e = d / D
+    h = np.asarray(normal_hint, float)
+    m = h - np.dot(h, e) * e
+    if np.linalg.norm(m) < 1e-9:
+        raise WorkspaceError("hand.internal_normal_hint: must not be parallel to the line from the internal link to the workspace centre")
+    m /= np.linalg.norm(m)
+    n_r = (rho / D) * e + np.sqrt(1.0 - (rho / D) ** 2) * m
+    p_r = k + R * n_r
+    a = p_r + pen.radius * n_r  # on the axis, closest to p_r
+    z_o = (a - center) / np.linalg.norm(a - center)
+    x_o = -n_r - np.dot(-n_r, z_o) * z_o
+    x_o /= np.linalg.norm(x_o)
+    y_o = np.cross(z_o, x_o)
+    tip = np.asarray(center, float) - pen.tip_offset * z_o
+    tip_to_pr = float(np.dot(a - tip, z_o))
+    if pen.length <= tip_to_pr:
+        raise WorkspaceError(
+            f"pen.length: {pen.length} m is too short to reach the internal contact "
+            f"({tip_to_pr:.4f} m from the tip); allowed: > {tip_to_pr:.4f}"
+        )
+    com = tip + 0.5 * pen.length * z_o
+    return {
+        "p_r": p_r,
+        "n_r": n_r,
+        "x_o": x_o,
+        "y_o": y_o,
+        "z_o": z_o,
+        "pen_axis": z_o,
+        "axis_point_r": a,
+        "workspace_center": np.asarray(center, float),
+        "pen_tip": tip,
+        "pen_com": com,
+        "pen_back": tip + pen.length * z_o,
+        "pen_radius": pen.radius,
+        "pen_length": pen.length,
+        "pen_mass": pen.mass,
+        "tip_to_pr": tip_to_pr,
+        "com_to_pr": float(np.dot(a - com, z_o)),
+        "internal_link_center": k,
+        "internal_link_radius": R,
+    }
+
+
+# --------------------------------------------------------------------------------------
+# 4. Nominal contacts
+# --------------------------------------------------------------------------------------
+
+
+def surface_point(reg: dict, theta: float, s: float, offset: float = 0.0) -> np.ndarray:
+    """Point at angle ``theta`` (from x_o towards y_o) and axial offset ``s`` from the workspace
+    centre, at distance ``pen_radius + offset`` from the axis."""
+    e_r = np.cos(theta) * reg["x_o"] + np.sin(theta) * reg["y_o"]
+    return reg["workspace_center"] + s * reg["z_o"] + (reg["pen_radius"] + offset) * e_r
+
+
+def preferred_angle(reg: dict, P: np.ndarray, radius: float = 0.04) -> float:
+    """Angle about the pen axis of the side the finger's workspace faces: the mean direction,
+    perpendicular to the axis, from the axis to the finger's samples near the centre."""
+    c = reg["workspace_center"]
+    z = reg["z_o"]
+    rel = P - c
+    near = rel[np.linalg.norm(rel, axis=1) < radius]
+    if len(near) == 0:
+        near = rel
+    perp = near - np.outer(near @ z, z)
+    v = perp.mean(axis=0)
+    return float(np.arctan2(v @ reg["y_o"], v @ reg["x_o"]))
+
+
+def nominal_contacts(
+    desc: HandDescription,
+    reg: dict,
+    samples: dict[str, tuple[np.ndarray, np.ndarray]],
+    fingers: Sequence[str],
+    axial_span: float = 0.02,
+    clearance: float = 0.001,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Choose one reachable, non-overlapping contact per finger (see module doc).
+
+    Returns (contacts (3,3) on the pen surface, q (3,4), angles (3,2) = (theta, s))."""
+    from scipy.spatial import cKDTree
+
+    r_off = desc.tip_radius
+    thetas = np.deg2rad(np.arange(-180.0, 180.0, 5.0))
+    ss = np.arange(-axial_span, axial_span + 1e-12, 0.0025)
+    chosen_centres: list[np.ndarray] = []
+    contacts, qs, params = [], [], []
+    for f in fingers:
+        Q, P = samples[f]
+        tree = cKDTree(P)
+        th0 = preferred_angle(reg, P)
+        # candidate cost: angular deviation (as arc length at the fingertip radius) + axial offset
+        cands = []
+        for th in thetas:
+            dth = np.angle(np.exp(1j * (th - th0)))
+            for s in ss:
+                cands.append((abs(dth) * (reg["pen_radius"] + r_off) + abs(s), th, s))
+        cands.sort(key=lambda c: c[0])
+        found = None
+        n_ik = 0
+        for _, th, s in cands:
+            centre = surface_point(reg, th, s, r_off)
+            if any(np.linalg.norm(centre - o) < 2 * r_off + clearance for o in chosen_centres):
+                continue
+            dist, idx = tree.query(centre)
+            if dist > 0.02:  # far from every sample: cannot be reached
+                continue
+            q, res = ik_tip(desc, f, centre, q0=Q[idx], restarts=2)
+            n_ik += 1
+            if res < IK_TOL:
+                found = (th, s, centre, q)
+                break
+            if n_ik > 400:
+                break
+        if found is None:
+            raise WorkspaceError(
+                f"registration: no reachable contact on the pen for finger {f!r} near the workspace centre"
+            )
+        th, s, centre, q = found
+        chosen_centres.append(centre)
+        contacts.append(surface_point(reg, th, s, 0.0))
+        qs.append(q)
+        params.append((th, s))
+    return np.array(contacts), np.array(qs), np.array(params)
+
+
+# --------------------------------------------------------------------------------------
+# Stage
+# --------------------------------------------------------------------------------------
+
+
+def compute(
+    desc: HandDescription,
+    fingers: Sequence[str],
+    step: float,
+    cell: float,
+    pen: PenGeometry,
+    normal_hint: Sequence[float],
+    paper_normal: Sequence[float] | None = None,
+) -> dict:
+    """The whole stage as data: samples, common cells, registration (no I/O)."""
+    t0 = time.perf_counter()
+    samples = sample_workspace(desc, fingers, step)
+    t1 = time.perf_counter()
+    centres, counts = common_workspace({f: samples[f][1] for f in fingers}, cell)
+    if len(centres) == 0:
+        raise WorkspaceError(
+            f"workspace: the fingers {', '.join(fingers)} have no common cell at "
+            f"workspace.step_deg={np.rad2deg(step):g}, workspace.cell_mm={cell * 1000:g}; "
+            "use a smaller step or larger cells"
+        )
+    center = centres.mean(axis=0)
+    t2 = time.perf_counter()
+    reg = register_pen(desc, center, pen, normal_hint)
+    contacts, q, params = nominal_contacts(desc, reg, samples, fingers)
+    t3 = time.perf_counter()
+    reg.update(
+        fingers=list(fingers),
+        joint_names=[list(desc.finger(f).joint_names) for f in fingers],
+        nominal_contacts=contacts,
+        nominal_fingertip_centres=np.array([fk_tip_batch(desc, f, q[i][None])[0] for i, f in enumerate(fingers)]),
+        nominal_q=q,
+        nominal_theta=params[:, 0],
+        nominal_axial=params[:, 1],
+        tip_radius=desc.tip_radius,
+        n_samples={f: int(len(samples[f][0])) for f in fingers},
+        n_samples_total=int(sum(len(samples[f][0]) for f in fingers)),
+        n_common_cells=int(len(centres)),
+        cell_size=cell,
+        step=step,
+        hand=desc.name,
+    )
+    if paper_normal is not None:
+        n = np.asarray(paper_normal, float)
+        reg["paper_normal"] = n / np.linalg.norm(n)
+        reg["paper_origin"] = reg["pen_tip"]
+    timing = {"sampling_s": t1 - t1 + (t1 - t0), "voxels_s": t2 - t1, "registration_s": t3 - t2}
+    return {"samples": samples, "cells": centres, "cell_counts": counts, "registration": reg, "timing": timing}
+
+
+def samples_frame(samples: dict[str, tuple[np.ndarray, np.ndarray]]):
+    import pandas as pd
+
+    frames = []
+    for f, (Q, P) in samples.items():
+        df = pd.DataFrame(Q, columns=["q1", "q2", "q3", "q4"])
+        df.insert(0, "finger", f)
+        df[["x", "y", "z"]] = P
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True)
+
+
+def run(cfg, out_dir: Path) -> dict:
+    """Run the workspace stage for a validated :class:`rich_ocp.config.Config`; write outputs."""
+    import pandas as pd
+
+    from rich_ocp.io import atomic_outputs, write_json
+
+    desc = load_hand_description(cfg.hand.description)
+    pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
+    t0 = time.perf_counter()
+    res = compute(
+        desc,
+        tuple(cfg.hand.writing_fingers),
+        np.deg2rad(cfg.workspace.step_deg),
+        cfg.workspace.cell_mm / 1000.0,
+        pen,
+        cfg.hand.internal_normal_hint,
+        paper_normal=cfg.paper.normal,
+    )
+    reg = res["registration"]
+    reg["timing_s"] = dict(res["timing"], total_s=time.perf_counter() - t0)
+    cells = pd.DataFrame(res["cells"], columns=["x", "y", "z"])
+    for i, f in enumerate(reg["fingers"]):
+        cells[f"n_{f}"] = res["cell_counts"][:, i]
+    with atomic_outputs(out_dir) as tmp:
+        samples_frame(res["samples"]).to_csv(tmp / "samples.csv", index=False, float_format="%.9g")
+        cells.to_csv(tmp / "common_cells.csv", index=False, float_format="%.9g")
+        write_json(tmp / "registration.json", reg)
+    log.info(
+        "workspace: %d samples, %d common cells, centre %s mm, %.2f s",
+        reg["n_samples_total"], reg["n_common_cells"], np.round(reg["workspace_center"] * 1000, 1), reg["timing_s"]["total_s"],
+    )
+    return reg
