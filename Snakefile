@@ -1,0 +1,35 @@
+# rich_ocp workflow: `uv run snakemake` reproduces everything into results/.
+# Config: configs/config.yaml (defaults), overridden by --configfile / --config; validated
+# against configs/schema.json (generated from rich_ocp/config.py), then by the dataclasses.
+# Each rule calls the `rich-ocp` CLI with only the config blocks its stage reads, so that
+# Snakemake's params rerun trigger reruns exactly the stages whose config changed.
+
+from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
+
+from rich_ocp.config import ConfigError, coerce_scalars, from_dict
+
+
+configfile: "configs/config.yaml"
+
+
+# Snakemake passes nested --config values as strings: parse numbers/booleans first.
+_coerced = coerce_scalars(dict(config))
+config.clear()
+config.update(_coerced)
+try:
+    CFG = from_dict(config)  # the CLI's checks, with a one-line message
+except ConfigError as exc:
+    raise WorkflowError(f"invalid config: {exc}") from None
+validate(config, "configs/schema.json", set_default=True)  # also fills in the defaults
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/workspace.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        rules.workspace.output,
+        rules.fig4.output,
