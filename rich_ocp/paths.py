@@ -462,7 +462,9 @@ def _svg_strokes(spec: PathSpec, base_dir) -> list[np.ndarray]:
         if not width > 0:
             raise PathError(f"path {spec.name!r}: SVG drawing has zero width, cannot scale it to width_mm")
         scale = spec.width_mm / width
-        lc, _, _ = vpype.read_svg(str(path), quantization=SVG_QUANTIZATION_MM / scale, crop=False)
+        lc, _, _ = vpype.read_svg(str(path), quantization=0.9 * SVG_QUANTIZATION_MM / scale, crop=False)
+        b = lc.bounds()  # the finely chopped curves may reach slightly further out
+        scale = spec.width_mm / (b[2] - b[0])
     except PathError:
         raise
     except Exception as exc:  # malformed SVG: report it as the path's error, on one line
@@ -677,8 +679,10 @@ class _Profile:
         A = np.where(before | after, 0.0, A)
         return S, V / self.lam, A / self.lam**2
 
-    def check_grid(self) -> np.ndarray:
-        n = max(400, int(math.ceil((self.T0 + 2 * self.b) / (self.b / 10.0))))
+    def check_grid(self, v_cap: float) -> np.ndarray:
+        # steps of at most b/10 in time and 0.01 mm along the curve
+        h = min(self.b / 10.0, 0.01 / v_cap)
+        n = max(400, int(math.ceil((self.T0 + 2 * self.b) / h)))
         return np.linspace(0.0, self.duration, n + 1)
 
 
@@ -746,7 +750,7 @@ def _v_lim_curvature(curve: _Curve, a_max: float):
 def _fit_curve_profile(curve: _Curve, v_cap: float, a_max: float, b: float) -> _Profile:
     prof = _Profile(curve.L, _v_lim_curvature(curve, a_max), v_cap, a_max, b)
     # the smoothed motion is checked against the true limits; slow it down uniformly if needed
-    tau = prof.check_grid()
+    tau = prof.check_grid(v_cap)
     S, V, A = prof.eval(tau)
     _, d1, d2 = curve.eval(S)
     speed = np.linalg.norm(d1, axis=1) * V
