@@ -71,6 +71,11 @@ cvxpy). Status, never an exception:
   ``c_r ≥ 0`` (that row has weight 0, so ``d`` cannot relax it). The row ``c_r ≥ 0`` then
   also gets weight 1 (``w_i = [1, 1/μ, 1, 1, 1, 1]``) and ``d`` is free: this LP is always
   feasible and bounded and minimises the largest weighted violation of all rows.
+  For three non-collinear contacts *on the pen surface* this case cannot occur: by Farkas'
+  lemma it needs a rigid twist under which every contact moves purely radially outwards;
+  a rigid twist keeps ``‖p_i − p_j‖`` constant, i.e. ``ρ (s_i + s_j)(1 − e_r,iᵀe_r,j) = 0``
+  for outward speeds ``s ≥ 0``, which forces all contacts to the same angle (collinear).
+  The branch is kept for rows given directly (:meth:`ForceLP.solve_rows`) and round-off.
 
 In every case ``G_f f = w̃`` holds to round-off (the equality is built into ``f``).
 """
@@ -647,6 +652,8 @@ class ForceLP:
         k12 = j01 * j02 - j00 * j12
         k22 = j00 * j11 - j01 * j01
         det = j00 * k00 + j01 * k01 + j02 * k02
+        if not det > 1e-12 * (j00 + j11 + j22) ** 3:
+            raise ValueError("ForceLP: fingertip contacts are collinear (G_f has rank < 6)")
         be0 = (k00 * m0 + k01 * m1 + k02 * m2) / det
         be1 = (k01 * m0 + k11 * m1 + k12 * m2) / det
         be2 = (k02 * m0 + k12 * m1 + k22 * m2) / det
@@ -693,6 +700,8 @@ class ForceLP:
             t = v0 * z0 + v1 * z1 + v2 * z2
             v0, v1, v2 = v0 - t * z0, v1 - t * z1, v2 - t * z2
             nv = (v0 * v0 + v1 * v1 + v2 * v2) ** 0.5
+            if not nv > 1e-12:
+                raise ValueError("ForceLP: a contact lies on the pen axis (e_r undefined)")
             v0, v1, v2 = v0 / nv, v1 / nv, v2 / nv
             Bl.append(((-v0, -v1, -v2),
                        (z1 * v2 - z2 * v1, z2 * v0 - z0 * v2, z0 * v1 - z1 * v0),
@@ -710,9 +719,8 @@ class ForceLP:
         x, _, flag, _ = self._model.solve()
         return np.array(x) if flag == 1 else None
 
-    def solve(self, contacts, p_o, p_axis, z_o, w_tilde) -> LPResult:
-        """One control step -> :class:`LPResult` (``G_f f = w̃`` to round-off)."""
-        M, b, X = self.build(contacts, p_o, p_axis, z_o, w_tilde)
+    def solve_rows(self, M, b):
+        """LP (21–22) on given rows ``M λ − W_d d ≥ b`` -> ``(x = [λ, d], status)``."""
         x = self._lp(M, b, self._Wd)
         status = "optimal"
         if x is None:
@@ -722,6 +730,15 @@ class ForceLP:
                 raise RuntimeError("ForceLP: DAQP failed on the always-feasible fallback LP")
         elif x[3] < 0.0:
             status = "relaxed"
+        return x, status
+
+    def solve(self, contacts, p_o, p_axis, z_o, w_tilde) -> LPResult:
+        """One control step -> :class:`LPResult` (``G_f f = w̃`` to round-off).
+
+        Raises ``ValueError`` only for degenerate input (collinear contacts: ``G_f`` has
+        rank < 6, or a contact on the pen axis)."""
+        M, b, X = self.build(contacts, p_o, p_axis, z_o, w_tilde)
+        x, status = self.solve_rows(M, b)
         lam = x[:3]
         f = (X[:, :, :3] @ lam + X[:, :, 3]).reshape(9)
         return LPResult(f, lam, float(x[3]), status)
