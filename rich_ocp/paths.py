@@ -83,6 +83,8 @@ from typing import Optional
 import numpy as np
 from scipy.interpolate import CubicSpline, PPoly
 
+from rich_ocp.errors import UserError
+
 __all__ = [
     "PathError",
     "KINDS",
@@ -113,8 +115,9 @@ PASS_DS_MM = 0.02
 _CURVATURE_MARGIN = 0.9  # fraction of a_max given to the curvature bound before smoothing
 
 
-class PathError(ValueError):
-    """Invalid path specification or a path that cannot be planned (one-line message)."""
+class PathError(UserError, ValueError):
+    """Invalid path specification or a path that cannot be planned (one-line message that
+    names the path); a `UserError`, so the CLI prints it without a traceback."""
 
 
 KINDS = ("triangle", "logo", "text", "svg")
