@@ -3,5 +3,9 @@
 # `rich-ocp <stage> --config configs/config.yaml --config configs/quick.yaml`.
 
 workspace:
-  step_deg: 20.0        # deg: coarser joint sampling
-  cell_mm: 8.0          # mm: coarser cells
+  step_deg: 15.0        # deg: coarser joint sampling (6,517 samples; 17 common cells)
+  cell_mm: 10.0         # mm: coarser cells
+
+grasp:
+  n_theta: 4            # 4 angles x 3 axial = 12 candidates per finger, 1,728 samples
+  n_axial: 3

@@ -692,7 +692,7 @@ def _add_pen(spec, pen: PenPlacement, friction: float) -> None:
     body_start = -pen.length / 2.0 + 2 * pen.radius
     g.fromto = [0, 0, body_start, 0, 0, pen.length / 2.0]
     g.size = [pen.radius, 0, 0]
-    g.rgba = [0.1, 0.3, 0.9, 1]
+    g.rgba = [0.95, 0.7, 0.1, 1]
     g.contype, g.conaffinity = COL_PEN, COL_HAND
     g.friction = [friction, 0.005, 0.0001]
     cone = b.add_geom()
@@ -700,7 +700,7 @@ def _add_pen(spec, pen: PenPlacement, friction: float) -> None:
     cone.type = mujoco.mjtGeom.mjGEOM_CAPSULE
     cone.fromto = [0, 0, -pen.length / 2.0 + pen.tip_radius, 0, 0, body_start]
     cone.size = [pen.radius * 0.5, 0, 0]
-    cone.rgba = [0.1, 0.3, 0.9, 1]
+    cone.rgba = [0.85, 0.6, 0.35, 1]
     cone.contype, cone.conaffinity = 0, 0
     t = b.add_geom()
     t.name = "pen_tip_geom"
@@ -754,3 +754,40 @@ def joint_dof_adr(model, desc: HandDescription, fingers: Sequence[str]) -> np.nd
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
             adr.append(model.jnt_dofadr[jid])
     return np.asarray(adr, dtype=int)
+
+
+def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) -> SceneOptions:
+    """Scene with the pen at its registered pose (tip on the paper) and the paper through the
+    registered tip; gravity points along -paper_normal. Extra keywords go to SceneOptions."""
+    n = np.asarray(reg.get("paper_normal", -np.asarray(reg["pen_axis"])), float)
+    n = n / np.linalg.norm(n)
+    return SceneOptions(
+        gravity=tuple(-gravity_mag * n),
+        pen=PenPlacement(
+            tip=tuple(reg["pen_tip"]), axis=tuple(reg["pen_axis"]), radius=float(reg["pen_radius"]),
+            length=float(reg["pen_length"]), mass=float(reg["pen_mass"]),
+        ),
+        paper=PaperPlacement(origin=tuple(reg.get("paper_origin", reg["pen_tip"])), normal=tuple(n)),
+        **kw,
+    )
+
+
+def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict:
+    """Write ``hand.xml`` (the hand alone) and, given the workspace stage's registration,
+    ``scene.xml`` (hand + registered pen + paper), both built with MjSpec."""
+    from rich_ocp.io import atomic_outputs, read_json
+
+    desc = load_hand_description(cfg.hand.description)
+    out = {}
+    with atomic_outputs(out_dir) as tmp:
+        spec = build_spec(desc)
+        spec.compile()
+        (tmp / "hand.xml").write_text(spec.to_xml())
+        out["hand_xml"] = str(Path(out_dir) / "hand.xml")
+        if workspace_dir is not None:
+            reg = read_json(Path(workspace_dir) / "registration.json")
+            sspec = build_spec(desc, scene_options_from_registration(reg, cfg.paper.gravity))
+            sspec.compile()
+            (tmp / "scene.xml").write_text(sspec.to_xml())
+            out["scene_xml"] = str(Path(out_dir) / "scene.xml")
+    return out

@@ -1,0 +1,149 @@
+"""Fig. 4: the common-workspace search (paper Sec. III-A).
+
+(a) the hand at its home configuration (all joints 0), (b) the uniform workspace samples of
+the writing fingers, (c) the registered pen in the common workspace (cells, centroid, p_r),
+(d) the nominal finger configuration on the pen. Geometry is drawn from the compiled MuJoCo
+model (``rich_ocp.hand.build_spec``). Writes ``fig4.png``, ``fig4.pdf`` and ``fig4.csv``
+(long format: ``panel, kind, finger, x_mm, y_mm, z_mm``: every point the figure plots,
+with the samples thinned exactly as drawn).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rich_ocp.figures.draw3d import MM, draw_geoms, set_equal
+
+FINGER_COLOURS = {"thumb": "tab:red", "index": "tab:green", "middle": "tab:blue", "ring": "tab:gray"}
+MAX_SAMPLES_DRAWN = 2500  # per finger, deterministic thinning for legibility
+
+
+def scene_model(desc, reg: dict):
+    """Compile hand + registered pen + paper, exactly as results/hand/scene.xml."""
+    from rich_ocp.hand import build_spec, scene_options_from_registration
+
+    spec = build_spec(desc, scene_options_from_registration(reg))
+    return spec, spec.compile()
+
+
+def _set_q(model, data, desc, fingers, Q):
+    import mujoco
+
+    from rich_ocp.hand import joint_qpos_adr
+
+    for f, q in zip(fingers, Q):
+        data.qpos[joint_qpos_adr(model, desc, [f])] = q
+    mujoco.mj_kinematics(model, data)
+
+
+def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import mujoco
+    import pandas as pd
+
+    from rich_ocp.hand import load_hand_description
+    from rich_ocp.io import atomic_outputs, read_json
+
+    workspace_dir = Path(workspace_dir)
+    reg = read_json(workspace_dir / "registration.json")
+    samples = pd.read_csv(workspace_dir / "samples.csv")
+    cells = pd.read_csv(workspace_dir / "common_cells.csv")
+    desc = load_hand_description(cfg.hand.description)
+    fingers = reg["fingers"]
+    spec, model = scene_model(desc, reg)
+    data = mujoco.MjData(model)
+    rows: list[tuple] = []
+
+    def rec(panel, kind, finger, P):
+        P = np.atleast_2d(np.asarray(P, float)) * MM
+        rows.extend((panel, kind, finger, *p) for p in P)
+
+    fig = plt.figure(figsize=(13, 11))
+    hand_geoms = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(model.ngeom)]
+    hand_geoms = [n for n in hand_geoms if n and not n.startswith("pen") and n != "paper"]
+
+    # (a) home configuration
+    ax = fig.add_subplot(2, 2, 1, projection="3d")
+    _set_q(model, data, desc, desc.finger_names, [np.zeros(4)] * 4)
+    draw_geoms(ax, model, data, names=hand_geoms, alpha=0.85)
+    tips = []
+    for f in desc.finger_names:
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{f}_tip")
+        tips.append(data.geom_xpos[gid].copy())
+        rec("a", "fingertip_home", f, data.geom_xpos[gid])
+    rec("a", "p_r", "", reg["p_r"])
+    ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=40, marker="*", label="$p_r$ (internal contact)")
+    set_equal(ax, np.vstack([np.asarray(tips), [[0, 0, 0]], [[0, 0, 0.24]]]) * MM)
+    ax.set_title("(a) Robot hand in home configuration")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.view_init(elev=20, azim=-60)
+
+    # (b) workspace samples
+    ax = fig.add_subplot(2, 2, 2, projection="3d")
+    allp = []
+    for f in fingers:
+        P = samples.loc[samples.finger == f, ["x", "y", "z"]].to_numpy()
+        stride = max(1, int(np.ceil(len(P) / MAX_SAMPLES_DRAWN)))
+        Pd = P[::stride]
+        allp.append(Pd)
+        rec("b", "sample", f, Pd)
+        ax.scatter(*(Pd * MM).T, s=1.0, alpha=0.35, color=FINGER_COLOURS[f], label=f"{f} ({len(P)} samples)")
+    _set_q(model, data, desc, desc.finger_names, [np.zeros(4)] * 4)
+    draw_geoms(ax, model, data, names=["palm_box", "internal_link"], alpha=0.3)
+    set_equal(ax, np.vstack(allp) * MM)
+    ax.set_title(f"(b) Uniform workspace samples (step {cfg.workspace.step_deg:g}°)")
+    ax.legend(loc="upper left", fontsize=8, markerscale=6)
+    ax.view_init(elev=20, azim=-60)
+
+    # (c) common workspace + registered pen
+    ax = fig.add_subplot(2, 2, 3, projection="3d")
+    C = cells[["x", "y", "z"]].to_numpy()
+    rec("c", "common_cell", "", C)
+    ax.scatter(*(C * MM).T, s=18, marker="s", color="purple", alpha=0.6,
+               label=f"common cells ({len(C)}, {cfg.workspace.cell_mm:g} mm)")
+    c = np.asarray(reg["workspace_center"])
+    rec("c", "workspace_center", "", c)
+    ax.scatter(*(c * MM), color="k", s=60, marker="x", label="centroid")
+    rec("c", "p_r", "", reg["p_r"])
+    ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=60, marker="*", label="$p_r$")
+    tip, back = np.asarray(reg["pen_tip"]), np.asarray(reg["pen_back"])
+    rec("c", "pen_axis", "", np.vstack([tip, back]))
+    ax.plot(*np.vstack([tip, back]).T * MM, "k--", lw=0.8)
+    _set_q(model, data, desc, fingers, reg["nominal_q"])
+    draw_geoms(ax, model, data, names=["pen_body", "pen_tip_geom", "pen_cone", "palm_box", "internal_link"], alpha=0.35)
+    set_equal(ax, np.vstack([C, tip, back, reg["p_r"]]) * MM)
+    ax.set_title("(c) Pen registered through $p_r$ and the common-workspace centre")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.view_init(elev=25, azim=-35)
+
+    # (d) nominal configuration
+    ax = fig.add_subplot(2, 2, 4, projection="3d")
+    _set_q(model, data, desc, fingers, reg["nominal_q"])
+    ring_home = np.array([0.0, 1.4, 1.4, 1.0])  # curled out of the way, only for drawing
+    data.qpos[[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in desc.finger("ring").joint_names]] = ring_home
+    mujoco.mj_kinematics(model, data)
+    draw_geoms(ax, model, data, skip=["paper"], alpha=0.8)
+    P = np.asarray(reg["nominal_contacts"])
+    for f, p in zip(fingers, P):
+        rec("d", "nominal_contact", f, p)
+        ax.scatter(*(p * MM), color=FINGER_COLOURS[f], s=50, edgecolor="k", depthshade=False, label=f"{f} contact")
+    ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=60, marker="*", label="$p_r$")
+    set_equal(ax, np.vstack([P, tip, back, reg["p_r"], [[0, 0.05, 0.02]]]) * MM)
+    ax.set_title("(d) Nominal finger configuration for the pen")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.view_init(elev=35, azim=-20)
+
+    fig.suptitle(f"Fig. 4 — common workspace search ({desc.name})", fontsize=13)
+    fig.tight_layout()
+    df = pd.DataFrame(rows, columns=["panel", "kind", "finger", "x_mm", "y_mm", "z_mm"])
+    with atomic_outputs(out_dir) as tmp:
+        fig.savefig(tmp / "fig4.png", dpi=130)
+        fig.savefig(tmp / "fig4.pdf")
+        df.to_csv(tmp / "fig4.csv", index=False, float_format="%.10g")
+    plt.close(fig)
+    return {"figure": str(Path(out_dir) / "fig4.png"), "points": len(df)}
