@@ -13,7 +13,7 @@ hand:
   internal_normal_hint: [0.0, 1.0, 0.0]      # 3-vector, non-zero: approximate outward normal of the internal link
 
 pen:
-  length: 0.14          # m, (0.02, 0.5]
+  length: 0.18          # m, (0.02, 0.5]
   radius: 0.005         # m, (0.001, 0.03]
   mass: 0.02            # kg, (0, 1]
   tip_offset: 0.045     # m, (0, 0.3]: tip distance beyond the workspace centre along the pen axis
@@ -34,3 +34,26 @@ friction:
 workspace:
   step_deg: 10.0        # deg, (0.5, 90]: joint-angle sampling step
   cell_mm: 5.0          # mm, (0.5, 50]: voxel edge of the common workspace
+
+grasp:
+  n_theta: 8            # int, [1, 64]: contact angles per finger about the pen axis, centred on the nominal angle
+  n_axial: 5            # int, [1, 64]: axial contact positions per finger, centred on the nominal one
+  span_deg: 105.0       # deg, [0, 360): total angular span of each finger's angles (first to last)
+  span_axial_mm: 20.0   # mm, [0, 200]: total axial span of each finger's positions (first to last)
+  W_w:                  # 6x6 symmetric PSD wrench weight of R_j (eq. 13), list of rows
+    - [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+  W_f:                  # 3x3 symmetric positive definite per-finger force weight, list of rows
+    - [1.0, 0.0, 0.0]
+    - [0.0, 1.0, 0.0]
+    - [0.0, 0.0, 1.0]
+  rich: true            # select the optimum by Q_g with RICH (false: without); both are always computed
+  filter: true          # collision filter; false evaluates all (n_theta*n_axial)^3 samples
+  processes: 2          # int, [1, 64]: worker processes for the QPs
+  collision_margin_mm: 1.0   # mm, [0, 20]: minimum link-pen and finger-finger clearance
+  ik_starts: 16         # int, [1, 256]: IK starts per candidate (nominal posture first, then seeded random)
+  solver: auto          # auto | fast | cvxpy | daqp (auto: fast for pyramid, cvxpy for cone)

@@ -121,6 +121,78 @@ def _fig4(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
     return fig4.make(args.workspace, out_dir, cfg)
 
 
+def _hand_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--workspace",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="directory with the workspace stage's registration.json; when given, scene.xml "
+        "(hand + registered pen + paper) is written beside hand.xml (default: hand.xml only)",
+    )
+
+
+@stage(
+    "hand",
+    help="write the MuJoCo model built from the hand description (hand.xml, scene.xml)",
+    blocks=("hand", "paper"),
+    default_out="results/hand",
+    arguments=_hand_args,
+)
+def _hand(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import hand
+
+    return hand.export_models(cfg, out_dir, args.workspace)
+
+
+def _workspace_dir_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--workspace",
+        type=Path,
+        default=Path("results/workspace"),
+        metavar="DIR",
+        help="directory with the workspace stage's registration.json (default: %(default)s)",
+    )
+
+
+@stage(
+    "grasp",
+    help="grasp-quality search: contact samples, collision filter, Q_g with and without RICH (Sec. III-B)",
+    blocks=("seed", "hand", "pen", "friction", "grasp"),
+    default_out="results/grasp",
+    arguments=_workspace_dir_arg,
+)
+def _grasp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import grasp
+
+    return grasp.run(cfg, out_dir, workspace_dir=args.workspace)
+
+
+def _fig5_args(p: argparse.ArgumentParser) -> None:
+    _workspace_dir_arg(p)
+    p.add_argument(
+        "--grasp",
+        type=Path,
+        default=Path("results/grasp"),
+        metavar="DIR",
+        help="directory with the grasp stage's samples.csv and summary.json (default: %(default)s)",
+    )
+
+
+@stage(
+    "fig5",
+    group="figure",
+    help="Fig. 5: finger forces, achievable wrenches, Q_g per sample, the optimum on the pen, RICH vs no RICH",
+    blocks=("hand", "grasp"),
+    default_out="results/figures",
+    arguments=_fig5_args,
+)
+def _fig5(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig5
+
+    return fig5.make(args.grasp, args.workspace, out_dir, cfg)
+
+
 # --------------------------------------------------------------------------------------
 # Parser
 # --------------------------------------------------------------------------------------

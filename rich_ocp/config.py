@@ -232,7 +232,7 @@ class HandConfig:
 class PenConfig:
     """The pen: a uniform cylinder."""
 
-    length: float = param(0.14, "pen length", unit="m", range="(0.02, 0.5]")
+    length: float = param(0.18, "pen length", unit="m", range="(0.02, 0.5]")
     radius: float = param(0.005, "pen radius", unit="m", range="(0.001, 0.03]")
     mass: float = param(0.02, "pen mass", unit="kg", range="(0, 1]")
     tip_offset: float = param(
@@ -283,6 +283,75 @@ class WorkspaceConfig:
     cell_mm: float = param(5.0, "edge of the voxel cells of the common workspace", unit="mm", range="(0.5, 50]")
 
 
+def _identity(n: int) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(1.0 if i == j else 0.0 for j in range(n)) for i in range(n))
+
+
+@block
+class GraspConfig:
+    """Grasp-quality search (Sec. III-B, Fig. 5): contact samples, collision filter, Q_g."""
+
+    n_theta: int = param(8, "contact angles per finger about the pen axis, centred on the nominal angle", range="[1, 64]")
+    n_axial: int = param(5, "axial contact positions per finger, centred on the nominal one", range="[1, 64]")
+    span_deg: float = param(
+        105.0, "total angular span of each finger's angles (first to last)", unit="deg", range="[0, 360)"
+    )
+    span_axial_mm: float = param(
+        20.0, "total axial span of each finger's positions (first to last)", unit="mm", range="[0, 200]"
+    )
+    W_w: tuple[tuple[float, ...], ...] = param(
+        _identity(6),
+        "wrench weight of R_j (eq. 13): 6x6 symmetric positive semi-definite matrix, list of rows",
+        length=6,
+    )
+    W_f: tuple[tuple[float, ...], ...] = param(
+        _identity(3),
+        "per-finger force weight of the min-norm QP and R_j: 3x3 symmetric positive definite matrix, list of rows",
+        length=3,
+    )
+    rich: bool = param(
+        True,
+        "select the optimal configuration by Q_g with RICH (false: without); both are always computed",
+    )
+    filter: bool = param(
+        True, "apply the collision filter; false evaluates every sample ((n_theta*n_axial)^3, 64,000 by default)"
+    )
+    processes: int = param(2, "worker processes for the grasp-quality QPs", range="[1, 64]")
+    collision_margin_mm: float = param(
+        1.0, "minimum clearance between finger links and the pen, and between fingers", unit="mm", range="[0, 20]"
+    )
+    ik_starts: int = param(
+        16, "IK starts per candidate (the nominal posture, then seeded random ones)", range="[1, 256]"
+    )
+    solver: Literal["auto", "fast", "cvxpy", "daqp"] = param(
+        "auto",
+        "QP path: auto (fast for pyramid, cvxpy for cone), fast (batched active set, pyramid only), "
+        "cvxpy (DPP + Clarabel, the reference), daqp (DAQP per problem, pyramid only)",
+    )
+
+    def check(self) -> None:
+        for key, W, n in (("W_w", self.W_w, 6), ("W_f", self.W_f, 3)):
+            for i, row in enumerate(W):
+                if len(row) != n:
+                    raise ConfigError(
+                        f"{key}[{i}] has {len(row)} elements; must be a {n}x{n} matrix (list of {n} rows of {n} numbers)"
+                    )
+        import numpy as np
+
+        for key, W, definite in (("W_w", self.W_w, False), ("W_f", self.W_f, True)):
+            M = np.array(W, dtype=float)
+            if not np.all(np.isfinite(M)):
+                raise ConfigError(f"{key} has non-finite entries; must be a finite matrix")
+            if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(M).max()))):
+                raise ConfigError(f"{key} is not symmetric; must be a symmetric matrix")
+            ev = float(np.linalg.eigvalsh(M).min())
+            tol = 1e-12 * max(1.0, float(np.abs(M).max()))
+            if definite and ev <= tol:
+                raise ConfigError(f"{key} is not positive definite (smallest eigenvalue {ev:.3g}); must be positive definite")
+            if not definite and ev < -tol:
+                raise ConfigError(f"{key} is not positive semi-definite (smallest eigenvalue {ev:.3g})")
+
+
 @block
 class Config:
     """rich_ocp configuration (all blocks)."""
@@ -293,6 +362,7 @@ class Config:
     paper: PaperConfig = sub(PaperConfig)
     friction: FrictionConfig = sub(FrictionConfig)
     workspace: WorkspaceConfig = sub(WorkspaceConfig)
+    grasp: GraspConfig = sub(GraspConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""
