@@ -376,8 +376,8 @@ def _as_batch(x, N, what):
 def _solver_opts(solver: str) -> dict:
     """Tight tolerances for the references (Clarabel defaults are ~1e-8)."""
     if solver == "CLARABEL":
-        return {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
-                "tol_ktratio": 1e-9}
+        return {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
+                "tol_ktratio": 1e-8}
     return {}
 
 
