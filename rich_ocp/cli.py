@@ -329,13 +329,27 @@ def _run_stage(args: argparse.Namespace) -> int:
     log.info("%s: writing to %s", st.name, out_dir)
     t0 = time.perf_counter()
     with atomic_outputs(out_dir) as tmp:
-        summary = st.fn(args, cfg, tmp)
+        summary = _published_paths(st.fn(args, cfg, tmp), tmp, out_dir)
     log.info("%s: done in %.1f s", st.name, time.perf_counter() - t0)
     if summary is not None and not args.quiet:
         from rich_ocp.io import to_jsonable
 
         print(json.dumps(to_jsonable(summary), sort_keys=True))
     return 0
+
+
+def _published_paths(obj: Any, tmp: Path, out_dir: Path) -> Any:
+    """Rewrite paths inside the temporary directory in a stage's summary to their final place."""
+    if isinstance(obj, dict):
+        return {k: _published_paths(v, tmp, out_dir) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_published_paths(v, tmp, out_dir) for v in obj)
+    if isinstance(obj, (str, Path)):
+        p = Path(obj)
+        if p == tmp or tmp in p.parents:
+            out = out_dir / p.relative_to(tmp)
+            return out if isinstance(obj, Path) else str(out)
+    return obj
 
 
 def _setup_logging(args: argparse.Namespace) -> None:

@@ -149,13 +149,14 @@ def test_stage_sees_only_declared_blocks(tmp_path, monkeypatch, capsys):
     def probe(args, cfg, out_dir):
         seen["pen"] = cfg.pen.radius
         (out_dir / "x.json").write_text(json.dumps(cfg.to_dict()))
-        return {"ok": True}
+        return {"ok": True, "files": [str(out_dir / "x.json")]}
 
     monkeypatch.setitem(cli.STAGES, "fig4", cli.Stage("fig4", "h", ("pen",), probe, "x", "figure", cli._fig4_args))
     rc = cli.main(["figure", "fig4", "--set", "pen.radius=0.004", "--out", str(tmp_path / "f")])
     assert rc == 0
     assert seen["pen"] == 0.004
-    assert json.loads(capsys.readouterr().out) == {"ok": True}
+    # paths inside the temporary directory are reported at their published place
+    assert json.loads(capsys.readouterr().out) == {"ok": True, "files": [str(tmp_path / "f" / "x.json")]}
     assert json.loads((tmp_path / "f" / "x.json").read_text()) == {"pen": C.Config().to_dict()["pen"] | {"radius": 0.004}}
 
     def greedy(args, cfg, out_dir):
