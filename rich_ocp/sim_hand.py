@@ -212,42 +212,14 @@ def _sphere_centres(contacts: np.ndarray, tip: np.ndarray, z: np.ndarray, r_tip:
 # --------------------------------------------------------------------------------------
 # Controller (the object mode's, when available)
 # --------------------------------------------------------------------------------------
-def _make_controller(reg: dict, cfg, gravity_vec, rich: bool):
-    """Return ``step(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, contacts) -> dict``
-    with ``w_d`` (6,), ``xi`` (RICH ξ*), ``f`` (9,), ``d``, ``status``.
+def _make_controller(reg: dict, cfg, contacts_reg, rich: bool):
+    """The object mode's per-step controller (:class:`rich_ocp.controller.Controller`:
+    desired wrench with object-level feedback, RICH reduction, per-step LP), fed with the
+    actual fingertip contact points of each step (its ``c_local`` is set per step)."""
+    from rich_ocp.controller import Controller
 
-    Uses :mod:`rich_ocp.wrench` (desired wrench with object-level feedback) and the RICH
-    reduction + per-step LP of :mod:`rich_ocp.rich`; the same computation as object mode."""
-    from rich_ocp import rich as R_
-    from rich_ocp import wrench as W
-
-    wcfg = getattr(cfg, "wrench", None)
-    pivot = getattr(wcfg, "pivot", "point") if wcfg is not None else "point"
-    model = getattr(wcfg, "model", "exact") if wcfg is not None else "exact"
-    gains = W.FeedbackGains()
-    if wcfg is not None:
-        kw = {k: getattr(wcfg, k) for k in ("pos_hz", "pos_zeta", "rot_hz", "rot_zeta") if hasattr(wcfg, k)}
-        gains = W.FeedbackGains(**kw)
-    pm = W.PoseMap(W.PenModel.from_registration(reg), W.Pivot.from_registration(reg, pivot), model)
-    use_gravity = bool(getattr(wcfg, "gravity", True)) if wcfg is not None else True
-    g = np.asarray(gravity_vec, float) if use_gravity else np.zeros(3)
-    paper = cfg.paper
-    dw = W.DesiredWrench(pm, g, reg["paper_normal"], paper.normal_force, paper.c0, paper.cv,
-                         paper.eps_v, gains)
-    lp = R_.ForceLP(cfg.friction.mu, cfg.friction.c_max)
-
-    def step(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, contacts):
-        out = dw(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega)
-        z = R[:, 2]
-        p_r = pm.contact_point(p_o, z)
-        x_o = R_.object_frame(z, p_o, p_r)[0]
-        w_t, xi = R_.reduced_wrench(out.w_d, contacts, p_o, out.tip, p_r, x_o, rich=rich)
-        res = lp.solve(contacts, p_o, p_o, z, w_t)
-        return {"w_d": out.w_d, "xi": float(xi), "f": res.f, "d": res.d, "status": res.status,
-                "x_o": x_o, "tip": out.tip,
-                "R_des": out.des.R, "p_o_des": out.des.p_o}
-
-    return step, pm
+    return Controller.from_registration(reg, contacts_reg, cfg, rich_on=rich,
+                                        lp=getattr(getattr(cfg, "sim", None), "lp", "direct"))
 
 
 # --------------------------------------------------------------------------------------
@@ -297,12 +269,13 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     m = sc.model
     d = mujoco.MjData(m)
     d_ik = mujoco.MjData(m)
-    ctrl_step, pm = _make_controller(reg, cfg, gravity_vec, rich)
 
     # ---- initial state: the pen in the pose map's pose at the plan's first tip point (the
     # registered pose moved rigidly so that the tip is on the paper at the start point), the
     # fingers touching it at the grasp contacts carried along
     contacts_reg, q_guess = initial_grasp(reg, grasp)
+    ctrl = _make_controller(reg, cfg, contacts_reg, rich)
+    pm = ctrl.pm
     R_reg = pm.pen.R0
     com_reg = np.asarray(reg["pen_com"], float)
     R_start, com_start = pm.pose(plan.pos[0])
@@ -349,6 +322,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     cols = csv_columns()
     out = np.full((N, len(cols)), np.nan)
     status_col = np.empty(N, dtype=object)
+    rich_act = np.zeros(N, dtype=bool)
     rec_every = max(1, int(round(1.0 / (hc.record_hz * dt)))) if hc.record_hz > 0 else 0
     frames_t, frames_q = [], []
     status, reason = "ok", ""
@@ -356,7 +330,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     lost_steps = 0
     lost_max = int(round(hc.lost_contact_s / dt))
     drift_ref = None
-    counts = {"optimal": 0, "relaxed": 0, "fallback": 0}
+    counts = {"optimal": 0, "relaxed": 0, "fallback": 0, "failed": 0}
     max_slip = 0.0
     t_wall0 = time.perf_counter()
     k_done = 0
@@ -410,14 +384,17 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
         v_o = d.qvel[sc.pen_dadr:sc.pen_dadr + 3].copy()
         omega = Rm @ d.qvel[sc.pen_dadr + 3:sc.pen_dadr + 6]    # free joint: local angular velocity
         pts, fm, have, palm = contacts_now(x, Rm)
-        c = ctrl_step(p_des, v_des, a_des, pen_down, x, Rm, v_o, omega, pts)
-        counts[c["status"]] = counts.get(c["status"], 0) + 1 if writing else counts.get(c["status"], 0)
+        ctrl.c_local = (pts - x) @ Rm
+        sr = ctrl.step(plan.t[kp_] if writing else 0.0, p_des, v_des, a_des, pen_down, x, Rm, v_o, omega)
+        if writing:
+            counts[sr.lp_status] = counts.get(sr.lp_status, 0) + 1
         ramp = min(1.0, (k + 1) / n_ramp)
-        f = c["f"].reshape(3, 3) * (0.0 if zero_grip else ramp)
+        f = sr.f.reshape(3, 3) * (0.0 if zero_grip else ramp)
         # ---- posture reference: the sphere centres carried with the *desired* pen pose (pose
         # map at the desired tip; following the actual pose instead leaves the pen-finger system
         # without stiffness and the squeeze runs away), one damped Gauss-Newton step
-        targets = c["p_o_des"] + cent_pen @ c["R_des"].T
+        R_des = sr.tip_des_pose_R
+        targets = (np.asarray(p_des) + pm.pen.l_c * R_des[:, 2]) + cent_pen @ R_des.T
         d_ik.qpos[:] = d.qpos
         d_ik.qpos[sc.qadr] = q_ref
         mujoco.mj_kinematics(m, d_ik)
@@ -452,13 +429,14 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
         tip = d.site_xpos[sc.pen_tip_site].copy()
         slip = np.linalg.norm(((pts - x) @ Rm) - drift_ref, axis=1) * 1e3 if drift_ref is not None else np.zeros(3)
         if writing:
-            xi_meas = float(-(c["x_o"] @ palm))
+            xi_meas = float(-(sr.x_o @ palm))
             row = np.concatenate([
-                [plan.t[kp_]], p_des, tip, [float(pen_down)], pts.ravel(), x, c["w_d"],
-                [c["xi"], xi_meas], f.ravel(), np.linalg.norm(f, axis=1), fm.ravel(),
-                np.linalg.norm(fm, axis=1), [c["d"], np.nan], tau_c, slip, [float(have.sum())]])
+                [plan.t[kp_]], p_des, tip, [float(pen_down)], pts.ravel(), x, sr.w_d,
+                [sr.xi_pred, xi_meas], f.ravel(), np.linalg.norm(f, axis=1), fm.ravel(),
+                np.linalg.norm(fm, axis=1), [sr.d, np.nan], tau_c, slip, [float(have.sum())]])
             out[kp_] = row
-            status_col[kp_] = c["status"]
+            status_col[kp_] = sr.lp_status
+            rich_act[kp_] = sr.rich_active
             if rec_every and kp_ % rec_every == 0:
                 frames_t.append(plan.t[kp_])
                 frames_q.append(d.qpos.copy())
@@ -495,18 +473,19 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     df = pd.DataFrame(out[:k_done], columns=cols)
     df["lp_status"] = status_col[:k_done]
     sim_time = (k_done + min(k + 1, n_settle)) * dt
-    summary = _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich)
+    summary = _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich,
+                       rich_act[:k_done])
     return HandRun(df, summary, np.asarray(frames_t), np.asarray(frames_q), sc)
 
 
-def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich) -> dict:
+def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich,
+             rich_active) -> dict:
     pen = df["pen_down"].to_numpy() > 0.5 if len(df) else np.zeros(0, bool)
     err = (np.linalg.norm(df[[f"tip_{a}" for a in "xyz"]].to_numpy()
                           - df[[f"tip_des_{a}" for a in "xyz"]].to_numpy(), axis=1) * 1e3
            if len(df) else np.zeros(0))
     ftot = df[["f1", "f2", "f3"]].sum(axis=1).to_numpy() if len(df) else np.zeros(0)
     fmtot = df[["fm1", "fm2", "fm3"]].sum(axis=1).to_numpy() if len(df) else np.zeros(0)
-    rich_active = (df["xi_pred"].to_numpy() > 0) if len(df) else np.zeros(0, bool)
     completed = status == "ok" and len(df) == len(plan.t)
     return {
         "mode": "hand",
@@ -526,7 +505,7 @@ def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_sl
         "mean_total_measured_finger_force_N": float(fmtot.mean()) if len(fmtot) else float("nan"),
         "rich_active_fraction": float(rich_active.mean()) if len(df) else float("nan"),
         "lp_status_counts": {k: int(v) for k, v in counts.items()},
-        "lp_fallbacks": int(counts.get("fallback", 0) + counts.get("relaxed", 0)),
+        "lp_fallbacks": int(counts.get("fallback", 0) + counts.get("relaxed", 0) + counts.get("failed", 0)),
         "torque_clipped_steps": int(n_clipped),
         "max_slip_mm": float(max_slip),
         "slip_events": int(status == "slip"),
@@ -537,6 +516,20 @@ def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_sl
     }
 
 
-def run_hand(*args, **kwargs) -> HandRun:
+def config_from(cfg, **overrides) -> HandModeConfig:
+    """:class:`HandModeConfig` with the physics/control steps of the config's ``sim`` block
+    (``physics_dt``, ``control_hz``) when present, then ``overrides``."""
+    kw: dict[str, Any] = {}
+    sim = getattr(cfg, "sim", None)
+    if sim is not None:
+        kw["physics_dt"] = float(sim.physics_dt)
+        kw["control_dt"] = 1.0 / float(sim.control_hz)
+    kw.update(overrides)
+    return HandModeConfig(**kw)
+
+
+def run_hand(desc, reg, plan, cfg, *, rich: bool = True, grasp: dict | None = None,
+             hc: HandModeConfig | None = None, **kw) -> HandRun:
     """Entry point for ``rich-ocp simulate --mode hand`` (see :func:`simulate_hand`)."""
-    return simulate_hand(*args, **kwargs)
+    return simulate_hand(desc, reg, plan, cfg, rich=rich, grasp=grasp,
+                         hc=hc if hc is not None else config_from(cfg), **kw)
