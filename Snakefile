@@ -26,6 +26,7 @@ validate(config, "configs/schema.json", set_default=True)  # also fills in the d
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/workspace.smk"
+include: "workflow/rules/grasp.smk"
 
 
 rule all:
@@ -33,3 +34,5 @@ rule all:
     input:
         rules.workspace.output,
         rules.fig4.output,
+        rules.grasp.output,
+        rules.fig5.output,

@@ -40,7 +40,8 @@ Steps (world = palm frame, SI units; conventions of ``../shared/paper/NOTES.md``
    (``summary["selected"]``).
 
 Outputs (:func:`run`; schema in ``docs/data.md``): ``samples.csv`` (one row per evaluated
-sample) and ``summary.json``.
+sample), ``candidates.csv`` (one row per finger candidate: IK posture, residual, link–pen
+clearances, verdicts) and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -586,6 +587,8 @@ def optimum_record(res: dict[str, Any], name: str) -> dict[str, Any] | None:
     if row is None:
         return None
     q = res["results"][name]
+    other_name = "norich" if name == "rich" else "rich"
+    other = res["results"][other_name]
     idx = res["index"][row]
     K = res["K"]
     cand = res["candidates"]
@@ -612,6 +615,11 @@ def optimum_record(res: dict[str, Any], name: str) -> dict[str, Any] | None:
         "feasible": [bool(v) for v in q["feasible"][row]],
         "xi": _nan_to_none(q["xi"][row]),
         "forces": _nan_to_none(q["forces"][row]),
+        "selected_by": name,
+        f"q_g_{other_name}": float(other["q_g"][row]),
+        f"n_achievable_{other_name}": int(other["n_achievable"][row]),
+        f"R_{other_name}": _nan_to_none(other["R"][row]),
+        f"forces_{other_name}": _nan_to_none(other["forces"][row]),
         "wrench_order": ["+x", "-x", "+y", "-y", "+z", "-z"],
         "grid_size": K,
     }
@@ -637,6 +645,38 @@ def samples_table(res: dict[str, Any]):
         cols[f"n_achievable{suffix}"] = q["n_achievable"].astype(np.int64)
         cols[f"q_g{suffix}"] = q["q_g"]
     return pd.DataFrame(cols)
+
+
+def candidates_table(res: dict[str, Any]):
+    """The rows of ``candidates.csv``: one per finger and candidate, with its IK and filter verdicts."""
+    import pandas as pd
+
+    cand = res["candidates"]
+    filt = res["filter"]
+    K = res["K"]
+    frames = []
+    for i, f in enumerate(res["fingers"]):
+        d: dict[str, Any] = {
+            "finger": [f] * K,
+            "k": np.arange(K),
+            "i_theta": cand["i_theta"],
+            "i_axial": cand["i_axial"],
+            "theta": cand["theta"][i],
+            "axial": cand["axial"][i],
+        }
+        for a, ax in enumerate("xyz"):
+            d[f"c{ax}"] = cand["contacts"][i, :, a]
+        for a, ax in enumerate("xyz"):
+            d[f"tip_{ax}"] = cand["centres"][i, :, a]
+        for j in range(4):
+            d[f"q{j + 1}"] = res["Q"][i, :, j]
+        d["ik_residual"] = res["ik_residual"][i]
+        d["reachable"] = filt["reachable"][i].astype(np.int8)
+        for j in range(4):
+            d[f"clearance_link{j + 1}"] = filt["link_clearance"][i, :, j]
+        d["object_ok"] = filt["object_ok"][i].astype(np.int8)
+        frames.append(pd.DataFrame(d))
+    return pd.concat(frames, ignore_index=True)
 
 
 def comparison(res: dict[str, Any]) -> dict[str, Any]:
@@ -737,6 +777,7 @@ def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     samples_table(res).to_csv(out_dir / "samples.csv", index=False, float_format="%.12g", na_rep="nan")
+    candidates_table(res).to_csv(out_dir / "candidates.csv", index=False, float_format="%.12g", na_rep="nan")
     summ = summary(res)
     summ["timing_s"]["write"] = time.perf_counter() - t
     summ["workspace"] = str(workspace_dir)
