@@ -171,3 +171,13 @@ def test_stage_sees_only_declared_blocks(tmp_path, monkeypatch, capsys):
 def test_unknown_subcommand_exits_nonzero():
     r = run_cli("nosuchstage")
     assert r.returncode != 0 and "invalid choice" in r.stderr
+
+
+def test_cli_import_is_light():
+    """`rich-ocp schema`, config errors and the Snakefile must not pay for the heavy stacks:
+    stage modules are imported inside their subcommand, never by rich_ocp.config/cli."""
+    code = ("import sys, rich_ocp.cli, rich_ocp.config; "
+            "print(sorted(m for m in ('scipy', 'mujoco', 'casadi', 'cvxpy', 'matplotlib', 'pandas') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]", f"importing the CLI pulls in {r.stdout.strip()}"
