@@ -325,7 +325,7 @@ class DesiredWrench:
         self.n = np.asarray(paper_normal, float) / np.linalg.norm(paper_normal)
         self.f_en, self.c0, self.cv, self.eps = float(f_en), float(c0), float(cv), float(eps_v)
         self.kp, self.dp, self.kr, self.dr = gains.gains()
-        self.Ib = np.diag(np.asarray(self.pen.inertia, float))
+        self.Ib_diag = np.asarray(self.pen.inertia, float)
 
     def __call__(self, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega) -> WrenchOut:
         pen = self.pen
@@ -342,9 +342,22 @@ class DesiredWrench:
         d_com = d_tip + cross3(d_alpha, -r_oe)
         a_c = des.a_o + d_com
         alpha_c = des.alpha + d_alpha
-        Iw = R @ self.Ib @ R.T
-        w_obj = object_wrench(pen.mass, Iw, a_c, omega, alpha_c, self.g)
-        w_ff = object_wrench(pen.mass, Iw, des.a_o, omega, des.alpha, self.g)
-        f_e = paper_friction(v_des, pen_down, self.n, self.f_en, self.c0, self.cv, self.eps)
-        w_d = desired_wrench(w_obj, f_e, tip, p_o)
-        return WrenchOut(w_d, w_obj, w_obj - w_ff, f_e, des, tip, tip_v)
+        Iw = (R * self.Ib_diag) @ R.T
+        Iom = Iw @ omega
+        m = pen.mass
+        w_obj = np.empty(6)
+        w_obj[:3] = m * (a_c - self.g)
+        w_obj[3:] = Iw @ alpha_c + cross3(omega, Iom)
+        w_fb = np.empty(6)
+        w_fb[:3] = m * d_com
+        w_fb[3:] = Iw @ d_alpha
+        if pen_down:
+            v = v_des
+            sv = math.sqrt(float(v @ v) + self.eps * self.eps)
+            f_e = self.f_en * self.n - (self.c0 / sv + self.cv) * v
+        else:
+            f_e = np.zeros(3)
+        w_d = w_obj.copy()
+        w_d[:3] -= f_e
+        w_d[3:] -= cross3(r_oe, f_e)
+        return WrenchOut(w_d, w_obj, w_fb, f_e, des, tip, tip_v)
