@@ -27,6 +27,7 @@ validate(config, "configs/schema.json", set_default=True)  # also fills in the d
 include: "workflow/rules/common.smk"
 include: "workflow/rules/workspace.smk"
 include: "workflow/rules/grasp.smk"
+include: "workflow/rules/sim.smk"
 
 
 rule all:
@@ -36,3 +37,4 @@ rule all:
         rules.fig4.output,
         rules.grasp.output,
         rules.fig5.output,
+        SIM_TARGETS,

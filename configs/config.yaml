@@ -57,3 +57,46 @@ grasp:
   collision_margin_mm: 1.0   # mm, [0, 20]: minimum link-pen and finger-finger clearance
   ik_starts: 16         # int, [1, 256]: IK starts per candidate (nominal posture first, then seeded random)
   solver: auto          # auto | fast | cvxpy | daqp (auto: fast for pyramid, cvxpy for cone)
+
+wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedback (rich_ocp/wrench.py)
+  model: exact          # exact (derivatives of the pose map) | paper15 (eq. 15 lever approximation of a_obj)
+  gravity: true         # include the pen's weight in w_obj
+  pivot: point          # point (axis through axis_point_r, NOTES) | sphere (tangent to the internal-link sphere)
+  pos_hz: 15.0          # Hz, [0, 200]: natural frequency of the tip-position feedback (0: off)
+  pos_zeta: 1.0         # [0, 10]: its damping ratio
+  rot_hz: 15.0          # Hz, [0, 200]: natural frequency of the pen-orientation feedback (0: off)
+  rot_zeta: 1.0         # [0, 10]: its damping ratio
+
+sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
+  control_hz: 1000.0    # Hz, [50, 20000]: control rate of the per-step LP
+  physics_dt: 0.0005    # s, (0, 0.01]: MuJoCo step; must divide 1/control_hz
+  modes: [object]       # object | hand: modes of the default targets (rule all)
+  variants: [rich, norich]   # controller variants of the default targets
+  lp: direct            # direct (DAQP) | cvxpy (reference)
+  paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
+  paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
+  palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)
+  contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of the pen's contacts (>= 2 physics_dt)
+  settle_s: 0.1         # s, [0, 5]: hold the first tip position before the plan starts
+  drop_tip_mm: 5.0      # mm: tip error that counts as a dropped pen
+  drop_axis_mm: 3.0     # mm: pen axis this far from the pivot counts as dropped
+  palm_gap_mm: 0.5      # mm: pen surface this far from the internal link = no palm contact
+  palm_loss_s: 0.2      # s: palm contact lost this long counts as a drop
+  object_torques: ik    # ik (J^T f at an IK posture following the pen) | zero
+
+writing:                # timing and limits of all paths (rich_ocp/paths.py WritingConfig)
+  max_speed_mm_s: 20.0  # mm/s: maximum tip speed while writing
+  max_acc_mm_s2: 200.0  # mm/s^2: maximum tangential and normal tip acceleration
+  lift_mm: 3.0          # mm: pen lift between strokes
+  corner_deg: 30.0      # deg: sharper direction changes are stop points
+  travel_speed_mm_s: 20.0    # mm/s: maximum tip speed of pen-up moves
+  dwell_s: 0.2          # s: rest, pen down, at the start and at the end
+  area_mm: [15.0, 15.0] # mm: half-width and half-height of the writing area around the paper origin
+  smooth_s: 0.025       # s: half-width of the time kernel that smooths the speed profile
+
+paths:                  # writing paths; add your own (kinds: triangle, logo, text, svg)
+  - name: triangle
+    kind: triangle
+    side_mm: 20.0
+  - name: logo          # the letters "RI" in a Hershey font (height_mm 15, font futural by default)
+    kind: logo

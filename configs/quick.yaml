@@ -9,3 +9,16 @@ workspace:
 grasp:
   n_theta: 4            # 4 angles x 3 axial = 12 candidates per finger, 1,728 samples
   n_axial: 3
+
+# writing simulation: a small, fast triangle (the logo keeps its size: its letters need it)
+paths:
+  - name: triangle
+    kind: triangle
+    side_mm: 8.0
+  - name: logo
+    kind: logo
+writing:
+  max_speed_mm_s: 30.0
+  max_acc_mm_s2: 400.0
+  travel_speed_mm_s: 30.0
+  dwell_s: 0.05

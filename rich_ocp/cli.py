@@ -193,6 +193,33 @@ def _fig5(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
     return fig5.make(args.grasp, args.workspace, out_dir, cfg)
 
 
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--path", required=True, metavar="NAME", help="name of an entry of the config's paths: list")
+    p.add_argument("--mode", choices=("object", "hand"), default="object",
+                   help="object: free pen with the LP's forces applied; hand: torque-controlled hand (default: %(default)s)")
+    p.add_argument("--variant", choices=("rich", "norich"), default="rich",
+                   help="controller with or without the RICH reduction (default: %(default)s)")
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+
+
+@stage(
+    "simulate",
+    help="write a path in MuJoCo with the per-step RICH force LP (object or hand mode)",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths"),
+    default_out="results/sim/{path}",
+    arguments=_simulate_args,
+)
+def _simulate(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import sim
+
+    return sim.run(cfg, out_dir, path=args.path, mode=args.mode, variant=args.variant,
+                   registration=args.registration, grasp=args.grasp)
+
+
 # --------------------------------------------------------------------------------------
 # Parser
 # --------------------------------------------------------------------------------------
@@ -325,7 +352,7 @@ def _run_stage(args: argparse.Namespace) -> int:
 
     st: Stage = args.stage
     cfg = C.restrict(config_from_args(args), st.blocks, st.name)
-    out_dir = args.out if args.out is not None else Path(st.default_out)
+    out_dir = args.out if args.out is not None else Path(st.default_out.format(**vars(args)))
     log.info("%s: writing to %s", st.name, out_dir)
     t0 = time.perf_counter()
     with atomic_outputs(out_dir) as tmp:
@@ -335,6 +362,11 @@ def _run_stage(args: argparse.Namespace) -> int:
         from rich_ocp.io import to_jsonable
 
         print(json.dumps(to_jsonable(summary), sort_keys=True))
+    if isinstance(summary, dict) and summary.get("status_code"):
+        # a run that failed (e.g. the simulated pen was dropped): outputs are kept for inspection
+        print(f"error: {st.name} failed: {summary.get('status')}: {summary.get('failure_reason', '')}",
+              file=sys.stderr)
+        return 3
     return 0
 
 

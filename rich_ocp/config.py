@@ -353,6 +353,139 @@ class GraspConfig:
 
 
 @block
+class WrenchConfig:
+    """Desired wrench for writing (eqs. 2, 15-17) and the object-level feedback (rich_ocp/wrench.py)."""
+
+    model: Literal["exact", "paper15"] = param(
+        "exact", "pen kinematics: exact derivatives of the pose map, or the paper's eq. (15) lever approximation of a_obj"
+    )
+    gravity: bool = param(True, "include the pen's weight in w_obj (the paper omits it)")
+    pivot: Literal["point", "sphere"] = param(
+        "point",
+        "pose map: the pen axis passes through the fixed point axis_point_r (point, NOTES), or is tangent to "
+        "the internal-link sphere grown by the pen radius (sphere: the MuJoCo contact geometry)",
+    )
+    pos_hz: float = param(15.0, "natural frequency of the tip-position feedback (0: off)", unit="Hz", range="[0, 200]")
+    pos_zeta: float = param(1.0, "damping ratio of the tip-position feedback", range="[0, 10]")
+    rot_hz: float = param(15.0, "natural frequency of the pen-orientation feedback (0: off)", unit="Hz", range="[0, 200]")
+    rot_zeta: float = param(1.0, "damping ratio of the pen-orientation feedback", range="[0, 10]")
+
+
+@block
+class SimConfig:
+    """Writing simulation in MuJoCo (object mode; rich_ocp/sim.py)."""
+
+    control_hz: float = param(1000.0, "control rate of the per-step LP", unit="Hz", range="[50, 20000]")
+    physics_dt: float = param(0.0005, "MuJoCo physics step; 1/control_hz must be a multiple of it", unit="s",
+                              range="(0, 0.01]")
+    modes: tuple[Literal["object", "hand"], ...] = param(
+        ("object",), "simulation modes of the default workflow targets (rule all)", min_length=1, distinct=True
+    )
+    variants: tuple[Literal["rich", "norich"], ...] = param(
+        ("rich", "norich"), "controller variants of the default workflow targets", min_length=1, distinct=True
+    )
+    lp: Literal["direct", "cvxpy"] = param("direct", "per-step LP path: direct DAQP, or the cvxpy reference")
+    paper_x_hint: tuple[float, ...] = param(
+        (0.0, 0.0, 1.0),
+        "direction of the paper's x axis (projected onto the paper; must not be parallel to paper.normal); "
+        "paper y = normal x paper x",
+        length=3,
+        nonzero=True,
+    )
+    paper_friction: Literal["model", "mujoco"] = param(
+        "model",
+        "object mode paper friction: model = frictionless MuJoCo contact plus eq. (17) applied at the tip while "
+        "touching (consistent with f_e); mujoco = MuJoCo's Coulomb friction",
+    )
+    palm_friction: bool = param(
+        False, "object mode: friction at the internal-link contact (false: a pure normal reaction, as RICH assumes)"
+    )
+    contact_timeconst: float = param(
+        0.002, "solref time constant of the pen's contacts (palm, paper)", unit="s", range="(0, 0.1]"
+    )
+    settle_s: float = param(0.1, "hold the first tip position this long before the plan starts", unit="s",
+                            range="[0, 5]")
+    drop_tip_mm: float = param(5.0, "tip error that counts as a dropped pen", unit="mm", range="(0, 100]")
+    drop_axis_mm: float = param(3.0, "pen axis farther than this from the pivot counts as dropped", unit="mm",
+                                range="(0, 100]")
+    palm_gap_mm: float = param(0.5, "pen surface this far from the internal link = no palm contact", unit="mm",
+                               range="(0, 50]")
+    palm_loss_s: float = param(0.2, "palm contact lost this long counts as a drop", unit="s", range="(0, 60]")
+    object_torques: Literal["ik", "zero"] = param(
+        "ik", "object mode tau: J^T f at an IK posture that follows the pen (one Gauss-Newton step per control "
+        "step), or zeros"
+    )
+
+    def check(self) -> None:
+        ratio = 1.0 / (self.control_hz * self.physics_dt)
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ConfigError(
+                f"physics_dt = {self.physics_dt} must divide the control period 1/control_hz = {1.0 / self.control_hz}"
+            )
+        if self.contact_timeconst < 2 * self.physics_dt:
+            raise ConfigError(f"contact_timeconst = {self.contact_timeconst} must be at least 2 physics_dt")
+
+
+def _path_blocks():
+    """`writing` and `paths` blocks generated from `rich_ocp.paths.WritingConfig` / `PathSpec`
+    (one source of truth: names, defaults, docs, units and ranges come from their field
+    metadata)."""
+    from rich_ocp import paths as _paths
+
+    def tp_of(name: str, f: dataclasses.Field) -> Any:
+        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+        t = t.replace("typing.", "").replace(" ", "")
+        table = {"float": float, "str": str, "int": int, "bool": bool,
+                 "Optional[float]": float | None, "Optional[str]": str | None,
+                 "float|None": float | None, "str|None": str | None}
+        if t.startswith("tuple[float"):
+            return tuple[float, ...]
+        if name == "kind":
+            return Literal[tuple(_paths.KINDS)]  # type: ignore[misc]
+        return table[t]
+
+    def make(dc: type, cls_name: str, doc: str, defaults: bool) -> type:
+        fields = []
+        for f in dataclasses.fields(dc):
+            meta = dict(f.metadata)
+            default = f.default if f.default is not dataclasses.MISSING else dataclasses.MISSING
+            kw: dict[str, Any] = {"unit": meta.get("unit", "")}
+            if meta.get("range"):
+                kw["range"] = meta["range"]
+            if meta.get("length"):
+                kw["length"] = meta["length"]
+            text = meta.get("doc", f.name)
+            if meta.get("kinds"):
+                text += f" (kinds: {', '.join(meta['kinds'])}; default per kind if omitted)"
+            fields.append((f.name, tp_of(f.name, f), param(default, text, **kw)))
+        cls = dataclasses.make_dataclass(cls_name, fields, frozen=True, kw_only=True,
+                                         namespace={"__doc__": doc, "__module__": __name__})
+        return cls
+
+    writing = make(_paths.WritingConfig, "WritingBlock",
+                   "Timing and limits of all writing paths (rich_ocp/paths.py WritingConfig).", True)
+    entry = make(_paths.PathSpec, "PathEntry",
+                 "One writing path (rich_ocp/paths.py PathSpec): name, kind and the kind's keys.", False)
+
+    def check(self) -> None:
+        d = {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        try:
+            _paths.PathSpec(**{**_paths._DEFAULTS.get(d.get("kind"), {}), **d})
+        except _paths.PathError as exc:
+            raise ConfigError(str(exc)) from None
+
+    entry.check = check  # type: ignore[attr-defined]
+    return writing, entry
+
+
+WritingBlock, PathEntry = _path_blocks()
+DEFAULT_PATHS = (
+    PathEntry(name="triangle", kind="triangle", side_mm=20.0),
+    PathEntry(name="logo", kind="logo"),
+)
+
+
+@block
 class Config:
     """rich_ocp configuration (all blocks)."""
 
@@ -363,6 +496,21 @@ class Config:
     friction: FrictionConfig = sub(FrictionConfig)
     workspace: WorkspaceConfig = sub(WorkspaceConfig)
     grasp: GraspConfig = sub(GraspConfig)
+    wrench: WrenchConfig = sub(WrenchConfig)
+    sim: SimConfig = sub(SimConfig)
+    writing: WritingBlock = sub(WritingBlock)  # type: ignore[valid-type]
+    paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
+        DEFAULT_PATHS,
+        "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "
+        "text (text, font, height_mm), svg (file, width_mm); all take duration_s or speed_mm_s",
+        min_length=1,
+    )
+
+    def check(self) -> None:
+        names = [p.name for p in self.paths]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ConfigError(f"paths: duplicate path name(s) {', '.join(dup)}; names must be distinct")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""
@@ -562,7 +710,12 @@ def to_dict(obj: Any) -> Any:
             if not isinstance(getattr(obj, f.name), _Undeclared)
         }
     if isinstance(obj, (tuple, list)):
-        return [to_dict(v) for v in obj]
+        # items of lists of blocks (e.g. `paths`) leave out their unset optional keys
+        return [
+            {k: v for k, v in to_dict(x).items() if v is not None}
+            if dataclasses.is_dataclass(x) and not isinstance(x, type) else to_dict(x)
+            for x in obj
+        ]
     if isinstance(obj, Path):
         return str(obj)
     return obj
