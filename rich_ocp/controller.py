@@ -99,7 +99,7 @@ class Controller:
     """The per-step RICH LP controller (see the module docstring)."""
 
     def __init__(self, dw: DesiredWrench, contacts_local, mu: float, c_max: float,
-                 rich_on: bool = True, lp: str = "direct"):
+                 rich_on: bool = True, lp: str = "direct", fused: bool = True):
         if lp not in LP_PATHS:
             raise ValueError(f"controller lp: {lp!r} is not one of {list(LP_PATHS)}")
         self.dw = dw
@@ -110,6 +110,7 @@ class Controller:
         self.lp = rich.ForceLP(mu, c_max) if lp == "direct" else rich.ForceLPReference(mu, c_max)
         self.l_c = self.pm.pen.l_c
         self.counts = {s: 0 for s in STATUSES}
+        self.fused = _Fused(dw, self.c_local, mu, c_max, self.rich) if (fused and lp == "direct") else None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -137,6 +138,38 @@ class Controller:
 
     # ------------------------------------------------------------------ per step
     def step(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac=None) -> StepResult:
+        if self.fused is not None:
+            return self._step_fused(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac)
+        return self.step_modules(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac)
+
+    def _step_fused(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac) -> StepResult:
+        o = self.fused(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega)
+        M = o[39:93].reshape(18, 3, order="F")
+        b = o[93:111]
+        try:
+            x, status = self.lp.solve_rows(M, b)
+            f = o[111:120] + o[120:147].reshape(9, 3, order="F") @ x[:3]
+            d = float(x[3])
+        except Exception:  # noqa: BLE001 - recorded as a failed step, counted
+            f, d, status = o[111:120].copy(), float("nan"), "failed"
+        self.counts[status] += 1
+        F = f.reshape(3, 3)
+        fn = np.sqrt((F * F).sum(axis=1))
+        if jac is None:
+            tau = np.zeros(12)
+        else:
+            tau = np.concatenate([jac[0].T @ F[0], jac[1].T @ F[1], jac[2].T @ F[2]])
+        s = float(o[20])
+        return StepResult(float(t), np.array(p_des, float), o[21:24].copy(), bool(pen_down),
+                          o[24:33].reshape(3, 3).copy(), np.array(p_o, float), o[33:36].copy(),
+                          o[36:39].copy(), R[:, 2].copy(), o[0:6].copy(), o[6:12].copy(),
+                          o[12:18].copy(), float(o[18]), float(o[19]), s > 0.0, f, fn, d, status, tau,
+                          o[147:156].reshape(3, 3, order="F").copy())
+
+    def step_modules(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac=None) -> StepResult:
+        """The same step computed module by module (``DesiredWrench``, RICH closed form on
+        3-vectors, ``ForceLP.solve`` or the cvxpy reference): the readable reference of the
+        fused path."""
         p_o = np.asarray(p_o, float)
         R = np.asarray(R, float)
         out = self.dw(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega)
@@ -203,3 +236,120 @@ class TipJacobians:
             self._mj.mj_jacSite(self.model, data, self._jp, None, sid)
             self.J[i] = self._jp[:, dof]
         return self.J
+
+
+class _Fused:
+    """Steps 1–3 of :meth:`Controller.step` and the LP's rows, fused into one CasADi SX
+    function evaluated through its buffer interface (one call, no per-op numpy overhead).
+
+    Same formulas as the module-by-module path (``DesiredWrench``, the RICH closed form,
+    ``ForceLP.build``): ``f0 = G_f^# w̃`` in closed form, the null space from the contact
+    differences orthonormalised by Gram–Schmidt, ``M = A B N_f``, ``b = P − A B f0``.
+    """
+
+    N_IN = 3 + 3 + 3 + 1 + 3 + 9 + 3 + 3
+
+    def __init__(self, dw: DesiredWrench, c_local, mu: float, c_max: float, rich_on: bool):
+        import casadi as ca
+
+        pm, pen = dw.pm, dw.pen
+        x = ca.SX.sym("x", self.N_IN)
+        p_des, v_des, a_des = x[0:3], x[3:6], x[6:9]
+        down = x[9]
+        p_o, Rv, v_o, om = x[10:13], x[13:22], x[22:25], x[25:28]
+        R = ca.reshape(Rv, 3, 3)                      # column-major: R[:, j] = Rv[3j:3j+3]
+        Rd, pod, vod, aod, omd, ald = pm.symbolic(p_des, v_des, a_des)
+        kp, dp, kr, dr = dw.kp, dw.dp, dw.kr, dw.dr
+        z = R[:, 2]
+        r_oe = -pen.l_c * z
+        tip = p_o + r_oe
+        tip_v = v_o + ca.cross(om, r_oe)
+        E = Rd @ R.T
+        e_R = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+        d_alpha = kr * e_R + dr * (omd - om)
+        d_tip = kp * (p_des - tip) + dp * (v_des - tip_v)
+        d_com = d_tip + ca.cross(d_alpha, -r_oe)
+        a_c = aod + d_com
+        alpha_c = ald + d_alpha
+        Iw = R @ ca.diag(ca.DM(list(pen.inertia))) @ R.T
+        F_obj = pen.mass * (a_c - ca.DM(dw.g))
+        M_obj = Iw @ alpha_c + ca.cross(om, Iw @ om)
+        sv = ca.sqrt(ca.dot(v_des, v_des) + dw.eps**2)
+        f_e = down * (dw.f_en * ca.DM(dw.n) - (dw.c0 / sv + dw.cv) * v_des)
+        F_d = F_obj - f_e
+        M_d = M_obj - ca.cross(r_oe, f_e)
+        w_d = ca.vertcat(F_d, M_d)
+        w_fb = ca.vertcat(pen.mass * d_com, Iw @ d_alpha)
+        # geometry of this pose
+        C = [p_o + R @ ca.DM(c_local[i]) for i in range(3)]
+        piv = pm.pivot
+        if piv.radius == 0.0:
+            p_r = ca.DM(piv.p_r)
+        else:
+            dd = ca.DM(piv.center) - p_o
+            perp = dd - ca.dot(dd, z) * z
+            p_r = ca.DM(piv.center) - (piv.radius - pen.radius) * perp / ca.norm_2(perp)
+        vr = p_r - p_o
+        vr = vr - ca.dot(vr, z) * z
+        x_o = vr / ca.norm_2(vr)
+        p_c = (C[0] + C[1] + C[2]) / 3
+        ratio = ca.norm_2(tip - p_c) / ca.norm_2(p_r - p_c)
+        s = ca.dot(x_o, F_d)
+        xi_rich = ca.fmax(0, ratio * s)
+        xi = xi_rich if rich_on else ca.SX(0)
+        w_t = w_d + xi * ca.vertcat(x_o, ca.cross(p_r - p_o, x_o))
+        # G_f^# w̃ (closed form) and the null space
+        r = [Ci - p_c for Ci in C]
+        F, Mo = w_t[:3], w_t[3:]
+        Mc = Mo - ca.cross(p_c - p_o, F)
+        J = ca.SX.zeros(3, 3)
+        for ri in r:
+            J += ca.dot(ri, ri) * ca.SX.eye(3) - ri @ ri.T
+        beta = ca.solve(J, Mc)
+        f0 = [F / 3 + ca.cross(beta, ri) for ri in r]
+        d12, d13, d23 = C[1] - C[0], C[2] - C[0], C[2] - C[1]
+        Z = ca.SX.zeros(3, 1)
+        V = [ca.vertcat(d12, -d12, Z), ca.vertcat(d13, Z, -d13), ca.vertcat(Z, d23, -d23)]
+        Nc = []
+        for vk in V:
+            for q in Nc:
+                vk = vk - ca.dot(q, vk) * q
+            Nc.append(vk / ca.norm_2(vk))
+        Nf = ca.horzcat(*Nc)                                   # (9, 3)
+        A6 = ca.DM([[1, 0, 0], [-1, 0, 0], [mu, 1, 0], [mu, -1, 0], [mu, 0, 1], [mu, 0, -1]])
+        Ms, bs = [], []
+        for i in range(3):
+            v = C[i] - p_o
+            v = v - ca.dot(v, z) * z
+            e_r = v / ca.norm_2(v)
+            e_t = ca.cross(z, e_r)
+            B = ca.horzcat(-e_r, e_t, z).T
+            AB = A6 @ B
+            Ms.append(AB @ Nf[3 * i:3 * i + 3, :])
+            P = ca.DM([0, -c_max, 0, 0, 0, 0])
+            bs.append(P - AB @ f0[i])
+        Mrows = ca.vertcat(*Ms)                                # (18, 3)
+        brows = ca.vertcat(*bs)
+        out = ca.vertcat(w_d, w_fb, w_t, xi, xi_rich, s, tip, ca.vertcat(*C), p_r, x_o,
+                         ca.reshape(Mrows, 54, 1), brows, ca.vertcat(*f0), ca.reshape(Nf, 27, 1),
+                         ca.reshape(Rd, 9, 1))
+        self.n_out = out.shape[0]
+        self.f = ca.Function("controller_step", [x], [out])
+        self.x = np.zeros(self.N_IN)
+        self.o = np.zeros(self.n_out)
+        self._buf, self._trig = self.f.buffer()
+        self._buf.set_arg(0, memoryview(self.x))
+        self._buf.set_res(0, memoryview(self.o))
+
+    def __call__(self, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega) -> np.ndarray:
+        x = self.x
+        x[0:3] = p_des
+        x[3:6] = v_des
+        x[6:9] = a_des
+        x[9] = 1.0 if pen_down else 0.0
+        x[10:13] = p_o
+        x[13:22] = R.reshape(9, order="F")
+        x[22:25] = v_o
+        x[25:28] = omega
+        self._trig()
+        return self.o

@@ -41,7 +41,7 @@ first point (rows not logged), then the plan runs; row ``k`` is at plan time ``t
 Torques (``tau0..tau11``): with ``sim.object_torques: ik`` (default), ``τ = Jᵀ f`` at an
 IK posture that follows the pen: the fingertip-sphere centres at ``p_i + r_tip e_r``
 (``e_r`` the outward pen normal at the contact), one damped Gauss–Newton step per control
-step every `IK_EVERY` (10) control steps from the previous posture (joint limits clipped), Jacobians from ``mj_jacSite`` on a
+step every `IK_EVERY` (25) control steps from the previous posture (joint limits clipped), Jacobians from ``mj_jacSite`` on a
 scratch ``MjData``; the fingers of the simulated model are set to that posture (they do
 not touch anything). ``zero`` logs zeros. Measured fingertip forces ``fm*`` are NaN (no
 fingertip contacts in object mode).
@@ -236,7 +236,7 @@ class SimRun:
     frames_qpos: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
-IK_EVERY = 10
+IK_EVERY = 25
 """Object mode: the IK posture (for the logged torques) is updated every this many steps."""
 
 _WARN_FATAL = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_CONTACTFULL",
@@ -374,27 +374,43 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
         om = R @ d.qvel[pv + 3:pv + 6]
         return p_o, R, v_o, om
 
+    palm_condim1 = not s.palm_friction
+    paper_condim1 = model_friction
+
     def contact_forces():
-        """(palm force on the pen (3,), paper normal force on the pen (scalar))."""
+        """(palm force on the pen (3,), paper normal force on the pen (scalar)).
+
+        Frictionless (condim 1) contacts: the normal force is ``efc_force`` at the contact's
+        address along the frame's normal (what ``mj_contactForce`` returns for them), read
+        vectorised; other contacts go through ``mj_contactForce``."""
         Fp = np.zeros(3)
         fn_paper = 0.0
-        if d.ncon == 0:
+        nc = d.ncon
+        if nc == 0:
             return Fp, fn_paper
-        geoms = d.contact.geom
-        frames = d.contact.frame
-        for i in range(d.ncon):
-            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
-            palm = (g1 == int_g and g2 == pen_g) or (g1 == pen_g and g2 == int_g)
-            paper = (g1 == pap_g and g2 == tip_g) or (g1 == tip_g and g2 == pap_g)
-            if palm or paper:
-                mujoco.mj_contactForce(m, d, i, c6)
-                fw = frames[i].reshape(3, 3).T @ c6[:3]     # force of geom1 on geom2, world
-                if g1 == pen_g or g1 == tip_g:
-                    fw = -fw
-                if palm:
-                    Fp += fw
-                else:
-                    fn_paper += float(fw @ n)
+        con = d.contact
+        g1 = con.geom1
+        g2 = con.geom2
+        palm = ((g1 == int_g) & (g2 == pen_g)) | ((g1 == pen_g) & (g2 == int_g))
+        paper = ((g1 == pap_g) & (g2 == tip_g)) | ((g1 == tip_g) & (g2 == pap_g))
+        for mask, is_palm, cd1 in ((palm, True, palm_condim1), (paper, False, paper_condim1)):
+            idx = np.flatnonzero(mask)
+            if idx.size == 0:
+                continue
+            frames = con.frame[idx]
+            sign = np.where((g1[idx] == pen_g) | (g1[idx] == tip_g), -1.0, 1.0)
+            if cd1:
+                fn = d.efc_force[con.efc_address[idx]]
+                fw = ((sign * fn)[:, None] * frames[:, :3]).sum(axis=0)
+            else:
+                fw = np.zeros(3)
+                for j, i in enumerate(idx):
+                    mujoco.mj_contactForce(m, d, int(i), c6)
+                    fw += sign[j] * (frames[j].reshape(3, 3).T @ c6[:3])
+            if is_palm:
+                Fp += fw
+            else:
+                fn_paper += float(fw @ n)
         return Fp, fn_paper
 
     N = len(plan.t)
@@ -413,6 +429,7 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
     rec_every = max(1, int(round(s.control_hz / 50.0)))
     p_first, zero3 = plan.pos[0], np.zeros(3)
     t_wall0 = time.perf_counter()
+    t_cpu0 = time.process_time()
     k_done = 0
     J = None
     for k in range(-n_settle, N):
@@ -490,11 +507,15 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
             bad = [w for w, i in zip(_WARN_FATAL, warn_ids) if d.warning.number[i] > 0]
             failure, reason = "unstable", f"MuJoCo warning {', '.join(bad)} at t = {t:.3f} s"
         else:
-            err = float(np.linalg.norm(res.tip - p_des))
-            dist_c = float(np.linalg.norm((link_c - p_o) - float((link_c - p_o) @ z) * z))
+            e3 = res.tip - p_des
+            err = math.sqrt(float(e3 @ e3))
+            lc = link_c - p_o
+            lp_ = lc - float(lc @ z) * z
+            dist_c = math.sqrt(float(lp_ @ lp_))
             if pivot.radius == 0.0:
                 a = pivot.center - p_o
-                axis_err = float(np.linalg.norm(a - float(a @ z) * z))
+                a = a - float(a @ z) * z
+                axis_err = math.sqrt(float(a @ a))
             else:
                 axis_err = abs(dist_c - pivot.radius)
             gap = dist_c - link_R - pr_radius
@@ -510,6 +531,7 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
         if failure != "ok":
             break
     wall = time.perf_counter() - t_wall0
+    cpu = time.process_time() - t_cpu0
     if progress is not None:
         progress(k_done % 100)
     A = A[:k_done]
@@ -524,6 +546,8 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
         "steps_planned": int(N), "steps_done": int(k_done), "plan_duration_s": float(plan.duration),
         "settle_s": float(n_settle * dt), "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else float("nan"),
+        "cpu_time_s": cpu, "real_time_factor_cpu": sim_time / cpu if cpu > 0 else float("nan"),
+        "simulated_time_s": sim_time,
         "slip_events": 0, "slip_note": "object mode: no fingertip contacts, slip not applicable",
         "drop_events": int(failure == "dropped"),
         "ik_residual_max_mm": ik_res_max * 1e3 if ik is not None else None,

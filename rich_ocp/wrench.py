@@ -178,11 +178,30 @@ class PoseMap:
         if model not in WRENCH_MODELS:
             raise ValueError(f"wrench.model: {model!r} is not one of {list(WRENCH_MODELS)}")
         self.pen, self.pivot, self.model = pen, pivot, model
-        R0 = np.asarray(pen.R0, float)
-        z0 = R0[:, 2]
         p = ca.SX.sym("p", 3)
         v = ca.SX.sym("v", 3)
         a = ca.SX.sym("a", 3)
+        R, po, vo, ao, om, al = self.symbolic(p, v, a)
+        out = ca.vertcat(ca.reshape(R, 9, 1), po, vo, ao, om, al)
+        self._f = ca.Function("pose_map", [p, v, a], [out])
+        self._fpose = ca.Function("pose", [p], [ca.vertcat(ca.reshape(R, 9, 1), po)])
+        # fast evaluation through CasADi's buffer interface (the ordinary call costs
+        # ~140 µs of Python conversion, the buffer ~10 µs)
+        self._in = [np.zeros(3), np.zeros(3), np.zeros(3)]
+        self._out = np.zeros(24)
+        self._buf, self._trig = self._f.buffer()
+        for i, x in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(x))
+        self._buf.set_res(0, memoryview(self._out))
+
+    def symbolic(self, p, v, a):
+        """CasADi SX expressions ``(R, p_o, v_o, a_o, ω, α)`` of the map at the symbolic tip
+        state ``(p, v, a)`` (for fusing into larger functions)."""
+        import casadi as ca
+
+        pen, pivot, model = self.pen, self.pivot, self.model
+        R0 = np.asarray(pen.R0, float)
+        z0 = R0[:, 2]
         c = ca.DM(pivot.center)
         d = c - p
         D = ca.sqrt(ca.dot(d, d))
@@ -216,17 +235,7 @@ class PoseMap:
             pa = p + ca.dot(d, z) * z
             ratio = ca.norm_2(po - pa) / ca.norm_2(p - pa)
             ao = ratio * a
-        out = ca.vertcat(ca.reshape(R, 9, 1), po, vo, ao, om, al)
-        self._f = ca.Function("pose_map", [p, v, a], [out])
-        self._fpose = ca.Function("pose", [p], [ca.vertcat(ca.reshape(R, 9, 1), po)])
-        # fast evaluation through CasADi's buffer interface (the ordinary call costs
-        # ~140 µs of Python conversion, the buffer ~10 µs)
-        self._in = [np.zeros(3), np.zeros(3), np.zeros(3)]
-        self._out = np.zeros(24)
-        self._buf, self._trig = self._f.buffer()
-        for i, x in enumerate(self._in):
-            self._buf.set_arg(i, memoryview(x))
-        self._buf.set_res(0, memoryview(self._out))
+        return R, po, vo, ao, om, al
 
     def __call__(self, p_e, v_e, a_e) -> PenMotion:
         """Pose and motion at the tip state ``(p_e, ṗ_e, p̈_e)`` (each (3,))."""
