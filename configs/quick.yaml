@@ -7,8 +7,8 @@ workspace:
   cell_mm: 10.0         # mm: coarser cells
 
 grasp:
-  n_theta: 4            # 4 angles x 3 axial = 12 candidates per finger, 1,728 samples
-  n_axial: 3
+  n_theta: 6            # 6 angles x 4 axial = 24 candidates per finger, 13,824 samples (126 kept)
+  n_axial: 4
 
 # writing simulation: a small, fast triangle (the logo keeps its size: its letters need it)
 paths:

@@ -175,6 +175,7 @@ class GraspSettings:
     solver: str = "auto"
     ik_starts: int = 16
     seed: int = 0
+    block: int = 2048                        # samples per QP task (fixed: results do not depend on processes)
 
     def qp_path(self) -> str:
         if self.solver == "auto":
@@ -460,7 +461,7 @@ def grasp_quality(contacts: np.ndarray, geo: dict[str, np.ndarray], s: GraspSett
     same whatever ``processes`` is."""
     N = contacts.shape[0]
     if block is None:
-        block = 2048 if s.qp_path() == "fast" else 64
+        block = s.block
     starts = list(range(0, N, block)) or [0]
     args = [(contacts[a:a + block], geo, s, rich) for a in starts]
     parts = []
@@ -528,7 +529,7 @@ def compute(desc: HandDescription, reg: dict, s: GraspSettings, progress_factory
     geo = pen_geometry(reg)
 
     procs = max(1, int(s.processes))
-    use_pool = procs > 1 and ids.size * N_WRENCH > 20000
+    use_pool = procs > 1 and ids.size > s.block
     pool = ProcessPoolExecutor(max_workers=procs) if use_pool else None
     try:
         results = {}
