@@ -54,7 +54,7 @@ def test_every_option_and_subcommand_has_help():
 
 
 def test_stage_blocks_are_valid_and_cover_workspace():
-    assert cli.stage_blocks("workspace") == ("seed", "hand", "pen", "paper", "friction", "workspace")
+    assert cli.stage_blocks("workspace") == ("seed", "hand", "pen", "paper", "workspace")
     for st in cli.STAGES.values():
         C.select_blocks(C.Config(), st.blocks)
 

@@ -49,7 +49,8 @@ def test_dry_run_lists_the_dag(repo):
     for rule in ("workspace", "fig4", "all"):
         assert f"rule {rule}:" in out
     # the workspace rule gets exactly the blocks it reads, as JSON
-    assert "rich-ocp workspace --config-json" in out and '"friction": {"c_max": 10.0' in out
+    assert "rich-ocp workspace --config-json" in out and '"pen": {"length": 0.18' in out
+    assert '"friction"' not in out.split("rich-ocp workspace --config-json")[1].split("\n")[0]
     assert not (repo / "results").exists()
 
 
@@ -132,7 +133,7 @@ def test_quick_workspace_run_and_params_rerun(repo):
     r = snakemake(repo, "-n", target, *quick)
     assert r.returncode == 0 and "Nothing to be done" in r.stdout + r.stderr, r.stdout
     # a block the stage reads changed: it reruns because its params changed
-    r = snakemake(repo, "-n", target, *quick, "--config", "friction={mu: 0.9}")
+    r = snakemake(repo, "-n", target, *quick, "--config", "pen={tip_offset: 0.046}")
     assert r.returncode == 0, r.stderr
     assert "rule workspace:" in r.stdout and "Params have changed" in r.stdout
     # editing the hand description (an input) reruns it too
