@@ -88,7 +88,7 @@ def stage_blocks(name: str) -> tuple[str, ...]:
 @stage(
     "workspace",
     help="common-workspace search and pen registration (Sec. III-A, Fig. 4)",
-    blocks=("seed", "hand", "pen", "paper", "friction", "workspace"),
+    blocks=("seed", "hand", "pen", "paper", "workspace"),
     default_out="results/workspace",
 )
 def _workspace(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
