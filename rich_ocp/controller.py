@@ -137,13 +137,16 @@ class Controller:
         return (np.asarray(contacts_world, float) - p_o0) @ np.asarray(R0, float)
 
     # ------------------------------------------------------------------ per step
-    def step(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac=None) -> StepResult:
+    def step(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac=None,
+             w_add=None) -> StepResult:
+        """One control step (see the module docstring). ``w_add`` (6,) is added to ``w_d``
+        before RICH and the LP (an extra demand, e.g. a disturbance in tests)."""
         if self.fused is not None:
-            return self._step_fused(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac)
-        return self.step_modules(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac)
+            return self._step_fused(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac, w_add)
+        return self.step_modules(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac, w_add)
 
-    def _step_fused(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac) -> StepResult:
-        o = self.fused(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega)
+    def _step_fused(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac, w_add) -> StepResult:
+        o = self.fused(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, w_add)
         M = o[39:93].reshape(18, 3, order="F")
         b = o[93:111]
         try:
@@ -166,14 +169,15 @@ class Controller:
                           o[12:18].copy(), float(o[18]), float(o[19]), s > 0.0, f, fn, d, status, tau,
                           o[147:156].reshape(3, 3, order="F").copy())
 
-    def step_modules(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac=None) -> StepResult:
+    def step_modules(self, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, jac=None,
+                     w_add=None) -> StepResult:
         """The same step computed module by module (``DesiredWrench``, RICH closed form on
         3-vectors, ``ForceLP.solve`` or the cvxpy reference): the readable reference of the
         fused path."""
         p_o = np.asarray(p_o, float)
         R = np.asarray(R, float)
         out = self.dw(p_des, v_des, a_des, pen_down, p_o, R, v_o, omega)
-        w_d = out.w_d
+        w_d = out.w_d if w_add is None else out.w_d + np.asarray(w_add, float)
         z = R[:, 2]
         contacts = p_o + self.c_local @ R.T
         p_e = out.tip
@@ -247,7 +251,7 @@ class _Fused:
     differences orthonormalised by Gram–Schmidt, ``M = A B N_f``, ``b = P − A B f0``.
     """
 
-    N_IN = 3 + 3 + 3 + 1 + 3 + 9 + 3 + 3
+    N_IN = 3 + 3 + 3 + 1 + 3 + 9 + 3 + 3 + 6
 
     def __init__(self, dw: DesiredWrench, c_local, mu: float, c_max: float, rich_on: bool):
         import casadi as ca
@@ -278,7 +282,8 @@ class _Fused:
         f_e = down * (dw.f_en * ca.DM(dw.n) - (dw.c0 / sv + dw.cv) * v_des)
         F_d = F_obj - f_e
         M_d = M_obj - ca.cross(r_oe, f_e)
-        w_d = ca.vertcat(F_d, M_d)
+        w_d = ca.vertcat(F_d, M_d) + x[28:34]              # + an extra demand (tests)
+        F_d = w_d[:3]
         w_fb = ca.vertcat(pen.mass * d_com, Iw @ d_alpha)
         # geometry of this pose
         C = [p_o + R @ ca.DM(c_local[i]) for i in range(3)]
@@ -341,8 +346,9 @@ class _Fused:
         self._buf.set_arg(0, memoryview(self.x))
         self._buf.set_res(0, memoryview(self.o))
 
-    def __call__(self, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega) -> np.ndarray:
+    def __call__(self, p_des, v_des, a_des, pen_down, p_o, R, v_o, omega, w_add=None) -> np.ndarray:
         x = self.x
+        x[28:34] = 0.0 if w_add is None else w_add
         x[0:3] = p_des
         x[3:6] = v_des
         x[6:9] = a_des

@@ -445,10 +445,8 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
             J = ik(p_o + ctrl.c_local @ R.T, p_o, z)
             ik_res_max = max(ik_res_max, ik.residual)
             tc += time.perf_counter() - tik                  # IK tracking is not control time
-        if w_extra is not None and k >= 0:
-            res = _step_with_extra(ctrl, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, om, J, w_extra(t))
-        else:
-            res = ctrl.step(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, om, jac=J)
+        w_add = w_extra(t) if (w_extra is not None and k >= 0) else None
+        res = ctrl.step(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, om, jac=J, w_add=w_add)
         if k >= 0:
             ctrl_us[k] = (time.perf_counter() - tc) * 1e6
         # apply the finger forces (and the modelled paper friction) as one wrench about the COM
@@ -558,34 +556,6 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
     })
     fq = np.array(frames_q) if frames_q else np.zeros((0, m.nq))
     return SimRun(df, summary, np.array(frames_t), fq)
-
-
-def _step_with_extra(ctrl, t, p_des, v_des, a_des, pen_down, p_o, R, v_o, om, J, w_add):
-    """Controller step with an extra demanded wrench added to w_d (tests only)."""
-    dw = ctrl.dw
-    orig = dw.__call__
-
-    def patched(*a, **k):
-        out = orig(*a, **k)
-        out.w_d = out.w_d + np.asarray(w_add, float)
-        return out
-
-    ctrl.dw = _Wrap(patched, dw)
-    try:
-        return ctrl.step(t, p_des, v_des, a_des, pen_down, p_o, R, v_o, om, jac=J)
-    finally:
-        ctrl.dw = dw
-
-
-class _Wrap:
-    def __init__(self, fn, base):
-        self._fn, self._base = fn, base
-
-    def __call__(self, *a, **k):
-        return self._fn(*a, **k)
-
-    def __getattr__(self, item):
-        return getattr(self._base, item)
 
 
 def summarize(df, rich_active=None, ctrl_us=None) -> dict:
