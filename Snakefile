@@ -28,6 +28,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/workspace.smk"
 include: "workflow/rules/grasp.smk"
 include: "workflow/rules/sim.smk"
+include: "workflow/rules/figures.smk"
 
 
 rule all:
@@ -38,3 +39,4 @@ rule all:
         rules.grasp.output,
         rules.fig5.output,
         SIM_TARGETS,
+        FIG_TARGETS,

@@ -220,6 +220,64 @@ def _simulate(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[st
                    registration=args.registration, grasp=args.grasp)
 
 
+def _writing_fig_args(p: argparse.ArgumentParser) -> None:
+    _workspace_dir_arg(p)
+    p.add_argument("--sim", type=Path, required=True, metavar="DIR",
+                   help="the path's simulation directory with <mode>_rich.csv and <mode>_norich.csv")
+    p.add_argument("--modes", default="object", metavar="LIST",
+                   help="comma-separated simulation modes, one figure row each: object, hand (default: %(default)s)")
+
+
+def _modes(args: argparse.Namespace) -> list[str]:
+    return [m.strip() for m in args.modes.split(",") if m.strip()]
+
+
+@stage("fig7", group="figure", help="Fig. 7: the triangle, finger forces with and without RICH, the reaction force",
+       blocks=("paper", "sim"), default_out="results/figures", arguments=_writing_fig_args)
+def _fig7(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig7
+
+    return fig7.make(args.sim, args.workspace, out_dir, cfg, _modes(args))
+
+
+@stage("fig8", group="figure", help="Fig. 8: the logo, finger forces with and without RICH, the reaction force",
+       blocks=("paper", "sim"), default_out="results/figures", arguments=_writing_fig_args)
+def _fig8(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig8
+
+    return fig8.make(args.sim, args.workspace, out_dir, cfg, _modes(args))
+
+
+def _render_args(p: argparse.ArgumentParser, fig6: bool = False) -> None:
+    _workspace_dir_arg(p)
+    if fig6:
+        p.add_argument("--triangle", type=Path, required=True, metavar="DIR", help="simulation directory of panel (a)")
+        p.add_argument("--logo", type=Path, required=True, metavar="DIR", help="simulation directory of panel (b)")
+    else:
+        p.add_argument("--sim", type=Path, required=True, metavar="DIR",
+                       help="simulation directory with <mode>_<variant>.csv and <mode>_<variant>_frames.npz")
+    p.add_argument("--mode", choices=("object", "hand"), default="hand", help="simulation mode (default: %(default)s)")
+    p.add_argument("--variant", choices=("rich", "norich"), default="rich", help="controller variant (default: %(default)s)")
+
+
+@stage("fig6", group="figure", help="Fig. 6: offscreen MuJoCo renders of the hand writing the triangle and the logo",
+       blocks=("hand", "paper", "friction", "sim"), default_out="results/figures",
+       arguments=lambda p: _render_args(p, fig6=True))
+def _fig6(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig6
+
+    return fig6.make({"triangle": args.triangle, "logo": args.logo}, args.workspace, out_dir, cfg,
+                     args.mode, args.variant)
+
+
+@stage("render", help="mp4 video (30 fps, 640x480) of a simulation run from its recorded poses, with the ink",
+       blocks=("hand", "paper", "friction", "sim"), default_out="results/video", arguments=_render_args)
+def _render(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig6
+
+    return fig6.video(args.sim, args.workspace, out_dir, cfg, args.mode, args.variant)
+
+
 # --------------------------------------------------------------------------------------
 # Parser
 # --------------------------------------------------------------------------------------

@@ -1,25 +1,66 @@
-"""Offscreen MuJoCo renders of a hand-mode run (Fig. 6, videos); ``MUJOCO_GL=egl``.
+"""Offscreen MuJoCo renders of a writing run: Fig. 6 stills and one mp4 per run (``MUJOCO_GL=egl``).
 
-Replays the qpos snapshots a run recorded (``<mode>_<variant>_frames.npz``: ``t``,
-``qpos``) in the hand-mode scene and draws the ink trace (the pen-tip positions of the
-snapshots so far while the tip touched the paper) as small dark spheres added to
-``scene.geoms`` with ``mjv_initGeom``. Fixed free camera looking at the paper, the pen and
-the hand.
+Input: a run's recorded poses ``<mode>_<variant>_frames.npz`` (``t`` [s] plan time, ``qpos``
+(K, nq) at ~50 Hz, written by ``rich_ocp.sim.run`` beside the CSV) and its per-step CSV (the
+actual tip ``tip_x..z`` at the control rate, for the ink).
+
+* **Model**: the run's own scene, so that ``qpos`` fits it: object mode
+  :func:`rich_ocp.sim.build_object_scene`, hand mode :class:`rich_ocp.sim_hand.HandScene`.
+  Object mode frames hold the fingers at the IK posture that follows the pen
+  (``sim.object_torques: ik``, the sim's own tracker), so the fingers are drawn posed by IK;
+  they do not touch anything in that mode.
+* **Ink** (:func:`ink_trace`): the pen-tip positions of the CSV rows whose tip is within
+  ``touch_mm`` of the paper plane (the top face of the ``paper`` box geom, i.e. where the tip
+  actually touches), projected onto that plane, lifted ``lift_mm`` above it and thinned to
+  one point per ``spacing_mm`` of path; each contiguous touching run is one polyline. Drawn as
+  thin dark capsules added to ``scene.geoms`` (``mjv_initGeom`` + ``mjv_connector``); a frame
+  shows the ink written up to its time.
+* **Camera** (:func:`writing_camera`): a free camera looking at the registered tip from the
+  pen's side of the paper (the paper normal points towards the pen), direction
+  ``cos(el)·(a n + b l) + sin(el)·up`` mixed from the paper normal ``n``, a lateral axis ``l``
+  in the paper plane and the world ``z`` (the fingers' direction), so hand, pen and paper are
+  all in view. A camera on the far side of ``n`` would look through the paper.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
-__all__ = ["Camera", "render_frames"]
+__all__ = ["Camera", "InkTrace", "ink_trace", "writing_camera", "scene_model", "paper_plane",
+           "Renderer", "frame_indices", "write_video", "project"]
+
+INK_RGBA = np.array([0.05, 0.05, 0.35, 1.0], np.float32)
 
 
+@dataclass(frozen=True)
 class Camera:
-    """A fixed free camera: ``lookat`` [m], ``distance`` [m], ``azimuth``/``elevation`` [deg]."""
+    """A free camera: ``lookat`` [m], ``distance`` [m], ``azimuth``/``elevation`` [deg]
+    (MuJoCo's convention: world ``z`` up, azimuth in the ``xy`` plane)."""
 
-    def __init__(self, lookat, distance=0.32, azimuth=200.0, elevation=-35.0):
-        self.lookat, self.distance = np.asarray(lookat, float), float(distance)
-        self.azimuth, self.elevation = float(azimuth), float(elevation)
+    lookat: tuple
+    distance: float = 0.25
+    azimuth: float = 180.0
+    elevation: float = -20.0
+
+    @classmethod
+    def looking_from(cls, lookat, direction, distance: float) -> "Camera":
+        """The camera at ``lookat + distance · direction`` looking at ``lookat``."""
+        d = np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        fwd = -d
+        az = math.degrees(math.atan2(fwd[1], fwd[0]))
+        el = math.degrees(math.asin(max(-1.0, min(1.0, fwd[2]))))
+        return cls(tuple(float(x) for x in lookat), float(distance), az, el)
+
+    @property
+    def position(self) -> np.ndarray:
+        az, el = math.radians(self.azimuth), math.radians(self.elevation)
+        fwd = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        return np.asarray(self.lookat, float) - self.distance * fwd
 
     def mjv(self):
         import mujoco
@@ -31,37 +72,180 @@ class Camera:
         return cam
 
 
-def render_frames(model, qpos: np.ndarray, *, camera: Camera, pen_tip_site: str = "pen_tip",
-                  paper_normal=None, paper_origin=None, width: int = 640, height: int = 480,
-                  every: int = 1, ink_radius: float = 0.0006, touch_mm: float = 0.3):
-    """Yield RGB images (height, width, 3) for ``qpos[::every]`` with the ink trace so far."""
+def writing_camera(reg: dict, *, normal_w: float = 1.0, lateral_w: float = 0.9, up_w: float = 0.35,
+                   distance: float = 0.25, lookat=None) -> Camera:
+    """Camera on the pen's side of the paper (see the module docstring).
+
+    The lateral axis ``l`` is the pen axis projected onto the paper plane, turned by 90° about
+    ``n`` (so the pen is seen from its side, not end-on); ``up`` is world ``z``."""
+    n = np.asarray(reg["paper_normal"], float)
+    n = n / np.linalg.norm(n)
+    z = np.asarray(reg["pen_axis"], float)
+    zp = z - (z @ n) * n
+    lat = np.cross(n, zp / np.linalg.norm(zp))
+    up = np.array([0.0, 0.0, 1.0])
+    horiz = normal_w * n + lateral_w * lat
+    d = horiz / np.linalg.norm(horiz) + up_w * up
+    target = np.asarray(reg["pen_tip"], float) if lookat is None else np.asarray(lookat, float)
+    return Camera.looking_from(target, d, distance)
+
+
+def paper_plane(model) -> tuple[np.ndarray, np.ndarray]:
+    """(point on the paper's top face, unit normal towards the pen) of the ``paper`` box geom."""
     import mujoco
 
     d = mujoco.MjData(model)
-    sid = model.site(pen_tip_site).id
-    renderer = mujoco.Renderer(model, height, width)
-    cam = camera.mjv()
-    ink = []
-    n = np.asarray(paper_normal, float) if paper_normal is not None else None
-    o = np.asarray(paper_origin, float) if paper_origin is not None else None
-    try:
-        for k, q in enumerate(qpos):
-            d.qpos[:] = q
-            mujoco.mj_forward(model, d)
-            tip = d.site_xpos[sid].copy()
-            if n is None or float((tip - o) @ n) < touch_mm * 1e-3:
-                ink.append(tip)
-            if k % every:
-                continue
-            renderer.update_scene(d, camera=cam)
-            scn = renderer.scene
-            for p in ink[-(scn.maxgeom - scn.ngeom - 1):]:
-                if scn.ngeom >= scn.maxgeom:
-                    break
-                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                                    np.array([ink_radius, 0, 0]), p, np.eye(3).ravel(),
-                                    np.array([0.05, 0.05, 0.1, 1.0], np.float32))
+    mujoco.mj_kinematics(model, d)
+    g = model.geom("paper").id
+    R = d.geom_xmat[g].reshape(3, 3)
+    n = R[:, 2].copy()
+    return d.geom_xpos[g] + model.geom_size[g, 2] * n, n
+
+
+@dataclass(frozen=True)
+class InkTrace:
+    """Ink polylines: ``t`` (M,) plan time of each point, ``xyz`` (M, 3) world [m] on the paper
+    (lifted), ``start`` (M,) True where a new polyline begins."""
+
+    t: np.ndarray
+    xyz: np.ndarray
+    start: np.ndarray
+
+    def segments(self, t_max: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """(from, to) (S, 3) of the segments written up to ``t_max``."""
+        k = np.flatnonzero((~self.start[1:]) & (self.t[1:] <= t_max)) + 1
+        return self.xyz[k - 1], self.xyz[k]
+
+
+def ink_trace(t, tips, plane_point, normal, *, touch_mm: float = 0.3, lift_mm: float = 0.15,
+              spacing_mm: float = 0.3) -> InkTrace:
+    """The ink left by the tip positions ``tips`` (N, 3) at times ``t`` (see the module docstring)."""
+    t = np.asarray(t, float)
+    tips = np.asarray(tips, float)
+    n = np.asarray(normal, float)
+    h = (tips - plane_point) @ n
+    touch = np.isfinite(h) & (h <= touch_mm * 1e-3)
+    on = tips - np.outer(h, n) + lift_mm * 1e-3 * n
+    ts, ps, ss = [], [], []
+    k, N = 0, len(t)
+    while k < N:
+        if not touch[k]:
+            k += 1
+            continue
+        j = k
+        while j < N and touch[j]:
+            j += 1
+        last = on[k]
+        ts.append(t[k]); ps.append(on[k]); ss.append(True)
+        for i in range(k + 1, j):
+            if np.linalg.norm(on[i] - last) >= spacing_mm * 1e-3 or i == j - 1:
+                ts.append(t[i]); ps.append(on[i]); ss.append(False)
+                last = on[i]
+        k = j
+    if not ts:
+        return InkTrace(np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool))
+    return InkTrace(np.array(ts), np.array(ps), np.array(ss))
+
+
+def scene_model(mode: str, desc, reg: dict, cfg):
+    """The MuJoCo model of the run's scene (object or hand mode), whose qpos the frames hold."""
+    if mode == "object":
+        from rich_ocp.sim import build_object_scene
+
+        return build_object_scene(desc, reg, cfg).model
+    if mode == "hand":
+        from rich_ocp import sim_hand
+
+        n = np.asarray(reg["paper_normal"], float)
+        g = -float(cfg.paper.gravity) * n / np.linalg.norm(n)
+        return sim_hand.HandScene(desc, reg, g, float(cfg.friction.mu), sim_hand.config_from(cfg)).model
+    raise ValueError(f"render: mode {mode!r} is not one of ['object', 'hand']")
+
+
+def project(model, data, camera: Camera, points, width: int, height: int) -> np.ndarray:
+    """Pixel coordinates (M, 2) (column, row) of world ``points`` seen by ``camera``
+    (MuJoCo's free-camera perspective: vertical field of view ``model.vis.global_.fovy``)."""
+    fwd = np.asarray(camera.lookat, float) - camera.position
+    fwd /= np.linalg.norm(fwd)
+    up0 = np.array([0.0, 0.0, 1.0])
+    right = np.cross(fwd, up0)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    rel = np.asarray(points, float) - camera.position
+    zc = rel @ fwd
+    f = 0.5 * height / math.tan(math.radians(model.vis.global_.fovy) / 2)
+    col = width / 2 + f * (rel @ right) / zc
+    row = height / 2 - f * (rel @ up) / zc
+    return np.column_stack([col, row])
+
+
+class Renderer:
+    """Offscreen renderer of one scene with the ink overlay (a context manager)."""
+
+    def __init__(self, model, width: int = 640, height: int = 480, ink_radius: float = 0.0004,
+                 max_geom: int = 20000):
+        import mujoco
+
+        self.mj = mujoco
+        self.model = model
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        self.width, self.height = width, height
+        self.data = mujoco.MjData(model)
+        self.r = mujoco.Renderer(model, height, width, max_geom=max_geom)
+        self.ink_radius = ink_radius
+        self.opt = mujoco.MjvOption()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        self.r.close()
+
+    def render(self, qpos, camera: Camera, ink: InkTrace | None = None, t_max: float = np.inf) -> np.ndarray:
+        """RGB image (height, width, 3) of ``qpos`` with the ink written up to ``t_max``."""
+        mj = self.mj
+        d = self.data
+        d.qpos[:] = qpos
+        mj.mj_forward(self.model, d)
+        self.r.update_scene(d, camera=camera.mjv(), scene_option=self.opt)
+        scn = self.r.scene
+        if ink is not None and len(ink.t):
+            a, b = ink.segments(t_max)
+            room = scn.maxgeom - scn.ngeom
+            if len(a) > room:
+                raise RuntimeError(f"render: {len(a)} ink segments exceed the scene's free geoms ({room})")
+            for p, q in zip(a, b):
+                g = scn.geoms[scn.ngeom]
+                mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                                INK_RGBA)
+                mj.mjv_connector(g, mj.mjtGeom.mjGEOM_CAPSULE, self.ink_radius, p, q)
                 scn.ngeom += 1
-            yield renderer.render().copy()
+        return self.r.render().copy()
+
+
+def frame_indices(frames_t, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(video times, index of the recorded frame at or just before each) at ``fps``."""
+    ft = np.asarray(frames_t, float)
+    tv = np.arange(ft[0], ft[-1] + 1e-9, 1.0 / fps)
+    idx = np.clip(np.searchsorted(ft, tv + 1e-9, side="right") - 1, 0, len(ft) - 1)
+    return tv, idx
+
+
+def write_video(path: Path, renderer: Renderer, frames_t, frames_qpos, camera: Camera, ink: InkTrace,
+                fps: float = 30.0) -> int:
+    """An mp4 (H.264 via imageio-ffmpeg) of the recorded poses with the growing ink; frame count."""
+    import imageio.v2 as imageio
+
+    tv, idx = frame_indices(frames_t, fps)
+    w = imageio.get_writer(str(path), format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                           quality=7, pixelformat="yuv420p", macro_block_size=16)
+    try:
+        for t, i in zip(tv, idx):
+            w.append_data(renderer.render(frames_qpos[i], camera, ink, t_max=t))
     finally:
-        renderer.close()
+        w.close()
+    return len(tv)
