@@ -41,7 +41,7 @@ first point (rows not logged), then the plan runs; row ``k`` is at plan time ``t
 Torques (``tau0..tau11``): with ``sim.object_torques: ik`` (default), ``τ = Jᵀ f`` at an
 IK posture that follows the pen: the fingertip-sphere centres at ``p_i + r_tip e_r``
 (``e_r`` the outward pen normal at the contact), one damped Gauss–Newton step per control
-step every `IK_EVERY` (25) control steps from the previous posture (joint limits clipped), Jacobians from ``mj_jacSite`` on a
+step every `IK_EVERY` (50) control steps from the previous posture (joint limits clipped), Jacobians from ``mj_jacSite`` on a
 scratch ``MjData``; the fingers of the simulated model are set to that posture (they do
 not touch anything). ``zero`` logs zeros. Measured fingertip forces ``fm*`` are NaN (no
 fingertip contacts in object mode).
@@ -155,6 +155,9 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
         if g.name in ("internal_link", "pen_body", "pen_tip_geom", "paper"):
             g.solref = [s.contact_timeconst, 1.0]
             g.solimp = solimp
+    for b in spec.bodies:
+        if b.name.split("_link")[0] in FINGER_NAMES:
+            b.gravcomp = 1.0                          # the (non-colliding) fingers do not sag
     if not s.palm_friction:
         spec.geom("internal_link").condim = 1
         spec.geom("pen_body").condim = 1
@@ -236,20 +239,11 @@ class SimRun:
     frames_qpos: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
-IK_EVERY = 25
+IK_EVERY = 50
 """Object mode: the IK posture (for the logged torques) is updated every this many steps."""
 
 _WARN_FATAL = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_CONTACTFULL",
                "mjWARN_CNSTRFULL")
-
-
-def _quat2mat(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 class _IKTracker:
@@ -369,48 +363,34 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
 
     def state():
         p_o = d.qpos[pq:pq + 3].copy()
-        R = _quat2mat(d.qpos[pq + 3:pq + 7])
+        R9 = np.empty(9)
+        mujoco.mju_quat2Mat(R9, d.qpos[pq + 3:pq + 7])
+        R = R9.reshape(3, 3)
         v_o = d.qvel[pv:pv + 3].copy()
         om = R @ d.qvel[pv + 3:pv + 6]
         return p_o, R, v_o, om
 
-    palm_condim1 = not s.palm_friction
-    paper_condim1 = model_friction
-
     def contact_forces():
-        """(palm force on the pen (3,), paper normal force on the pen (scalar)).
-
-        Frictionless (condim 1) contacts: the normal force is ``efc_force`` at the contact's
-        address along the frame's normal (what ``mj_contactForce`` returns for them), read
-        vectorised; other contacts go through ``mj_contactForce``."""
+        """(palm force on the pen (3,) world frame, paper normal force on the pen [N]) of the
+        last physics step, from ``mj_contactForce`` (contact frame -> world; the force is
+        the one geom1 exerts on geom2, so its sign flips when the pen is geom1)."""
         Fp = np.zeros(3)
         fn_paper = 0.0
         nc = d.ncon
         if nc == 0:
             return Fp, fn_paper
         con = d.contact
-        g1 = con.geom1
-        g2 = con.geom2
-        palm = ((g1 == int_g) & (g2 == pen_g)) | ((g1 == pen_g) & (g2 == int_g))
-        paper = ((g1 == pap_g) & (g2 == tip_g)) | ((g1 == tip_g) & (g2 == pap_g))
-        for mask, is_palm, cd1 in ((palm, True, palm_condim1), (paper, False, paper_condim1)):
-            idx = np.flatnonzero(mask)
-            if idx.size == 0:
-                continue
-            frames = con.frame[idx]
-            sign = np.where((g1[idx] == pen_g) | (g1[idx] == tip_g), -1.0, 1.0)
-            if cd1:
-                fn = d.efc_force[con.efc_address[idx]]
-                fw = ((sign * fn)[:, None] * frames[:, :3]).sum(axis=0)
-            else:
-                fw = np.zeros(3)
-                for j, i in enumerate(idx):
-                    mujoco.mj_contactForce(m, d, int(i), c6)
-                    fw += sign[j] * (frames[j].reshape(3, 3).T @ c6[:3])
-            if is_palm:
-                Fp += fw
-            else:
-                fn_paper += float(fw @ n)
+        gl = con.geom.tolist()
+        for i in range(nc):
+            g1, g2 = gl[i]
+            if (g1 == int_g and g2 == pen_g) or (g1 == pen_g and g2 == int_g):
+                mujoco.mj_contactForce(m, d, i, c6)
+                fr = con.frame[i]
+                fw = c6[0] * fr[0:3] + c6[1] * fr[3:6] + c6[2] * fr[6:9]
+                Fp += -fw if g1 == pen_g else fw
+            elif (g1 == pap_g and g2 == tip_g) or (g1 == tip_g and g2 == pap_g):
+                mujoco.mj_contactForce(m, d, i, c6)
+                fn_paper += float(c6[0])                       # normal force magnitude
         return Fp, fn_paper
 
     N = len(plan.t)
@@ -440,7 +420,8 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
         p_o, R, v_o, om = state()
         tc = time.perf_counter()
         z = R[:, 2]
-        if ik is not None and (k + n_settle) % IK_EVERY == 0:
+        jac_new = ik is not None and (k + n_settle) % IK_EVERY == 0
+        if jac_new:
             tik = time.perf_counter()
             J = ik(p_o + ctrl.c_local @ R.T, p_o, z)
             ik_res_max = max(ik_res_max, ik.residual)
@@ -463,8 +444,8 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
             Mtot = Mtot + cross3(r_oe, ft)
         d.xfrc_applied[scene.pen_body, :3] = Ftot
         d.xfrc_applied[scene.pen_body, 3:] = Mtot
-        if ik is not None:
-            d.qpos[scene.hand_qadr] = ik.q
+        if J is not None and jac_new:
+            d.qpos[scene.hand_qadr] = ik.q                    # the drawn fingers follow the IK
             d.qvel[scene.hand_dadr] = 0.0
         Fpalm = np.zeros(3)
         fpaper = 0.0
