@@ -1,39 +1,6 @@
 # Writing simulation (issue 4): one job per (path, mode, variant), driven by the `paths:` config.
 # e.g. `snakemake results/sim/hello/object_rich.csv` after adding a path named `hello`.
-
-import json
-from pathlib import Path
-
-SIM_PATHS = [p["name"] for p in config.get("paths", [])]
-SIM_MODES = ["object", "hand"]
-SIM_VARIANTS = ["rich", "norich"]
-
-
-def _sim_path_entry(name):
-    for p in config.get("paths", []):
-        if p["name"] == name:
-            return p
-    raise WorkflowError(f"path {name!r} is not in the config's paths: {', '.join(SIM_PATHS)}")
-
-
-def sim_config(wildcards):
-    """The simulate stage's blocks with `paths` cut down to this job's path, so that editing
-    one path reruns only its simulations."""
-    data = json.loads(stage_config("simulate"))
-    data["paths"] = [p for p in data["paths"] if p["name"] == wildcards.path]
-    return json.dumps(data, sort_keys=True)
-
-
-def sim_inputs(wildcards):
-    inputs = {
-        "hand": config["hand"]["description"],
-        "registration": rules.workspace.output.registration,
-        "grasp": rules.grasp.output.summary,
-    }
-    entry = _sim_path_entry(wildcards.path)
-    if entry.get("kind") == "svg" and entry.get("file"):
-        inputs["svg"] = entry["file"]
-    return inputs
+# Helpers (sim_config, sim_inputs, SIM_PATHS) are in sim_helpers.smk.
 
 
 rule simulate:

@@ -1,0 +1,36 @@
+# Helpers of workflow/rules/sim.smk (kept apart: Snakemake's lint wants functions and rules in
+# different files).
+
+import json
+from pathlib import Path
+
+SIM_PATHS = [p["name"] for p in config.get("paths", [])]
+SIM_MODES = ["object", "hand"]
+SIM_VARIANTS = ["rich", "norich"]
+
+
+def _sim_path_entry(name):
+    for p in config.get("paths", []):
+        if p["name"] == name:
+            return p
+    raise WorkflowError(f"path {name!r} is not in the config's paths: {', '.join(SIM_PATHS)}")
+
+
+def sim_config(wildcards):
+    """The simulate stage's blocks with `paths` cut down to this job's path, so that editing
+    one path reruns only its simulations."""
+    data = json.loads(stage_config("simulate"))
+    data["paths"] = [p for p in data["paths"] if p["name"] == wildcards.path]
+    return json.dumps(data, sort_keys=True)
+
+
+def sim_inputs(wildcards):
+    inputs = {
+        "hand": config["hand"]["description"],
+        "registration": rules.workspace.output.registration,
+        "grasp": rules.grasp.output.summary,
+    }
+    entry = _sim_path_entry(wildcards.path)
+    if entry.get("kind") == "svg" and entry.get("file"):
+        inputs["svg"] = entry["file"]
+    return inputs
