@@ -5,7 +5,7 @@ fast; then hand mode when asked for), four panels as in the paper:
 
 (a) the desired path in paper coordinates [mm] (solid while the pen is down, dotted on
     pen-up moves) and the drawn path of the RICH run: the actual tip projected onto the
-    paper frame, drawn only where the tip touches the paper (height above the paper plane
+    paper frame, drawn only while the pen is down and the tip touches the paper (height above the paper plane
     through the registered tip at most ``TOUCH_MM``) — the ink;
 (b), (c) fingertip-force magnitudes ``f1..f3`` over time without and with RICH (same y
     scale);
@@ -79,7 +79,7 @@ def figure_data(sim_dir: Path, frame, modes: Sequence[str] = ("object",), touch_
         des = (rich[des_cols].to_numpy() - frame.origin) @ Rw * 1e3
         tip = rich[["tip_x", "tip_y", "tip_z"]].to_numpy()
         local = (tip - frame.origin) @ Rw * 1e3             # paper x, y, height [mm]
-        ink = local[:, 2] <= touch_mm
+        ink = (local[:, 2] <= touch_mm) & rich["pen_down"].astype(bool).to_numpy()
         out = pd.DataFrame({
             "mode": mode, "t": t,
             "des_x_mm": des[:, 0], "des_y_mm": des[:, 1],
