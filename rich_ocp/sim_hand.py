@@ -108,6 +108,9 @@ class HandModeConfig:
     lost_contact_s: float = 0.05      # s, < 2 fingertips in contact this long = dropped
     slip_mm: float = 5.0              # contact-point drift on the pen [mm] that counts as slip
     ref_filter_hz: float = 30.0       # low-pass of the IK posture's finite differences
+    null_gain: float = 0.01           # per-step pull of the IK posture towards the grasp posture (null space)
+    noslip_iterations: int = 0        # MuJoCo noslip post-solver iterations (0: off)
+    link_contact_N: float = 0.05      # force on a non-fingertip hand geom counted as a link contact
     record_hz: float = 50.0           # qpos snapshots per second for rendering (0: none)
 
     def __post_init__(self) -> None:
@@ -151,6 +154,7 @@ class HandScene:
         self.desc, self.reg, self.hc = desc, reg, hc
         self.fingers = tuple(reg["fingers"])
         spec = build_spec(desc, _scene_options(reg, gravity_vec, hc, mu))
+        spec.option.noslip_iterations = int(hc.noslip_iterations)
         for j in spec.joints:
             if j.name != "pen_free":
                 j.armature = hc.armature
@@ -232,7 +236,7 @@ def csv_columns() -> list[str]:
     cols += [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["f1", "f2", "f3"]
     cols += [f"fm{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["fm1", "fm2", "fm3"]
     cols += ["d", "lp_status"] + [f"tau{k}" for k in range(12)]
-    cols += ["slip1", "slip2", "slip3", "n_contacts"]
+    cols += ["slip1", "slip2", "slip3", "drift1", "drift2", "drift3", "n_contacts", "link_force"]
     return cols
 
 
@@ -247,14 +251,162 @@ class HandRun:
     scene: HandScene = field(repr=False, default=None)
 
 
+class _ContactReader:
+    """Vectorised reading of the pen's contacts after a MuJoCo step (no per-contact Python
+    loop for elliptic cones): per writing finger the force-weighted contact point on the pen
+    (all geoms of the distal body), the measured force on the pen, the relative sliding
+    velocity (fingertip material point minus pen material point at the contact, tangential
+    part, world frame), the palm (internal-link) force on the pen and the largest force on
+    any other hand geom ("link contact": distal capsule, proximal links, palm box)."""
+
+    def __init__(self, sc: HandScene):
+        import mujoco
+
+        m = sc.model
+        self.mj, self.m, self.sc = mujoco, m, sc
+        self.elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
+        self.pen = sc.pen_geom
+        self.role = np.full(m.ngeom, -1, dtype=int)     # 0..2 finger (distal body), 3 palm, 4 link
+        hand_bodies = {m.geom_bodyid[g] for g in range(m.ngeom)
+                       if m.geom_bodyid[g] not in (0, sc.pen_body)}
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] in hand_bodies:
+                self.role[g] = 4
+        for i, b in enumerate(sc.distal_body):
+            self.role[m.geom_bodyid == b] = i
+        self.role[sc.internal_geom] = 3
+        self.tip_geom = np.array([m.geom(f"{f}_tip").id for f in sc.fingers])
+        self.is_tip = np.zeros(m.ngeom, bool)
+        self.is_tip[self.tip_geom] = True
+        self.rootid = m.body_rootid.copy()
+        self.bodyid = m.geom_bodyid.copy()
+        self._fc = np.zeros(6)
+        self._ar3 = np.arange(3)
+        self.role_l = self.role.tolist()
+        self.is_tip_l = self.is_tip.tolist()
+        self.bodyid_l = self.bodyid.tolist()
+        self.rootid_l = self.rootid.tolist()
+        self.pen_body = int(sc.pen_body)
+        self.pen_root = int(self.rootid[sc.pen_body])
+
+    def read(self, d, x, Rm, last_cont_pen):
+        """-> pts (3,3), fm (3,3), have (3,) bool, palm (3,), v_slide (3,3), link_N.
+
+        Plain Python over the few pen contacts: faster than numpy on arrays this small."""
+        pts = [[0.0, 0.0, 0.0] for _ in range(3)]
+        vs = [[0.0, 0.0, 0.0] for _ in range(3)]
+        fm = [[0.0, 0.0, 0.0] for _ in range(3)]
+        wsum = [0.0, 0.0, 0.0]
+        palm = [0.0, 0.0, 0.0]
+        link_n = 0.0
+        nc = d.ncon
+        if nc:
+            con = d.contact
+            geom = con.geom.tolist()
+            adr = con.efc_address.tolist()
+            pen, role, is_tip, bodyid, rootid = self.pen, self.role_l, self.is_tip_l, self.bodyid_l, self.rootid_l
+            efc = d.efc_force
+            cvel, sub = d.cvel, d.subtree_com
+            frames = pos_all = dims = None
+            vp = None
+            for c in range(nc):
+                g1, g2 = geom[c]
+                if g2 == pen:
+                    other, sgn = g1, 1.0
+                elif g1 == pen:
+                    other, sgn = g2, -1.0
+                else:
+                    continue
+                ro = role[other]
+                a = adr[c]
+                if ro < 0 or a < 0:
+                    continue
+                if frames is None:
+                    frames, pos_all, dims = con.frame.tolist(), con.pos.tolist(), con.dim.tolist()
+                fr = frames[c]
+                if self.elliptic:
+                    fn = float(efc[a])
+                    if dims[c] >= 3:
+                        f1, f2 = float(efc[a + 1]), float(efc[a + 2])
+                    else:
+                        f1 = f2 = 0.0
+                else:
+                    self.mj.mj_contactForce(self.m, d, c, self._fc)
+                    fn, f1, f2 = float(self._fc[0]), float(self._fc[1]), float(self._fc[2])
+                # force on geom2 in world coordinates (frame rows: normal, tangent 1, tangent 2)
+                s = sgn
+                fpx = s * (fr[0] * fn + fr[3] * f1 + fr[6] * f2)
+                fpy = s * (fr[1] * fn + fr[4] * f1 + fr[7] * f2)
+                fpz = s * (fr[2] * fn + fr[5] * f1 + fr[8] * f2)
+                if ro == 3:
+                    palm[0] += fpx
+                    palm[1] += fpy
+                    palm[2] += fpz
+                    continue
+                if ro == 4 or not is_tip[other]:
+                    if fn > link_n:
+                        link_n = fn
+                    if ro == 4:
+                        continue
+                px, py, pz = pos_all[c]
+                # sliding velocity: the hand's material point minus the pen's at the contact
+                bh = bodyid[other]
+                w0, w1, w2, u0, u1, u2 = cvel[bh].tolist()
+                o0, o1, o2 = sub[rootid[bh]].tolist()
+                rx, ry, rz = px - o0, py - o1, pz - o2
+                vx = u0 + w1 * rz - w2 * ry
+                vy = u1 + w2 * rx - w0 * rz
+                vz = u2 + w0 * ry - w1 * rx
+                if vp is None:
+                    vp = cvel[self.pen_body].tolist() + sub[self.pen_root].tolist()
+                P0, P1, P2, U0, U1, U2, Q0, Q1, Q2 = vp
+                rx, ry, rz = px - Q0, py - Q1, pz - Q2
+                vx -= U0 + P1 * rz - P2 * ry
+                vy -= U1 + P2 * rx - P0 * rz
+                vz -= U2 + P0 * ry - P1 * rx
+                vn = vx * fr[0] + vy * fr[1] + vz * fr[2]
+                vx, vy, vz = vx - vn * fr[0], vy - vn * fr[1], vz - vn * fr[2]
+                w = fn if fn > 1e-9 else 1e-9
+                p_i, v_i, f_i = pts[ro], vs[ro], fm[ro]
+                p_i[0] += w * px
+                p_i[1] += w * py
+                p_i[2] += w * pz
+                v_i[0] += w * vx
+                v_i[1] += w * vy
+                v_i[2] += w * vz
+                f_i[0] += fpx
+                f_i[1] += fpy
+                f_i[2] += fpz
+                wsum[ro] += w
+        have = np.array([w > 0 for w in wsum])
+        P = np.array(pts)
+        V = np.array(vs)
+        for i in range(3):
+            if wsum[i] > 0:
+                P[i] /= wsum[i]
+                V[i] /= wsum[i]
+                last_cont_pen[i] = (P[i] - x) @ Rm
+            else:
+                P[i] = x + Rm @ last_cont_pen[i]
+        return P, np.array(fm), have, np.array(palm), V, link_n
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross costs ~40 µs on tiny arrays)."""
+    return a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
+
+
+_I1, _I2 = [1, 2, 0], [2, 0, 1]
+
+
 def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = True,
                   grasp: dict | None = None, hc: HandModeConfig = HandModeConfig(),
                   gravity_vec=None, progress: Callable[[float], None] | None = None,
                   zero_grip: bool = False) -> HandRun:
     """Simulate the hand writing ``plan`` (a :class:`rich_ocp.paths.PathPlan` sampled at
     ``hc.control_dt``). ``cfg`` provides ``friction`` (mu, c_max), ``paper`` (normal force,
-    friction, gravity) and optionally ``wrench``. ``zero_grip`` zeroes the LP's finger
-    forces (a deliberate failure, for tests of the failure detection)."""
+    friction, gravity) and ``wrench``. ``zero_grip`` zeroes the LP's finger forces (a
+    deliberate failure, for tests of the failure detection)."""
     import mujoco
     import pandas as pd
 
@@ -269,6 +421,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     m = sc.model
     d = mujoco.MjData(m)
     d_ik = mujoco.MjData(m)
+    reader = _ContactReader(sc)
 
     # ---- initial state: the pen in the pose map's pose at the plan's first tip point (the
     # registered pose moved rigidly so that the tip is on the paper at the start point), the
@@ -296,6 +449,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com_start
     d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
     mujoco.mj_forward(m, d)
+    d_ik.qpos[:] = d.qpos
     xpen, Rpen = d.xpos[sc.pen_body].copy(), d.xmat[sc.pen_body].reshape(3, 3).copy()
     # grasp points and sphere centres in the pen frame (the posture reference follows the pen)
     cont_pen = (contacts0 - xpen) @ Rpen
@@ -312,14 +466,22 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     ddq_ref = np.zeros(12)
     alpha_f = 1.0 - math.exp(-2 * math.pi * hc.ref_filter_hz * dt)
     jacp = np.zeros((3, m.nv))
-    jac_ik = np.zeros((3, m.nv))
-    fc = np.zeros(6)
-    Mfull = np.zeros((m.nv, m.nv))
-    ix = np.ix_(sc.dadr, sc.dadr)
+    Jik = np.zeros((3, 3, 4))
+    eye3 = 1e-6 * np.eye(3)
+    rhs = np.zeros((3, 3, 5))
+    acc_v, Macc, qfrc = np.zeros(m.nv), np.zeros(m.nv), np.zeros(m.nv)
+    qadr, dadr = sc.qadr, sc.dadr
+    dsl = [slice(int(sc.dadr[4 * i]), int(sc.dadr[4 * i]) + 4) for i in range(3)]
+    assert all(np.array_equal(np.arange(s.start, s.stop), sc.dadr[4 * i:4 * i + 4]) for i, s in enumerate(dsl))
+    kp, kd, null_gain, inv_dt = float(hc.kp), float(hc.kd), float(hc.null_gain), 1.0 / hc.control_dt
+    tip_site = [int(s) for s in sc.tip_site]
+    distal = [int(b) for b in sc.distal_body]
+    l_c = pm.pen.l_c
     n_settle = int(round(hc.settle_s / dt))
     n_ramp = max(1, int(round(hc.grip_ramp_s / dt)))
     N = len(plan.t)
     cols = csv_columns()
+    ci = {c: j for j, c in enumerate(cols)}
     out = np.full((N, len(cols)), np.nan)
     status_col = np.empty(N, dtype=object)
     rich_act = np.zeros(N, dtype=bool)
@@ -330,152 +492,177 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     lost_steps = 0
     lost_max = int(round(hc.lost_contact_s / dt))
     drift_ref = None
+    slide = np.zeros((3, 3))          # net sliding displacement of each fingertip on the pen (pen frame)
     counts = {"optimal": 0, "relaxed": 0, "fallback": 0, "failed": 0}
-    max_slip = 0.0
-    t_wall0 = time.perf_counter()
+    max_slip = max_drift = 0.0
+    link_steps, link_max = 0, 0.0
+    tsplit = np.zeros(5)              # contacts, controller, IK + torques, physics, log + checks
+    pc = time.thread_time               # CPU time of this thread: robust to other load on a shared machine
+    t_wall0, t_cpu0 = time.perf_counter(), time.process_time()
     k_done = 0
-
-    def contacts_now(x, Rm):
-        """Actual fingertip contact points (3,3), measured forces on the pen (3,3), flags,
-        palm force on the pen (3,)."""
-        pts = np.zeros((3, 3))
-        wsum = np.zeros(3)
-        fm = np.zeros((3, 3))
-        palm = np.zeros(3)
-        nc = d.ncon
-        if nc:
-            geom = d.contact.geom
-            for c in range(nc):
-                g1, g2 = int(geom[c, 0]), int(geom[c, 1])
-                if g1 == sc.pen_geom or g2 == sc.pen_geom:
-                    other = g2 if g1 == sc.pen_geom else g1
-                    fi = sc.geom_finger[other]
-                    if fi < 0 and other != sc.internal_geom:
-                        continue
-                    mujoco.mj_contactForce(m, d, c, fc)
-                    fw = d.contact.frame[c].reshape(3, 3).T @ fc[:3]   # on geom2
-                    f_on_pen = fw if g2 == sc.pen_geom else -fw
-                    if other == sc.internal_geom:
-                        palm += f_on_pen
-                        continue
-                    w = max(fc[0], 1e-9)
-                    pts[fi] += w * d.contact.pos[c]
-                    wsum[fi] += w
-                    fm[fi] += f_on_pen
-        have = wsum > 0
-        for i in range(3):
-            if have[i]:
-                pts[i] /= wsum[i]
-                last_cont_pen[i] = (pts[i] - x) @ Rm
-            else:
-                pts[i] = x + Rm @ last_cont_pen[i]
-        return pts, fm, have, palm
-
+    tau_lim = sc.tau_limit
+    warn_badqacc = mujoco.mjtWarning.mjWARN_BADQACC
+    k = 0
     k_total = n_settle + N
     for k in range(k_total):
+        t0 = pc()
         writing = k >= n_settle
         kp_ = k - n_settle
         if writing:
             p_des, v_des, a_des, pen_down = plan.pos[kp_], plan.vel[kp_], plan.acc[kp_], bool(plan.pen_down[kp_])
         else:
-            p_des, v_des, a_des, pen_down = plan.pos[0], np.zeros(3), np.zeros(3), bool(plan.pen_down[0])
+            p_des, v_des, a_des, pen_down = plan.pos[0], _Z3, _Z3, bool(plan.pen_down[0])
         x = d.xpos[sc.pen_body].copy()
         Rm = d.xmat[sc.pen_body].reshape(3, 3).copy()
         v_o = d.qvel[sc.pen_dadr:sc.pen_dadr + 3].copy()
         omega = Rm @ d.qvel[sc.pen_dadr + 3:sc.pen_dadr + 6]    # free joint: local angular velocity
-        pts, fm, have, palm = contacts_now(x, Rm)
+        pts, fm, have, palm, vsl, link_n = reader.read(d, x, Rm, last_cont_pen)
+        t1 = pc()
         ctrl.c_local = (pts - x) @ Rm
         sr = ctrl.step(plan.t[kp_] if writing else 0.0, p_des, v_des, a_des, pen_down, x, Rm, v_o, omega)
-        if writing:
-            counts[sr.lp_status] = counts.get(sr.lp_status, 0) + 1
+        t2 = pc()
         ramp = min(1.0, (k + 1) / n_ramp)
         f = sr.f.reshape(3, 3) * (0.0 if zero_grip else ramp)
         # ---- posture reference: the sphere centres carried with the *desired* pen pose (pose
         # map at the desired tip; following the actual pose instead leaves the pen-finger system
-        # without stiffness and the squeeze runs away), one damped Gauss-Newton step
+        # without stiffness and the squeeze runs away): one damped least-squares step from the
+        # previous reference, plus a pull towards the grasp posture in the finger's null space
         R_des = sr.tip_des_pose_R
-        targets = (np.asarray(p_des) + pm.pen.l_c * R_des[:, 2]) + cent_pen @ R_des.T
-        d_ik.qpos[:] = d.qpos
+        targets = (p_des + l_c * R_des[:, 2]) + cent_pen @ R_des.T
         d_ik.qpos[sc.qadr] = q_ref
         mujoco.mj_kinematics(m, d_ik)
         mujoco.mj_comPos(m, d_ik)
-        q_new = q_ref.copy()
         for i in range(3):
-            e = targets[i] - d_ik.site_xpos[sc.tip_site[i]]
-            mujoco.mj_jacSite(m, d_ik, jac_ik, None, int(sc.tip_site[i]))
-            J = jac_ik[:, sc.dadr[4 * i:4 * i + 4]]
-            JJt = J @ J.T + 1e-6 * np.eye(3)
-            q_new[4 * i:4 * i + 4] += J.T @ np.linalg.solve(JJt, e)
-        q_new = np.clip(q_new, lo, hi)
-        dq_new = (q_new - q_ref) / dt
+            mujoco.mj_jacSite(m, d_ik, jacp, None, tip_site[i])
+            Jik[i] = jacp[:, dsl[i]]
+        rhs[:, :, 0] = targets - d_ik.site_xpos[sc.tip_site]
+        rhs[:, :, 1:] = Jik
+        X = np.linalg.solve(Jik @ Jik.transpose(0, 2, 1) + eye3, rhs)   # (J Jᵀ + λI)⁻¹ [e | J]
+        JtX = Jik.transpose(0, 2, 1) @ X                               # [J⁺e | J⁺J]
+        dq = JtX[:, :, 0]
+        if null_gain > 0:
+            u = (null_gain * (q0 - q_ref)).reshape(3, 4, 1)
+            dq += (u - JtX[:, :, 1:] @ u)[:, :, 0]                       # (I − J⁺J) u
+        q_new = np.minimum(np.maximum(q_ref + dq.ravel(), lo), hi)
+        dq_new = (q_new - q_ref) * inv_dt
         dq_f = dq_ref + alpha_f * (dq_new - dq_ref)
-        ddq_ref = ddq_ref + alpha_f * ((dq_f - dq_ref) / dt - ddq_ref)
+        ddq_ref += alpha_f * ((dq_f - dq_ref) * inv_dt - ddq_ref)
         dq_ref, q_ref = dq_f, q_new
-        # ---- torques
-        mujoco.mj_fullM(m, d, Mfull)
-        q = d.qpos[sc.qadr]
-        dq = d.qvel[sc.dadr]
-        tau = d.qfrc_bias[sc.dadr] + Mfull[ix] @ ddq_ref + hc.kp * (q_ref - q) + hc.kd * (dq_ref - dq)
+        # ---- torques: J_cᵀ f at the actual contact points + bias + M q̈_ref + PD
+        acc_v[dadr] = ddq_ref
+        mujoco.mj_mulM(m, d, Macc, acc_v)
+        qfrc[:] = d.qfrc_bias
+        qfrc += Macc
         for i in range(3):
-            mujoco.mj_jac(m, d, jacp, None, pts[i], int(sc.distal_body[i]))
-            tau[4 * i:4 * i + 4] += jacp[:, sc.dadr[4 * i:4 * i + 4]].T @ f[i]
-        tau_c = np.clip(tau, -sc.tau_limit, sc.tau_limit)
-        if np.any(tau_c != tau) and writing:
+            mujoco.mj_applyFT(m, d, f[i], _Z3, pts[i], distal[i], qfrc)
+        tau = qfrc[dadr] + kp * (q_ref - d.qpos[qadr]) + kd * (dq_ref - d.qvel[dadr])
+        tau_c = np.minimum(np.maximum(tau, -tau_lim), tau_lim)
+        if writing and (tau_c != tau).any():
             n_clipped += 1
         d.ctrl[sc.act] = tau_c
-        d.ctrl[sc.ring_act] = (d.qfrc_bias[sc.ring_dadr] + hc.kp * (ring_q - d.qpos[sc.ring_qadr])
-                               - hc.kd * d.qvel[sc.ring_dadr])
-        # ---- log (state at the start of the step, commands of this step)
+        d.ctrl[sc.ring_act] = (d.qfrc_bias[sc.ring_dadr] + kp * (ring_q - d.qpos[sc.ring_qadr])
+                               - kd * d.qvel[sc.ring_dadr])
+        t3 = pc()
+        # ---- slip: net sliding of each fingertip on the pen since the end of settling (pen frame)
         tip = d.site_xpos[sc.pen_tip_site].copy()
-        slip = np.linalg.norm(((pts - x) @ Rm) - drift_ref, axis=1) * 1e3 if drift_ref is not None else np.zeros(3)
+        if drift_ref is not None:
+            slide += (vsl @ Rm) * (dt * have[:, None])
+            slip = np.sqrt((slide * slide).sum(axis=1)) * 1e3
+            dr = ctrl.c_local - drift_ref
+            drift = np.sqrt((dr * dr).sum(axis=1)) * 1e3
+        else:
+            slip = drift = _Z3
+        # ---- log (state at the start of the step, commands of this step)
         if writing:
-            xi_meas = float(-(sr.x_o @ palm))
-            row = np.concatenate([
-                [plan.t[kp_]], p_des, tip, [float(pen_down)], pts.ravel(), x, sr.w_d,
-                [sr.xi_pred, xi_meas], f.ravel(), np.linalg.norm(f, axis=1), fm.ravel(),
-                np.linalg.norm(fm, axis=1), [sr.d, np.nan], tau_c, slip, [float(have.sum())]])
-            out[kp_] = row
+            o = out[kp_]
+            o[0] = plan.t[kp_]
+            o[1:4] = p_des
+            o[4:7] = tip
+            o[7] = pen_down
+            o[8:17] = pts.ravel()
+            o[17:20] = x
+            o[20:26] = sr.w_d
+            o[26] = sr.xi_pred
+            o[27] = -(sr.x_o @ palm)
+            o[28:37] = f.ravel()
+            o[37:40] = np.sqrt((f * f).sum(axis=1))
+            o[40:49] = fm.ravel()
+            o[49:52] = np.sqrt((fm * fm).sum(axis=1))
+            o[52] = sr.d
+            o[54:66] = tau_c
+            o[66:69] = slip
+            o[69:72] = drift
+            o[72] = have.sum()
+            o[73] = link_n
             status_col[kp_] = sr.lp_status
+            counts[sr.lp_status] = counts.get(sr.lp_status, 0) + 1
             rich_act[kp_] = sr.rich_active
             if rec_every and kp_ % rec_every == 0:
                 frames_t.append(plan.t[kp_])
                 frames_q.append(d.qpos.copy())
-            max_slip = max(max_slip, float(slip.max()))
+            if slip.max() > max_slip:
+                max_slip = float(slip.max())
+            if drift.max() > max_drift:
+                max_drift = float(drift.max())
+            if link_n > hc.link_contact_N:
+                link_steps += 1
+            if link_n > link_max:
+                link_max = link_n
             k_done = kp_ + 1
-        elif k == n_settle - 1:
-            pass
         # ---- failure detection
-        err_mm = float(np.linalg.norm(tip - p_des)) * 1e3
+        err_mm = math.sqrt(float(((tip - p_des) ** 2).sum())) * 1e3
         lost_steps = lost_steps + 1 if have.sum() < 2 else 0
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(tau))):
+        if not (np.isfinite(d.qpos).all() and np.isfinite(tau).all()):
             status, reason = "unstable", "non-finite state or torque"
-        elif d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        elif d.warning[warn_badqacc].number > 0:
             status, reason = "unstable", "MuJoCo reported an unstable acceleration (bad qacc)"
         elif err_mm > hc.drop_mm:
             status, reason = "dropped", f"tip error {err_mm:.1f} mm > drop_mm {hc.drop_mm:g}"
         elif lost_steps > lost_max:
             status, reason = "dropped", f"fewer than 2 fingertips on the pen for > {hc.lost_contact_s:g} s"
         elif writing and slip.max() > hc.slip_mm:
-            status, reason = "slip", f"fingertip {int(np.argmax(slip)) + 1} slid {slip.max():.1f} mm on the pen > slip_mm {hc.slip_mm:g}"
+            status, reason = ("slip", f"fingertip {int(np.argmax(slip)) + 1} slid {slip.max():.1f} mm "
+                                      f"on the pen > slip_mm {hc.slip_mm:g}")
+        t4 = pc()
+        tsplit[0] += t1 - t0
+        tsplit[1] += t2 - t1
+        tsplit[2] += t3 - t2
+        tsplit[4] += t4 - t3
         if status != "ok":
             t_fail = (kp_ * dt) if writing else -(n_settle - k) * dt
             reason = f"{reason} at t = {t_fail:.3f} s"
             break
         for _ in range(n_sub):
             mujoco.mj_step(m, d)
+        tsplit[3] += pc() - t4
         if k == n_settle - 1 or (n_settle == 0 and k == 0 and drift_ref is None):
             xs, Rs = d.xpos[sc.pen_body].copy(), d.xmat[sc.pen_body].reshape(3, 3).copy()
-            pts_s, _, have_s, _ = contacts_now(xs, Rs)
-            drift_ref = (pts_s - xs) @ Rs
+            reader.read(d, xs, Rs, last_cont_pen)
+            drift_ref = last_cont_pen.copy()
         if progress is not None and writing and kp_ % 200 == 0:
             progress(kp_ / max(1, N - 1))
     wall = time.perf_counter() - t_wall0
+    cpu = time.process_time() - t_cpu0
     df = pd.DataFrame(out[:k_done], columns=cols)
     df["lp_status"] = status_col[:k_done]
-    sim_time = (k_done + min(k + 1, n_settle)) * dt
+    n_steps = k + 1
+    sim_time = (k_done + min(n_steps, n_settle)) * dt
+    extra = {
+        "max_contact_drift_mm": float(max_drift),
+        "link_contact_steps": int(link_steps),
+        "link_contact_max_N": float(link_max),
+        "cpu_time_s": float(cpu),
+        "real_time_factor_cpu": float(sim_time / cpu) if cpu > 0 else float("nan"),
+        "time_split_us": {name: float(v / max(1, n_steps) * 1e6) for name, v in
+                          zip(("contacts", "controller", "ik_torques", "physics", "log_checks"), tsplit)},
+    }
     summary = _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich,
                        rich_act[:k_done])
+    summary.update(extra)
     return HandRun(df, summary, np.asarray(frames_t), np.asarray(frames_q), sc)
+
+
+_Z3 = np.zeros(3)
 
 
 def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich,
