@@ -82,6 +82,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
   drop_axis_mm: 3.0     # mm: pen axis this far from the pivot counts as dropped
   palm_gap_mm: 0.5      # mm: pen surface this far from the internal link = no palm contact
   palm_loss_s: 0.2      # s: palm contact lost this long counts as a drop
+  object_hand: false    # object mode: keep the non-colliding hand in the model (for renders); false is faster
   object_torques: ik    # ik (J^T f at an IK posture following the pen) | zero
 
 writing:                # timing and limits of all paths (rich_ocp/paths.py WritingConfig)

@@ -411,6 +411,10 @@ class SimConfig:
     palm_gap_mm: float = param(0.5, "pen surface this far from the internal link = no palm contact", unit="mm",
                                range="(0, 50]")
     palm_loss_s: float = param(0.2, "palm contact lost this long counts as a drop", unit="s", range="(0, 60]")
+    object_hand: bool = param(
+        False, "object mode: keep the (non-colliding) hand in the MuJoCo model, posed at the IK posture, for "
+        "renders (false: palm, pen and paper only, faster)"
+    )
     object_torques: Literal["ik", "zero"] = param(
         "ik", "object mode tau: J^T f at an IK posture that follows the pen (one Gauss-Newton step per control "
         "step), or zeros"

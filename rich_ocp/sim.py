@@ -40,11 +40,13 @@ first point (rows not logged), then the plan runs; row ``k`` is at plan time ``t
 
 Torques (``tau0..tau11``): with ``sim.object_torques: ik`` (default), ``τ = Jᵀ f`` at an
 IK posture that follows the pen: the fingertip-sphere centres at ``p_i + r_tip e_r``
-(``e_r`` the outward pen normal at the contact), one damped Gauss–Newton step per control
-step every `IK_EVERY` (50) control steps from the previous posture (joint limits clipped), Jacobians from ``mj_jacSite`` on a
-scratch ``MjData``; the fingers of the simulated model are set to that posture (they do
-not touch anything). ``zero`` logs zeros. Measured fingertip forces ``fm*`` are NaN (no
-fingertip contacts in object mode).
+(``e_r`` the outward pen normal at the contact), one damped Gauss–Newton step every
+`IK_EVERY` (50) control steps from the previous posture (joint limits clipped), Jacobians
+from ``mj_jacSite`` on a separate hand-only model (between updates the last Jacobians are
+used). ``zero`` logs zeros. The object-mode model itself holds only the palm, the pen and
+the paper (``sim.object_hand: false``, faster); with ``true`` it also has the hand, its
+non-colliding, gravity-compensated fingers set to the IK posture (for renders). Measured
+fingertip forces ``fm*`` are NaN (no fingertip contacts in object mode).
 
 Failure detection (the run stops at the first failure; ``summary['status']`` is not
 ``'ok'``, ``summary['status_code']`` non-zero and the CLI exits with status 3):
@@ -155,9 +157,15 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
         if g.name in ("internal_link", "pen_body", "pen_tip_geom", "paper"):
             g.solref = [s.contact_timeconst, 1.0]
             g.solimp = solimp
-    for b in spec.bodies:
-        if b.name.split("_link")[0] in FINGER_NAMES:
-            b.gravcomp = 1.0                          # the (non-colliding) fingers do not sag
+    if s.object_hand:
+        for b in spec.bodies:
+            if b.name.split("_link")[0] in FINGER_NAMES:
+                b.gravcomp = 1.0                      # the (non-colliding) fingers do not sag
+    else:                                             # pen, palm and paper only (faster)
+        for a in list(spec.actuators):
+            spec.delete(a)
+        for f in FINGER_NAMES:
+            spec.delete(spec.body(f"{f}_link1"))
     if not s.palm_friction:
         spec.geom("internal_link").condim = 1
         spec.geom("pen_body").condim = 1
@@ -173,7 +181,8 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
         pen_geom=m.geom("pen_body").id, pen_tip_geom=m.geom("pen_tip_geom").id,
         internal_geom=m.geom("internal_link").id, paper_geom=m.geom("paper").id,
         paper_origin=origin, paper_normal=n, tip_radius=pen.tip_radius,
-        hand_qadr=joint_qpos_adr(m, desc, fingers), hand_dadr=joint_dof_adr(m, desc, fingers),
+        hand_qadr=joint_qpos_adr(m, desc, fingers) if s.object_hand else np.zeros(0, int),
+        hand_dadr=joint_dof_adr(m, desc, fingers) if s.object_hand else np.zeros(0, int),
     )
 
 
@@ -250,15 +259,16 @@ class _IKTracker:
     """Posture whose fingertip-sphere centres follow the contacts (one damped Gauss–Newton
     step per call), with the Jacobians at that posture."""
 
-    def __init__(self, scene: ObjectScene, desc, fingers, q0, lam: float = 1e-3):
+    def __init__(self, desc, fingers, q0, lam: float = 1e-3):
         import mujoco
 
         from rich_ocp.controller import TipJacobians
+        from rich_ocp.hand import build_spec, joint_qpos_adr
 
         self.mj = mujoco
-        self.m = scene.model
+        self.m = build_spec(desc).compile()                    # the hand alone
         self.d = mujoco.MjData(self.m)
-        self.qadr = scene.hand_qadr
+        self.qadr = joint_qpos_adr(self.m, desc, fingers)
         self.q = np.asarray(q0, float).reshape(12).copy()
         self.jac = TipJacobians(self.m, desc, fingers)
         self.sites = self.jac.sites
@@ -332,8 +342,9 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
         v = v - np.outer(v @ z0, z0)
         centres = contacts0 + desc.tip_radius * v / np.linalg.norm(v, axis=1, keepdims=True)
         q0 = np.concatenate([ik_tip(desc, f, centres[i], q_guess[i])[0] for i, f in enumerate(fingers)])
-        ik = _IKTracker(scene, desc, fingers, q0)
-        d.qpos[scene.hand_qadr] = q0
+        ik = _IKTracker(desc, fingers, q0)
+        if scene.hand_qadr.size:
+            d.qpos[scene.hand_qadr] = q0
     mujoco.mj_forward(m, d)
     R0 = d.xmat[scene.pen_body].reshape(3, 3).copy()
     if np.abs(R0 - pen.R0).max() > 1e-9:
@@ -346,7 +357,8 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
     d.qpos[scene.pen_qadr + 3:scene.pen_qadr + 7] = quat
     if ik is not None:
         ik(p_start + ctrl.c_local @ R_start.T, p_start, R_start[:, 2], iters=50)
-        d.qpos[scene.hand_qadr] = ik.q
+        if scene.hand_qadr.size:
+            d.qpos[scene.hand_qadr] = ik.q
     mujoco.mj_forward(m, d)
 
     pq, pv = scene.pen_qadr, scene.pen_dadr
@@ -444,7 +456,7 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
             Mtot = Mtot + cross3(r_oe, ft)
         d.xfrc_applied[scene.pen_body, :3] = Ftot
         d.xfrc_applied[scene.pen_body, 3:] = Mtot
-        if J is not None and jac_new:
+        if jac_new and scene.hand_qadr.size:
             d.qpos[scene.hand_qadr] = ik.q                    # the drawn fingers follow the IK
             d.qvel[scene.hand_dadr] = 0.0
         Fpalm = np.zeros(3)
@@ -480,7 +492,7 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
             if progress is not None and k % 100 == 99:
                 progress(100)
         # failure detection
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
             failure, reason = "unstable", f"non-finite state at t = {t:.3f} s"
         elif d.warning.number[warn_ids].any():
             bad = [w for w, i in zip(_WARN_FATAL, warn_ids) if d.warning.number[i] > 0]
