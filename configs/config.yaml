@@ -84,6 +84,26 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
   palm_loss_s: 0.2      # s: palm contact lost this long counts as a drop
   object_hand: false    # object mode: keep the non-colliding hand in the model (for renders); false is faster
   object_torques: ik    # ik (J^T f at an IK posture following the pen) | zero
+  hand:                 # hand mode (rich_ocp/sim_hand.py): the hand holds the pen through real contacts
+    impratio: 100.0     # [1, 1000]: friction/normal impedance ratio; MuJoCo's soft-friction creep ~ 1/impratio
+    cone: elliptic      # elliptic | pyramidal
+    contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of fingertip/palm/paper contacts (>= 2 physics_dt)
+    contact_dampratio: 1.0     # (0, 10]: solref damping ratio
+    noslip_iterations: 0       # int, [0, 100]: MuJoCo noslip iterations (0: off)
+    armature: 0.001     # kg m^2, [0, 1]: finger-joint armature (reflected motor inertia)
+    damping: 0.01       # N m s/rad, [0, 10]: finger-joint damping
+    kp: 2.0             # N m/rad: joint PD stiffness towards the IK posture that follows the pen
+    kd: 0.05            # N m s/rad: joint PD damping
+    null_gain: 0.01     # [0, 1]: per-step pull of the IK posture towards the grasp posture (null space)
+    ring_q: [0.0, 1.3, 1.3, 1.2]   # rad: curled ring finger
+    settle_s: 0.3       # s, [0, 5]: hold the first tip position before the plan starts
+    grip_ramp_s: 0.2    # s, [0, 5]: ramp of the finger forces from 0
+    drop_mm: 10.0       # mm: tip error that counts as a dropped pen
+    lost_contact_s: 0.05       # s: < 2 fingertips on the pen this long = dropped
+    slip_mm: 5.0        # mm: net sliding of a fingertip on the pen that counts as slip
+    link_contact_N: 0.05       # N: force on a non-fingertip hand geom counted as a link contact
+    ref_filter_hz: 30.0 # Hz: low-pass of the IK posture's derivatives
+    record_hz: 50.0     # Hz, [0, 1000]: qpos snapshots for rendering (0: none)
 
 writing:                # timing and limits of all paths (rich_ocp/paths.py WritingConfig)
   max_speed_mm_s: 20.0  # mm/s: maximum tip speed while writing

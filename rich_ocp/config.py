@@ -372,6 +372,50 @@ class WrenchConfig:
 
 
 @block
+class SimHandConfig:
+    """Hand mode of the writing simulation (rich_ocp/sim_hand.py): contact model, finger joints, posture
+    control, failure detection."""
+
+    impratio: float = param(
+        100.0, "friction-to-normal impedance ratio of the contacts: MuJoCo's soft friction lets a squeezed pen "
+        "creep along the fingertips at a rate ~1/impratio (0.46 mm/s at 10, 0.05 mm/s at 100, static hold)",
+        range="[1, 1000]")
+    cone: Literal["elliptic", "pyramidal"] = param("elliptic", "MuJoCo friction cone of the contacts")
+    contact_timeconst: float = param(
+        0.002, "solref time constant of the fingertip, palm and paper contacts (>= 2 physics_dt)", unit="s",
+        range="(0, 0.1]")
+    contact_dampratio: float = param(1.0, "solref damping ratio of those contacts", range="(0, 10]")
+    noslip_iterations: int = param(0, "MuJoCo noslip post-solver iterations (0: off)", range="[0, 100]")
+    armature: float = param(
+        0.001, "finger-joint armature (reflected motor inertia); 0 lets the contacts ring and throw the pen",
+        unit="kg m^2", range="[0, 1]")
+    damping: float = param(0.01, "finger-joint viscous damping", unit="N m s/rad", range="[0, 10]")
+    kp: float = param(2.0, "joint PD stiffness towards the IK posture that follows the pen", unit="N m/rad",
+                      range="[0, 1000]")
+    kd: float = param(0.05, "joint PD damping", unit="N m s/rad", range="[0, 100]")
+    null_gain: float = param(
+        0.01, "per-step pull of the IK posture towards the grasp posture in the finger's null space",
+        range="[0, 1]")
+    ring_q: tuple[float, ...] = param((0.0, 1.3, 1.3, 1.2), "posture of the curled ring finger", unit="rad",
+                                      length=4)
+    settle_s: float = param(0.3, "hold the first tip position this long before the plan starts", unit="s",
+                            range="[0, 5]")
+    grip_ramp_s: float = param(0.2, "ramp of the LP's finger forces from 0 at the start", unit="s",
+                               range="[0, 5]")
+    drop_mm: float = param(10.0, "tip error that counts as a dropped pen", unit="mm", range="(0, 100]")
+    lost_contact_s: float = param(0.05, "fewer than 2 fingertips on the pen this long counts as dropped",
+                                  unit="s", range="(0, 10]")
+    slip_mm: float = param(5.0, "net sliding of a fingertip on the pen that counts as slip", unit="mm",
+                           range="(0, 100]")
+    link_contact_N: float = param(0.05, "force on a non-fingertip hand geom counted as a link contact",
+                                  unit="N", range="(0, 100]")
+    ref_filter_hz: float = param(30.0, "low-pass of the IK posture's velocity and acceleration", unit="Hz",
+                                 range="(0, 1000]")
+    record_hz: float = param(50.0, "qpos snapshots per second for rendering (0: none)", unit="Hz",
+                             range="[0, 1000]")
+
+
+@block
 class SimConfig:
     """Writing simulation in MuJoCo (object mode; rich_ocp/sim.py)."""
 
@@ -419,6 +463,7 @@ class SimConfig:
         "ik", "object mode tau: J^T f at an IK posture that follows the pen (one Gauss-Newton step per control "
         "step), or zeros"
     )
+    hand: SimHandConfig = sub(SimHandConfig)
 
     def check(self) -> None:
         ratio = 1.0 / (self.control_hz * self.physics_dt)
@@ -428,6 +473,10 @@ class SimConfig:
             )
         if self.contact_timeconst < 2 * self.physics_dt:
             raise ConfigError(f"contact_timeconst = {self.contact_timeconst} must be at least 2 physics_dt")
+        if self.hand.contact_timeconst < 2 * self.physics_dt:
+            raise ConfigError(
+                f"hand.contact_timeconst = {self.hand.contact_timeconst} must be at least 2 physics_dt"
+            )
 
 
 def _path_blocks():

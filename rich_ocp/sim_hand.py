@@ -92,7 +92,7 @@ class HandModeConfig:
 
     physics_dt: float = 0.0005        # s, MuJoCo timestep
     control_dt: float = 0.001         # s, control period (a multiple of physics_dt)
-    impratio: float = 10.0            # friction-to-normal impedance ratio (elliptic cones)
+    impratio: float = 100.0           # friction-to-normal impedance ratio (see the module docstring)
     cone: str = "elliptic"            # elliptic | pyramidal
     contact_timeconst: float = 0.002  # s, solref[0] of hand/pen/paper contacts (>= 2 physics steps)
     contact_dampratio: float = 1.0    # solref[1]
@@ -704,13 +704,21 @@ def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_sl
 
 
 def config_from(cfg, **overrides) -> HandModeConfig:
-    """:class:`HandModeConfig` with the physics/control steps of the config's ``sim`` block
-    (``physics_dt``, ``control_hz``) when present, then ``overrides``."""
+    """:class:`HandModeConfig` from a :class:`rich_ocp.config.Config`: the physics/control
+    steps of its ``sim`` block (``physics_dt``, ``control_hz``) and every field of its
+    ``sim.hand`` block (same names), then ``overrides``."""
+    from dataclasses import fields
+
     kw: dict[str, Any] = {}
     sim = getattr(cfg, "sim", None)
     if sim is not None:
         kw["physics_dt"] = float(sim.physics_dt)
         kw["control_dt"] = 1.0 / float(sim.control_hz)
+        hand = getattr(sim, "hand", None)
+        if hand is not None:
+            for f in fields(HandModeConfig):
+                if hasattr(hand, f.name):
+                    kw[f.name] = getattr(hand, f.name)
     kw.update(overrides)
     return HandModeConfig(**kw)
 
