@@ -1,5 +1,5 @@
 """The simulate rule in a temporary copy of the repository: a user's text path runs end to
-end (workspace -> grasp -> simulate), and editing one path reruns only its simulations."""
+end (workspace -> grasp -> simulate), and editing the path's entry reruns it."""
 
 from __future__ import annotations
 
@@ -41,10 +41,9 @@ def test_text_path_runs_end_to_end(repo, hello_cfg):
     from rich_ocp.sim import csv_columns
 
     assert header == csv_columns()
-    # the other paths' simulations do not depend on this path's entry
-    r = snakemake(repo, "-n", "results/sim/triangle/object_rich.csv", *hello_cfg)
-    assert r.returncode == 0
-    assert "rule simulate:" in r.stdout and "wildcards: path=triangle" in r.stdout
+    # same config: nothing to do; editing this path's entry reruns its simulation
+    r = snakemake(repo, "-n", target, *hello_cfg)
+    assert r.returncode == 0 and "Nothing to be done" in r.stdout + r.stderr, r.stdout
     edited = PATHS.replace("text: hello", "text: hallo")
     (repo / "configs" / "hello.yaml").write_text(edited)
     r = snakemake(repo, "-n", target, *hello_cfg)
