@@ -81,7 +81,6 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PPoly
 
 from rich_ocp.errors import UserError
 
@@ -581,6 +580,8 @@ class _Curve:
     """A C2 planar curve Q(s), s ≈ arc length in [0, L] (cubic spline in s)."""
 
     def __init__(self, pts: np.ndarray):
+        from scipy.interpolate import CubicSpline  # lazy: config.py imports this module
+
         pts = _densify(pts)
         chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         if len(pts) == 2:
@@ -657,6 +658,8 @@ class _Profile:
         c[1, 1:-1] = v[:-1]
         c[2, 1:-1] = s[:-1]
         c[2, -1] = L
+        from scipy.interpolate import PPoly  # lazy: config.py imports this module
+
         self.s0 = PPoly(c, x)
         self.I1 = self.s0.antiderivative(1)
         self.I2 = self.s0.antiderivative(2)
