@@ -521,11 +521,29 @@ def _path_blocks():
                  "One writing path (rich_ocp/paths.py PathSpec): name, kind and the kind's keys.", False)
 
     def check(self) -> None:
-        d = {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
-        try:
-            _paths.PathSpec(**{**_paths._DEFAULTS.get(d.get("kind"), {}), **d})
-        except _paths.PathError as exc:
-            raise ConfigError(str(exc)) from None
+        # the structural rules of paths.PathSpec, without importing vpype (~1 s) for the font
+        # names: the simulate stage checks the whole entry, font included, before simulating
+        # (rich_ocp.sim.make_plan -> paths.parse_path_spec)
+        name, kind = self.name, self.kind
+        if not _paths._NAME_RE.match(name):
+            raise ConfigError(f"path {name!r}: invalid name (use letters, digits, '_' and '-' only)")
+        allowed = set(_paths._COMMON_KEYS) | set(_paths._KIND_KEYS[kind])
+        for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm"):
+            if getattr(self, key) is not None and key not in allowed:
+                raise ConfigError(f"path {name!r}: key {key!r} does not apply to kind {kind!r}; "
+                                  f"allowed keys: {', '.join(sorted(allowed))}")
+        for key in _paths._REQUIRED[kind]:
+            if getattr(self, key) is None:
+                raise ConfigError(f"path {name!r}: missing required key {key!r} for kind {kind!r}")
+        if self.duration_s is not None and self.speed_mm_s is not None:
+            raise ConfigError(f"path {name!r}: give duration_s or speed_mm_s, not both")
+        if self.text is not None:
+            if not self.text.strip():
+                raise ConfigError(f"path {name!r}: text must be a non-empty string")
+            bad = sorted({c for c in self.text if not (32 <= ord(c) < 127)})
+            if bad:
+                raise ConfigError(f"path {name!r}: text has characters the Hershey fonts cannot draw: "
+                                  f"{''.join(bad)!r} (printable ASCII only)")
 
     entry.check = check  # type: ignore[attr-defined]
     return writing, entry
