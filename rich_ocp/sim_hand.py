@@ -2,54 +2,78 @@
 
 The pen is a free body held **only** by real MuJoCo contacts: the three fingertips, the
 internal link on the palm (``p_r``) and the paper under the tip. There is no weld, equality
-constraint or mocap body on the pen. Per control step (``control_dt``, default 1 kHz;
-physics ``physics_dt``, default 0.5 ms):
+constraint or mocap body on the pen. Parameters: config block ``sim.hand``
+(:class:`HandModeConfig` via :func:`config_from`), physics/control steps from ``sim``.
+Per control step (``control_dt``, default 1 kHz; physics ``physics_dt``, default 0.5 ms):
 
-1. Read the pen's actual pose and twist and the actual fingertip contacts: for finger ``i``
-   every contact between a geom of its distal body (fingertip sphere, distal capsule) and
-   the pen; the contact point ``p_i`` is the force-weighted mean of their positions, the
-   measured force ``fm_i`` (on the pen) is the sum of ``mj_contactForce`` over them. A
-   finger that touches nothing is given its last contact point (carried with the pen).
+1. Read the pen's pose and twist and its contacts (:class:`_ContactReader`, from the last
+   physics step, so contact list and ``efc_force`` agree): for finger ``i`` every contact
+   between a geom of its distal body and the pen; the contact point ``p_i`` is the
+   force-weighted mean of their positions, the measured force ``fm_i`` (on the pen) their
+   sum, and the sliding velocity ``v_i`` the force-weighted tangential velocity of the
+   fingertip's material point relative to the pen's at the contact (``cvel``). A finger that
+   touches nothing keeps its last contact point (carried with the pen). Forces on any other
+   hand geom (distal capsule, proximal links) are reported as *link contacts*.
 2. Desired wrench (:class:`rich_ocp.wrench.DesiredWrench`: pose map, gravity, paper
    friction, object-level PD) at the actual pose, RICH reduction (or not) and the per-step
-   force LP (:class:`rich_ocp.rich.ForceLP`) on the actual contact points — the controller
-   of object mode, through :func:`_make_controller`.
+   force LP on the actual contact points: the object mode's
+   :class:`rich_ocp.controller.Controller`.
 3. Joint torques of the 12 writing joints (thumb, index, middle):
    ``τ = J_c(q)ᵀ f + b(q, q̇) + M(q) q̈_ref + K_p (q_ref − q) + K_d (q̇_ref − q̇)``:
-   ``J_c`` the translational Jacobian of the actual contact point on the distal body
-   (``mj_jac``), ``b`` the finger's bias forces (MuJoCo ``qfrc_bias``: gravity, Coriolis),
-   ``M`` its joint-space inertia. ``q_ref`` is the IK posture that follows the pen: the
-   fingertip-sphere centres that touch the pen at the grasp's contact points, carried
-   rigidly with the pen's *desired* pose (the pose map at the desired tip) (one warm-started Gauss–Newton step per control
-   step on a scratch ``MjData``; joint limits respected), ``q̇_ref``, ``q̈_ref`` its filtered
-   finite differences. The ring finger is curled out of the way (``ring_q``) by a PD with
-   bias compensation. Torques are clipped to the actuator range; clipped steps are counted.
+   ``J_cᵀ f`` at the actual contact point on the distal body (``mj_applyFT``), ``b`` the
+   bias forces (``qfrc_bias``: gravity, Coriolis), ``M q̈_ref`` by ``mj_mulM``. ``q_ref`` is
+   the IK posture that follows the pen: the fingertip-sphere centres touching the pen at the
+   grasp's contact points, carried rigidly with the pen's *desired* pose (the pose map at the
+   desired tip; following the actual pose leaves the pen-finger system without stiffness
+   and the squeeze runs away). One damped-least-squares step per control step from the
+   previous ``q_ref`` (MuJoCo site Jacobians on a scratch ``MjData``, one batched 3x3 solve
+   for the three fingers) plus a pull towards the grasp posture in each finger's null space
+   (``null_gain``; 4 joints, 3 task coordinates), clipped to the joint limits; ``q̇_ref``,
+   ``q̈_ref`` its low-passed finite differences. The ring finger is curled out of the way
+   (``ring_q``) by a PD with bias compensation. Torques are clipped to the actuator range;
+   clipped steps are counted.
 
-Contact model (tuned here, all in :class:`HandModeConfig`): elliptic cones with
-``impratio`` 10 (NOTES.md, "Practical notes": pyramidal cones let a squeezed pen creep out),
-fingertip friction ``μ`` = config ``friction.mu``, stiff fingertip/pen contacts
-(``solref`` time constant 2 ms = 4 physics steps; with the default 20 ms a 6 N squeeze sinks
-a fingertip 2–3 mm into the pen and the distal capsule touches too). The finger joints get
-an armature (reflected motor inertia, ``armature``) and a little damping: without armature
-the 35 g distal links against the pen's tiny axial inertia (2.5e-7 kg m²) make the contact
-solution ring — the pen spins up to > 50 rad/s within 10 ms and is thrown out. The palm box
-does not collide with the pen: the registered pen passes 1.9 mm through the box's corner
-next to the internal link (a modelling artefact of the box; the palm's contact with the
-pen is the internal link, as in the paper).
+Contact model (``sim.hand``): elliptic cones, fingertip friction ``μ`` = ``friction.mu``,
+stiff contacts (``solref`` time constant 2 ms = 4 physics steps; with MuJoCo's default
+20 ms a 6 N squeeze sinks a fingertip 2–3 mm into the pen and the distal capsule touches
+too) and ``impratio`` 100. MuJoCo's friction is a soft constraint: under a steady
+tangential load well inside the cone (``|f_t|/f_n`` ≈ 0.2–0.5 here, μ = 1) a contact
+*creeps* at a rate proportional to its friction regulariser, i.e. ~1/impratio, independent
+of μ — a numerical artefact, not Coulomb sliding (a real fingertip in stick does not slide).
+Measured in a 3 s static hold with the grasp optimum (worst fingertip, net sliding):
+impratio 1: 6.6 mm/s, 3: 1.9, 10: 0.46, 30: 0.16, 100: 0.05 mm/s; pyramidal cones at
+impratio 10: 1.0 mm/s; ``solref`` 1/2/5/20 ms at impratio 10: 0.25/0.46/0.76/1.07 mm/s;
+noslip 3 or 10 iterations: 0.32/0.24 mm/s at +70 % physics time; μ 0.5/1.0/1.5:
+0.36/0.46/0.46 mm/s. With impratio 10 the registration's nominal grasp let the index
+fingertip creep during the 7 s logo until its distal capsule reached the pen (210 steps of
+link contact, RMS tip error 2.3 mm); with 100 it stays on the fingertip (RMS 0.5 mm, 0.4 mm
+of sliding) at no extra cost per step. The finger joints get an armature (reflected motor
+inertia) and a little damping: without armature the 35 g distal links against the pen's
+tiny axial inertia (2.5e-7 kg m²) make the contact solution ring — the pen spins up to
+> 50 rad/s within 10 ms and is thrown out. The palm box does not collide with the pen: the
+registered pen passes 1.9 mm through the box's corner next to the internal link (a
+modelling artefact of the box; the palm's contact with the pen is the internal link).
 
 Initial state: fingers at the IK posture of the grasp (``results/grasp/summary.json``
-``optimal`` if given, else the registration's nominal contacts), the pen at the registered
-pose with the tip on the paper. For ``settle_s`` the controller holds the plan's first tip
-position while the LP's finger forces ramp up over ``grip_ramp_s``; then the plan runs.
+``optimal`` if given, else the registration's nominal contacts), the pen in the pose map's
+pose at the plan's first point, tip on the paper. For ``settle_s`` the controller holds that
+point while the LP's finger forces ramp up over ``grip_ramp_s``; then the plan runs.
 
 Failure detection (the run stops at the first failure; ``summary['status']`` is not
 ``'ok'`` and ``summary['status_code']`` is non-zero, never a silent success):
 
 * ``dropped`` (code 2): tip error above ``drop_mm``, or fewer than two fingertips in
   contact for longer than ``lost_contact_s``;
-* ``slip`` (code 3): a fingertip contact point drifted more than ``slip_mm`` on the pen
-  surface (in the pen frame) from where it was at the end of settling;
+* ``slip`` (code 3): a fingertip slid more than ``slip_mm`` on the pen since the end of
+  settling: the sliding velocity of step 1 integrated in the pen frame (net displacement,
+  so creep accumulates and jitter does not). The contact point's drift on the pen surface
+  (sliding *and* rolling) is reported separately (``drift1..3``, ``max_contact_drift_mm``);
 * ``unstable`` (code 4): non-finite state, or a MuJoCo instability warning.
+
+Speed: the loop avoids per-contact numpy calls (plain Python over the few pen contacts is
+faster than numpy on arrays this small; ``np.cross`` alone costs ~40 µs), CasADi and scipy
+in the loop; the summary's ``time_split_us`` gives CPU µs per control step by phase
+(``benchmarks/sim_modes.py``).
 """
 
 from __future__ import annotations
@@ -485,6 +509,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     out = np.full((N, len(cols)), np.nan)
     status_col = np.empty(N, dtype=object)
     rich_act = np.zeros(N, dtype=bool)
+    ctrl_us = np.zeros(N)
     rec_every = max(1, int(round(1.0 / (hc.record_hz * dt)))) if hc.record_hz > 0 else 0
     frames_t, frames_q = [], []
     status, reason = "ok", ""
@@ -521,6 +546,8 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
         ctrl.c_local = (pts - x) @ Rm
         sr = ctrl.step(plan.t[kp_] if writing else 0.0, p_des, v_des, a_des, pen_down, x, Rm, v_o, omega)
         t2 = pc()
+        if writing:
+            ctrl_us[kp_] = (t2 - t1) * 1e6
         ramp = min(1.0, (k + 1) / n_ramp)
         f = sr.f.reshape(3, 3) * (0.0 if zero_grip else ramp)
         # ---- posture reference: the sphere centres carried with the *desired* pen pose (pose
@@ -646,61 +673,48 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     df = pd.DataFrame(out[:k_done], columns=cols)
     df["lp_status"] = status_col[:k_done]
     n_steps = k + 1
-    sim_time = (k_done + min(n_steps, n_settle)) * dt
-    extra = {
+    n_settle_done = min(n_steps, n_settle)
+    sim_time = (k_done + n_settle_done) * dt
+    summary = _summary(df, plan, status, reason, wall, cpu, sim_time, n_settle_done, dt, counts, n_clipped,
+                       max_slip, rich, rich_act[:k_done], ctrl_us[:k_done], grasp is not None and "optimal" in grasp)
+    summary.update({
         "max_contact_drift_mm": float(max_drift),
         "link_contact_steps": int(link_steps),
         "link_contact_max_N": float(link_max),
-        "cpu_time_s": float(cpu),
-        "real_time_factor_cpu": float(sim_time / cpu) if cpu > 0 else float("nan"),
         "time_split_us": {name: float(v / max(1, n_steps) * 1e6) for name, v in
                           zip(("contacts", "controller", "ik_torques", "physics", "log_checks"), tsplit)},
-    }
-    summary = _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich,
-                       rich_act[:k_done])
-    summary.update(extra)
+    })
     return HandRun(df, summary, np.asarray(frames_t), np.asarray(frames_q), sc)
 
 
 _Z3 = np.zeros(3)
 
 
-def _summary(df, plan, status, reason, wall, sim_time, counts, n_clipped, max_slip, rich,
-             rich_active) -> dict:
-    pen = df["pen_down"].to_numpy() > 0.5 if len(df) else np.zeros(0, bool)
-    err = (np.linalg.norm(df[[f"tip_{a}" for a in "xyz"]].to_numpy()
-                          - df[[f"tip_des_{a}" for a in "xyz"]].to_numpy(), axis=1) * 1e3
-           if len(df) else np.zeros(0))
-    ftot = df[["f1", "f2", "f3"]].sum(axis=1).to_numpy() if len(df) else np.zeros(0)
+def _summary(df, plan, status, reason, wall, cpu, sim_time, n_settle_done, dt, counts, n_clipped, max_slip,
+             rich, rich_active, ctrl_us, grasp_used: bool) -> dict:
+    """The object mode's run statistics (:func:`rich_ocp.sim.summarize`, docs/data.md) and
+    keys, plus hand mode's own (slip, contact drift, link contacts, clipping, measured forces)."""
+    from rich_ocp.sim import summarize
+
+    out = summarize(df.assign(pen_down=df["pen_down"].to_numpy() > 0.5), rich_active, ctrl_us)
     fmtot = df[["fm1", "fm2", "fm3"]].sum(axis=1).to_numpy() if len(df) else np.zeros(0)
-    completed = status == "ok" and len(df) == len(plan.t)
-    return {
-        "mode": "hand",
-        "variant": "rich" if rich else "norich",
-        "path": plan.name,
-        "status": status,
-        "status_code": STATUS_CODES[status],
-        "failure": reason,
-        "completed": bool(completed),
-        "steps": int(len(df)),
-        "steps_planned": int(len(plan.t)),
-        "rms_tip_error_mm": float(np.sqrt(np.mean(err[pen] ** 2))) if pen.any() else float("nan"),
-        "max_tip_error_mm": float(err[pen].max()) if pen.any() else float("nan"),
-        "rms_tip_error_all_mm": float(np.sqrt(np.mean(err ** 2))) if len(err) else float("nan"),
-        "mean_total_finger_force_N": float(ftot.mean()) if len(ftot) else float("nan"),
-        "peak_total_finger_force_N": float(ftot.max()) if len(ftot) else float("nan"),
-        "mean_total_measured_finger_force_N": float(fmtot.mean()) if len(fmtot) else float("nan"),
-        "rich_active_fraction": float(rich_active.mean()) if len(df) else float("nan"),
-        "lp_status_counts": {k: int(v) for k, v in counts.items()},
-        "lp_fallbacks": int(counts.get("fallback", 0) + counts.get("relaxed", 0) + counts.get("failed", 0)),
-        "torque_clipped_steps": int(n_clipped),
-        "max_slip_mm": float(max_slip),
-        "slip_events": int(status == "slip"),
-        "drop_events": int(status == "dropped"),
-        "wall_time_s": float(wall),
-        "sim_time_s": float(sim_time),
+    out.update({
+        "status": status, "status_code": STATUS_CODES[status], "failure_reason": reason,
+        "mode": "hand", "variant": "rich" if rich else "norich", "path": plan.name,
+        "completed": bool(status == "ok" and len(df) == len(plan.t)),
+        "steps_planned": int(len(plan.t)), "steps_done": int(len(df)),
+        "plan_duration_s": float(plan.duration), "settle_s": float(n_settle_done * dt),
+        "wall_time_s": float(wall), "cpu_time_s": float(cpu), "simulated_time_s": float(sim_time),
         "real_time_factor": float(sim_time / wall) if wall > 0 else float("nan"),
-    }
+        "real_time_factor_cpu": float(sim_time / cpu) if cpu > 0 else float("nan"),
+        "slip_events": int(status == "slip"), "drop_events": int(status == "dropped"),
+        "max_slip_mm": float(max_slip),
+        "mean_total_measured_force_N": float(fmtot.mean()) if len(fmtot) else float("nan"),
+        "lp_status_counts_writing": {k: int(v) for k, v in counts.items()},
+        "torque_clipped_steps": int(n_clipped),
+        "contacts_source": "grasp optimum" if grasp_used else "registration nominal",
+    })
+    return out
 
 
 def config_from(cfg, **overrides) -> HandModeConfig:

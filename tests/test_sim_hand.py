@@ -109,7 +109,7 @@ def test_short_run_holds_pen_and_reports_forces(setup):
     cfg, desc, reg, plan = setup
     run = simulate_hand(desc, reg, plan, cfg, rich=True, hc=config_from(cfg, record_hz=10))
     s = run.summary
-    assert s["status"] == "ok", s["failure"]
+    assert s["status"] == "ok", s["failure_reason"]
     assert s["status_code"] == 0 and s["completed"]
     assert s["rms_tip_error_mm"] <= 2.0
     assert s["lp_fallbacks"] == 0 and s["torque_clipped_steps"] == 0
@@ -163,6 +163,6 @@ def test_failure_is_reported_not_hidden(setup, how):
     expected = {"zero_grip": ("dropped",), "tiny_mu": ("dropped", "slip"), "creep_past_threshold": ("slip",)}[how]
     assert s["status"] in expected, s
     assert s["status_code"] == STATUS_CODES[s["status"]] != 0
-    assert not s["completed"] and s["failure"]
+    assert not s["completed"] and s["failure_reason"]
     assert s["slip_events"] + s["drop_events"] == 1
     assert len(run.rows) == s["steps"] < len(plan.t)
