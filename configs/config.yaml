@@ -19,7 +19,8 @@ pen:
   tip_offset: 0.045     # m, (0, 0.3]: tip distance beyond the workspace centre along the pen axis
 
 paper:
-  normal: [-1.0, 0.0, 0.0]   # 3-vector, non-zero: paper normal pointing towards the pen (world frame)
+  normal: null          # 3-vector towards the pen (world frame), or null: derived from the registered pen
+  tilt_deg: 45.0        # deg, [0, 80]: pen axis vs paper normal when normal is null (paper on the palm-contact side)
   c0: 0.05              # N, [0, 10]: Coulomb friction of the paper on the tip
   cv: 0.5               # N s/m, [0, 100]: viscous friction
   normal_force: 0.5     # N, [0, 50]: desired normal force on the paper

@@ -247,11 +247,19 @@ class PenConfig:
 class PaperConfig:
     """The writing surface and its friction on the pen tip (eq. 17)."""
 
-    normal: tuple[float, ...] = param(
-        (-1.0, 0.0, 0.0),
-        "paper normal pointing towards the pen, world (palm) frame",
+    normal: tuple[float, ...] | None = param(
+        None,
+        "paper normal pointing towards the pen, world (palm) frame; null: derived by the "
+        "workspace stage from the registered pen, n = cos(tilt) z_o + sin(tilt) n_r (the paper "
+        "under the pen on the side of the palm contact, as when a person writes)",
         length=3,
         nonzero=True,
+    )
+    tilt_deg: float = param(
+        45.0,
+        "angle between the pen axis and the paper normal when paper.normal is null",
+        unit="deg",
+        range="[0, 80]",
     )
     c0: float = param(0.05, "Coulomb friction of the paper on the tip", unit="N", range="[0, 10]")
     cv: float = param(0.5, "viscous friction of the paper on the tip", unit="N s/m", range="[0, 100]")

@@ -121,7 +121,7 @@ class Controller:
         pen = PenModel.from_registration(reg, inertia)
         pivot = Pivot.from_registration(reg, cfg.wrench.pivot)
         pm = PoseMap(pen, pivot, cfg.wrench.model)
-        n = np.asarray(cfg.paper.normal, float)
+        n = np.asarray(reg["paper_normal"], float)  # the workspace stage's paper plane
         n = n / np.linalg.norm(n)
         g = -cfg.paper.gravity * n if cfg.wrench.gravity else np.zeros(3)
         w = cfg.wrench

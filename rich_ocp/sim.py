@@ -134,7 +134,7 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
     )
 
     s = cfg.sim
-    n = np.asarray(cfg.paper.normal, float)
+    n = np.asarray(reg["paper_normal"], float)  # the workspace stage's paper plane
     n = n / np.linalg.norm(n)
     z0 = np.asarray(reg["z_o"], float)
     pen = PenPlacement(tip=tuple(reg["pen_tip"]), axis=tuple(z0), radius=float(reg["pen_radius"]),
@@ -218,7 +218,7 @@ def path_spec(cfg, name: str, base_dir: str | Path = "."):
 def paper_frame(reg: dict, cfg):
     from rich_ocp.paths import PaperFrame
 
-    return PaperFrame.from_normal(np.asarray(reg["pen_tip"], float), np.asarray(cfg.paper.normal, float),
+    return PaperFrame.from_normal(np.asarray(reg["pen_tip"], float), np.asarray(reg["paper_normal"], float),
                                   np.asarray(cfg.sim.paper_x_hint, float))
 
 

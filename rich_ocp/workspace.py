@@ -253,6 +253,29 @@ def nominal_contacts(
     return np.array(contacts), np.array(qs), np.array(params)
 
 
+def paper_plane_normal(reg: dict, normal: Sequence[float] | None, tilt: float) -> np.ndarray:
+    """The paper normal (unit, towards the pen).
+
+    Given explicitly, it is normalised. Otherwise it is derived from the registered pen:
+    ``n = cos(tilt) z_o + sin(tilt) n_r``: the pen makes the angle ``tilt`` with the normal and
+    leans so that the palm contact is on the paper's side of the pen (``x_o . n < 0``, as
+    when a person writes: pressing the tip onto the paper levers the pen's back end against
+    the web of the hand, the case in which RICH acts)."""
+    if normal is not None:
+        n = np.asarray(normal, float)
+        if np.linalg.norm(n) < 1e-12:
+            raise WorkspaceError("paper.normal: must be non-zero")
+        n = n / np.linalg.norm(n)
+        if n @ reg["z_o"] <= 0:
+            raise WorkspaceError(
+                f"paper.normal: {np.round(n, 3).tolist()} points away from the pen "
+                "(its dot product with the pen axis must be > 0)"
+            )
+        return n
+    n = np.cos(tilt) * np.asarray(reg["z_o"]) + np.sin(tilt) * np.asarray(reg["n_r"])
+    return n / np.linalg.norm(n)
+
+
 # --------------------------------------------------------------------------------------
 # Stage
 # --------------------------------------------------------------------------------------
@@ -266,6 +289,7 @@ def compute(
     pen: PenGeometry,
     normal_hint: Sequence[float],
     paper_normal: Sequence[float] | None = None,
+    paper_tilt: float = np.deg2rad(45.0),
 ) -> dict:
     """The whole stage as data: samples, common cells, registration (no I/O)."""
     t0 = time.perf_counter()
@@ -299,10 +323,9 @@ def compute(
         step=step,
         hand=desc.name,
     )
-    if paper_normal is not None:
-        n = np.asarray(paper_normal, float)
-        reg["paper_normal"] = n / np.linalg.norm(n)
-        reg["paper_origin"] = reg["pen_tip"]
+    reg["paper_normal"] = paper_plane_normal(reg, paper_normal, paper_tilt)
+    reg["paper_origin"] = reg["pen_tip"]
+    reg["paper_tilt_deg"] = float(np.rad2deg(np.arccos(np.clip(reg["paper_normal"] @ reg["z_o"], -1, 1))))
     timing = {"sampling_s": t1 - t1 + (t1 - t0), "voxels_s": t2 - t1, "registration_s": t3 - t2}
     return {"samples": samples, "cells": centres, "cell_counts": counts, "registration": reg, "timing": timing}
 
@@ -336,6 +359,7 @@ def run(cfg, out_dir: Path) -> dict:
         pen,
         cfg.hand.internal_normal_hint,
         paper_normal=cfg.paper.normal,
+        paper_tilt=np.deg2rad(cfg.paper.tilt_deg),
     )
     reg = res["registration"]
     reg["timing_s"] = dict(res["timing"], total_s=time.perf_counter() - t0)

@@ -218,8 +218,11 @@ def test_schema_mirrors_dataclasses():
     mu = props["friction"]["properties"]["mu"]
     assert mu["type"] == "number" and mu["exclusiveMinimum"] == 0 and mu["maximum"] == 5 and mu["default"] == 1.0
     assert props["friction"]["properties"]["model"]["enum"] == ["pyramid", "cone"]
-    normal = props["paper"]["properties"]["normal"]
-    assert normal["minItems"] == normal["maxItems"] == 3
+    normal = props["paper"]["properties"]["normal"]  # optional vector: array of 3 or null
+    assert normal["anyOf"][0]["minItems"] == normal["anyOf"][0]["maxItems"] == 3
+    assert normal["anyOf"][1] == {"type": "null"} and normal["default"] is None
+    hint = props["hand"]["properties"]["internal_normal_hint"]
+    assert hint["minItems"] == hint["maxItems"] == 3
     assert props["seed"] == {"description": "random seed of every stage", "type": "integer", "minimum": 0, "default": 0}
     assert props["hand"]["default"] == Config().to_dict()["hand"]
     jsonschema.validate(Config().to_dict(), schema)

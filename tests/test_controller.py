@@ -14,23 +14,14 @@ from rich_ocp import config as C
 from rich_ocp import rich
 from rich_ocp.controller import Controller
 
-REG_PATH = Path("results/workspace/registration.json")
-# a paper orientation in which RICH is active (palm contact on the paper side of the axis)
-TILTED = {"paper": {"normal": [-0.4279, 0.8976, -0.106]}}
+# The default paper (derived by the workspace stage) puts the palm contact on the paper
+# side of the axis, so RICH is active while the tip presses on the paper.
+TILTED: dict = {}
 
 
 @pytest.fixture(scope="module")
-def reg():
-    if REG_PATH.exists():
-        return json.loads(REG_PATH.read_text())
-    import tempfile
-
-    from rich_ocp import workspace
-
-    cfg = C.load_config([Path("configs/config.yaml"), Path("configs/quick.yaml")])
-    out = Path(tempfile.mkdtemp())
-    workspace.run(cfg, out)
-    return json.loads((out / "registration.json").read_text())
+def reg(quick_reg):
+    return quick_reg
 
 
 def _states(reg, ctrl, n, seed=0, scale=1.0):

@@ -3,9 +3,8 @@ compared with tests/reference/fig7.csv and fig8.csv; the figures' invariants; a 
 ink must appear at the projected tip positions.
 
 Setup (deterministic: same config and seed give the same numbers): the quick workspace
-(configs/quick.yaml) computed here, the quick paths, and the tilted paper of
-tests/test_sim_object.py (on the default paper the desired force never points along x_o,
-so RICH would never be active and panels (c)/(d) would test nothing).
+(configs/quick.yaml) computed here, the quick paths, and the default paper derived from the
+registration (palm contact on the paper side, so RICH is active while the tip presses).
 Regenerate the references with ``RICH_OCP_UPDATE_REFERENCE=1 uv run pytest tests/test_fig78.py``.
 """
 
@@ -24,7 +23,7 @@ from rich_ocp.figures import writing
 
 REF = Path(__file__).parent / "reference"
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
-TILTED = {"paper": {"normal": [-0.4279, 0.8976, -0.106]}}
+TILTED: dict = {}  # the default (derived) paper already has RICH active while writing
 UPDATE = os.environ.get("RICH_OCP_UPDATE_REFERENCE") == "1"
 
 # Per-column tolerances (absolute) and why. The simulation is deterministic for one config

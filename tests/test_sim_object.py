@@ -16,20 +16,15 @@ from rich_ocp.cli import main
 from rich_ocp.errors import UserError
 from rich_ocp.hand import load_hand_description
 
-REG_PATH = Path("results/workspace/registration.json")
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
-TILTED = {"paper": {"normal": [-0.4279, 0.8976, -0.106]}}
+# The default paper (derived by the workspace stage) puts the palm contact on the paper
+# side of the axis, so RICH is active while the tip presses on the paper.
+TILTED: dict = {}
 
 
 @pytest.fixture(scope="module")
-def reg_file(tmp_path_factory):
-    if REG_PATH.exists():
-        return REG_PATH
-    from rich_ocp import workspace
-
-    out = tmp_path_factory.mktemp("ws")
-    workspace.run(C.load_config(QUICK), out)
-    return out / "registration.json"
+def reg_file(quick_reg_file):
+    return quick_reg_file
 
 
 @pytest.fixture(scope="module")
@@ -117,8 +112,7 @@ def test_dropped_pen_is_a_failure(reg):
     cfg = _cfg()
     desc = load_hand_description(cfg.hand.description)
     plan = sim.make_plan(cfg, reg, "triangle")
-    n = np.asarray(cfg.paper.normal, float)
-    n = n / np.linalg.norm(n)
+    n = np.asarray(reg["paper_normal"], float)
     push = np.concatenate([3.0 * n, np.zeros(3)])
     run = sim.simulate_object(desc, reg, plan, cfg, rich=False,
                               w_extra=lambda t: push if t >= 0.2 else np.zeros(6))

@@ -11,22 +11,9 @@ import pytest
 
 from rich_ocp import wrench as W
 
-REG_PATH = Path("results/workspace/registration.json")
-
-
 @pytest.fixture(scope="module")
-def reg():
-    if REG_PATH.exists():
-        return json.loads(REG_PATH.read_text())
-    from rich_ocp import config as C
-    from rich_ocp import workspace
-
-    import tempfile
-
-    cfg = C.load_config([Path("configs/config.yaml"), Path("configs/quick.yaml")])
-    out = Path(tempfile.mkdtemp())
-    workspace.run(cfg, out)
-    return json.loads((out / "registration.json").read_text())
+def reg(quick_reg):
+    return quick_reg
 
 
 def _traj(p0, amp=0.01):

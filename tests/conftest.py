@@ -1,0 +1,33 @@
+"""Shared fixtures: one quick-size workspace registration per test session.
+
+Tests never read `results/` (what a developer's last run left there must not change what
+the tests check); they compute the quick registration into a temporary directory.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, no display needed
+
+import json
+from pathlib import Path
+
+import pytest
+
+QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
+
+
+@pytest.fixture(scope="session")
+def quick_reg_file(tmp_path_factory) -> Path:
+    from rich_ocp import config as C
+    from rich_ocp import workspace
+
+    out = tmp_path_factory.mktemp("quick_workspace")
+    workspace.run(C.load_config(QUICK), out)
+    return out / "registration.json"
+
+
+@pytest.fixture(scope="session")
+def quick_reg(quick_reg_file) -> dict:
+    return json.loads(quick_reg_file.read_text())
