@@ -353,6 +353,7 @@ class Problem:
             cr.append(c_r)
         self.F_cone = ca.Function("cone", [x, z], [ca.vertcat(*cone), ca.vertcat(*cr)])
         self.F_c = ca.Function("c", [x], [c_all, cdot])
+        self.F_cdd = ca.Function("cdd", [x, xd], [cddot])
         self.F_tip = ca.Function("tip", [x], [tip, v_tip])
         self.F_fric = ca.Function("fric", [x], [ffric])
         self.F_geom = ca.Function("geom", [x], [ca.horzcat(*c_pen), x_o, p_r, ca.horzcat(*er), R])
@@ -807,3 +808,123 @@ def solve(pb: Problem, nlp: NLP) -> Solution:
     Xc = parts["S"].reshape(N, d, -1) if pb.settings.transcription == "collocation" else None
     return Solution(X, Xc, Z, U, wv, np.asarray(r["g"]).reshape(-1), stats,
                     float(r["f"]), ts, nlp.build_s + tb)
+
+
+# --------------------------------------------------------------------------------------
+# Verification
+# --------------------------------------------------------------------------------------
+def _lagrange_basis(nodes: np.ndarray, s: float) -> np.ndarray:
+    out = np.ones(len(nodes))
+    for r in range(len(nodes)):
+        for q in range(len(nodes)):
+            if q != r:
+                out[r] *= (s - nodes[q]) / (nodes[r] - nodes[q])
+    return out
+
+
+def reintegrate(pb: Problem, grid: Grid, sol: Solution, refine: int = 10) -> dict:
+    """Re-integrate every interval from its knot with the optimal torques and forces on a
+    ``refine``× finer grid (classical RK4 in numpy on :meth:`Problem.forward_np`, an explicit
+    implementation independent of the transcription's implicit residuals).
+
+    Forces inside an interval: collocation — the polynomial through the collocation-point
+    values (degree d−1; the paper force includes the friction law evaluated at the
+    collocation states); multiple shooting — the RK4 stage values (quadratic through stage
+    1, the mean of stages 2–3, stage 4). Returns the per-interval end-point gaps."""
+    N, h = grid.N, grid.h
+    d = len(grid.tau_c)
+    # paper force at the points
+    Fp = np.zeros((N, d, 3))
+    for k in range(N):
+        if not grid.down[k]:
+            continue
+        for j in range(d):
+            xs = sol.Xc[k, j] if sol.Xc is not None else None
+            if xs is None:
+                continue
+            Fp[k, j] = sol.Z[k, j, 10] * pb.n + np.asarray(pb.F_fric(xs)).reshape(3)
+    if sol.Xc is None:
+        nodes = np.array([0.0, 0.5, 1.0])
+    else:
+        nodes = grid.tau_c
+    gaps = np.zeros((N, 4))  # q [rad], dq [rad/s], pen position [m] (COM and tip), pen angle [rad]
+    vgap = np.zeros(N)
+    for k in range(N):
+        x = sol.X[k].copy()
+        if sol.Xc is None:
+            Zk = np.stack([sol.Z[k, 0], 0.5 * (sol.Z[k, 1] + sol.Z[k, 2]), sol.Z[k, 3]])
+            Fk = np.stack([Fp[k, 0], 0.5 * (Fp[k, 1] + Fp[k, 2]), Fp[k, 3]])
+        else:
+            Zk, Fk = sol.Z[k], Fp[k]
+        hs = h / refine
+
+        def f(x_, s):
+            L = _lagrange_basis(nodes, s)
+            return pb.forward_np(x_, sol.U[k], L @ Zk, L @ Fk)
+
+        s = 0.0
+        for _ in range(refine):
+            ds = 1.0 / refine
+            k1 = f(x, s)
+            k2 = f(x + 0.5 * hs * k1, s + 0.5 * ds)
+            k3 = f(x + 0.5 * hs * k2, s + 0.5 * ds)
+            k4 = f(x + hs * k3, s + ds)
+            x = x + hs / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s += ds
+        xn = sol.X[k + 1]
+        gaps[k] = [np.abs(x[IQ] - xn[IQ]).max(), np.abs(x[IDQ] - xn[IDQ]).max(),
+                   np.abs(x[IP] - xn[IP]).max(), quat_angle(x[IQT], xn[IQT])]
+        vgap[k] = max(np.abs(x[IV] - xn[IV]).max(), np.abs(x[IW] - xn[IW]).max())
+    return {"q_rad": float(gaps[:, 0].max()), "dq_rad_s": float(gaps[:, 1].max()),
+            "pen_pos_m": float(gaps[:, 2].max()), "pen_angle_rad": float(gaps[:, 3].max()),
+            "pen_twist": float(vgap.max()), "per_interval": gaps}
+
+
+def reintegrate_dae(pb: Problem, grid: Grid, sol: Solution, refine: int = 10) -> dict:
+    """Re-integrate every interval from its knot with the optimal torques on a ``refine``×
+    finer grid, classical RK4 in numpy; at every stage the contact forces (fingertips, palm,
+    paper) are the multipliers that keep ``c̈ = 0`` (an explicit index-1 solve: the
+    accelerations of :meth:`Problem.forward_np` are affine in the forces), the paper
+    friction is eq. (17) at the stage's tip velocity. Returns the end-point gaps per
+    interval and the largest difference between these forces and the optimal ones at the
+    collocation points."""
+    N, h = grid.N, grid.h
+    E = np.eye(NZ)
+
+    def solve_z(x, u, down):
+        nc = 11 if down else 10
+        nz = 11 if down else 10
+        ff = np.asarray(pb.F_fric(x)).reshape(3) if down else np.zeros(3)
+        a0 = pb.forward_np(x, u, np.zeros(NZ), ff)
+        B = np.column_stack([pb.forward_np(x, u, E[i], ff + (pb.n if i == 10 else 0.0)) - a0 for i in range(nz)])
+        c0 = np.asarray(pb.F_cdd(x, a0)).reshape(-1)[:nc]
+        Jc = np.column_stack([np.asarray(pb.F_cdd(x, a0 + B[:, i])).reshape(-1)[:nc] - c0 for i in range(nz)])
+        z = np.linalg.solve(Jc, -c0)
+        zz = np.zeros(NZ)
+        zz[:nz] = z
+        return a0 + B @ z, zz
+
+    gaps = np.zeros((N, 5))
+    zdiff = 0.0
+    for k in range(N):
+        x = sol.X[k].copy()
+        hs = h / refine
+        u = sol.U[k]
+        dn = bool(grid.down[k])
+        for _ in range(refine):
+            k1, _ = solve_z(x, u, dn)
+            k2, _ = solve_z(x + 0.5 * hs * k1, u, dn)
+            k3, _ = solve_z(x + 0.5 * hs * k2, u, dn)
+            k4, _ = solve_z(x + hs * k3, u, dn)
+            x = x + hs / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xn = sol.X[k + 1]
+        gaps[k] = [np.abs(x[IQ] - xn[IQ]).max(), np.abs(x[IDQ] - xn[IDQ]).max(),
+                   np.abs(x[IP] - xn[IP]).max(), quat_angle(x[IQT], xn[IQT]),
+                   max(np.abs(x[IV] - xn[IV]).max(), np.abs(x[IW] - xn[IW]).max())]
+        if sol.Xc is not None:
+            for j in range(len(grid.tau_c)):
+                _, zj = solve_z(sol.Xc[k, j], u, dn)
+                zdiff = max(zdiff, float(np.abs(zj - sol.Z[k, j]).max()))
+    return {"q_rad": float(gaps[:, 0].max()), "dq_rad_s": float(gaps[:, 1].max()),
+            "pen_pos_m": float(gaps[:, 2].max()), "pen_angle_rad": float(gaps[:, 3].max()),
+            "pen_twist": float(gaps[:, 4].max()), "force_diff_N": zdiff, "per_interval": gaps}
