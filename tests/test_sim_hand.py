@@ -1,8 +1,8 @@
 """Hand mode (rich_ocp.sim_hand): the torque-controlled hand holds the pen through real
 contacts only, the slip measure is a real relative velocity, the contact model's creep is
 what the config's impratio claims, and failures are reported, not hidden. Quick sizes
-(a short path, a 1 s hold), the registration's nominal grasp (independent of the grasp
-stage's current result)."""
+(a short path, a 1 s hold) on the session's quick registration (tests/conftest.py) with the
+quick grasp stage's optimum computed here (never results/)."""
 
 from __future__ import annotations
 
@@ -31,18 +31,23 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def setup():
+def setup(quick_reg, quick_reg_file, tmp_path_factory):
+    """Default config, the session's quick registration, the quick grasp stage's optimum
+    (about 1 s; the grasp the workflow gives hand mode), a 6 mm triangle."""
+    from rich_ocp import grasp as G
+
     cfg = C.from_dict(C.merged_dict([ROOT / "configs" / "config.yaml"]))
     desc = load_hand_description(ROOT / cfg.hand.description)
-    reg_file = ROOT / "results" / "workspace" / "registration.json"
-    if reg_file.exists():
-        reg = json.loads(reg_file.read_text())
-    else:  # pragma: no cover - fresh checkout
-        pytest.skip("needs results/workspace/registration.json (rich-ocp workspace)")
+    reg = quick_reg
+    out = tmp_path_factory.mktemp("quick_grasp")
+    G.run(C.load_config([ROOT / "configs" / "config.yaml", ROOT / "configs" / "quick.yaml"]), out,
+          workspace_dir=quick_reg_file.parent)
+    grasp = json.loads((out / "summary.json").read_text())
+    assert "optimal" in grasp
     paper = P.PaperFrame.from_normal(reg["pen_tip"], reg["paper_normal"], cfg.sim.paper_x_hint)
     spec = P.parse_path_spec({"name": "short", "kind": "triangle", "side_mm": 6.0})
     plan = P.plan(spec, P.WritingConfig(), paper, 0.001)
-    return cfg, desc, reg, plan
+    return cfg, desc, reg, plan, grasp
 
 
 def _hold(plan, seconds):
@@ -68,16 +73,16 @@ def test_config_block_reaches_the_simulation(setup):
 
 
 def test_sliding_velocity_is_the_relative_contact_velocity(setup):
-    """Fingers at the grasp posture touching the pen, the pen given a known twist: the
+    """Fingers at the grasp optimum's posture touching the pen, the pen given a known twist: the
     measured sliding velocity of each fingertip w.r.t. the pen is minus the pen's velocity
     at the contact point, tangential part (the hand is at rest)."""
     import mujoco
 
-    cfg, desc, reg, _ = setup
+    cfg, desc, reg, _, grasp = setup
     hc = config_from(cfg)
     sc = HandScene(desc, reg, [0.0, 0.0, 0.0], 1.0, hc)
     m, d = sc.model, mujoco.MjData(sc.model)
-    contacts, q_guess = initial_grasp(reg)
+    contacts, q_guess = initial_grasp(reg, grasp)
     # fingertip spheres 0.2 mm inside the pen surface at the nominal contacts, so all touch
     centres = _sphere_centres(contacts, np.asarray(reg["pen_tip"], float), np.asarray(reg["pen_axis"], float),
                               sc.tip_radius - 2e-4)
@@ -106,8 +111,8 @@ def test_sliding_velocity_is_the_relative_contact_velocity(setup):
 
 
 def test_short_run_holds_pen_and_reports_forces(setup):
-    cfg, desc, reg, plan = setup
-    run = simulate_hand(desc, reg, plan, cfg, rich=True, hc=config_from(cfg, record_hz=10))
+    cfg, desc, reg, plan, grasp = setup
+    run = simulate_hand(desc, reg, plan, cfg, rich=True, grasp=grasp, hc=config_from(cfg, record_hz=10))
     s = run.summary
     assert s["status"] == "ok", s["failure_reason"]
     assert s["status_code"] == 0 and s["completed"]
@@ -133,11 +138,11 @@ def test_creep_falls_with_impratio(setup):
     """MuJoCo's soft friction lets a squeezed pen creep along the fingertips at a rate that
     falls with impratio (NOTES, "Practical notes"); the default keeps a 1 s hold's sliding far
     below the slip threshold. Measured: net sliding of the worst fingertip over the last 0.6 s."""
-    cfg, desc, reg, plan = setup
+    cfg, desc, reg, plan, grasp = setup
     hold = _hold(plan, 1.0)
     rates = {}
     for ir in (10.0, cfg.sim.hand.impratio):
-        df = simulate_hand(desc, reg, hold, cfg, hc=config_from(cfg, impratio=ir, record_hz=0)).rows
+        df = simulate_hand(desc, reg, hold, cfg, grasp=grasp, hc=config_from(cfg, impratio=ir, record_hz=0)).rows
         sel = df["t"].to_numpy() > 0.4
         t = df["t"].to_numpy()[sel]
         rates[ir] = max(np.polyfit(t, df[f"slip{i}"].to_numpy()[sel], 1)[0] for i in (1, 2, 3))
@@ -150,7 +155,7 @@ def test_creep_falls_with_impratio(setup):
 def test_failure_is_reported_not_hidden(setup, how):
     """No grip drops the pen; mu = 0.02 lets it slide out; with impratio 10 the fingertips
     creep (~0.5 mm/s) past a 0.1 mm slip threshold: each ends the run with a non-zero status."""
-    cfg, desc, reg, plan = setup
+    cfg, desc, reg, plan, grasp = setup
     kw, hk = {}, {"record_hz": 0}
     if how == "zero_grip":
         kw["zero_grip"] = True
@@ -158,7 +163,7 @@ def test_failure_is_reported_not_hidden(setup, how):
         cfg = C.from_dict(C.deep_merge(cfg.to_dict(), {"friction": {"mu": 0.02}}))
     else:
         hk.update(impratio=10.0, slip_mm=0.1)
-    run = simulate_hand(desc, reg, plan, cfg, rich=True, hc=config_from(cfg, **hk), **kw)
+    run = simulate_hand(desc, reg, plan, cfg, rich=True, grasp=grasp, hc=config_from(cfg, **hk), **kw)
     s = run.summary
     expected = {"zero_grip": ("dropped",), "tiny_mu": ("dropped", "slip"), "creep_past_threshold": ("slip",)}[how]
     assert s["status"] in expected, s

@@ -1,0 +1,90 @@
+"""Creep of a statically held pen in hand mode vs the contact model's parameters.
+
+The hand holds the pen at the first point of a path (pen down, no motion) for ``--hold``
+seconds with the grasp optimum (``results/grasp/summary.json``, else the registration's
+nominal grasp). Printed per case: the net sliding rate of each fingertip on the pen
+(slope of ``slip1..3`` after 0.5 s) [mm/s], the contact points' drift rate, the max
+sliding, the RMS tip error and the CPU real-time factor. Cases: the config's defaults
+(``sim.hand``), then one parameter changed at a time (impratio, cone, solref time constant,
+noslip iterations, friction mu). This is what the sim_hand docstring's numbers come from.
+
+    uv run python benchmarks/hand_creep.py [--hold 3] [--config FILE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+CASES = (
+    {},
+    {"impratio": 1.0}, {"impratio": 3.0}, {"impratio": 10.0}, {"impratio": 30.0},
+    {"cone": "pyramidal", "impratio": 10.0},
+    {"impratio": 10.0, "contact_timeconst": 0.001}, {"impratio": 10.0, "contact_timeconst": 0.005},
+    {"impratio": 10.0, "contact_timeconst": 0.02},
+    {"impratio": 10.0, "noslip_iterations": 3}, {"impratio": 10.0, "noslip_iterations": 10},
+    {"impratio": 10.0, "mu": 0.5}, {"impratio": 10.0, "mu": 1.5},
+)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", action="append", default=None, help="config file(s) (default: configs/config.yaml)")
+    ap.add_argument("--path", default="triangle", help="path whose first point is held (default: triangle)")
+    ap.add_argument("--hold", type=float, default=3.0, help="hold duration [s] (default: 3)")
+    args = ap.parse_args(argv)
+
+    from rich_ocp import config as C
+    from rich_ocp import sim, sim_hand
+    from rich_ocp.hand import load_hand_description
+
+    files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
+    base = C.merged_dict(files)
+    cfg0 = C.from_dict(base)
+    reg = json.loads((ROOT / "results" / "workspace" / "registration.json").read_text())
+    gfile = ROOT / "results" / "grasp" / "summary.json"
+    grasp = json.loads(gfile.read_text()) if gfile.exists() else None
+    desc = load_hand_description(ROOT / cfg0.hand.description)
+    plan = sim.make_plan(cfg0, reg, args.path, ROOT)
+    n = int(round(args.hold / plan.dt))
+    z = np.zeros((n, 3))
+    hold = dataclasses.replace(
+        plan, name="hold", t=np.arange(n) * plan.dt, pos=np.repeat(plan.pos[:1], n, 0), vel=z, acc=z.copy(),
+        pen_down=np.ones(n, bool), stroke=np.zeros(n, int), paper_xy=np.repeat(plan.paper_xy[:1], n, 0),
+        height_mm=np.zeros(n))
+    print(f"hand_creep: {args.hold:g} s hold at the first point of {args.path}, grasp "
+          f"{'optimum' if grasp else 'nominal'}; defaults: impratio {cfg0.sim.hand.impratio:g}, "
+          f"cone {cfg0.sim.hand.cone}, solref {cfg0.sim.hand.contact_timeconst * 1e3:g} ms, "
+          f"noslip {cfg0.sim.hand.noslip_iterations}, mu {cfg0.friction.mu:g}")
+    for case in CASES:
+        case = dict(case)
+        mu = case.pop("mu", None)
+        cfg = C.from_dict(C.deep_merge(base, {"friction": {"mu": mu}})) if mu is not None else cfg0
+        hc = sim_hand.config_from(cfg, record_hz=0.0, **case)
+        r = sim_hand.simulate_hand(desc, reg, hold, cfg, rich=True, grasp=grasp, hc=hc)
+        df, s = r.rows, r.summary
+        t = df["t"].to_numpy()
+        sel = t > 0.5
+        if sel.sum() > 10:
+            slide = [np.polyfit(t[sel], df[f"slip{i}"].to_numpy()[sel], 1)[0] for i in (1, 2, 3)]
+            drift = [np.polyfit(t[sel], df[f"drift{i}"].to_numpy()[sel], 1)[0] for i in (1, 2, 3)]
+        else:
+            slide = drift = [float("nan")] * 3
+        label = ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
+                          for k, v in {**case, **({"mu": mu} if mu is not None else {})}.items()) or "defaults"
+        print(f"{label:38s} status {s['status']:7s} sliding mm/s {np.round(slide, 3)}  drift mm/s "
+              f"{np.round(drift, 3)}  max sliding {s['max_slip_mm']:.2f} mm  RMS tip {s['rms_tip_error_mm']:.2f} mm"
+              f"  RTF(CPU) {s['real_time_factor_cpu']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
