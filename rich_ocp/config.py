@@ -386,7 +386,8 @@ class SimHandConfig:
 
     impratio: float = param(
         100.0, "friction-to-normal impedance ratio of the contacts: MuJoCo's soft friction lets a squeezed pen "
-        "creep along the fingertips at a rate ~1/impratio (0.46 mm/s at 10, 0.05 mm/s at 100, static hold)",
+        "creep along the fingertips at a rate ~1/impratio (worst finger 0.35 mm/s at 10, 0.03 mm/s at 100, "
+        "static hold)",
         range="[1, 1000]")
     cone: Literal["elliptic", "pyramidal"] = param("elliptic", "MuJoCo friction cone of the contacts")
     contact_timeconst: float = param(

@@ -40,14 +40,16 @@ too) and ``impratio`` 100. MuJoCo's friction is a soft constraint: under a stead
 tangential load well inside the cone (``|f_t|/f_n`` ≈ 0.2–0.5 here, μ = 1) a contact
 *creeps* at a rate proportional to its friction regulariser, i.e. ~1/impratio, independent
 of μ — a numerical artefact, not Coulomb sliding (a real fingertip in stick does not slide).
-Measured in a 3 s static hold with the grasp optimum (worst fingertip, net sliding):
-impratio 1: 6.6 mm/s, 3: 1.9, 10: 0.46, 30: 0.16, 100: 0.05 mm/s; pyramidal cones at
-impratio 10: 1.0 mm/s; ``solref`` 1/2/5/20 ms at impratio 10: 0.25/0.46/0.76/1.07 mm/s;
-noslip 3 or 10 iterations: 0.32/0.24 mm/s at +70 % physics time; μ 0.5/1.0/1.5:
-0.36/0.46/0.46 mm/s. With impratio 10 the registration's nominal grasp let the index
-fingertip creep during the 7 s logo until its distal capsule reached the pen (210 steps of
-link contact, RMS tip error 2.3 mm); with 100 it stays on the fingertip (RMS 0.5 mm, 0.4 mm
-of sliding) at no extra cost per step. The finger joints get an armature (reflected motor
+Measured in a 3 s static hold with the grasp optimum (``benchmarks/hand_creep.py``; net
+sliding rate of the three fingertips, mm/s): impratio 1: 5.7/2.9/2.7, 3: 1.6/0.8/0.7,
+10: 0.35/0.20/0.13, 30: 0.11/0.08/0.06, 100: 0.03/0.03/0.02; at impratio 10, pyramidal
+cones 0.86/0.47/0.37; ``solref`` 1/5/20 ms 0.19/0.55/0.85 (worst finger); noslip 3 or 10
+iterations ~0.1/0.1/0 at extra physics time; μ 0.5/1.5 0.40/0.35 (μ does not matter:
+stick, not Coulomb sliding). impratio 100 makes the creep over a 12 s text < 0.5 mm at no
+extra cost per step; on the earlier vertical-paper registration, impratio 10 let the
+nominal grasp's index fingertip creep during the 7 s logo until its distal capsule reached
+the pen (210 steps of link contact, RMS tip error 2.3 mm), with 100 it stayed on the
+fingertip (RMS 0.5 mm, 0.4 mm of sliding). The finger joints get an armature (reflected motor
 inertia) and a little damping: without armature the 35 g distal links against the pen's
 tiny axial inertia (2.5e-7 kg m²) make the contact solution ring — the pen spins up to
 > 50 rad/s within 10 ms and is thrown out. The palm box does not collide with the pen: the
