@@ -37,6 +37,7 @@ rule all:
     input:
         rules.workspace.output,
         rules.fig4.output,
+        rules.hand_model.output,
         rules.grasp.output,
         rules.fig5.output,
         SIM_TARGETS,

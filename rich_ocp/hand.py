@@ -756,6 +756,16 @@ def joint_dof_adr(model, desc: HandDescription, fingers: Sequence[str]) -> np.nd
     return np.asarray(adr, dtype=int)
 
 
+def paper_surface_origin(tip, axis, normal, tip_sphere_radius: float = PenPlacement.tip_radius) -> np.ndarray:
+    """A point of the paper's surface such that the pen's tip sphere (radius ``r_t``, centred
+    ``r_t`` from the tip along the axis) just touches it while the tip point (site
+    ``pen_tip``) lies on the nominal paper plane through ``tip``: the surface is lowered by
+    ``r_t (1 - axis . n)`` along the normal. Every scene places its paper with this."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    z = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.asarray(tip, float) - tip_sphere_radius * (1.0 - float(z @ n)) * n
+
+
 def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) -> SceneOptions:
     """Scene with the pen at its registered pose (tip on the paper) and the paper through the
     registered tip; gravity points along -paper_normal. Extra keywords go to SceneOptions."""
@@ -767,7 +777,10 @@ def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) 
             tip=tuple(reg["pen_tip"]), axis=tuple(reg["pen_axis"]), radius=float(reg["pen_radius"]),
             length=float(reg["pen_length"]), mass=float(reg["pen_mass"]),
         ),
-        paper=PaperPlacement(origin=tuple(reg.get("paper_origin", reg["pen_tip"])), normal=tuple(n)),
+        paper=PaperPlacement(
+            origin=tuple(paper_surface_origin(reg.get("paper_origin", reg["pen_tip"]), reg["pen_axis"], n)),
+            normal=tuple(n),
+        ),
         **kw,
     )
 

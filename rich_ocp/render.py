@@ -118,13 +118,20 @@ class InkTrace:
 
 
 def ink_trace(t, tips, plane_point, normal, *, touch_mm: float = 0.3, lift_mm: float = 0.15,
-              spacing_mm: float = 0.3) -> InkTrace:
-    """The ink left by the tip positions ``tips`` (N, 3) at times ``t`` (see the module docstring)."""
+              spacing_mm: float = 0.3, touch_plane=None) -> InkTrace:
+    """The ink left by the tip positions ``tips`` (N, 3) at times ``t`` (see the module docstring).
+
+    ``plane_point`` is on the paper's top face (the ink is drawn ``lift_mm`` above it);
+    ``touch_plane`` (default: the same point) is a point of the plane the tip point reaches when
+    the pen touches the paper: the writing plane through the registered tip
+    (``registration.json`` ``paper_origin``), which lies above the face by the tip sphere's
+    ``r_t (1 - z_o . n)`` (see :func:`rich_ocp.hand.paper_surface_origin`)."""
     t = np.asarray(t, float)
     tips = np.asarray(tips, float)
     n = np.asarray(normal, float)
     h = (tips - plane_point) @ n
-    touch = np.isfinite(h) & (h <= touch_mm * 1e-3)
+    h_touch = h if touch_plane is None else (tips - np.asarray(touch_plane, float)) @ n
+    touch = np.isfinite(h_touch) & (h_touch <= touch_mm * 1e-3)
     on = tips - np.outer(h, n) + lift_mm * 1e-3 * n
     ts, ps, ss = [], [], []
     k, N = 0, len(t)

@@ -127,6 +127,7 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
         FINGER_NAMES,
         PaperPlacement,
         PenPlacement,
+        paper_surface_origin,
         SceneOptions,
         build_spec,
         joint_dof_adr,
@@ -139,8 +140,7 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
     z0 = np.asarray(reg["z_o"], float)
     pen = PenPlacement(tip=tuple(reg["pen_tip"]), axis=tuple(z0), radius=float(reg["pen_radius"]),
                        length=float(reg["pen_length"]), mass=float(reg["pen_mass"]))
-    drop = pen.tip_radius * (1.0 - float(z0 @ n))
-    origin = np.asarray(reg["pen_tip"], float) - drop * n
+    origin = paper_surface_origin(reg["pen_tip"], z0, n, pen.tip_radius)
     opts = SceneOptions(timestep=s.physics_dt, gravity=tuple(-cfg.paper.gravity * n), cone="elliptic",
                         impratio=10.0, finger_friction=cfg.friction.mu, pen=pen,
                         paper=PaperPlacement(origin=tuple(origin), normal=tuple(n)))

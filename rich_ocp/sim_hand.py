@@ -90,6 +90,7 @@ import numpy as np
 from rich_ocp.hand import (
     HandDescription,
     PaperPlacement,
+    paper_surface_origin,
     PenPlacement,
     SceneOptions,
     build_spec,
@@ -165,7 +166,8 @@ def _scene_options(reg: dict, gravity_vec, hc: HandModeConfig, mu: float) -> Sce
         pen=PenPlacement(tip=tuple(reg["pen_tip"]), axis=tuple(reg["pen_axis"]),
                          radius=float(reg["pen_radius"]), length=float(reg["pen_length"]),
                          mass=float(reg["pen_mass"])),
-        paper=PaperPlacement(origin=tuple(reg.get("paper_origin", reg["pen_tip"])),
+        paper=PaperPlacement(origin=tuple(paper_surface_origin(reg.get("paper_origin", reg["pen_tip"]),
+                                                              reg["pen_axis"], n)),
                              normal=tuple(n / np.linalg.norm(n))),
     )
 

@@ -134,7 +134,8 @@ def test_render_shows_ink_at_projected_tips(setup, tmp_path):
     ft, fq, df = fig6.load_frames(dirs["triangle"], "object", "rich")
     model = R.scene_model("object", desc, reg, cfg)
     pp, n = R.paper_plane(model)
-    ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n)
+    ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
+                      touch_plane=reg["paper_origin"])
     assert len(ink.t) > 20
     # the ink lies just above the paper's top face
     assert np.allclose((ink.xyz - pp) @ n, 0.15e-3, atol=1e-9)

@@ -86,7 +86,8 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
         ft, fq, df = load_frames(sim_dirs[name], mode, variant)
         model = R.scene_model(mode, desc, reg, cfg)
         pp, n = R.paper_plane(model)
-        ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n)
+        ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
+                          touch_plane=reg["paper_origin"])
         with R.Renderer(model, *PANEL) as r:
             img_o = r.render(fq[-1], overview_camera(reg), ink)
             translucent(model)
@@ -131,7 +132,8 @@ def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, var
     ft, fq, df = load_frames(sim_dir, mode, variant)
     model = R.scene_model(mode, desc, reg, cfg)
     pp, n = R.paper_plane(model)
-    ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n)
+    ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
+                      touch_plane=reg["paper_origin"])
     out = Path(out_dir) / f"{mode}_{variant}.mp4"
     with R.Renderer(model, *size) as r:
         nf = R.write_video(out, r, ft, fq, overview_camera(reg), ink, fps=fps)
