@@ -213,7 +213,7 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
     ax.scatter([], [], s=25, marker="x", color="k", lw=0.8, label="unreachable")
     ax.set_xlabel(r"contact angle $\theta$ about $z_o$ from $x_o$ [deg]")
     ax.set_ylabel("axial offset from the workspace centre along $z_o$ [mm]")
-    ax.set_title("(d) Contacts on the unrolled pen surface", fontsize=10)
+    ax.set_title("(d, cont.) Contacts on the unrolled pen surface", fontsize=10)
     _legend(ax, fontsize=7, loc="upper left", ncol=2)
     ax.grid(alpha=0.3)
 
@@ -261,7 +261,7 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
         ax.set_xticks(pos)
         ax.set_xticklabels([f"$f_d$ = {w}" for w in WRENCHES], fontsize=8)
         ax.set_yscale("log")
-        ax.set_ylabel(r"$R_j$ (eq. 13)")
+        ax.set_ylabel(r"$R_j$ (eqs. 9-10)")
         ax.set_title("(f) $R_j$ of the optimal configuration per basis wrench\n(× = not achievable)", fontsize=10)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")
