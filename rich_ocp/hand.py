@@ -733,27 +733,21 @@ def _add_paper(spec, paper: PaperPlacement) -> None:
     g.friction = [paper.friction, 0.005, 0.0001]
 
 
-def joint_qpos_adr(model, desc: HandDescription, fingers: Sequence[str]) -> np.ndarray:
-    """qpos addresses of the joints of ``fingers`` (in the given finger order, chain order)."""
+def _joint_ids(model, desc: HandDescription, fingers: Sequence[str]) -> np.ndarray:
     import mujoco
 
-    adr = []
-    for fn in fingers:
-        for jn in desc.finger(fn).joint_names:
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
-            adr.append(model.jnt_qposadr[jid])
-    return np.asarray(adr, dtype=int)
+    return np.asarray([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
+                       for fn in fingers for jn in desc.finger(fn).joint_names], dtype=int)
+
+
+def joint_qpos_adr(model, desc: HandDescription, fingers: Sequence[str]) -> np.ndarray:
+    """qpos addresses of the joints of ``fingers`` (in the given finger order, chain order)."""
+    return np.asarray(model.jnt_qposadr[_joint_ids(model, desc, fingers)], dtype=int)
 
 
 def joint_dof_adr(model, desc: HandDescription, fingers: Sequence[str]) -> np.ndarray:
-    import mujoco
-
-    adr = []
-    for fn in fingers:
-        for jn in desc.finger(fn).joint_names:
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
-            adr.append(model.jnt_dofadr[jid])
-    return np.asarray(adr, dtype=int)
+    """dof (qvel) addresses of the joints of ``fingers`` (in the given order, chain order)."""
+    return np.asarray(model.jnt_dofadr[_joint_ids(model, desc, fingers)], dtype=int)
 
 
 def paper_surface_origin(tip, axis, normal, tip_sphere_radius: float = PenPlacement.tip_radius) -> np.ndarray:
