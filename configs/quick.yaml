@@ -22,3 +22,5 @@ writing:
   max_acc_mm_s2: 400.0
   travel_speed_mm_s: 30.0
   dwell_s: 0.05
+ocp:
+  n_intervals: 8        # small OCP for tests

@@ -558,6 +558,39 @@ def _path_blocks():
     return writing, entry
 
 
+@block
+class OcpConfig:
+    """CasADi trajectory optimisation with finger and pen dynamics (rich_ocp/ocp.py)."""
+
+    transcription: Literal["multiple_shooting"] = param(
+        "multiple_shooting", "transcription: multiple shooting with RK4 (direct collocation is not implemented)")
+    n_intervals: int = param(20, "shooting intervals over the path (uniform)", range="[2, 2000]")
+    rk4_steps: int = param(2, "RK4 substeps of the finger dynamics per interval", range="[1, 50]")
+    w_tau: float = param(1.0, "weight of the integrated squared joint torques", unit="1/(N m)^2 s",
+                         range="[0, inf)")
+    w_force: float = param(0.01, "weight of the integrated squared fingertip forces", unit="1/N^2 s",
+                           range="[0, inf)")
+    w_dtau: float = param(1e-4, "regularisation of torque changes between intervals", unit="1/(N m)^2",
+                          range="[0, inf)")
+    w_dq: float = param(1e-4, "regularisation of joint velocities (the redundant joint of each finger)",
+                        unit="s/rad^2", range="[0, inf)")
+    hessian: Literal["exact", "limited-memory"] = param("exact", "IPOPT Hessian: exact (sparse, CasADi AD) or "
+                                                        "limited-memory (L-BFGS)")
+    max_iter: int = param(500, "IPOPT iteration limit", range="[1, 100000]")
+    tol: float = param(1e-8, "IPOPT tol", range="(0, 1]")
+    constr_viol_tol: float = param(1e-9, "IPOPT constr_viol_tol", range="(0, 1]")
+    cone_eps: float = param(1e-4, "smoothing of the friction-cone norm (inner approximation)", unit="N",
+                            range="(0, 1]")
+    fn_max: float = param(5.0, "upper bound of the paper's normal force while pen-down (lower bound: "
+                          "paper.normal_force)", unit="N", range="(0, 100]")
+    refine: int = param(10, "verification: the fine re-integration's substeps per RK4 substep", range="[1, 1000]")
+    replay: bool = param(True, "replay the optimal torques in the MuJoCo hand mode")
+    replay_kp: float = param(0.5, "replay: joint PD stiffness towards the optimal joint trajectory",
+                             unit="N m/rad", range="[0, 1000]")
+    replay_kd: float = param(0.02, "replay: joint PD damping", unit="N m s/rad", range="[0, 100]")
+    print_level: int = param(0, "IPOPT print_level", range="[0, 12]")
+
+
 WritingBlock, PathEntry = _path_blocks()
 DEFAULT_PATHS = (
     PathEntry(name="triangle", kind="triangle", side_mm=20.0),
@@ -579,6 +612,7 @@ class Config:
     wrench: WrenchConfig = sub(WrenchConfig)
     sim: SimConfig = sub(SimConfig)
     writing: WritingBlock = sub(WritingBlock)  # type: ignore[valid-type]
+    ocp: OcpConfig = sub(OcpConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,
         "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "
