@@ -29,6 +29,7 @@ include: "workflow/rules/workspace.smk"
 include: "workflow/rules/grasp.smk"
 include: "workflow/rules/sim_helpers.smk"
 include: "workflow/rules/sim.smk"
+include: "workflow/rules/ocp.smk"
 include: "workflow/rules/figures.smk"
 
 
@@ -42,3 +43,4 @@ rule all:
         rules.fig5.output,
         SIM_TARGETS,
         FIG_TARGETS,
+        OCP_TARGETS,

@@ -220,6 +220,31 @@ def _simulate(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[st
                    registration=args.registration, grasp=args.grasp)
 
 
+def _ocp_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--path", required=True, metavar="NAME", help="name of an entry of the config's paths: list")
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+    p.add_argument("--sim", type=Path, default=None, metavar="DIR",
+                   help="the path's simulation directory (LP runs) for comparison.csv (default: no comparison)")
+
+
+@stage(
+    "ocp",
+    help="CasADi trajectory optimisation with finger and pen dynamics, verified and replayed in MuJoCo",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp"),
+    default_out="results/ocp/{path}",
+    arguments=_ocp_args,
+)
+def _ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import ocp
+
+    return ocp.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
+                   sim_dir=args.sim)
+
+
 def _writing_fig_args(p: argparse.ArgumentParser) -> None:
     _workspace_dir_arg(p)
     p.add_argument("--sim", type=Path, required=True, metavar="DIR",

@@ -786,7 +786,15 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         fine = ri.pop("_fine")
         summary["reintegration"] = ri
         if cfg.ocp.replay:
-            summary["replay"] = replay(res, cfg, fine)
+            import pandas as pd
+
+            rp = replay(res, cfg, fine)
+            tr = rp.pop("_trace")
+            summary["replay"] = rp
+            pd.DataFrame({"t": tr["t"], **{f"tip_des_{a}": tr["tip_des"][:, i] for i, a in enumerate("xyz")},
+                          **{f"tip_{a}": tr["tip"][:, i] for i, a in enumerate("xyz")},
+                          "n_fingertips": tr["n_touch"]}).to_csv(out_dir / "replay.csv", index=False,
+                                                                   float_format="%.9g")
     tab.to_csv(out_dir / "solution.csv", index=False, float_format="%.10g")
     if sim_dir is not None:
         from rich_ocp import ocp_compare

@@ -34,3 +34,13 @@ def sim_inputs(wildcards):
     if entry.get("kind") == "svg" and entry.get("file"):
         inputs["svg"] = entry["file"]
     return inputs
+
+
+def ocp_config(wildcards):
+    """The ocp stage's blocks with `paths` cut down to this job's path."""
+    data = json.loads(stage_config("ocp"))
+    data["paths"] = [p for p in data["paths"] if p["name"] == wildcards.path]
+    return json.dumps(data, sort_keys=True)
+
+
+OCP_TARGETS = [f"{RESULTS}/ocp/triangle/summary.json"] if "triangle" in SIM_PATHS else []
