@@ -119,7 +119,7 @@ writing:                # timing and limits of all paths (rich_ocp/paths.py Writ
 ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp.py)
   transcription: multiple_shooting   # multiple_shooting (RK4; direct collocation is not implemented)
   n_intervals: 20       # int, [2, 2000]: shooting intervals over the path
-  rk4_steps: 2          # int, [1, 50]: RK4 substeps of the finger dynamics per interval
+  rk4_steps: 6          # int, [1, 50]: RK4 substeps of the finger dynamics per interval
   w_tau: 1.0            # 1/(N m)^2 s: weight of the integrated squared joint torques
   w_force: 0.01         # 1/N^2 s: weight of the integrated squared fingertip forces
   w_dtau: 0.0001        # 1/(N m)^2: regularisation of torque changes between intervals
@@ -128,11 +128,14 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp.py)
   max_iter: 500         # int: IPOPT iteration limit
   tol: 1.0e-08          # IPOPT tol
   constr_viol_tol: 1.0e-09   # IPOPT constr_viol_tol
+  mu_scale: 0.5         # (0, 1]: OCP cones use mu_scale * friction.mu (margin against slip)
+  c_r_min: 0.0          # N, [0, 100]: minimum normal force per fingertip
   cone_eps: 0.0001      # N: smoothing of the friction-cone norm (inner approximation)
   fn_max: 5.0           # N: upper bound of the paper normal force (lower bound paper.normal_force)
   refine: 10            # int: fine re-integration substeps per RK4 substep (verification)
   replay: true          # replay the optimal torques in the MuJoCo hand mode
   replay_kp: 0.5        # N m/rad: replay joint PD stiffness towards the optimal trajectory
+  replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   replay_kd: 0.02       # N m s/rad: replay joint PD damping
   print_level: 0        # int, [0, 12]: IPOPT print_level
 

@@ -23,4 +23,5 @@ writing:
   travel_speed_mm_s: 30.0
   dwell_s: 0.05
 ocp:
-  n_intervals: 8        # small OCP for tests
+  n_intervals: 10       # small OCP for tests
+  rk4_steps: 4          # fewer substeps for tests

@@ -565,7 +565,7 @@ class OcpConfig:
     transcription: Literal["multiple_shooting"] = param(
         "multiple_shooting", "transcription: multiple shooting with RK4 (direct collocation is not implemented)")
     n_intervals: int = param(20, "shooting intervals over the path (uniform)", range="[2, 2000]")
-    rk4_steps: int = param(2, "RK4 substeps of the finger dynamics per interval", range="[1, 50]")
+    rk4_steps: int = param(6, "RK4 substeps of the finger dynamics per interval", range="[1, 50]")
     w_tau: float = param(1.0, "weight of the integrated squared joint torques", unit="1/(N m)^2 s",
                          range="[0, inf)")
     w_force: float = param(0.01, "weight of the integrated squared fingertip forces", unit="1/N^2 s",
@@ -579,6 +579,10 @@ class OcpConfig:
     max_iter: int = param(500, "IPOPT iteration limit", range="[1, 100000]")
     tol: float = param(1e-8, "IPOPT tol", range="(0, 1]")
     constr_viol_tol: float = param(1e-9, "IPOPT constr_viol_tol", range="(0, 1]")
+    mu_scale: float = param(
+        0.5, "design friction coefficient of the OCP's cones = mu_scale * friction.mu: a margin against slip "
+        "(minimising force puts every contact on its cone's boundary, where the replay slips)", range="(0, 1]")
+    c_r_min: float = param(0.0, "minimum normal force per fingertip", unit="N", range="[0, 100]")
     cone_eps: float = param(1e-4, "smoothing of the friction-cone norm (inner approximation)", unit="N",
                             range="(0, 1]")
     fn_max: float = param(5.0, "upper bound of the paper's normal force while pen-down (lower bound: "
@@ -588,6 +592,8 @@ class OcpConfig:
     replay_kp: float = param(0.5, "replay: joint PD stiffness towards the optimal joint trajectory",
                              unit="N m/rad", range="[0, 1000]")
     replay_kd: float = param(0.02, "replay: joint PD damping", unit="N m s/rad", range="[0, 100]")
+    replay_settle_s: float = param(0.1, "replay: hold the first knot this long before the plan starts", unit="s",
+                                   range="[0, 5]")
     print_level: int = param(0, "IPOPT print_level", range="[0, 12]")
 
 

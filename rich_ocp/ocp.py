@@ -130,8 +130,8 @@ class OCPSettings:
     """Numerical settings of one solve (the config's ``ocp`` block)."""
 
     transcription: str = "multiple_shooting"
-    n_intervals: int = 50
-    rk4_steps: int = 4
+    n_intervals: int = 20
+    rk4_steps: int = 6
     w_tau: float = 1.0
     w_force: float = 0.01
     w_dtau: float = 1e-4
@@ -140,6 +140,8 @@ class OCPSettings:
     max_iter: int = 500
     tol: float = 1e-8
     constr_viol_tol: float = 1e-9
+    mu_scale: float = 0.5
+    c_r_min: float = 0.0
     cone_eps: float = 1e-4
     fn_max: float = 5.0
     refine: int = 10
@@ -242,7 +244,7 @@ class Problem:
             er = ER[i]
             eth = ca.cross(z, er)
             c_r, c_t, c_z = -ca.dot(er, fi), ca.dot(eth, fi), ca.dot(z, fi)
-            cone.append(self.mu * c_r - ca.sqrt(c_t ** 2 + c_z ** 2 + self.s.cone_eps ** 2))
+            cone.append(self.mu * self.s.mu_scale * c_r - ca.sqrt(c_t ** 2 + c_z ** 2 + self.s.cone_eps ** 2))
             cr.append(c_r)
         self.f_cone = ca.Function("cone", [p, f], [ca.vertcat(*cone), ca.vertcat(*cr)])
         # sticking: fingertip-sphere centres at their pen-frame points
@@ -522,6 +524,8 @@ def transcribe(pb: Problem, N: int | None = None) -> NLP:
         lo = np.zeros(nrow)
         hi = np.full(nrow, np.inf) if name == "cone" else (np.full(nrow, pb.c_max) if name == "c_r"
                                                               else np.zeros(nrow))
+        if name == "c_r":
+            lo = np.full(nrow, st.c_r_min)
         lbg.append(lo)
         ubg.append(hi)
         g_groups[name] = (off, off + nrow)
@@ -633,7 +637,7 @@ def verify(res: OCPResult) -> dict:
     out["min_cone_margin_N"] = float(G["cone"].min())
     out["cone_violation_N"] = float(max(0.0, -G["cone"].min()))
     cr = G["c_r"]
-    out["c_r_violation_N"] = float(max(0.0, -cr.min(), cr.max() - nlp.pb.c_max))
+    out["c_r_violation_N"] = float(max(0.0, nlp.pb.s.c_r_min - cr.min(), cr.max() - nlp.pb.c_max))
     g = res.g
     out["max_g_violation"] = float(np.max(np.maximum(nlp.lbg - g, 0) + np.maximum(g - nlp.ubg, 0)))
     out["max_x_violation"] = float(np.max(np.maximum(nlp.lbx - res.w, 0) + np.maximum(res.w - nlp.ubx, 0)))

@@ -4,7 +4,8 @@ The scene is hand mode's (:class:`rich_ocp.sim_hand.HandScene`: the pen is a fre
 only by real MuJoCo contacts — fingertips, internal link, paper — with the same armature,
 damping, contact parameters and time steps as ``rich-ocp simulate --mode hand``). Initial
 state: the OCP's first knot (joint angles and velocities), the pen in the pose map's pose at
-the plan's first point. Per control step (``sim.control_hz``): the optimal torques
+the plan's first point; for ``ocp.replay_settle_s`` the first knot's torques and a PD towards
+its posture hold the pen while the contacts establish (not logged), then the plan runs. Per control step (``sim.control_hz``): the optimal torques
 zero-order-held per OCP interval plus a light joint PD (``ocp.replay_kp``, ``replay_kd``)
 towards the OCP's joint trajectory between knots (the fine re-integration of
 :func:`rich_ocp.ocp.reintegrate`, linearly interpolated), clipped to the actuator range;
@@ -38,7 +39,8 @@ def _fingertips_touching(m, d, sc) -> int:
     return len(touching)
 
 
-def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None) -> dict:
+def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None,
+           settle_s: float | None = None) -> dict:
     """Replay ``res`` (:class:`rich_ocp.ocp.OCPResult`) in MuJoCo; ``fine`` = ``(t, q, dq)`` of
     the fine re-integration (default: linear interpolation of the knots). Returns a summary
     dict; its ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays."""
@@ -52,6 +54,7 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
     hc = sim_hand.config_from(cfg)
     kp = float(cfg.ocp.replay_kp if kp is None else kp)
     kd = float(cfg.ocp.replay_kd if kd is None else kd)
+    settle_s = float(cfg.ocp.replay_settle_s if settle_s is None else settle_s)
     sc = sim_hand.HandScene(pb.desc, pb.reg, pb.g_vec, pb.mu, hc)
     m = sc.model
     d = mujoco.MjData(m)
@@ -84,6 +87,16 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
     status, reason = "ok", ""
     k_done = 0
     wall0 = time.perf_counter()
+    # settle: hold the first knot (its torques, PD towards its posture) so that the contacts
+    # establish before the plan starts (the plan starts with a pen-down dwell)
+    n_settle = int(round(settle_s / dt))
+    for _ in range(n_settle):
+        tau = U[0, UT] + kp * (X[0, IQ] - d.qpos[sc.qadr]) - kd * d.qvel[sc.dadr]
+        d.ctrl[sc.act] = np.clip(tau, -lim, lim)
+        d.ctrl[sc.ring_act] = (d.qfrc_bias[sc.ring_dadr] + hc.kp * (ring_q - d.qpos[sc.ring_qadr])
+                               - hc.kd * d.qvel[sc.ring_dadr])
+        for _ in range(n_sub):
+            mujoco.mj_step(m, d)
     for s in range(n_steps):
         t = ts[s]
         k = min(int(t / nlp.h + 1e-9), nlp.N - 1)
@@ -123,7 +136,7 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
         "max_tip_error_mm": float(e[dn].max()) if dn.any() else float("nan"),
         "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
         "min_fingertips_in_contact": int(touch[:k_done].min()) if k_done else 0,
-        "torque_clipped_steps": int(n_clipped), "kp": kp, "kd": kd,
+        "torque_clipped_steps": int(n_clipped), "kp": kp, "kd": kd, "settle_s": n_settle * dt,
         "wall_time_s": time.perf_counter() - wall0,
         "_trace": {"t": ts[:k_done], "tip": tips[:k_done], "tip_des": des[:k_done], "n_touch": touch[:k_done]},
     }
