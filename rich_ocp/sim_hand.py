@@ -19,19 +19,41 @@ Per control step (``control_dt``, default 1 kHz; physics ``physics_dt``, default
    force LP on the actual contact points: the object mode's
    :class:`rich_ocp.controller.Controller`.
 3. Joint torques of the 12 writing joints (thumb, index, middle):
-   ``τ = J_c(q)ᵀ f + b(q, q̇) + M(q) q̈_ref + K_p (q_ref − q) + K_d (q̇_ref − q̇)``:
+   ``τ = J_c(q)ᵀ f + b(q, q̇) + M(q) q̈_ref + b_j q̇_ref + P τ_PD``,
+   ``τ_PD = K_p (q_ref − q) + K_d (q̇_ref − q̇)``:
    ``J_cᵀ f`` at the actual contact point on the distal body (``mj_applyFT``), ``b`` the
-   bias forces (``qfrc_bias``: gravity, Coriolis), ``M q̈_ref`` by ``mj_mulM``. ``q_ref`` is
-   the IK posture that follows the pen: the fingertip-sphere centres touching the pen at the
-   grasp's contact points, carried rigidly with the pen's *desired* pose (the pose map at the
-   desired tip; following the actual pose leaves the pen-finger system without stiffness
-   and the squeeze runs away). One damped-least-squares step per control step from the
+   bias forces (``qfrc_bias``: gravity, Coriolis), ``M q̈_ref`` by ``mj_mulM``, ``b_j q̇_ref``
+   the joints' own damping (``damping``). ``q_ref`` is the IK posture that follows the pen:
+   the fingertip-sphere centres where they are on the pen (in the pen frame, low-passed at
+   ``follow_grasp_hz``: rolling of the spheres, penetration and creep are followed; a grasp
+   frozen at the start point makes the PD fight the fingertips' rolling, it then holds the
+   pen ~0.3 mm off the paper and palm), carried with the pen's *desired* pose (the pose map
+   at the desired tip; following the actual pose leaves the pen-finger system without
+   stiffness and the squeeze runs away). ``P`` (``palm_free``, while RICH is active) removes
+   the PD's generalised force on the palm-gap motion (:func:`_palm_push_torque`), so the
+   push onto the palm is the LP's alone, as in object mode. One damped-least-squares step per control step from the
    previous ``q_ref`` (MuJoCo site Jacobians on a scratch ``MjData``, one batched 3x3 solve
    for the three fingers) plus a pull towards the grasp posture in each finger's null space
    (``null_gain``; 4 joints, 3 task coordinates), clipped to the joint limits; ``q̇_ref``,
    ``q̈_ref`` its low-passed finite differences. The ring finger is curled out of the way
    (``ring_q``) by a PD with bias compensation. Torques are clipped to the actuator range;
    clipped steps are counted.
+
+Palm and paper are the controller's model, as in object mode (``sim.palm_friction``,
+``sim.paper_friction``): a frictionless internal link (RICH's reaction is a pure normal
+force) and a frictionless paper with eq. (17)'s friction applied at the tip while it
+touches (explicit contact pairs with condim 1: MuJoCo combines two geoms' condim by max,
+and the pen needs friction for the fingertips).
+
+Contact fidelity (summary ``paper_contact_fraction``: pen-down steps with the tip within
+±0.15 mm of the writing plane; ``palm_contact_fraction``: RICH-active steps with a palm
+force > 1 mN; ``xi_corr``). Default triangle, rich: 0.40 / 0.15 / −0.15 with the grasp
+frozen in the pen frame, an uncompensated joint damping and the PD acting on the palm
+direction (the PD fought the fingertips' rolling and the damping torque, ~0.05 N at the
+fingertips while the fingers move — as large as ξ* ≈ 0.06 N — lifted the pen off palm
+and paper); 1.00 / 1.00 / 0.68 now (RMS tip error 0.75 → 0.17 mm); logo, rich: 1.00 /
+0.99 / 0.54 (RMS 0.08 mm). Without RICH the fingers do not push onto the palm and the pen
+touches it on ~4 % of the steps (object mode: 0 %).
 
 Contact model (``sim.hand``): elliptic cones, fingertip friction ``μ`` = ``friction.mu``,
 stiff contacts (``solref`` time constant 2 ms = 4 physics steps; with MuJoCo's default
@@ -139,6 +161,12 @@ class HandModeConfig:
     noslip_iterations: int = 0        # MuJoCo noslip post-solver iterations (0: off)
     link_contact_N: float = 0.05      # force on a non-fingertip hand geom counted as a link contact
     record_hz: float = 50.0           # qpos snapshots per second for rendering (0: none)
+    palm_friction: bool = False       # friction at the internal-link contact (sim.palm_friction)
+    paper_friction: str = "model"     # model (frictionless + eq. 17 at the tip) | mujoco (sim.paper_friction)
+    follow_grasp_hz: float = 2.0      # low-pass of the fingertip centres on the pen the posture holds (0: fixed grasp)
+    paper_height_tol_mm: float = 0.15  # |tip height| counted as on the paper (summary paper_contact_fraction)
+    palm_contact_N: float = 1e-3      # palm force counted as palm contact (summary palm_contact_fraction)
+    palm_free: bool = True            # the joint PD exerts no generalised force on the palm-gap motion (RICH-active)
 
     def __post_init__(self) -> None:
         ratio = self.control_dt / self.physics_dt
@@ -150,6 +178,8 @@ class HandModeConfig:
             raise ValueError(f"sim_hand.cone: {self.cone!r} is not one of ['elliptic', 'pyramidal']")
         if self.contact_timeconst < 2 * self.physics_dt:
             raise ValueError("sim_hand.contact_timeconst: must be >= 2 physics steps")
+        if self.paper_friction not in ("model", "mujoco"):
+            raise ValueError(f"sim_hand.paper_friction: {self.paper_friction!r} is not one of ['model', 'mujoco']")
 
 
 # --------------------------------------------------------------------------------------
@@ -194,6 +224,21 @@ class HandScene:
                 g.solimp = list(hc.solimp)
         palm_box = spec.geom("palm_box")
         palm_box.contype, palm_box.conaffinity = 0, 0
+        # the palm and paper contacts of the controller's model (as in object mode): a
+        # frictionless internal link (RICH's reaction is a pure normal force -ξ x_o) and a
+        # frictionless paper with eq. (17) applied at the tip; explicit pairs, because MuJoCo
+        # combines two geoms' condim by max and the pen body needs friction for the fingers
+        for name, other, frictional in (("internal_link", "pen_body", hc.palm_friction),
+                                        ("paper", "pen_tip_geom", hc.paper_friction == "mujoco")):
+            if frictional:
+                continue
+            g = spec.geom(name)
+            g.contype, g.conaffinity = 0, 0
+            pair = spec.add_pair()
+            pair.name, pair.geomname1, pair.geomname2 = f"{name}_{other}", name, other
+            pair.condim = 1
+            pair.solref = [hc.contact_timeconst, hc.contact_dampratio]
+            pair.solimp = list(hc.solimp)
         self.spec = spec
         self.model = m = spec.compile()
         self.mj = mujoco
@@ -310,6 +355,9 @@ class _ContactReader:
         self.bodyid = m.geom_bodyid.copy()
         self._fc = np.zeros(6)
         self._ar3 = np.arange(3)
+        self.palm_force = [0.0, 0.0, 0.0]
+        self.paper = int(sc.paper_geom)
+        self.paper_fn = 0.0               # normal force of the paper on the pen tip [N] (> 0: touching)
         self.role_l = self.role.tolist()
         self.is_tip_l = self.is_tip.tolist()
         self.bodyid_l = self.bodyid.tolist()
@@ -326,6 +374,8 @@ class _ContactReader:
         fm = [[0.0, 0.0, 0.0] for _ in range(3)]
         wsum = [0.0, 0.0, 0.0]
         palm = [0.0, 0.0, 0.0]
+        paper_fn = 0.0
+        paper = self.paper
         link_n = 0.0
         nc = d.ncon
         if nc:
@@ -344,6 +394,8 @@ class _ContactReader:
                 elif g1 == pen:
                     other, sgn = g2, -1.0
                 else:
+                    if (g1 == paper or g2 == paper) and adr[c] >= 0:
+                        paper_fn += float(efc[adr[c]]) if self.elliptic else 1.0
                     continue
                 ro = role[other]
                 a = adr[c]
@@ -407,6 +459,8 @@ class _ContactReader:
                 f_i[2] += fpz
                 wsum[ro] += w
         have = np.array([w > 0 for w in wsum])
+        self.paper_fn = paper_fn
+        self.palm_force = palm
         P = np.array(pts)
         V = np.array(vs)
         for i in range(3):
@@ -425,6 +479,48 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 _I1, _I2 = [1, 2, 0], [2, 0, 1]
+
+
+def _cross1(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs ~40 µs)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _palm_push_torque(tau_pd: np.ndarray, J: np.ndarray, pts: np.ndarray, x: np.ndarray, tip: np.ndarray,
+                      p_r: np.ndarray, x_o: np.ndarray) -> np.ndarray:
+    """The part (12,) of the joint-PD torques ``tau_pd`` that pushes the pen onto or off the
+    palm. The PD's fingertip forces ``f_pd,i = (J_i J_iᵀ)⁻¹ J_i τ_pd,i`` (``J`` (3, 3, 4) the
+    Jacobians of the contact points ``pts``; the joints' remaining torque rotates the distal
+    link about its contact point and exerts no force there) give a wrench on the pen whose
+    generalised force ``Q`` on the palm-gap motion — the rotation about the tip that moves
+    the pen's point at ``p_r`` along ``x_o`` — is removed: the returned torques are
+    ``J_iᵀ Δf_i`` with ``Δf = (Q / a) G_f⁺ w_r`` (least-norm finger forces of ``w_r``, a unit
+    force at ``p_r`` along ``x_o``, whose own generalised force is ``a``). Subtracting them
+    leaves the push onto the palm to the LP's forces (RICH's ``ξ*`` and the rest of
+    ``w̃_d``), as in object mode, while the PD keeps every other direction of the pen."""
+    JJ = J @ J.transpose(0, 2, 1)
+    JJ[:, 0, 0] += 1e-9
+    JJ[:, 1, 1] += 1e-9
+    JJ[:, 2, 2] += 1e-9
+    f_pd = np.linalg.solve(JJ, J @ tau_pd.reshape(3, 4, 1))[:, :, 0]          # (3, 3)
+    u = p_r - tip
+    om = _cross1(u, x_o) / float(u @ u)                                     # rotation about the tip
+    r = pts - x
+    v_com = _cross1(om, x - tip)
+    Q = float(f_pd.sum(axis=0) @ v_com + _cross(r, f_pd).sum(axis=0) @ om)
+    m_r = _cross1(p_r - x, x_o)
+    a = float(x_o @ v_com + m_r @ om)
+    # G_f G_fᵀ = [[3 I, -[s]x], [[s]x, Σ (|r_i|² I - r_i r_iᵀ)]], s = Σ r_i
+    sx, sy, sz = r.sum(axis=0)
+    A = np.zeros((6, 6))
+    A[0, 0] = A[1, 1] = A[2, 2] = 3.0
+    S = np.array([[0.0, -sz, sy], [sz, 0.0, -sx], [-sy, sx, 0.0]])
+    A[:3, 3:] = -S
+    A[3:, :3] = S
+    A[3:, 3:] = (r * r).sum() * np.eye(3) - r.T @ r
+    y = np.linalg.solve(A, np.concatenate((x_o, m_r)))
+    df = (Q / a) * (y[:3] + _cross(np.broadcast_to(y[3:], r.shape), r))        # G_iᵀ y = y_F + y_M × r_i
+    return (J.transpose(0, 2, 1) @ df.reshape(3, 3, 1))[:, :, 0].ravel()
 
 
 def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = True,
@@ -483,6 +579,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     cont_pen = (contacts0 - xpen) @ Rpen
     cent_pen = (centres0 - xpen) @ Rpen
     last_cont_pen = cont_pen.copy()
+    alpha_g = 1.0 - math.exp(-2 * math.pi * hc.follow_grasp_hz * hc.control_dt) if hc.follow_grasp_hz > 0 else 0.0
 
     n_sub = int(round(hc.control_dt / hc.physics_dt))
     dt = hc.control_dt
@@ -495,6 +592,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     alpha_f = 1.0 - math.exp(-2 * math.pi * hc.ref_filter_hz * dt)
     jacp = np.zeros((3, m.nv))
     Jik = np.zeros((3, 3, 4))
+    Jc = np.zeros((3, 3, 4))
     eye3 = 1e-6 * np.eye(3)
     rhs = np.zeros((3, 3, 5))
     acc_v, Macc, qfrc = np.zeros(m.nv), np.zeros(m.nv), np.zeros(m.nv)
@@ -502,6 +600,10 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     dsl = [slice(int(sc.dadr[4 * i]), int(sc.dadr[4 * i]) + 4) for i in range(3)]
     assert all(np.array_equal(np.arange(s.start, s.stop), sc.dadr[4 * i:4 * i + 4]) for i, s in enumerate(dsl))
     kp, kd, null_gain, inv_dt = float(hc.kp), float(hc.kd), float(hc.null_gain), 1.0 / hc.control_dt
+    model_friction = hc.paper_friction == "model"
+    palm_free = bool(hc.palm_free)
+    damp_ff = float(hc.damping)        # the joints' own damping, compensated at the reference velocity
+    c0_f, cv_f, eps_f = float(cfg.paper.c0), float(cfg.paper.cv), float(cfg.paper.eps_v)
     tip_site = [int(s) for s in sc.tip_site]
     distal = [int(b) for b in sc.distal_body]
     l_c = pm.pen.l_c
@@ -543,6 +645,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
             p_des, v_des, a_des, pen_down = plan.pos[0], _Z3, _Z3, bool(plan.pen_down[0])
         x = d.xpos[sc.pen_body].copy()
         Rm = d.xmat[sc.pen_body].reshape(3, 3).copy()
+        tip_now = d.site_xpos[sc.pen_tip_site]
         v_o = d.qvel[sc.pen_dadr:sc.pen_dadr + 3].copy()
         omega = Rm @ d.qvel[sc.pen_dadr + 3:sc.pen_dadr + 6]    # free joint: local angular velocity
         pts, fm, have, palm, vsl, link_n = reader.read(d, x, Rm, last_cont_pen)
@@ -559,7 +662,13 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
         # without stiffness and the squeeze runs away): one damped least-squares step from the
         # previous reference, plus a pull towards the grasp posture in the finger's null space
         R_des = sr.tip_des_pose_R
-        targets = (p_des + l_c * R_des[:, 2]) + cent_pen @ R_des.T
+        c_des = p_des + l_c * R_des[:, 2]
+        if alpha_g > 0 and writing:
+            # the fingertip-sphere centres where they are on the pen (rolling, penetration,
+            # creep), low-passed: the posture holds the *current* grasp at the desired pose
+            cent_act = (d.site_xpos[sc.tip_site] - x) @ Rm
+            cent_pen += alpha_g * have[:, None] * (cent_act - cent_pen)
+        targets = c_des + cent_pen @ R_des.T
         d_ik.qpos[sc.qadr] = q_ref
         mujoco.mj_kinematics(m, d_ik)
         mujoco.mj_comPos(m, d_ik)
@@ -586,7 +695,13 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
         qfrc += Macc
         for i in range(3):
             mujoco.mj_applyFT(m, d, f[i], _Z3, pts[i], distal[i], qfrc)
-        tau = qfrc[dadr] + kp * (q_ref - d.qpos[qadr]) + kd * (dq_ref - d.qvel[dadr])
+        tau_pd = kp * (q_ref - d.qpos[qadr]) + kd * (dq_ref - d.qvel[dadr])
+        if palm_free and sr.rich_active:
+            for i in range(3):                     # Jacobians of the contact points (the PD's forces act there)
+                mujoco.mj_jac(m, d, jacp, None, pts[i], distal[i])
+                Jc[i] = jacp[:, dsl[i]]
+            tau_pd = tau_pd - _palm_push_torque(tau_pd, Jc, pts, x, tip_now, sr.p_r, sr.x_o)
+        tau = qfrc[dadr] + tau_pd + damp_ff * dq_ref
         tau_c = np.minimum(np.maximum(tau, -tau_lim), tau_lim)
         if writing and (tau_c != tau).any():
             n_clipped += 1
@@ -596,6 +711,18 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
         t3 = pc()
         # ---- slip: net sliding of each fingertip on the pen since the end of settling (pen frame)
         tip = d.site_xpos[sc.pen_tip_site].copy()
+        if model_friction:
+            # eq. (17)'s tangential friction at the tip while it touches the (frictionless) paper,
+            # with the actual tip velocity, as in object mode
+            if reader.paper_fn > 0.0:
+                r_oe = tip - x
+                vt = v_o + _cross(omega[None], r_oe[None])[0]
+                vt = vt - float(vt @ n_paper) * n_paper
+                ft = -(c0_f / math.sqrt(float(vt @ vt) + eps_f * eps_f) + cv_f) * vt
+                d.xfrc_applied[sc.pen_body, :3] = ft
+                d.xfrc_applied[sc.pen_body, 3:] = _cross(r_oe[None], ft[None])[0]
+            else:
+                d.xfrc_applied[sc.pen_body] = 0.0
         if drift_ref is not None:
             slide += (vsl @ Rm) * (dt * have[:, None])
             slip = np.sqrt((slide * slide).sum(axis=1)) * 1e3
@@ -681,6 +808,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     sim_time = (k_done + n_settle_done) * dt
     summary = _summary(df, plan, status, reason, wall, cpu, sim_time, n_settle_done, dt, counts, n_clipped,
                        max_slip, rich, rich_act[:k_done], ctrl_us[:k_done], grasp is not None and "optimal" in grasp)
+    summary.update(_contact_fidelity(df, rich_act[:k_done], reg, n_paper, hc))
     summary.update({
         "max_contact_drift_mm": float(max_drift),
         "link_contact_steps": int(link_steps),
@@ -692,6 +820,32 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
 
 
 _Z3 = np.zeros(3)
+
+
+def _contact_fidelity(df, rich_active, reg: dict, n_paper: np.ndarray, hc: HandModeConfig) -> dict:
+    """Whether hand mode keeps the contacts the paper's model assumes: the tip on the paper
+    while the pen is down and the pen on the palm while RICH is active.
+
+    ``paper_contact_fraction``: pen-down steps whose tip height ``(tip − paper_origin)·n``
+    over the writing plane of the registration is within ±``paper_height_tol_mm``;
+    ``palm_contact_fraction``: RICH-active steps (``x_oᵀ U w_d > 0``, also in the norich
+    variant) with a measured palm force ``xi_meas`` > ``palm_contact_N`` (NaN without such
+    steps); plus the pen-down tip heights' median, 5th/95th percentiles and largest magnitude."""
+    out: dict[str, Any] = {}
+    down = df["pen_down"].to_numpy() > 0.5
+    origin = np.asarray(reg.get("paper_origin", reg["pen_tip"]), float)
+    h = (df[["tip_x", "tip_y", "tip_z"]].to_numpy() - origin) @ n_paper * 1e3
+    hd = h[down]
+    out["paper_contact_fraction"] = float(np.mean(np.abs(hd) <= hc.paper_height_tol_mm)) if hd.size else float("nan")
+    for key, val in (("tip_height_median_mm", np.median), ("tip_height_p05_mm", lambda a: np.percentile(a, 5)),
+                     ("tip_height_p95_mm", lambda a: np.percentile(a, 95)),
+                     ("tip_height_max_abs_mm", lambda a: np.max(np.abs(a)))):
+        out[key] = float(val(hd)) if hd.size else float("nan")
+    ra = np.asarray(rich_active, bool)
+    xm = df["xi_meas"].to_numpy()
+    out["palm_contact_fraction"] = float(np.mean(xm[ra] > hc.palm_contact_N)) if ra.any() else float("nan")
+    out["palm_contact_fraction_all"] = float(np.mean(xm > hc.palm_contact_N)) if len(xm) else float("nan")
+    return out
 
 
 def _summary(df, plan, status, reason, wall, cpu, sim_time, n_settle_done, dt, counts, n_clipped, max_slip,
@@ -732,6 +886,9 @@ def config_from(cfg, **overrides) -> HandModeConfig:
     if sim is not None:
         kw["physics_dt"] = float(sim.physics_dt)
         kw["control_dt"] = 1.0 / float(sim.control_hz)
+        for name in ("palm_friction", "paper_friction"):
+            if hasattr(sim, name):
+                kw[name] = getattr(sim, name)
         hand = getattr(sim, "hand", None)
         if hand is not None:
             for f in fields(HandModeConfig):

@@ -171,3 +171,30 @@ def test_failure_is_reported_not_hidden(setup, how):
     assert not s["completed"] and s["failure_reason"]
     assert s["slip_events"] + s["drop_events"] == 1
     assert len(run.rows) == s["steps"] < len(plan.t)
+
+
+def test_quick_run_keeps_paper_and_palm_contacts(setup):
+    """RICH's physics in hand mode: while the pen is down its tip stays on the writing plane
+    (±0.15 mm; the tip sphere's contact time constant gives ~0.03 mm) and, while RICH is
+    active, the palm carries force (the reaction RICH counts on) that follows the predicted ξ*.
+    Heights are measured against the registration's paper plane independently of the summary."""
+    cfg, desc, reg, plan, grasp = setup
+    run = simulate_hand(desc, reg, plan, cfg, rich=True, grasp=grasp, hc=config_from(cfg, record_hz=0))
+    s, df = run.summary, run.rows
+    assert s["status"] == "ok", s["failure_reason"]
+    n = np.asarray(reg["paper_normal"], float)
+    n /= np.linalg.norm(n)
+    h = (df[["tip_x", "tip_y", "tip_z"]].to_numpy() - np.asarray(reg["paper_origin"], float)) @ n * 1e3
+    down = df["pen_down"].to_numpy() > 0.5
+    assert down.all()
+    assert s["paper_contact_fraction"] == pytest.approx(np.mean(np.abs(h[down]) <= 0.15))
+    assert s["paper_contact_fraction"] >= 0.95, s
+    assert s["tip_height_max_abs_mm"] < 0.3, s
+    xi_m, xi_p = df["xi_meas"].to_numpy(), df["xi_pred"].to_numpy()
+    active = xi_p > 0
+    assert active.mean() > 0.9 and s["rich_active_fraction"] > 0.9
+    assert s["palm_contact_fraction"] == pytest.approx(np.mean(xi_m[active] > 1e-3), abs=0.02)
+    assert s["palm_contact_fraction"] >= 0.9, s
+    # the measured reaction is RICH's: on average within 30 % of the predicted ξ*
+    assert abs(np.mean(xi_m[active]) / np.mean(xi_p[active]) - 1.0) < 0.3, s
+    assert np.isfinite(s["xi_corr"])
