@@ -245,6 +245,23 @@ def _ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, An
                    sim_dir=args.sim)
 
 
+def _fig_ocp_args(p: argparse.ArgumentParser) -> None:
+    _workspace_dir_arg(p)
+    p.add_argument("--ocp", type=Path, required=True, metavar="DIR",
+                   help="the path's OCP directory (solution.csv, summary.json, replay.csv)")
+    p.add_argument("--sim", type=Path, required=True, metavar="DIR",
+                   help="the path's simulation directory with the LP runs")
+
+
+@stage("fig_ocp", group="figure", help="the trajectory optimisation vs the per-step LP: forces, torques, "
+       "palm reaction, drawn paths", blocks=("paper", "sim"), default_out="results/figures",
+       arguments=_fig_ocp_args)
+def _fig_ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_ocp
+
+    return fig_ocp.make(args.ocp, args.sim, args.workspace, out_dir, cfg)
+
+
 def _writing_fig_args(p: argparse.ArgumentParser) -> None:
     _workspace_dir_arg(p)
     p.add_argument("--sim", type=Path, required=True, metavar="DIR",

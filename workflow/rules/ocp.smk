@@ -26,3 +26,28 @@ rule ocp:
     shell:
         "rich-ocp ocp --path {wildcards.path} --registration {input.registration} --grasp {input.grasp}"
         " --sim {params.sim} --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"
+
+
+rule fig_ocp:
+    input:
+        registration=rules.workspace.output.registration,
+        summary=f"{RESULTS}/ocp/triangle/summary.json",
+        lp_rich=f"{RESULTS}/sim/triangle/hand_rich.csv",
+        lp_norich=f"{RESULTS}/sim/triangle/hand_norich.csv",
+    output:
+        png=f"{RESULTS}/figures/fig_ocp.png",
+        pdf=f"{RESULTS}/figures/fig_ocp.pdf",
+        csv=f"{RESULTS}/figures/fig_ocp.csv",
+    params:
+        cfg=stage_config("fig_ocp"),
+        workspace=lambda wildcards, input: os.path.dirname(input.registration),
+        ocp=lambda wildcards, input: os.path.dirname(input.summary),
+        sim=lambda wildcards, input: os.path.dirname(input.lp_rich),
+        out=lambda wildcards, output: os.path.dirname(output.png),
+    log:
+        logfile("fig_ocp"),
+    benchmark:
+        benchfile("fig_ocp")
+    shell:
+        "rich-ocp figure fig_ocp --ocp {params.ocp} --sim {params.sim} --workspace {params.workspace}"
+        " --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"

@@ -43,4 +43,6 @@ def ocp_config(wildcards):
     return json.dumps(data, sort_keys=True)
 
 
-OCP_TARGETS = [f"{RESULTS}/ocp/triangle/summary.json"] if "triangle" in SIM_PATHS else []
+OCP_TARGETS = (
+    [f"{RESULTS}/ocp/triangle/summary.json", f"{RESULTS}/figures/fig_ocp.png"] if "triangle" in SIM_PATHS else []
+)
