@@ -52,8 +52,10 @@ tip's position *and* velocity are prescribed at every knot (``p_e(t_k) = p_des(t
 ``ṗ_e(t_k) = v_des(t_k)``): six conditions per interval need ``(p̈_e, j_e)``; the pen's
 integration over an interval (a cubic) is exact. Joint limits on ``q``. Friction: exact
 cones in each contact's cylindrical frame (``rich.contact_frames``, ``C = [c_r, c_θ, c_z] =
-[−e_r; e_θ; e_z] f``): ``sqrt(c_θ² + c_z² + ε_c²) ≤ μ c_r`` (``ε_c`` = ``ocp.cone_eps``, an
-inner approximation), ``0 ≤ c_r ≤ c_max``.
+[−e_r; e_θ; e_z] f``): ``sqrt(c_θ² + c_z² + ε_c²) ≤ μ_d c_r`` (``ε_c`` = ``ocp.cone_eps``, an
+inner approximation), ``c_r,min ≤ c_r ≤ c_max``, with the design friction coefficient
+``μ_d = ocp.mu_scale · friction.mu`` (default 0.5 μ): minimising force otherwise puts every
+contact exactly on its cone's boundary, and the MuJoCo replay then slips.
 
 Cost: ``Σ_k h (w_tau ‖τ_k‖² + w_force ‖f_k‖² + w_dq ‖q̇_k‖²) + w_dtau Σ_k ‖τ_{k+1} − τ_k‖²``
 (the last two small regularisations: each finger has one redundant joint).
