@@ -168,12 +168,13 @@ def test_replay_tracks_and_detects_a_drop(solved, cfg):
 
 
 def test_infeasible_request_reports_ipopt_status(tmp_path, quick_reg_file):
-    """mu = 0.01: the fingers cannot hold the pen; IPOPT's status is reported, non-zero exit."""
+    """mu = 0.01: the fingers cannot hold the pen; IPOPT's status is reported (measured:
+    Restoration_Failed after ~270 iterations at N = 4), non-zero exit, no traceback."""
     out = tmp_path / "ocp"
     p = subprocess.run(
         [sys.executable, "-m", "rich_ocp.cli", "ocp", "--path", "triangle", "--config", str(QUICK[0]),
          "--config", str(QUICK[1]), "--registration", str(quick_reg_file), "--set", "friction.mu=0.01",
-         "--set", "ocp.max_iter=150", "--set", "ocp.replay=false", "--out", str(out), "-q"],
+         "--set", "ocp.n_intervals=4", "--set", "ocp.rk4_steps=1", "--set", "ocp.replay=false", "--out", str(out), "-q"],
         capture_output=True, text=True, timeout=300)
     assert p.returncode != 0, p.stderr
     assert "Traceback" not in p.stderr, p.stderr
