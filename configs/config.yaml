@@ -105,6 +105,10 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
     link_contact_N: 0.05       # N: force on a non-fingertip hand geom counted as a link contact
     ref_filter_hz: 30.0 # Hz: low-pass of the IK posture's derivatives
     record_hz: 50.0     # Hz, [0, 1000]: qpos snapshots for rendering (0: none)
+    follow_grasp_hz: 2.0       # Hz: low-pass of the fingertip centres the posture holds (0: fixed grasp)
+    palm_free: true     # joint PD leaves the palm-gap direction to the LP while RICH is active
+    paper_height_tol_mm: 0.15  # mm: |tip height| counted as on the paper (summary)
+    palm_contact_N: 0.001      # N: palm force counted as palm contact (summary)
 
 writing:                # timing and limits of all paths (rich_ocp/paths.py WritingConfig)
   max_speed_mm_s: 20.0  # mm/s: maximum tip speed while writing

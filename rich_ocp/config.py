@@ -422,6 +422,15 @@ class SimHandConfig:
                                  range="(0, 1000]")
     record_hz: float = param(50.0, "qpos snapshots per second for rendering (0: none)", unit="Hz",
                              range="[0, 1000]")
+    follow_grasp_hz: float = param(2.0, "low-pass of the fingertip centres on the pen that the posture "
+                                   "holds (lets the fingertips roll; 0: the grasp stays fixed)", unit="Hz",
+                                   range="[0, 1000]")
+    palm_free: bool = param(True, "while RICH is active the joint PD exerts no generalised force on the "
+                            "pen's palm-gap motion (the LP's push keeps the palm contact)")
+    paper_height_tol_mm: float = param(0.15, "tip height counted as on the paper (summary "
+                                       "paper_contact_fraction)", unit="mm", range="(0, 10]")
+    palm_contact_N: float = param(1e-3, "palm force counted as palm contact (summary "
+                                  "palm_contact_fraction)", unit="N", range="(0, 10]")
 
 
 @block
