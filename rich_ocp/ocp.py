@@ -614,8 +614,8 @@ def solve(nlp: NLP) -> OCPResult:
     return OCPResult(status, status in SUCCESS, float(sol["f"]) / nlp.obj_scale,
                      int(stats.get("iter_count", -1)), t2 - t1, t1 - t0, w, X, U, nlp,
                      np.asarray(sol["g"]).reshape(-1),
-                     {k: float(v["t_wall"]) for k, v in stats.items()
-                      if k.startswith("t_") is False and isinstance(v, dict) and "t_wall" in v})
+                     {k: float(v) for k, v in stats.items()
+                      if (k.startswith("t_wall_") or k.startswith("n_call_")) and isinstance(v, (int, float))})
 
 
 # --------------------------------------------------------------------------------------
@@ -773,7 +773,7 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         "objective": res.objective, "iterations": res.iterations, "solve_time_s": res.solve_time_s,
         "transcribe_time_s": t_tr, "nlpsol_build_time_s": res.build_time_s,
         "n_intervals": nlp.N, "h_s": nlp.h, "n_variables": int(len(res.w)),
-        "n_constraints": int(len(res.g)), "guess": nlp.guess_info,
+        "n_constraints": int(len(res.g)), "guess": nlp.guess_info, "ipopt_timing": res.stats,
         "contacts_source": "grasp optimum" if g is not None else "registration nominal",
         "settings": {k: getattr(pb.s, k) for k in pb.s.__dataclass_fields__},
         "armature": pb.armature, "damping": pb.damping,
