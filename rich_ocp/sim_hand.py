@@ -303,14 +303,11 @@ def _make_controller(reg: dict, cfg, contacts_reg, rich: bool):
 # Run
 # --------------------------------------------------------------------------------------
 def csv_columns() -> list[str]:
-    cols = ["t"] + [f"tip_des_{a}" for a in "xyz"] + [f"tip_{a}" for a in "xyz"] + ["pen_down"]
-    cols += [f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"] + [f"com_{a}" for a in "xyz"]
-    cols += [f"wd{k}" for k in range(6)] + ["xi_pred", "xi_meas"]
-    cols += [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["f1", "f2", "f3"]
-    cols += [f"fm{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["fm1", "fm2", "fm3"]
-    cols += ["d", "lp_status"] + [f"tau{k}" for k in range(12)]
-    cols += ["slip1", "slip2", "slip3", "drift1", "drift2", "drift3", "n_contacts", "link_force"]
-    return cols
+    """Object mode's columns (``rich_ocp.sim.csv_columns``) plus hand mode's extras."""
+    from rich_ocp.sim import csv_columns as object_columns
+
+    return object_columns() + ["slip1", "slip2", "slip3", "drift1", "drift2", "drift3", "n_contacts",
+                               "link_force"]
 
 
 @dataclass
