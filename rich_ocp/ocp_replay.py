@@ -9,7 +9,9 @@ its posture hold the pen while the contacts establish (not logged), then the pla
 zero-order-held per OCP interval plus a light joint PD (``ocp.replay_kp``, ``replay_kd``)
 towards the OCP's joint trajectory between knots (the fine re-integration of
 :func:`rich_ocp.ocp.reintegrate`, linearly interpolated), clipped to the actuator range;
-the ring finger is curled by the hand mode's PD. No object-level feedback and no force
+the ring finger is curled by the hand mode's PD; with hand mode's frictionless paper
+(``sim.hand.paper_friction: model``) eq. (17)'s tangential friction is applied at the tip
+while it touches the paper, as hand mode does. No object-level feedback and no force
 controller: the pen is driven only by what the torques do through the contacts.
 
 Reported: RMS and max tip error (pen-down, 3-D, against the plan), whether the pen was held
@@ -25,6 +27,33 @@ import time
 import numpy as np
 
 __all__ = ["replay"]
+
+
+def _paper_touching(d, sc) -> bool:
+    for c in d.contact[:d.ncon]:
+        if {int(c.geom1), int(c.geom2)} == {sc.pen_tip_geom, sc.paper_geom}:
+            return True
+    return False
+
+
+def _paper_friction(d, sc, hc, n, c0, cv, eps) -> None:
+    """Eq. (17)'s tangential friction at the tip while it touches the paper, applied as hand
+    mode does when its paper contact is frictionless (``sim.paper_friction: model``)."""
+    if hc.paper_friction != "model":
+        return
+    if _paper_touching(d, sc):
+        x = d.xpos[sc.pen_body]
+        Rm = d.xmat[sc.pen_body].reshape(3, 3)
+        r_oe = d.site_xpos[sc.pen_tip_site] - x
+        v_o = d.qvel[sc.pen_dadr:sc.pen_dadr + 3]
+        omega = Rm @ d.qvel[sc.pen_dadr + 3:sc.pen_dadr + 6]
+        vt = v_o + np.cross(omega, r_oe)
+        vt = vt - float(vt @ n) * n
+        ft = -(c0 / math.sqrt(float(vt @ vt) + eps * eps) + cv) * vt
+        d.xfrc_applied[sc.pen_body, :3] = ft
+        d.xfrc_applied[sc.pen_body, 3:] = np.cross(r_oe, ft)
+    else:
+        d.xfrc_applied[sc.pen_body] = 0.0
 
 
 def _fingertips_touching(m, d, sc) -> int:
@@ -95,6 +124,7 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
         d.ctrl[sc.act] = np.clip(tau, -lim, lim)
         d.ctrl[sc.ring_act] = (d.qfrc_bias[sc.ring_dadr] + hc.kp * (ring_q - d.qpos[sc.ring_qadr])
                                - hc.kd * d.qvel[sc.ring_dadr])
+        _paper_friction(d, sc, hc, pb.n, pb.c0, pb.cv, pb.eps_v)
         for _ in range(n_sub):
             mujoco.mj_step(m, d)
     for s in range(n_steps):
@@ -124,6 +154,7 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
         if s > 10 and touch[s] < 2 and touch[s - 10:s].max() < 2:
             status, reason = "dropped", f"fewer than 2 fingertips on the pen at t = {t:.3f} s"
             break
+        _paper_friction(d, sc, hc, pb.n, pb.c0, pb.cv, pb.eps_v)
         for _ in range(n_sub):
             mujoco.mj_step(m, d)
     e = np.linalg.norm(tips[:k_done] - des[:k_done], axis=1) * 1e3
