@@ -137,6 +137,7 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp.py)
   cone_eps: 0.0001      # N: smoothing of the friction-cone norm (inner approximation)
   fn_max: 5.0           # N: upper bound of the paper normal force (lower bound paper.normal_force)
   refine: 10            # int: fine re-integration substeps per RK4 substep (verification)
+  guess: lp_run         # lp_run (forces, xi_pred of sim/<path>/object_rich.csv at the knots; falls back to ik_lp) | ik_lp
   replay: true          # replay the optimal torques in the MuJoCo hand mode
   replay_kp: 0.5        # N m/rad: replay joint PD stiffness towards the optimal trajectory
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan

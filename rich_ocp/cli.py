@@ -229,6 +229,8 @@ def _ocp_args(p: argparse.ArgumentParser) -> None:
                    "nominal contacts)")
     p.add_argument("--sim", type=Path, default=None, metavar="DIR",
                    help="the path's simulation directory (LP runs) for comparison.csv (default: no comparison)")
+    p.add_argument("--guess-csv", type=Path, default=None, metavar="FILE",
+                   help="LP run for ocp.guess: lp_run (default: <--sim>/object_rich.csv)")
 
 
 @stage(
@@ -242,7 +244,7 @@ def _ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, An
     from rich_ocp import ocp
 
     return ocp.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
-                   sim_dir=args.sim)
+                   sim_dir=args.sim, guess_csv=args.guess_csv)
 
 
 def _fig_ocp_args(p: argparse.ArgumentParser) -> None:

@@ -597,6 +597,11 @@ class OcpConfig:
     fn_max: float = param(5.0, "upper bound of the paper's normal force while pen-down (lower bound: "
                           "paper.normal_force)", unit="N", range="(0, 100]")
     refine: int = param(10, "verification: the fine re-integration's substeps per RK4 substep", range="[1, 1000]")
+    guess: Literal["lp_run", "ik_lp"] = param(
+        "lp_run", "initial guess: lp_run = fingertip forces and xi_pred of the RICH-LP run "
+        "(results/sim/<path>/object_rich.csv) sampled at the knot times, joint angles by IK (falls back "
+        "to ik_lp, logged and recorded in summary.json guess.source, when that CSV is missing or does not "
+        "cover the path); ik_lp = IK along the path and the RICH force LP per knot")
     replay: bool = param(True, "replay the optimal torques in the MuJoCo hand mode")
     replay_kp: float = param(0.5, "replay: joint PD stiffness towards the optimal joint trajectory",
                              unit="N m/rad", range="[0, 1000]")

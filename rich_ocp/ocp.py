@@ -71,7 +71,10 @@ an option). Direct collocation is not implemented (``ocp.transcription`` allows 
 moment rows are divided by ``L_m = 0.05 m`` (N), sticking rows by ``L_s = 0.01 m``, the pen
 rows by ``h²/2`` and ``h`` (accelerations); the objective by its initial-guess scale.
 Initial guess: IK along the path (warm-started ``hand.ik_tip``), joint velocities by finite
-differences, forces from :class:`rich_ocp.rich.ForceLP` with RICH per knot, ``τ = J_cᵀ f + g``.
+differences; forces and ``ξ`` from the RICH-LP run's CSV sampled at the knot times
+(``ocp.guess: lp_run``, default) or from :class:`rich_ocp.rich.ForceLP` with RICH per knot
+(``ik_lp``, and the logged fallback when the run is missing or does not cover the knots;
+``summary.json`` ``guess.source`` says which); ``τ = J_cᵀ f + g``.
 
 Verification: the transcription's defects and constraint violations at the solution
 (``g(x*)`` against its bounds, unscaled, and ``x*`` against its bounds), then a fine
@@ -107,6 +110,7 @@ __all__ = [
     "verify",
     "reintegrate",
     "replay",
+    "replay_table",
     "run",
     "solution_columns",
 ]
@@ -147,6 +151,7 @@ class OCPSettings:
     cone_eps: float = 1e-4
     fn_max: float = 5.0
     refine: int = 10
+    guess: str = "lp_run"
     print_level: int = 0
 
     @classmethod
@@ -408,9 +413,51 @@ def _pen_controls(P, V, h):
     return a, j
 
 
-def initial_guess(pb: Problem, t, P, V, down, h) -> tuple[np.ndarray, np.ndarray, dict]:
-    """IK along the path (warm-started), finite-difference joint velocities, RICH-LP forces
-    per knot, ``τ = J_cᵀ f + g``. Returns ``(X (N+1, 30), U (N, 29) unscaled, info)``."""
+LP_RUN_COLUMNS = ["t"] + [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["xi_pred"]
+
+
+def load_lp_run(path) -> tuple[Any, str]:
+    """The RICH-LP run's table (``results/sim/<path>/object_rich.csv``) for the ``lp_run``
+    guess, or ``(None, reason)`` when there is none."""
+    import pandas as pd
+
+    if path is None:
+        return None, "no LP run CSV given (--sim DIR or --guess-csv FILE)"
+    path = Path(path)
+    if not path.exists():
+        return None, f"{path} does not exist"
+    return pd.read_csv(path), ""
+
+
+def lp_run_samples(df, t) -> tuple[np.ndarray, np.ndarray]:
+    """Fingertip forces ``(len(t), 9)`` and palm reaction ``ξ*`` ``(len(t),)`` of an LP run's
+    table (columns ``t, f1x..f3z, xi_pred``; row ``k`` at plan time ``t_k``) linearly
+    interpolated at the times ``t``. ``ValueError`` naming the reason when the table cannot
+    give them (missing columns, a run that ends before ``t[-1]``, non-finite values)."""
+    miss = [c for c in LP_RUN_COLUMNS if c not in df.columns]
+    if miss:
+        raise ValueError(f"LP run CSV lacks columns {miss}")
+    tt = df["t"].to_numpy(float)
+    if len(tt) < 2 or tt[0] > t[0] + 1e-9 or tt[-1] < t[-1] - 1e-9:
+        span = f"[{tt[0]:.4g}, {tt[-1]:.4g}] s" if len(tt) else "no rows"
+        raise ValueError(f"LP run covers {span}, the knots [{t[0]:.4g}, {t[-1]:.4g}] s (did the run stop early?)")
+    F = np.column_stack([np.interp(t, tt, df[c].to_numpy(float)) for c in LP_RUN_COLUMNS[1:10]])
+    xi = np.interp(t, tt, df["xi_pred"].to_numpy(float))
+    if not (np.isfinite(F).all() and np.isfinite(xi).all()):
+        raise ValueError("LP run has non-finite forces or xi_pred at the knots")
+    return F, xi
+
+
+def initial_guess(pb: Problem, t, P, V, down, h, lp_run=None,
+                  lp_run_reason: str = "") -> tuple[np.ndarray, np.ndarray, dict]:
+    """IK along the path (warm-started), finite-difference joint velocities; forces and palm
+    reaction per interval from the RICH-LP run (``ocp.guess: lp_run``: ``lp_run`` the table
+    of :func:`load_lp_run`, sampled at the intervals' start times by :func:`lp_run_samples`)
+    or from :class:`rich_ocp.rich.ForceLP` with RICH per knot (``ik_lp``, also the fallback,
+    logged, when the LP run is missing or unusable: ``lp_run_reason`` / the sampling's
+    reason); ``τ = J_cᵀ f + g`` at the IK posture either way (the LP run's ``tau0..tau11`` are
+    object mode's ``Jᵀ f`` without gravity). Returns ``(X (N+1, 30), U (N, 29) unscaled,
+    info)``; ``info['source']`` is the guess actually used."""
     from rich_ocp import rich as R_
     from rich_ocp.hand import ik_tip
 
@@ -435,10 +482,29 @@ def initial_guess(pb: Problem, t, P, V, down, h) -> tuple[np.ndarray, np.ndarray
     a, j = _pen_controls(P, V, h)
     U = np.zeros((N, NU))
     U[:, UA], U[:, UJ] = a, j
+    info: dict[str, Any] = {"requested": pb.s.guess, "source": "ik_lp", "fallback_reason": ""}
+    F_run = xi_run = None
+    if pb.s.guess == "lp_run":
+        reason = lp_run_reason or ("no LP run given" if lp_run is None else "")
+        if lp_run is not None:
+            try:
+                F_run, xi_run = lp_run_samples(lp_run, t[:N])
+            except ValueError as e:
+                reason = str(e)
+        if F_run is None:
+            info["fallback_reason"] = reason
+            log.warning("ocp.guess: lp_run not possible (%s); falling back to ik_lp", reason)
+        else:
+            info["source"] = "lp_run"
     lp = R_.ForceLP(pb.mu, pb.c_max)
     n_lp_bad = 0
     for k in range(N):
         fn = pb.fn_min if down[k] else 0.0
+        if F_run is not None:
+            U[k, UF], U[k, UXI], U[k, UFN] = F_run[k], max(0.0, float(xi_run[k])), fn
+            M, hb, JT = (np.asarray(x) for x in pb.f_terms(X[k, IQ], np.zeros(12), P[k]))
+            U[k, UT] = np.clip(hb.reshape(-1) + JT @ F_run[k], -pb.tau_max, pb.tau_max)
+            continue
         Rv, po, C, S, ER, x_o, wd = pb.f_geom(P[k], V[k], a[k], fn, float(down[k]))
         Rm = np.asarray(Rv).reshape(3, 3, order="F")
         po, C, x_o, wd = (np.asarray(x).reshape(-1) for x in (po, C, x_o, wd))
@@ -449,10 +515,10 @@ def initial_guess(pb: Problem, t, P, V, down, h) -> tuple[np.ndarray, np.ndarray
         U[k, UF], U[k, UXI], U[k, UFN] = res.f, float(xi), fn
         M, hb, JT = (np.asarray(x) for x in pb.f_terms(X[k, IQ], np.zeros(12), P[k]))
         U[k, UT] = np.clip(hb.reshape(-1) + JT @ res.f, -pb.tau_max, pb.tau_max)
-    return X, U, {"ik_max_residual_m": float(max_res), "lp_non_optimal_knots": int(n_lp_bad)}
+    return X, U, {**info, "ik_max_residual_m": float(max_res), "lp_non_optimal_knots": int(n_lp_bad)}
 
 
-def transcribe(pb: Problem, N: int | None = None) -> NLP:
+def transcribe(pb: Problem, N: int | None = None, lp_run=None, lp_run_reason: str = "") -> NLP:
     """Multiple shooting with ``N`` intervals (default ``ocp.n_intervals``).
 
     The tip's position and velocity are prescribed at every knot and the pen's integration
@@ -460,7 +526,8 @@ def transcribe(pb: Problem, N: int | None = None) -> NLP:
     interval are determined by the path; the NLP eliminates the pen's states and controls
     (they enter as parameters, exactly satisfying their equalities) and keeps its
     Newton–Euler equations as constraints. Decision variables: ``q, q̇`` at the knots,
-    ``τ/0.1 N m, f, ξ, f_n`` per interval."""
+    ``τ/0.1 N m, f, ξ, f_n`` per interval. ``lp_run``, ``lp_run_reason``: the LP run for the
+    initial guess, see :func:`initial_guess`."""
     import casadi as ca
 
     st = pb.s
@@ -552,7 +619,7 @@ def transcribe(pb: Problem, N: int | None = None) -> NLP:
     lbx = np.concatenate([lbX.reshape(-1), lbU.reshape(-1)])
     ubx = np.concatenate([ubX.reshape(-1), ubU.reshape(-1)])
     # ---- guess
-    X0, U0, info = initial_guess(pb, t, P, V, down, h)
+    X0, U0, info = initial_guess(pb, t, P, V, down, h, lp_run, lp_run_reason)
     U0s = U0[:, :NUV].copy()
     U0s[:, 0:12] /= TAU_SCALE
     x0 = np.clip(np.concatenate([X0[:, :24].reshape(-1), U0s.reshape(-1)]), lbx, ubx)
@@ -737,6 +804,15 @@ def solution_table(res: OCPResult):
     return pd.DataFrame(np.array(rows), columns=solution_columns(pb.joint_names))
 
 
+def replay_table(trace: dict):
+    """``replay.csv`` from a replay's ``_trace``: ``t``, ``tip_des_x..z``, ``tip_x..z``, ``n_fingertips``."""
+    import pandas as pd
+
+    return pd.DataFrame({"t": trace["t"], **{f"tip_des_{a}": trace["tip_des"][:, i] for i, a in enumerate("xyz")},
+                         **{f"tip_{a}": trace["tip"][:, i] for i, a in enumerate("xyz")},
+                         "n_fingertips": trace["n_touch"]})
+
+
 def replay(res: OCPResult, cfg, fine=None, kp: float | None = None, kd: float | None = None) -> dict:
     """MuJoCo replay in hand mode: see :mod:`rich_ocp.ocp_replay`."""
     from rich_ocp import ocp_replay
@@ -745,9 +821,11 @@ def replay(res: OCPResult, cfg, fine=None, kp: float | None = None, kd: float | 
 
 
 def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
-        sim_dir: Path | None = None, base_dir: Path = Path(".")) -> dict:
+        sim_dir: Path | None = None, base_dir: Path = Path("."), guess_csv: Path | None = None) -> dict:
     """``rich-ocp ocp``: plan, transcribe, solve, verify, replay; write ``solution.csv``,
-    ``summary.json`` (and ``comparison.csv`` when the LP runs are in ``sim_dir``)."""
+    ``summary.json`` (and ``comparison.csv`` when the LP runs are in ``sim_dir``). With
+    ``ocp.guess: lp_run`` the initial guess comes from ``guess_csv`` (default
+    ``sim_dir/object_rich.csv``)."""
     from rich_ocp import sim
     from rich_ocp.io import read_json, write_json
 
@@ -762,8 +840,15 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     contacts, q_grasp = sim.initial_contacts(reg, g)
     plan = sim.make_plan(cfg, reg, path, base_dir)
     pb = build_problem(cfg, reg, plan, contacts, q_grasp)
+    lp_run, why = None, ""
+    if pb.s.guess == "lp_run":
+        if guess_csv is None and sim_dir is not None:
+            guess_csv = Path(sim_dir) / "object_rich.csv"
+        lp_run, why = load_lp_run(guess_csv)
     t0 = time.perf_counter()
-    nlp = transcribe(pb)
+    nlp = transcribe(pb, lp_run=lp_run, lp_run_reason=why)
+    if lp_run is not None:
+        nlp.guess_info["lp_run_csv"] = str(guess_csv)
     t_tr = time.perf_counter() - t0
     res = solve(nlp)
     summary: dict[str, Any] = {
@@ -792,15 +877,10 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         fine = ri.pop("_fine")
         summary["reintegration"] = ri
         if cfg.ocp.replay:
-            import pandas as pd
-
             rp = replay(res, cfg, fine)
             tr = rp.pop("_trace")
             summary["replay"] = rp
-            pd.DataFrame({"t": tr["t"], **{f"tip_des_{a}": tr["tip_des"][:, i] for i, a in enumerate("xyz")},
-                          **{f"tip_{a}": tr["tip"][:, i] for i, a in enumerate("xyz")},
-                          "n_fingertips": tr["n_touch"]}).to_csv(out_dir / "replay.csv", index=False,
-                                                                   float_format="%.9g")
+            replay_table(tr).to_csv(out_dir / "replay.csv", index=False, float_format="%.9g")
     tab.to_csv(out_dir / "solution.csv", index=False, float_format="%.10g")
     if sim_dir is not None:
         from rich_ocp import ocp_compare

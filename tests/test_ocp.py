@@ -6,13 +6,18 @@ replay, and an infeasible request through the CLI."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.conftest import QUICK
+
+REF = Path(__file__).parent / "reference"
+UPDATE = os.environ.get("RICH_OCP_UPDATE_REFERENCE") == "1"
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +148,20 @@ def test_rnea_bias_and_contact_jacobian_match_hand_kinematics(solved, quick_reg)
             assert np.allclose(M[s, s], Mk, atol=1e-14)
 
 
-def test_replay_tracks_and_detects_a_drop(solved, cfg):
+@pytest.fixture(scope="module")
+def replayed(solved, cfg):
+    """The fine re-integration and the MuJoCo replay of the quick solve (cheap: < 1 s)."""
+    from rich_ocp import ocp
+
+    res, _ = solved
+    ri = ocp.reintegrate(res)
+    fine = ri.pop("_fine")
+    rp = ocp.replay(res, cfg, fine)
+    trace = rp.pop("_trace")
+    return ri, fine, rp, trace
+
+
+def test_replay_tracks_and_detects_a_drop(solved, replayed, cfg):
     """The replay of the optimal torques keeps the tip near the path while it runs; with the
     torques and the PD switched off the pen is dropped and the replay says so. (At the quick
     size with the registration's nominal grasp the OCP leaves thumb and middle with a few
@@ -154,10 +172,7 @@ def test_replay_tracks_and_detects_a_drop(solved, cfg):
     from rich_ocp import ocp
 
     res, _ = solved
-    ri = ocp.reintegrate(res)
-    fine = ri.pop("_fine")
-    rp = ocp.replay(res, cfg, fine)
-    rp.pop("_trace")
+    _, fine, rp, _ = replayed
     assert rp["held"] == (rp["status"] == "ok")
     assert rp["steps"] > 0 and rp["max_tip_error_mm"] <= 3.0, rp
     U0 = res.U.copy()
@@ -165,6 +180,47 @@ def test_replay_tracks_and_detects_a_drop(solved, cfg):
     off = ocp.replay(replace(res, U=U0), cfg, fine, kp=0.0, kd=0.0)
     off.pop("_trace")
     assert not off["held"] and off["status"] == "dropped", off
+
+
+def test_initial_guess_from_lp_run_csv(solved, tmp_path):
+    """ocp.guess: lp_run samples a (synthetic) LP run's forces and xi_pred at the intervals'
+    start times (rows off the knot grid: linear interpolation, exact for these linear
+    columns); tau = J_c^T f + g at the IK posture; a run that stops early falls back to
+    ik_lp with the reason recorded."""
+    import pandas as pd
+
+    from rich_ocp import ocp
+
+    res, _ = solved
+    nlp = res.nlp
+    pb, N, t = nlp.pb, nlp.N, nlp.t
+    assert pb.s.guess == "lp_run"
+    tt = np.linspace(0.0, t[-1], 7 * N + 3)          # not aligned with the knots
+    slope = np.arange(1, 10) * 0.1
+    cols = {"t": tt, **{c: 0.2 + slope[i] * tt for i, c in enumerate(ocp.LP_RUN_COLUMNS[1:10])},
+            "xi_pred": 0.05 + 0.3 * tt, "tau0": np.full_like(tt, 9.0)}
+    p = tmp_path / "object_rich.csv"
+    pd.DataFrame(cols).to_csv(p, index=False, float_format="%.17g")
+    df, why = ocp.load_lp_run(p)
+    assert why == ""
+    X, U, info = ocp.initial_guess(pb, t, nlp.P, nlp.V, nlp.down, nlp.h, df)
+    assert info["source"] == "lp_run" and info["fallback_reason"] == "", info
+    assert X.shape == (N + 1, ocp.NX) and U.shape == (N, ocp.NU)
+    tk = t[:N]
+    assert np.allclose(U[:, ocp.UF], 0.2 + tk[:, None] * slope[None, :], rtol=0, atol=1e-12)
+    assert np.allclose(U[:, ocp.UXI], 0.05 + 0.3 * tk, rtol=0, atol=1e-12)
+    for k in (0, N - 1):
+        _, hb, JT = (np.asarray(x) for x in pb.f_terms(X[k, ocp.IQ], np.zeros(12), nlp.P[k]))
+        assert np.allclose(U[k, ocp.UT], np.clip(hb.ravel() + JT @ U[k, ocp.UF], -pb.tau_max, pb.tau_max))
+    # the IK part is the ik_lp guess's
+    X2, U2, info2 = ocp.initial_guess(pb, t, nlp.P, nlp.V, nlp.down, nlp.h, None, "no LP run CSV given")
+    assert info2["source"] == "ik_lp" and info2["fallback_reason"] == "no LP run CSV given"
+    assert np.array_equal(X, X2) and not np.allclose(U[:, ocp.UF], U2[:, ocp.UF])
+    # a run that stopped halfway: fallback, reason names the span
+    _, U3, info3 = ocp.initial_guess(pb, t, nlp.P, nlp.V, nlp.down, nlp.h, df[df["t"] < t[-1] / 2])
+    assert info3["source"] == "ik_lp" and "covers" in info3["fallback_reason"], info3
+    assert np.array_equal(U3, U2)
+    assert ocp.load_lp_run(tmp_path / "missing.csv")[0] is None
 
 
 def test_infeasible_request_reports_ipopt_status(tmp_path, quick_reg_file):
@@ -182,3 +238,80 @@ def test_infeasible_request_reports_ipopt_status(tmp_path, quick_reg_file):
     summ = json.loads((out / "summary.json").read_text())
     assert summ["status"] != "Solve_Succeeded" and not summ["success"]
     assert summ["status"] in p.stderr
+
+
+# fig_ocp.csv's tolerances per series, as a fraction of the series' scale (max |reference|)
+# or absolute, and why. IPOPT (MUMPS, exact Hessian) is deterministic for the same problem and
+# build; across CPUs/BLAS builds only the last bits of the iterates differ, and the converged
+# point (tol 1e-8, constr_viol_tol 1e-9) moves by far less than 1e-6 of the forces' and
+# torques' scales (measured at this quick size: re-solving from a guess perturbed by 1e-6
+# relative moves the torques by 1.5e-10 and the forces by 2e-13 of their scales). 1e-6 relative
+# catches any change of the model, weights, bounds or transcription (those move the optimum by
+# percents) while the CSV's 9 significant digits are far below it.
+FIG_OCP_REL = {("a", "ocp"): 1e-6,      # fingertip-force magnitudes [N]
+               ("b", "ocp"): 1e-6,      # joint-torque norm [N m]
+               ("c", "ocp"): 1e-6}      # palm reaction xi [N]
+# absolute, in mm: the desired path is pure geometry (the plan sampled at the knots): exact up
+# to rounding. The replay is a MuJoCo contact simulation with joint PD: deterministic on one
+# build, but the contact solver's floating point differs in the last bits between builds and
+# grows over the stiff contact steps to ~1e-6 m at most (as in tests/test_fig78.py's drawn
+# path); 5 um is well above that and well below the replay's ~0.1-3 mm tracking error, so any
+# change of the replay's controller, contact model or torques shows.
+FIG_OCP_ABS_MM = {"desired": 1e-6, "ocp_replay": 5e-3}
+FIG_OCP_T = 1e-9        # time grids (the knots; the replay's 0.5 ms steps thinned to 10 ms): exact
+
+
+def test_fig_ocp_data_matches_reference(solved, replayed, cfg, quick_reg_file, tmp_path):
+    """fig_ocp.csv from the quick solve and its replay (no LP runs: those are the simulate
+    stage's, covered by tests/test_fig78.py) against tests/reference/fig_ocp.csv. Regenerate with
+    ``RICH_OCP_UPDATE_REFERENCE=1 uv run pytest tests/test_ocp.py -k fig_ocp``."""
+    import shutil
+
+    import pandas as pd
+
+    from rich_ocp import ocp
+    from rich_ocp.figures import fig_ocp
+
+    res, _ = solved
+    _, _, rp, trace = replayed
+    d_ocp, d_sim, d_ws = tmp_path / "ocp", tmp_path / "sim", tmp_path / "workspace"
+    for d in (d_ocp, d_sim, d_ws):
+        d.mkdir()
+    shutil.copy(quick_reg_file, d_ws / "registration.json")
+    # the files ocp.run writes, from the same solution
+    ocp.solution_table(res).to_csv(d_ocp / "solution.csv", index=False, float_format="%.10g")
+    ocp.replay_table(trace).to_csv(d_ocp / "replay.csv", index=False, float_format="%.9g")
+    T, _, _ = (float(x) for x in res.nlp.cost_terms(res.w))
+    (d_ocp / "summary.json").write_text(json.dumps(
+        {"status": res.status, "n_intervals": res.nlp.N, "iterations": res.iterations,
+         "solve_time_s": res.solve_time_s, "torque_effort_Nm2s": T, "replay": rp}))
+    out = fig_ocp.make(d_ocp, d_sim, d_ws, tmp_path, cfg)
+    assert out["series"] == ["desired", "ocp", "ocp_replay"], out
+    for ext in ("png", "pdf"):
+        assert (tmp_path / f"fig_ocp.{ext}").stat().st_size > 1000
+    got = pd.read_csv(tmp_path / "fig_ocp.csv", dtype={"finger": str}, keep_default_na=False,
+                      na_values=[""])
+    ref_p = REF / "fig_ocp.csv"
+    if UPDATE:
+        shutil.copy(tmp_path / "fig_ocp.csv", ref_p)
+    ref = pd.read_csv(ref_p, dtype={"finger": str}, keep_default_na=False, na_values=[""])
+    assert list(got.columns) == list(ref.columns)
+    for key, g in ref.groupby(["panel", "series", "finger"], dropna=False, sort=False):
+        sel = np.ones(len(got), bool)
+        for c, v in zip(("panel", "series", "finger"), key):
+            sel &= got[c].isna().to_numpy() if pd.isna(v) else (got[c] == v).to_numpy()
+        h = got[sel]
+        assert len(h) == len(g), f"fig_ocp {key}: {len(h)} rows, reference {len(g)}"
+        assert np.abs(h["t"].to_numpy() - g["t"].to_numpy()).max() <= FIG_OCP_T, key
+        panel, series = key[0], key[1]
+        if panel == "d":
+            tol = FIG_OCP_ABS_MM[series]
+            for c in ("x_mm", "y_mm"):
+                err = np.abs(h[c].to_numpy() - g[c].to_numpy()).max()
+                assert err <= tol, f"fig_ocp {key}.{c}: max deviation {err:.3g} mm > {tol} mm"
+        else:
+            ref_v = g["value"].to_numpy()
+            tol = FIG_OCP_REL[(panel, series)] * max(np.abs(ref_v).max(), 1e-12)
+            err = np.abs(h["value"].to_numpy() - ref_v).max()
+            assert err <= tol, f"fig_ocp {key}.value: max deviation {err:.3g} > {tol:.3g}"
+    assert len(got) == len(ref)

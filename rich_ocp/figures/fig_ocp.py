@@ -9,7 +9,8 @@ simulate stage's ``<mode>_<variant>.csv`` of one mode (``hand`` if present, else
 ``fig_ocp.csv`` (long format, exactly the plotted series): ``panel`` (a–d), ``series``
 (``ocp``, ``rich_lp``, ``norich_lp``, ``desired``, ``ocp_replay``), ``finger`` (1–3 or empty),
 ``t`` [s], ``value`` (N for a and c, N m for b; empty for d), ``x_mm``, ``y_mm`` (d only).
-LP series are thinned to one sample per 10 ms.
+LP series are thinned to one sample per 10 ms. Written with 9 significant digits, so that
+tests/test_ocp.py can compare it with tests/reference/fig_ocp.csv at 1e-6 of each series' scale.
 """
 
 from __future__ import annotations
@@ -125,5 +126,5 @@ def make(ocp_dir: Path, sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg) 
     fig.savefig(out_dir / "fig_ocp.png", dpi=130)
     fig.savefig(out_dir / "fig_ocp.pdf")
     plt.close(fig)
-    pd.DataFrame(rows).to_csv(out_dir / "fig_ocp.csv", index=False, float_format="%.6g")
+    pd.DataFrame(rows).to_csv(out_dir / "fig_ocp.csv", index=False, float_format="%.9g")
     return {"figure": str(out_dir / "fig_ocp.png"), "lp_mode": mode, "series": sorted({r["series"] for r in rows})}

@@ -7,7 +7,7 @@ rule ocp:
         hand=config["hand"]["description"],
         registration=rules.workspace.output.registration,
         grasp=rules.grasp.output.summary,
-        lp_rich=f"{RESULTS}/sim/{{path}}/object_rich.csv",
+        lp_rich=f"{RESULTS}/sim/{{path}}/object_rich.csv",  # comparison.csv and ocp.guess: lp_run
         lp_norich=f"{RESULTS}/sim/{{path}}/object_norich.csv",
     output:
         solution=f"{RESULTS}/ocp/{{path}}/solution.csv",
@@ -25,7 +25,8 @@ rule ocp:
         f"{RESULTS}/benchmarks/ocp/{{path}}.tsv"
     shell:
         "rich-ocp ocp --path {wildcards.path} --registration {input.registration} --grasp {input.grasp}"
-        " --sim {params.sim} --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"
+        " --sim {params.sim} --guess-csv {input.lp_rich} --config-json {params.cfg:q} --out {params.out}"
+        " > {log} 2>&1"
 
 
 rule fig_ocp:
