@@ -245,9 +245,14 @@ def test_infeasible_request_reports_ipopt_status(tmp_path, quick_reg_file):
 # build; across CPUs/BLAS builds only the last bits of the iterates differ, and the converged
 # point (tol 1e-8, constr_viol_tol 1e-9) moves by far less than 1e-6 of the forces' and
 # torques' scales (measured at this quick size: re-solving from a guess perturbed by 1e-6
-# relative moves the torques by 1.5e-10 and the forces by 2e-13 of their scales). 1e-6 relative
-# catches any change of the model, weights, bounds or transcription (those move the optimum by
-# percents) while the CSV's 9 significant digits are far below it.
+# relative moves the torques by 1.5e-10 and the forces by 2e-13 of their scales; a really
+# different guess, ocp.guess lp_run instead of ik_lp, lands on the same optimum within IPOPT's
+# tol but moves the torques by 4e-6 of their scale along the redundant joints' weakly
+# determined direction: the fixture passes no LP run, so its guess is ik_lp (fallback), and a
+# change of the guess must regenerate the reference). 1e-6 relative catches any change of the
+# model, weights, bounds or transcription (those move the optimum by percents) while the CSV's
+# 9 significant digits are far below it (mutation check: +3e-6 of the scale on one torque-norm
+# row of the reference fails the test).
 FIG_OCP_REL = {("a", "ocp"): 1e-6,      # fingertip-force magnitudes [N]
                ("b", "ocp"): 1e-6,      # joint-torque norm [N m]
                ("c", "ocp"): 1e-6}      # palm reaction xi [N]
