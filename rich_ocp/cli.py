@@ -97,13 +97,13 @@ def _workspace(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[s
     return workspace.run(cfg, out_dir)
 
 
-def _fig4_args(p: argparse.ArgumentParser) -> None:
+def _workspace_dir_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--workspace",
         type=Path,
         default=Path("results/workspace"),
         metavar="DIR",
-        help="directory with the workspace stage's outputs (default: %(default)s)",
+        help="directory with the workspace stage's registration.json (default: %(default)s)",
     )
 
 
@@ -113,7 +113,7 @@ def _fig4_args(p: argparse.ArgumentParser) -> None:
     help="Fig. 4: finger workspaces, the common workspace and the registered pen",
     blocks=("hand", "pen", "workspace"),
     default_out="results/figures",
-    arguments=_fig4_args,
+    arguments=_workspace_dir_arg,
 )
 def _fig4(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp.figures import fig4
@@ -143,16 +143,6 @@ def _hand(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
     from rich_ocp import hand
 
     return hand.export_models(cfg, out_dir, args.workspace)
-
-
-def _workspace_dir_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--workspace",
-        type=Path,
-        default=Path("results/workspace"),
-        metavar="DIR",
-        help="directory with the workspace stage's registration.json (default: %(default)s)",
-    )
 
 
 @stage(

@@ -40,3 +40,22 @@ def random_wrenches(rng: np.random.Generator, g: dict) -> np.ndarray:
     fd = rng.normal(size=(n, 3)) * rng.uniform(0.1, 3.0, size=(n, 1))
     w = np.concatenate([fd, np.cross(g["p_e"] - g["p_o"], fd)], axis=1)
     return w + rng.normal(size=(n, 6)) * np.array([0.05, 0.05, 0.05, 0.002, 0.002, 0.002])
+
+
+def optimal_face_width(M, b, Wd, d):
+    """Largest range of any λ_k over the optimal face {M λ ≥ b + W_d (d − 1e-10)} of the
+    per-step LP (0: the optimum is unique). Shared by the LP tests."""
+    from scipy.optimize import linprog
+
+    width = 0.0
+    for k in range(3):
+        c = np.zeros(3)
+        lo_hi = []
+        for sgn in (1.0, -1.0):
+            c[k] = sgn
+            r = linprog(c, A_ub=-M, b_ub=-(b + Wd * (d - 1e-10)), bounds=[(None, None)] * 3,
+                        method="highs")
+            assert r.status == 0
+            lo_hi.append(sgn * r.fun)
+        width = max(width, lo_hi[1] - lo_hi[0])
+    return width

@@ -151,7 +151,7 @@ def test_stage_sees_only_declared_blocks(tmp_path, monkeypatch, capsys):
         (out_dir / "x.json").write_text(json.dumps(cfg.to_dict()))
         return {"ok": True, "files": [str(out_dir / "x.json")]}
 
-    monkeypatch.setitem(cli.STAGES, "fig4", cli.Stage("fig4", "h", ("pen",), probe, "x", "figure", cli._fig4_args))
+    monkeypatch.setitem(cli.STAGES, "fig4", cli.Stage("fig4", "h", ("pen",), probe, "x", "figure", cli._workspace_dir_arg))
     rc = cli.main(["figure", "fig4", "--set", "pen.radius=0.004", "--out", str(tmp_path / "f")])
     assert rc == 0
     assert seen["pen"] == 0.004
@@ -162,7 +162,7 @@ def test_stage_sees_only_declared_blocks(tmp_path, monkeypatch, capsys):
     def greedy(args, cfg, out_dir):
         return {"mu": cfg.friction.mu}
 
-    monkeypatch.setitem(cli.STAGES, "fig4", cli.Stage("fig4", "h", ("pen",), greedy, "x", "figure", cli._fig4_args))
+    monkeypatch.setitem(cli.STAGES, "fig4", cli.Stage("fig4", "h", ("pen",), greedy, "x", "figure", cli._workspace_dir_arg))
     with pytest.raises(C.UndeclaredBlockError, match="stage 'fig4' read config 'friction'"):
         cli.main(["figure", "fig4", "--out", str(tmp_path / "g")])
     assert not (tmp_path / "g").exists()

@@ -14,6 +14,8 @@ from rich_ocp import config as C
 from rich_ocp import rich
 from rich_ocp.controller import Controller
 
+from _rich_cases import optimal_face_width as _optimal_face_width
+
 # The default paper (derived by the workspace stage) puts the palm contact on the paper
 # side of the axis, so RICH is active while the tip presses on the paper.
 TILTED: dict = {}
@@ -81,24 +83,6 @@ def test_fused_path_equals_module_path(reg):
         assert a.xi_pred == pytest.approx(b.xi_pred, abs=1e-12)
         assert a.d == pytest.approx(b.d, abs=1e-9)
         np.testing.assert_allclose(a.f, b.f, atol=1e-8)
-
-
-def _optimal_face_width(M, b, Wd, d):
-    """Largest range of any λ_k over the optimal face {M λ ≥ b + W_d (d − 1e-10)}."""
-    from scipy.optimize import linprog
-
-    width = 0.0
-    for k in range(3):
-        c = np.zeros(3)
-        lo_hi = []
-        for sgn in (1.0, -1.0):
-            c[k] = sgn
-            r = linprog(c, A_ub=-M, b_ub=-(b + Wd * (d - 1e-10)), bounds=[(None, None)] * 3,
-                        method="highs")
-            assert r.status == 0
-            lo_hi.append(sgn * r.fun)
-        width = max(width, lo_hi[1] - lo_hi[0])
-    return width
 
 
 def test_lp_reference_agrees_with_direct(reg):

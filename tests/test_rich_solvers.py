@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import linprog
 
 from rich_ocp import qp, rich
-from _rich_cases import RADIUS, random_wrenches, realistic_grasps
+from _rich_cases import RADIUS, optimal_face_width as _optimal_face_width, random_wrenches, realistic_grasps
 
 MU, CMAX = 1.0, 10.0
 
@@ -205,22 +205,6 @@ def _lp_steps(seed, n):
     w_d = random_wrenches(np.random.default_rng(seed + 1), g)
     w_t, xi = rich.reduced_wrench(w_d, g["contacts"], g["p_o"], g["p_e"], g["p_r"], x_o)
     return g, x_o, z_o, w_d, w_t, xi
-
-
-def _optimal_face_width(M, b, Wd, d):
-    """Largest range of any λ_k over the optimal face {M λ ≥ b + W_d (d − 1e-10)}."""
-    width = 0.0
-    for k in range(3):
-        c = np.zeros(3)
-        lo_hi = []
-        for sgn in (1.0, -1.0):
-            c[k] = sgn
-            r = linprog(c, A_ub=-M, b_ub=-(b + Wd * (d - 1e-10)), bounds=[(None, None)] * 3,
-                        method="highs")
-            assert r.status == 0
-            lo_hi.append(sgn * r.fun)
-        width = max(width, lo_hi[1] - lo_hi[0])
-    return width
 
 
 def test_lp_direct_vs_reference():
