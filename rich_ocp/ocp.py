@@ -827,16 +827,9 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     ``ocp.guess: lp_run`` the initial guess comes from ``guess_csv`` (default
     ``sim_dir/object_rich.csv``)."""
     from rich_ocp import sim
-    from rich_ocp.io import read_json, write_json
+    from rich_ocp.io import write_json
 
-    if not Path(registration).exists():
-        raise OCPError(f"registration file {registration} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(registration)
-    g = None
-    if grasp is not None:
-        if not Path(grasp).exists():
-            raise OCPError(f"grasp summary {grasp} does not exist (run `rich-ocp grasp`)")
-        g = read_json(grasp)
+    reg, g = sim.read_stage_inputs(registration, grasp, error=OCPError)
     contacts, q_grasp = sim.initial_contacts(reg, g)
     plan = sim.make_plan(cfg, reg, path, base_dir)
     pb = build_problem(cfg, reg, plan, contacts, q_grasp)

@@ -597,26 +597,35 @@ def summarize(df, rich_active=None, ctrl_us=None) -> dict:
 # --------------------------------------------------------------------------------------
 # Stage entry point
 # --------------------------------------------------------------------------------------
+
+def read_stage_inputs(registration, grasp=None, error=UserError) -> tuple[dict, dict | None]:
+    """The workspace stage's ``registration.json`` and, if given, the grasp stage's
+    ``summary.json``; a missing file raises ``error`` naming the stage that makes it."""
+    from rich_ocp.io import read_json
+
+    if not Path(registration).exists():
+        raise error(f"registration file {registration} does not exist (run `rich-ocp workspace`)")
+    reg = read_json(registration)
+    if grasp is None:
+        return reg, None
+    if not Path(grasp).exists():
+        raise error(f"grasp summary {grasp} does not exist (run `rich-ocp grasp`)")
+    return reg, read_json(grasp)
+
+
 def run(cfg, out_dir: Path, *, path: str, mode: str, variant: str, registration: Path,
         grasp: Path | None = None, base_dir: Path = Path(".")) -> dict:
     """`rich-ocp simulate`: plan, simulate, write ``<mode>_<variant>.csv``,
     ``<mode>_<variant>_summary.json`` and ``plan.csv`` into `out_dir`."""
     from rich_ocp.hand import load_hand_description
-    from rich_ocp.io import read_json, write_json
+    from rich_ocp.io import write_json
     from rich_ocp.progress import Progress
 
     if mode not in ("object", "hand"):
         raise UserError(f"--mode {mode!r} is not allowed; must be one of: object, hand")
     if variant not in ("rich", "norich"):
         raise UserError(f"--variant {variant!r} is not allowed; must be one of: rich, norich")
-    if not Path(registration).exists():
-        raise UserError(f"registration file {registration} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(registration)
-    g = None
-    if grasp is not None:
-        if not Path(grasp).exists():
-            raise UserError(f"grasp summary {grasp} does not exist (run `rich-ocp grasp`)")
-        g = read_json(grasp)
+    reg, g = read_stage_inputs(registration, grasp)
     desc_path = Path(cfg.hand.description)
     if not desc_path.exists():
         raise UserError(f"hand.description = {desc_path} does not exist")
