@@ -1,0 +1,62 @@
+"""rich_ocp.codegen: compiled CasADi functions give the interpreted numbers, builds are cached
+by content, and a disabled compiler falls back to the interpreted functions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rich_ocp import codegen
+
+
+def _fns():
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    y = ca.SX.sym("y")
+    f = ca.Function("cg_test_f", [x, y], [ca.sin(x) * y + ca.sumsqr(x), ca.norm_2(x) * ca.exp(-y)])
+    return [f, f.jacobian()]
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("RICH_OCP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("RICH_OCP_NO_COMPILE", raising=False)
+    return tmp_path / "cache"
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_compiled_equals_interpreted_and_is_cached(cache):
+    fns = _fns()
+    out = codegen.compiled_functions(fns, "cg_test")
+    libs = list(cache.glob("cg_test-*.so"))
+    assert len(libs) == 1
+    assert "External" in str(out["cg_test_f"])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        x, y = rng.normal(size=3), float(rng.normal())
+        for a, b in zip(out["cg_test_f"](x, y), fns[0](x, y)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-14, atol=1e-15)
+    mtime = libs[0].stat().st_mtime_ns
+    codegen.compiled_functions(fns, "cg_test")                  # same graphs: no rebuild
+    assert libs[0].stat().st_mtime_ns == mtime and len(list(cache.glob("cg_test-*.so"))) == 1
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    g = ca.Function("cg_test_f", [x, ca.SX.sym("y")], [2 * x, ca.SX(0)])
+    codegen.compiled_functions([g], "cg_test")                   # other graphs: another library
+    assert len(list(cache.glob("cg_test-*.so"))) == 2
+
+
+def test_disabled_compiler_falls_back(cache, monkeypatch):
+    monkeypatch.setenv("RICH_OCP_NO_COMPILE", "1")
+    fns = _fns()
+    out = codegen.compiled_functions(fns, "cg_test")
+    assert out["cg_test_f"] is fns[0]
+    assert not cache.exists() or not list(cache.glob("*.so"))
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_compile_error_is_reported(cache):
+    with pytest.raises(codegen.CompileError, match="broken"):
+        codegen.build_shared("broken", {"broken.c": "int f( { return 0; }"})
