@@ -120,29 +120,32 @@ writing:                # timing and limits of all paths (rich_ocp/paths.py Writ
   area_mm: [15.0, 15.0] # mm: half-width and half-height of the writing area around the paper origin
   smooth_s: 0.025       # s: half-width of the time kernel that smooths the speed profile
 
-ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp.py)
-  transcription: multiple_shooting   # multiple_shooting (RK4; direct collocation is not implemented)
-  n_intervals: 20       # int, [2, 2000]: shooting intervals over the path
-  rk4_steps: 6          # int, [1, 50]: RK4 substeps of the finger dynamics per interval
+ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
+  transcription: collocation   # collocation (inverse dynamics, sticking at every node) | multiple_shooting (RK4)
+  collocation: legendre # legendre | radau: node family per interval
+  degree: 3             # int, [1, 9]: nodes per interval (collocation degree)
+  n_intervals: 200      # int, [2, 4000]: knot intervals over the path
+  rk4_steps: 4          # int, [1, 50]: multiple shooting: RK4 substeps per interval (sticking at each end)
+  solver: fatrop        # fatrop (structure-exploiting) | ipopt (the reference)
   w_tau: 1.0            # 1/(N m)^2 s: weight of the integrated squared joint torques
   w_force: 0.01         # 1/N^2 s: weight of the integrated squared fingertip forces
-  w_dtau: 0.0001        # 1/(N m)^2: regularisation of torque changes between intervals
   w_dq: 0.0001          # s/rad^2: regularisation of joint velocities
-  hessian: exact        # exact | limited-memory
-  max_iter: 500         # int: IPOPT iteration limit
-  tol: 1.0e-08          # IPOPT tol
+  w_ddq: 1.0e-05        # s^3/rad^2: regularisation of joint accelerations
+  w_centre: 1000.0      # 1/(m^2 s): fingertip-sphere centres near their pen-fixed places
+  hessian: exact        # exact | limited-memory (IPOPT only)
+  max_iter: 1000        # int: solver iteration limit
+  tol: 1.0e-08          # solver tolerance
   constr_viol_tol: 1.0e-09   # IPOPT constr_viol_tol
   mu_scale: 0.5         # (0, 1]: OCP cones use mu_scale * friction.mu (margin against slip)
   c_r_min: 0.0          # N, [0, 100]: minimum normal force per fingertip
-  cone_eps: 0.0001      # N: smoothing of the friction-cone norm (inner approximation)
   fn_max: 5.0           # N: upper bound of the paper normal force (lower bound paper.normal_force)
-  refine: 10            # int: fine re-integration substeps per RK4 substep (verification)
-  guess: lp_run         # lp_run (forces, xi_pred of sim/<path>/object_rich.csv at the knots; falls back to ik_lp) | ik_lp
-  replay: true          # replay the optimal torques in the MuJoCo hand mode
+  refine: 10            # int: verification: fine re-integration steps per node interval
+  guess: lp_run         # lp_run (forces, xi_pred of sim/<path>/object_rich.csv at the nodes; falls back to ik_lp) | ik_lp
+  replay: true          # replay the optimum in the MuJoCo hand mode
   replay_kp: 0.5        # N m/rad: replay joint PD stiffness towards the optimal trajectory
-  replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   replay_kd: 0.02       # N m s/rad: replay joint PD damping
-  print_level: 0        # int, [0, 12]: IPOPT print_level
+  replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
+  print_level: 0        # int, [0, 12]: solver print level (progress is logged at INFO either way)
 
 paths:                  # writing paths; add your own (kinds: triangle, logo, text, svg)
   - name: triangle

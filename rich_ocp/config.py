@@ -569,46 +569,57 @@ def _path_blocks():
 
 @block
 class OcpConfig:
-    """CasADi trajectory optimisation with finger and pen dynamics (rich_ocp/ocp.py)."""
+    """CasADi trajectory optimisation with finger and pen dynamics (rich_ocp/ocp/)."""
 
-    transcription: Literal["multiple_shooting"] = param(
-        "multiple_shooting", "transcription: multiple shooting with RK4 (direct collocation is not implemented)")
-    n_intervals: int = param(20, "shooting intervals over the path (uniform)", range="[2, 2000]")
-    rk4_steps: int = param(6, "RK4 substeps of the finger dynamics per interval", range="[1, 50]")
+    transcription: Literal["collocation", "multiple_shooting"] = param(
+        "collocation", "transcription: direct collocation of the inverse dynamics (sticking at every node) or "
+        "multiple shooting of the forward dynamics with RK4 (sticking at every substep end)")
+    collocation: Literal["legendre", "radau"] = param(
+        "legendre", "node family per interval (collocation nodes; shooting's control nodes)")
+    degree: int = param(3, "nodes per interval: collocation degree; shooting's control polynomials have "
+                        "degree - 1", range="[1, 9]")
+    n_intervals: int = param(200, "knot intervals over the path (uniform)", range="[2, 4000]")
+    rk4_steps: int = param(4, "multiple shooting: RK4 substeps per interval (sticking holds at each substep "
+                           "end; at most 17 * degree / 9)", range="[1, 50]")
+    solver: Literal["fatrop", "ipopt"] = param(
+        "fatrop", "NLP solver: fatrop (structure-exploiting, Riccati) or ipopt (MUMPS; the reference)")
     w_tau: float = param(1.0, "weight of the integrated squared joint torques", unit="1/(N m)^2 s",
                          range="[0, inf)")
     w_force: float = param(0.01, "weight of the integrated squared fingertip forces", unit="1/N^2 s",
                            range="[0, inf)")
-    w_dtau: float = param(1e-4, "regularisation of torque changes between intervals", unit="1/(N m)^2",
-                          range="[0, inf)")
     w_dq: float = param(1e-4, "regularisation of joint velocities (the redundant joint of each finger)",
                         unit="s/rad^2", range="[0, inf)")
-    hessian: Literal["exact", "limited-memory"] = param("exact", "IPOPT Hessian: exact (sparse, CasADi AD) or "
-                                                        "limited-memory (L-BFGS)")
-    max_iter: int = param(500, "IPOPT iteration limit", range="[1, 100000]")
-    tol: float = param(1e-8, "IPOPT tol", range="(0, 1]")
+    w_ddq: float = param(1e-5, "regularisation of joint accelerations (smooth null-space motion)",
+                         unit="s^3/rad^2", range="[0, inf)")
+    w_centre: float = param(
+        1000.0, "weight of the fingertip-sphere centres' squared distance from their pen-fixed places (the "
+        "sphere pivots about its sticking contact otherwise)", unit="1/(m^2 s)", range="[0, inf)")
+    hessian: Literal["exact", "limited-memory"] = param(
+        "exact", "solver Hessian: exact (the stage functions' exact second derivatives) or limited-memory "
+        "(L-BFGS; IPOPT only)")
+    max_iter: int = param(1000, "solver iteration limit", range="[1, 100000]")
+    tol: float = param(1e-8, "solver tolerance (IPOPT tol, FATROP tol)", range="(0, 1]")
     constr_viol_tol: float = param(1e-9, "IPOPT constr_viol_tol", range="(0, 1]")
     mu_scale: float = param(
         0.5, "design friction coefficient of the OCP's cones = mu_scale * friction.mu: a margin against slip "
         "(minimising force puts every contact on its cone's boundary, where the replay slips)", range="(0, 1]")
     c_r_min: float = param(0.0, "minimum normal force per fingertip", unit="N", range="[0, 100]")
-    cone_eps: float = param(1e-4, "smoothing of the friction-cone norm (inner approximation)", unit="N",
-                            range="(0, 1]")
     fn_max: float = param(5.0, "upper bound of the paper's normal force while pen-down (lower bound: "
                           "paper.normal_force)", unit="N", range="(0, 100]")
-    refine: int = param(10, "verification: the fine re-integration's substeps per RK4 substep", range="[1, 1000]")
+    refine: int = param(10, "verification: fine re-integration steps per node interval", range="[1, 1000]")
     guess: Literal["lp_run", "ik_lp"] = param(
         "lp_run", "initial guess: lp_run = fingertip forces and xi_pred of the RICH-LP run "
-        "(results/sim/<path>/object_rich.csv) sampled at the knot times, joint angles by IK (falls back "
-        "to ik_lp, logged and recorded in summary.json guess.source, when that CSV is missing or does not "
-        "cover the path); ik_lp = IK along the path and the RICH force LP per knot")
-    replay: bool = param(True, "replay the optimal torques in the MuJoCo hand mode")
+        "(results/sim/<path>/object_rich.csv) sampled at the node times, joint angles by contact-tracking IK "
+        "(falls back to ik_lp, logged and recorded in summary.json guess.source, when that CSV is missing or does "
+        "not cover the path); ik_lp = IK along the path and the RICH force LP per node")
+    replay: bool = param(True, "replay the optimum in the MuJoCo hand mode")
     replay_kp: float = param(0.5, "replay: joint PD stiffness towards the optimal joint trajectory",
                              unit="N m/rad", range="[0, 1000]")
     replay_kd: float = param(0.02, "replay: joint PD damping", unit="N m s/rad", range="[0, 100]")
     replay_settle_s: float = param(0.1, "replay: hold the first knot this long before the plan starts", unit="s",
                                    range="[0, 5]")
-    print_level: int = param(0, "IPOPT print_level", range="[0, 12]")
+    print_level: int = param(0, "solver print level (IPOPT print_level, FATROP print_level); progress is "
+                             "logged at INFO either way", range="[0, 12]")
 
 
 WritingBlock, PathEntry = _path_blocks()
