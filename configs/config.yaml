@@ -132,6 +132,7 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   w_dq: 0.0001          # s/rad^2: regularisation of joint velocities
   w_ddq: 1.0e-05        # s^3/rad^2: regularisation of joint accelerations
   w_centre: 1000.0      # 1/(m^2 s): fingertip-sphere centres near their pen-fixed places
+  w_posture: 0.01       # 1/(rad^2 s): joints near the contact-tracking posture (the grasp's posture family)
   hessian: exact        # exact | limited-memory (IPOPT only)
   max_iter: 1000        # int: solver iteration limit
   tol: 1.0e-08          # solver tolerance

@@ -594,6 +594,10 @@ class OcpConfig:
     w_centre: float = param(
         1000.0, "weight of the fingertip-sphere centres' squared distance from their pen-fixed places (the "
         "sphere pivots about its sticking contact otherwise)", unit="1/(m^2 s)", range="[0, inf)")
+    w_posture: float = param(
+        0.01, "weight of the joints' squared distance from the contact-tracking posture (the grasp posture "
+        "carried along the path by minimum-norm steps): keeps the redundant joints in the grasp's posture family",
+        unit="1/(rad^2 s)", range="[0, inf)")
     hessian: Literal["exact", "limited-memory"] = param(
         "exact", "solver Hessian: exact (the stage functions' exact second derivatives) or limited-memory "
         "(L-BFGS; IPOPT only)")

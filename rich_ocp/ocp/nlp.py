@@ -160,6 +160,8 @@ class StagedNLP:
             else:
                 parts["g"].append(ca.vec(c))
             gl, Jc = m_jac(Zs, Ps)
+            if "grad" in fx:
+                gl = (fx["grad"].map(n) if n > 1 else fx["grad"])(Zs, Ps)
             parts["gradf"].append(ca.vec(gl))
             parts["jac"].append(Jc.nz[:] if Jc.nnz() else ca.MX(0, 1))
             Hf, Ht, gL = m_hess(Zs, Ps, lam_f, Ls[:g.nF, :] if g.nF else ca.MX(0, n), Ls[g.nF:, :])
@@ -281,7 +283,8 @@ def _stage_functions(ca, g: StageGroup, has_prev: bool, name: str) -> dict:
     fh = ca.Function(f"{name}_hess", [z, pk, sig, lF, lc], [H, ca.triu(H), gL])
     gp = ca.gradient(L, pk) if npar else ca.SX(0, 1)
     fp = ca.Function(f"{name}_gradp", [z, pk, sig, lF, lc], [gp])
-    return {"eval": fe, "jac": fj, "hess": fh, "gradp": fp}
+    fg = ca.Function(f"{name}_grad", [z, pk], [ca.gradient(l, z)])
+    return {"eval": fe, "jac": fj, "hess": fh, "gradp": fp, "grad": fg}
 
 
 def _assemble(ca, nrow: int, ncol: int, rows, cols, nz, what: str):

@@ -44,9 +44,11 @@ Fingers
     moments of ``f``, applied at the material contact point, about the joint axes.
 
 Friction
-    Exact cones in each contact's cylindrical frame (``rich.contact_frames``, ``C = [c_r,
-    c_θ, c_z] = [−e_r; e_θ; e_z] f``): ``c_θ² + c_z² ≤ μ_d² c_r²`` with ``c_r,min ≤ c_r ≤
-    c_max`` (``c_r ≥ 0``), the design coefficient ``μ_d = ocp.mu_scale · friction.mu``.
+    In each contact's cylindrical frame (``rich.contact_frames``, ``C = [c_r, c_θ, c_z] =
+    [−e_r; e_θ; e_z] f``), ``c_r,min ≤ c_r ≤ c_max`` (``c_r ≥ 0``) and, per
+    ``friction.model``, the linearised pyramid ``|c_θ|, |c_z| ≤ μ_d c_r`` (default, as the
+    LP's A.8) or the exact cone ``c_θ² + c_z² ≤ μ_d² c_r²``, with the design coefficient
+    ``μ_d = ocp.mu_scale · friction.mu``.
 """
 
 from __future__ import annotations
@@ -173,6 +175,7 @@ class Problem:
         self.mu, self.c_max = float(cfg.friction.mu), float(cfg.friction.c_max)
         self.mu_d = self.mu * float(self.oc.mu_scale)
         self.c_r_min = float(self.oc.c_r_min)
+        self.friction_model = cfg.friction.model
         n = np.asarray(reg["paper_normal"], float)
         self.n = n / np.linalg.norm(n)
         self.g_vec = -float(cfg.paper.gravity) * self.n

@@ -74,7 +74,8 @@ L_STICK = 0.01        # m: sticking rows in cm
 NZ = 5                # internal-force coordinates per node: lambda (3), xi, fn
 W_FN_UP = 1.0         # 1/N^2 s: regularisation of fn while the pen is up
 NP0 = 10              # stage parameters before the nodes: p_local (9, unused: in the SX), cost scale
-NPN = 118             # stage parameters per node (see Transcription._node_params)
+NPN = 130             # stage parameters per node (see Transcription._node_params)
+NPI = 25              # atom parameters (per node and finger)
 NPR = 81              # shooting: parameters per RK4 time (C, Cd, Cdd, f0, B)
 
 
@@ -151,12 +152,23 @@ def _lagrange(sch: Scheme, vals, s: float):
     return sum(float(ell[m]) * vals[m] for m in range(sch.d))
 
 
+def n_friction_rows(pb: Problem) -> int:
+    return 4 if pb.friction_model == "pyramid" else 1
+
+
 def _cone_expr(ca, pb: Problem, c_r, c_t, c_z):
-    """The friction-cone row ``μ_d² c_r² − c_θ² − c_z² ≥ 0`` [N²] (with the row ``c_r ≥
-    c_r,min ≥ 0``: the exact cone). Its Hessian is constant; the smoothed form ``μ_d c_r −
-    sqrt(c_θ² + c_z² + ε²)`` has curvature ~1/ε at zero tangential force, where FATROP's
-    iterations stalled (measured: no convergence in 1000 iterations at N = 20, 33 iterations
-    with this form)."""
+    """The friction rows of one contact (each ``>= 0``, with the row ``c_r,min ≤ c_r ≤
+    c_max``, ``c_r ≥ 0``): ``friction.model: pyramid`` (the project's default, NOTES.md) the
+    linearised pyramid ``μ_d c_r ∓ c_θ``, ``μ_d c_r ∓ c_z`` (linear in the forces, so in
+    ``z``); ``cone`` the exact cone ``μ_d² c_r² − c_θ² − c_z²`` [N²]. The pyramid with the
+    design coefficient ``μ_d = 0.5 μ`` lies inside the true cone (``√2 μ_d < μ``). Measured:
+    the smoothed cone ``μ_d c_r − sqrt(c_θ² + c_z² + ε²)`` (curvature ~1/ε at zero tangential
+    force) stalled FATROP (no convergence in 1000 iterations at N = 20); the squared cone
+    converged there but lost IPOPT on the logo at N = 400 (its gradient vanishes with the
+    force); the pyramid has neither problem."""
+    if pb.friction_model == "pyramid":
+        m = pb.mu_d * c_r
+        return ca.vertcat(m - c_t, m + c_t, m - c_z, m + c_z)
     return pb.mu_d ** 2 * c_r ** 2 - c_t ** 2 - c_z ** 2
 
 
@@ -211,19 +223,21 @@ class Transcription:
         self.t_track, self.Q_track = np.append(tt, self.t[-1]), Qt
 
     # ---- parameters
-    def _node_params(self, st: PenStates, sl=slice(None)) -> np.ndarray:
-        """(n, NPN): per node C, Cd, Cdd, S, f0, B (column-major), ER, ETH, EZ, pen-up flag."""
+    def _node_params(self, st: PenStates, sl=slice(None), qref=None) -> np.ndarray:
+        """(n, NPN): per node C, Cd, Cdd, S, f0, B (column-major), ER, ETH, EZ, pen-up flag,
+        the posture reference (12: the contact-tracking IK)."""
         n = len(st.t[sl])
+        qref = np.zeros((n, NQ)) if qref is None else qref
         return np.concatenate([st.C[sl].reshape(n, 9), st.Cd[sl].reshape(n, 9), st.Cdd[sl].reshape(n, 9),
                                st.S[sl].reshape(n, 9), st.f0[sl], st.B[sl].transpose(0, 2, 1).reshape(n, 45),
                                st.ER[sl].reshape(n, 9), st.ETH[sl].reshape(n, 9), st.EZ[sl].reshape(n, 9),
-                               (~st.down[sl]).astype(float)[:, None]], axis=1)
+                               (~st.down[sl]).astype(float)[:, None], qref], axis=1)
 
     @staticmethod
     def _unpack_node(ca, pn):
         return {"C": pn[0:9], "Cd": pn[9:18], "Cdd": pn[18:27], "S": pn[27:36], "f0": pn[36:45],
                 "B": ca.reshape(pn[45:90], 9, 5), "ER": pn[90:99], "ETH": pn[99:108], "EZ": pn[108:117],
-                "up": pn[117]}
+                "up": pn[117], "qref": pn[118:130]}
 
     def _head(self) -> np.ndarray:
         return np.concatenate([self.pb.p_local.reshape(-1), [self.cost_scale]])
@@ -236,7 +250,7 @@ class Transcription:
 
     def stage_params(self) -> np.ndarray:
         """The NLP parameter vector ``p`` (all stages)."""
-        NPn = self._node_params(self.nodes).reshape(self.N, -1)
+        NPn = self._node_params(self.nodes, qref=self.Q_nodes.reshape(-1, NQ)).reshape(self.N, -1)
         rows = []
         for k in range(self.N):
             extra = self._first_params() if k == 0 else np.zeros(0)
@@ -384,20 +398,20 @@ class Collocation(Transcription):
         for i, fg in enumerate(pb.fingers):
             r = int(self.red[i])
             y = ca.SX.sym("y", 9)
-            par = ca.SX.sym("pi", 21)
+            par = ca.SX.sym("pi", NPI)
             qi, dqr, ddqr, fi = y[0:4], y[4], y[5], y[6:9]
             C, Cd, Cdd, S = par[0:3], par[3:6], par[6:9], par[9:12]
-            ER, ETH, EZ = par[12:15], par[15:18], par[18:21]
+            ER, ETH, EZ, qref = par[12:15], par[15:18], par[18:21], par[21:25]
             nd = pb.finger_node(ca, i, r, qi, dqr, ddqr, fi, Cd, Cdd)
             c, tau, dq, ddq = nd["c"], nd["tau"], nd["dq"], nd["ddq"]
             c_r, c_t, c_z = -ca.dot(ER, fi), ca.dot(ETH, fi), ca.dot(EZ, fi)
             cone = _cone_expr(ca, pb, c_r, c_t, c_z)
             cen = nd["tip"] - S
             l = (oc.w_tau * ca.sumsqr(tau) + oc.w_force * ca.sumsqr(fi) + oc.w_dq * ca.sumsqr(dq)
-                 + oc.w_ddq * ca.sumsqr(ddq) + oc.w_centre * ca.sumsqr(cen))
+                 + oc.w_ddq * ca.sumsqr(ddq) + oc.w_centre * ca.sumsqr(cen) + oc.w_posture * ca.sumsqr(qi - qref))
             rows = ca.vertcat((c - C) / L_STICK, tau / TAU_SCALE, c_r, cone)
             sig = ca.SX.sym("sigma")
-            lam = ca.SX.sym("lam", 9)
+            lam = ca.SX.sym("lam", rows.shape[0])
             H, _ = ca.hessian(sig * l + ca.dot(lam, rows), y)
             H = 0.5 * (H + H.T)
             fe = ca.Function(f"atom_{fg}", [y, par], [rows, l])
@@ -436,7 +450,8 @@ class Collocation(Transcription):
                 dqr = z[3 + i] + sum(h * a_int[j, m] * A_SCALE * z[iA(m, i)] for m in range(d))
                 ddqr = A_SCALE * z[iA(j, i)]
                 Y[i][j] = ca.vertcat(*q, dqr, ddqr, f[3 * i:3 * i + 3])
-                PI[i][j] = ca.vertcat(*[P[k][3 * i:3 * i + 3] for k in ("C", "Cd", "Cdd", "S", "ER", "ETH", "EZ")])
+                PI[i][j] = ca.vertcat(*[P[k][3 * i:3 * i + 3] for k in ("C", "Cd", "Cdd", "S", "ER", "ETH", "EZ")],
+                                      P["qref"][4 * i:4 * i + 4])
         b1 = sch.basis_int(1.0)[0]
         b2 = sch.basis_int2(1.0)[0]
         F = ca.vertcat(*[z[i] + h * z[3 + i] + sum(h * h * b2[m] * A_SCALE * z[iA(m, i)] for m in range(d))
@@ -477,7 +492,9 @@ class Collocation(Transcription):
         gather = ca.Function(f"gather_{name}", [zs, ps], Ymat + Pmat)
         T = [[ca.jacobian(Y[i][j], zs) for j in range(d)] for i in range(3)]       # ∂y/∂z (SX, p-dependent)
         # atom outputs as SX symbols, for the assembler
-        R_ = [ca.SX.sym(f"R{i}", 9, d) for i in range(3)]
+        nfr = n_friction_rows(self.pb)
+        nra = 8 + nfr                                            # rows per atom
+        R_ = [ca.SX.sym(f"R{i}", nra, d) for i in range(3)]
         L_ = [ca.SX.sym(f"L{i}", 1, d) for i in range(3)]
         Ja = [[ca.SX.sym(f"J{i}_{j}", atoms[i]["jac"].sparsity_out(0)) for j in range(d)] for i in range(3)]
         Ga = [ca.SX.sym(f"G{i}", 9, d) for i in range(3)]
@@ -491,7 +508,7 @@ class Collocation(Transcription):
                     blocks["stick"].append(col[0:3])
                     blocks["tau"].append(col[3:7])
                     blocks["cr"].append(col[7])
-                    blocks["cone"].append(col[8])
+                    blocks["cone"].append(col[8:8 + nfr])
             c = [] if rf is None else [rf]
             c += [ca.vertcat(*blocks[k]) for k in ("stick", "tau", "cr", "cone")]
             if rl is not None:
@@ -512,7 +529,7 @@ class Collocation(Transcription):
                 blocks["stick"].append(Jm[0:3, :])
                 blocks["tau"].append(Jm[3:7, :])
                 blocks["cr"].append(Jm[7, :])
-                blocks["cone"].append(Jm[8, :])
+                blocks["cone"].append(Jm[8:8 + nfr, :])
         Jc = [] if rf is None else [ca.jacobian(rf, zs)]
         Jc += [ca.vertcat(*blocks[k]) for k in ("stick", "tau", "cr", "cone")]
         if rl is not None:
@@ -529,6 +546,7 @@ class Collocation(Transcription):
         gL = sig * grad_l - ca.mtimes(JF.T, lF) + ca.mtimes(Jc.T, lc)
         asm_jac = ca.Function(f"asm_jac_{name}", lin + [ca.vertcat(*[ca.vec(Ja[i][j]) for j in range(d)]) for i in range(3)]
                               + Ga, [grad_l, Jc])
+        asm_grad = ca.Function(f"asm_grad_{name}", lin + Ga, [grad_l])
         asm_hess = ca.Function(f"asm_hess_{name}", lin + [sig, lF, lc]
                                + [ca.vertcat(*[ca.vec(Ha[i][j]) for j in range(d)]) for i in range(3)] + Ga + [
                                    ca.vertcat(*[ca.vec(Ja[i][j]) for j in range(d)]) for i in range(3)],
@@ -541,8 +559,8 @@ class Collocation(Transcription):
             for j in range(d):
                 ks = 3 * j + i
                 idx.append([n0 + 3 * ks + m for m in range(3)] + [n0 + 9 * d + 4 * ks + m for m in range(4)]
-                           + [n0 + 21 * d + ks, n0 + 24 * d + ks])
-            lam_idx.append(np.array(idx).T)          # (9, d)
+                           + [n0 + 21 * d + ks] + [n0 + 24 * d + nfr * ks + m for m in range(nfr)])
+            lam_idx.append(np.array(idx).T)          # (nra, d)
 
         def derivs(has_prev: bool, fname: str):
             z = ca.MX.sym("z", nz)
@@ -564,7 +582,7 @@ class Collocation(Transcription):
             Hv = []
             for i in range(3):
                 wv = ca.vertcat(*[sg * wts_mx(pk, j) for j in range(d)]).T
-                Lam = ca.reshape(lcm[lam_idx[i].T.reshape(-1).tolist()], 9, d)
+                Lam = ca.reshape(lcm[lam_idx[i].T.reshape(-1).tolist()], nra, d)
                 Hv.append(atoms[i]["hess"].map(d)(Ys[i], Ps[i], wv, Lam))
             Hflat = [ca.vertcat(*[ca.vec(Hv[i][:, 9 * j:9 * (j + 1)]) for j in range(d)]) for i in range(3)]
             Hm, gLm = asm_hess(z, pk, sg, lFm, lcm, *Hflat, *gvs, *Jflat)
@@ -574,7 +592,9 @@ class Collocation(Transcription):
             fj = ca.Function(f"{fname}_jac", [z, pk], [gl, Jr])
             fh = ca.Function(f"{fname}_hess", [z, pk, sg, lFm, lcm], [Hm, ca.triu(Hm), gLm])
             fp = ca.Function(f"{fname}_gradp", [z, pk, sg, lFm, lcm], [ca.gradient(Lx, pk)])
-            return {"eval": fe, "jac": fj, "hess": fh, "gradp": fp}
+            gg = asm_grad(z, pk, *[atoms[i]["grad"].map(d)(Ys[i], Ps[i]) for i in range(3)])
+            fg = ca.Function(f"{fname}_grad", [z, pk], [gg])
+            return {"eval": fe, "jac": fj, "hess": fh, "gradp": fp, "grad": fg}
 
         def wts_mx(pk, j):
             return pk[9] * float(self.h * sch.b[j])
@@ -599,7 +619,7 @@ class Collocation(Transcription):
             lay += [("rest_q0", 3, 0.0, 0.0), ("rest_dq0", 3, 0.0, 0.0), ("rest_ddq0", 3, 0.0, 0.0)]
         lay += [("sticking", 9 * d, 0.0, 0.0),
                 ("torque", NQ * d, -pb.tau_max / TAU_SCALE, pb.tau_max / TAU_SCALE),
-                ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d, 0.0, np.inf)]
+                ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d * n_friction_rows(pb), 0.0, np.inf)]
         if last:
             lay.append(("rest_ddq_end", 3, 0.0, 0.0))
         return lay
@@ -894,7 +914,7 @@ class Shooting(Transcription):
             lay += [("rest_q0", NQ, 0.0, 0.0), ("rest_dq0", NQ, 0.0, 0.0), ("rest_ddq0", 3, 0.0, 0.0)]
         nt = M + (1 if last else 0)
         lay += [("torque", NQ * nt, -pb.tau_max / TAU_SCALE, pb.tau_max / TAU_SCALE),
-                ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d, 0.0, np.inf)]
+                ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d * n_friction_rows(pb), 0.0, np.inf)]
         if last:
             lay.append(("rest_ddq_end", 3, 0.0, 0.0))
         return lay
