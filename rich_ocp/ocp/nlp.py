@@ -191,8 +191,11 @@ class StagedNLP:
                 trip_T_c.append(zoff[k] + cT)
             k0 += n
         f = sum(parts["f"][1:], parts["f"][0])
-        gexpr = ca.vertcat(*parts["g"])
-        gradf = ca.vertcat(*parts["gradf"])
+        # vectors dense: the solver interfaces copy nonzeros into dense arrays, and a
+        # structurally zero entry (e.g. the terminal stage's empty cost gradient) would be left
+        # unwritten (found with valgrind: uninitialised gradient entries in IPOPT)
+        gexpr = ca.densify(ca.vertcat(*parts["g"]))
+        gradf = ca.densify(ca.vertcat(*parts["gradf"]))
         J = _assemble(ca, ngt, nw, trip_J_r, trip_J_c, ca.vertcat(*parts["jac"]), "Jacobian")
         Hf = _assemble(ca, nw, nw, trip_H_r, trip_H_c, ca.vertcat(*parts["hess_full"]), "Hessian")
         Ht = _assemble(ca, nw, nw, trip_T_r, trip_T_c, ca.vertcat(*parts["hess_triu"]), "Hessian (triu)")
@@ -203,8 +206,8 @@ class StagedNLP:
                 rows_e.append(int(zoff[k + 1] + i))
                 cols_e.append(int(roff[k] + i))
         E = ca.DM.triplet(rows_e, cols_e, ca.DM.ones(len(rows_e)), nw, ngt)
-        gradL = ca.vertcat(*parts["gradL"]) + ca.mtimes(E, lam_g)
-        gradp = ca.vertcat(*parts["gradp"]) if parts["gradp"] else ca.MX(0, 1)
+        gradL = ca.densify(ca.vertcat(*parts["gradL"]) + ca.mtimes(E, lam_g))
+        gradp = ca.densify(ca.vertcat(*parts["gradp"])) if parts["gradp"] else ca.MX(0, 1)
         io = ["x", "p"]
         io_l = ["x", "p", "lam_f", "lam_g"]
         fns = {
