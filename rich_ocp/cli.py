@@ -231,10 +231,10 @@ def _ocp_args(p: argparse.ArgumentParser) -> None:
     arguments=_ocp_args,
 )
 def _ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import ocp
+    from rich_ocp.ocp import stage
 
-    return ocp.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
-                   sim_dir=args.sim, guess_csv=args.guess_csv)
+    return stage.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
+                     sim_dir=args.sim, guess_csv=args.guess_csv)
 
 
 def _fig_ocp_args(p: argparse.ArgumentParser) -> None:
@@ -492,7 +492,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.handler(args)
     except UserError as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+        return int(getattr(exc, "exit_code", 2))
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

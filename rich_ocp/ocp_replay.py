@@ -3,16 +3,17 @@
 The scene is hand mode's (:class:`rich_ocp.sim_hand.HandScene`: the pen is a free body held
 only by real MuJoCo contacts — fingertips, internal link, paper — with the same armature,
 damping, contact parameters and time steps as ``rich-ocp simulate --mode hand``). Initial
-state: the OCP's first knot (joint angles and velocities), the pen in the pose map's pose at
-the plan's first point; for ``ocp.replay_settle_s`` the first knot's torques and a PD towards
-its posture hold the pen while the contacts establish (not logged), then the plan runs. Per control step (``sim.control_hz``): the optimal torques
-zero-order-held per OCP interval plus a light joint PD (``ocp.replay_kp``, ``replay_kd``)
-towards the OCP's joint trajectory between knots (the fine re-integration of
-:func:`rich_ocp.ocp.reintegrate`, linearly interpolated), clipped to the actuator range;
-the ring finger is curled by the hand mode's PD; with hand mode's frictionless paper
-(``sim.hand.paper_friction: model``) eq. (17)'s tangential friction is applied at the tip
-while it touches the paper, as hand mode does. No object-level feedback and no force
-controller: the pen is driven only by what the torques do through the contacts.
+state: the optimum's first sample (joint angles and velocities), the pen in the pose map's
+pose at the plan's first point; for ``ocp.replay_settle_s`` the first sample's torques and a
+PD towards its posture hold the pen while the contacts establish (not logged), then the plan
+runs. Per control step (``sim.control_hz``): the optimum's torque at that time (the dense
+trajectory of :func:`rich_ocp.ocp.dense.dense_trajectory`, sampled at the control period)
+plus a light joint PD (``ocp.replay_kp``, ``replay_kd``) towards its joint angles and
+velocities, clipped to the actuator range; the ring finger is curled by the hand mode's PD;
+with hand mode's frictionless paper (``sim.hand.paper_friction: model``) eq. (17)'s
+tangential friction is applied at the tip while it touches the paper, as hand mode does. No
+object-level feedback and no force controller: the pen is driven only by what the torques
+do through the contacts. (The closed-loop replay replaces this in the simulation package.)
 
 Reported: RMS and max tip error (pen-down, 3-D, against the plan), whether the pen was held
 (at least two fingertips touching it at every step and the tip error below
@@ -68,17 +69,16 @@ def _fingertips_touching(m, d, sc) -> int:
     return len(touching)
 
 
-def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None,
+def replay(traj, pb, cfg, kp: float | None = None, kd: float | None = None,
            settle_s: float | None = None) -> dict:
-    """Replay ``res`` (:class:`rich_ocp.ocp.OCPResult`) in MuJoCo; ``fine`` = ``(t, q, dq)`` of
-    the fine re-integration (default: linear interpolation of the knots). Returns a summary
-    dict; its ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays."""
+    """Replay the optimum in MuJoCo: ``traj`` a :class:`rich_ocp.ocp.dense.DenseTrajectory`
+    sampled at the control period from ``t = 0``, ``pb`` its
+    :class:`rich_ocp.ocp.problem.Problem`. Returns a summary dict; its ``_trace`` entry holds
+    ``t, tip, tip_des, n_touch`` arrays."""
     import mujoco
 
     from rich_ocp import sim_hand
-    from rich_ocp.ocp import IDQ, IQ, UT
 
-    nlp, pb = res.nlp, res.nlp.pb
     plan = pb.plan
     hc = sim_hand.config_from(cfg)
     kp = float(cfg.ocp.replay_kp if kp is None else kp)
@@ -87,13 +87,8 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
     sc = sim_hand.HandScene(pb.desc, pb.reg, pb.g_vec, pb.mu, hc)
     m = sc.model
     d = mujoco.MjData(m)
-    X, U = res.X, res.U
-    if fine is None:
-        ft, fq, fdq = nlp.t, X[:, IQ], X[:, IDQ]
-    else:
-        ft, fq, fdq = fine
-    d.qpos[sc.qadr] = X[0, IQ]
-    d.qvel[sc.dadr] = X[0, IDQ]
+    d.qpos[sc.qadr] = traj.q[0]
+    d.qvel[sc.dadr] = traj.dq[0]
     d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
     R0, com0 = pb.pm.pose(plan.pos[0])
     quat = np.zeros(4)
@@ -103,8 +98,9 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
     mujoco.mj_forward(m, d)
     dt = hc.control_dt
     n_sub = int(round(dt / hc.physics_dt))
-    T = float(nlp.t[-1])
-    n_steps = int(math.floor(T / dt + 1e-9)) + 1
+    if len(traj.t) > 1 and abs(float(traj.t[1] - traj.t[0]) - dt) > 1e-9 * dt:
+        raise ValueError(f"replay: the trajectory's step {traj.t[1] - traj.t[0]:g} s is not the control period {dt:g} s")
+    n_steps = len(traj.t)
     ring_q = np.asarray(hc.ring_q, float)
     lim = sc.tau_limit
     tips = np.full((n_steps, 3), np.nan)
@@ -120,7 +116,7 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
     # establish before the plan starts (the plan starts with a pen-down dwell)
     n_settle = int(round(settle_s / dt))
     for _ in range(n_settle):
-        tau = U[0, UT] + kp * (X[0, IQ] - d.qpos[sc.qadr]) - kd * d.qvel[sc.dadr]
+        tau = traj.tau[0] + kp * (traj.q[0] - d.qpos[sc.qadr]) - kd * d.qvel[sc.dadr]
         d.ctrl[sc.act] = np.clip(tau, -lim, lim)
         d.ctrl[sc.ring_act] = (d.qfrc_bias[sc.ring_dadr] + hc.kp * (ring_q - d.qpos[sc.ring_qadr])
                                - hc.kd * d.qvel[sc.ring_dadr])
@@ -129,10 +125,7 @@ def replay(res, cfg, fine=None, kp: float | None = None, kd: float | None = None
             mujoco.mj_step(m, d)
     for s in range(n_steps):
         t = ts[s]
-        k = min(int(t / nlp.h + 1e-9), nlp.N - 1)
-        q_ref = np.array([np.interp(t, ft, fq[:, j]) for j in range(12)])
-        dq_ref = np.array([np.interp(t, ft, fdq[:, j]) for j in range(12)])
-        tau = U[k, UT] + kp * (q_ref - d.qpos[sc.qadr]) + kd * (dq_ref - d.qvel[sc.dadr])
+        tau = traj.tau[s] + kp * (traj.q[s] - d.qpos[sc.qadr]) + kd * (traj.dq[s] - d.qvel[sc.dadr])
         tau_c = np.clip(tau, -lim, lim)
         n_clipped += bool((tau_c != tau).any())
         d.ctrl[sc.act] = tau_c

@@ -429,6 +429,100 @@ class Problem:
         tau = ca.vertcat(*tau) + self.armature * ddq + self.damping * dq + J.T @ f
         return {"c": c, "J": J, "dq": dq, "ddq": ddq, "tau": tau, "tip": tip}
 
+    def _chain(self, ca, i: int, q):
+        """Link rotations, world joint axes and joint origins of finger ``i`` (SX)."""
+        from rich_ocp.hand import quat_to_mat
+
+        fd = self.desc.finger(self.fingers[i])
+        R = ca.SX(quat_to_mat(fd.base_quat))
+        o = ca.SX(np.asarray(fd.base_pos, float))
+        Rs, us, os_ = [], [], []
+        for k, j in enumerate(fd.joints):
+            if k > 0:
+                o = o + R[:, 2] * fd.joints[k - 1].length
+            ax = np.asarray(j.axis, float)
+            us.append(R @ ca.SX(ax))
+            K = ca.SX(np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]))
+            R = R @ (ca.SX.eye(3) + ca.sin(q[k]) * K + (1 - ca.cos(q[k])) * (K @ K))
+            Rs.append(R)
+            os_.append(o)
+        return fd, Rs, us, os_
+
+    def _rnea_pass(self, ca, fd, Rs, us, os_, dq, ddq, a_base):
+        """Recursive Newton–Euler on given kinematics: joint torques of the links' inertia for
+        joint velocities ``dq`` (or None), accelerations ``ddq`` and base acceleration."""
+        from rich_ocp.hand import link_inertia
+
+        w = ca.SX.zeros(3)
+        al = ca.SX.zeros(3)
+        ao = a_base
+        F, Nm, coms = [], [], []
+        for k, j in enumerate(fd.joints):
+            if k > 0:
+                rr = os_[k] - os_[k - 1]
+                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
+            if dq is not None:
+                al = al + ca.cross(w, us[k] * dq[k])
+                w = w + us[k] * dq[k]
+            al = al + us[k] * ddq[k]
+            rcm = Rs[k][:, 2] * (j.length / 2.0)
+            ac = ao + ca.cross(al, rcm) + ca.cross(w, ca.cross(w, rcm))
+            Iw = Rs[k] @ ca.diag(ca.SX(link_inertia(j.mass, j.length, self.desc.link_radius))) @ Rs[k].T
+            F.append(j.mass * ac)
+            Nm.append(Iw @ al + ca.cross(w, Iw @ w))
+            coms.append(os_[k] + rcm)
+        tau = [None] * 4
+        f_next = ca.SX.zeros(3)
+        n_next = ca.SX.zeros(3)
+        for k in range(3, -1, -1):
+            f_k = F[k] + f_next
+            n_k = Nm[k] + n_next + ca.cross(coms[k] - os_[k], F[k])
+            if k < 3:
+                n_k = n_k + ca.cross(os_[k + 1] - os_[k], f_next)
+            tau[k] = ca.dot(us[k], n_k)
+            f_next, n_next = f_k, n_k
+        return ca.vertcat(*tau)
+
+    def finger_fd(self, ca, i: int, q, dq, un, f, C, Cd, Cdd, beta: float):
+        """Forward dynamics of finger ``i`` keeping its material contact on the pen (full
+        coordinates, for multiple shooting): ``q̈ = q̈_p + α n`` with the minimum-norm
+        ``q̈_p = J⁺ (C̈ − J̇q̇ − 2β (J q̇ − Ċ) − β² (c − C))`` (Baumgarte) and ``α`` from the
+        dynamics along the null direction ``n`` of ``J``, ``nᵀ (M q̈ + b + J_cᵀ f) = u_n``; the
+        torque ``τ = M q̈ + b + J_cᵀ f`` (``b`` = Coriolis, gravity, damping). ``M v`` by
+        inertia-only RNEA passes (plus the armature); returns ``(q̈, τ)``."""
+        fd, Rs, us, os_ = self._chain(ca, i, q)
+        c = os_[3] + Rs[3] @ ca.DM(self.p_local[i])
+        J = ca.horzcat(*[ca.cross(us[k], c - os_[k]) for k in range(4)])
+        # J̇ q̇: the contact point's acceleration with q̈ = 0, no gravity
+        w = ca.SX.zeros(3)
+        al = ca.SX.zeros(3)
+        ao = ca.SX.zeros(3)
+        for k in range(4):
+            if k > 0:
+                rr = os_[k] - os_[k - 1]
+                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
+            al = al + ca.cross(w, us[k] * dq[k])
+            w = w + us[k] * dq[k]
+        rc = c - os_[3]
+        a0 = ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
+        a_des = Cdd - 2 * beta * (J @ dq - Cd) - beta ** 2 * (c - C)
+        qp = J.T @ ca.solve(J @ J.T, a_des - a0)
+        mins = []
+        for k in range(4):
+            cols = [m for m in range(4) if m != k]
+            mins.append((-1) ** k * ca.det(J[:, cols]))
+        nv = ca.vertcat(*mins)
+        nv = nv / ca.norm_2(nv)
+        zero = ca.SX.zeros(3)
+        Mqp = self._rnea_pass(ca, fd, Rs, us, os_, None, qp, zero) + self.armature * qp
+        Mn = self._rnea_pass(ca, fd, Rs, us, os_, None, nv, zero) + self.armature * nv
+        b = self._rnea_pass(ca, fd, Rs, us, os_, dq, ca.SX.zeros(4), ca.SX(-self.g_vec)) + self.damping * dq
+        JTf = J.T @ f
+        alpha = (un - ca.dot(nv, Mqp + b + JTf)) / ca.dot(nv, Mn)
+        ddq = qp + alpha * nv
+        tau = Mqp + alpha * Mn + b + JTf
+        return ddq, tau
+
     def _finger_terms(self, ca, i: int, q, dq, ddq, f):
         """Finger ``i``: inverse-dynamics torque (with armature, damping and ``J_cᵀ f``), the
         material contact point, and ``J_cᵀ`` (4x3) there."""

@@ -781,26 +781,16 @@ class Shooting(Transcription):
 
     # ---- the constrained finger dynamics, one finger at a time
     def accel(self, ca, q, dq, un, f, C, Cd, Cdd):
-        """``q̈`` (12) and ``τ`` (12) of the reduced dynamics (see the module docstring)."""
-        pb, beta = self.pb, self.beta
+        """``q̈`` (12) and ``τ`` (12) of the reduced dynamics (see the module docstring), one
+        finger at a time by :meth:`rich_ocp.ocp.problem.Problem.finger_fd`."""
         ddq, taus = [], []
         for i in range(3):
             sl = slice(4 * i, 4 * i + 4)
-            qi, dqi = q[sl], dq[sl]
-            c, J, a0 = pb.f_point[i](qi, dqi)
-            e_p = c - C[3 * i:3 * i + 3]
-            e_v = J @ dqi - Cd[3 * i:3 * i + 3]
-            a_des = Cdd[3 * i:3 * i + 3] - 2 * beta * e_v - beta ** 2 * e_p
-            qp = J.T @ ca.solve(J @ J.T, a_des - a0)
-            nv = pb.f_null(q)[sl]
-            M = pb.f_M[i](qi)
-            b = pb.f_bias[i](qi, dqi)
-            JT = J.T
-            alpha = (un[i] - ca.dot(nv, M @ qp + b + JT @ f[3 * i:3 * i + 3])) / ca.dot(nv, M @ nv)
-            ddq.append(qp + nv * alpha)
-        ddq = ca.vertcat(*ddq)
-        tau = pb.f_id(q, dq, ddq, f)
-        return ddq, tau
+            a_, t_ = self.pb.finger_fd(ca, i, q[sl], dq[sl], un[i], f[3 * i:3 * i + 3], C[3 * i:3 * i + 3],
+                                       Cd[3 * i:3 * i + 3], Cdd[3 * i:3 * i + 3], self.beta)
+            ddq.append(a_)
+            taus.append(t_)
+        return ca.vertcat(*ddq), ca.vertcat(*taus)
 
     def _rk_unpack(self, ca, pr):
         return (pr[0:9], pr[9:18], pr[18:27], pr[27:36], ca.reshape(pr[36:81], 9, 5))
@@ -847,11 +837,13 @@ class Shooting(Transcription):
         samples.append((xs, tau1, f1, ddq1))
         if last:
             taus.append(tau1 / TAU_SCALE)
-        # the trapezoid rule on the substep grid
+        # the trapezoid rule on the substep grid (posture reference: the nodes' Lagrange polynomial)
+        qrefs = [pk[NP0 + NPN * j + 118:NP0 + NPN * j + 130] for j in range(d)]
         for m, (xx, tau, f, ddq) in enumerate(samples):
             wgt = hs * (0.5 if m in (0, M) else 1.0)
+            qref = _lagrange(sch, qrefs, float(m) / M)
             lj = (oc.w_tau * ca.sumsqr(tau) + oc.w_force * ca.sumsqr(f) + oc.w_dq * ca.sumsqr(xx[NQ:])
-                  + oc.w_ddq * ca.sumsqr(ddq))
+                  + oc.w_ddq * ca.sumsqr(ddq) + oc.w_posture * ca.sumsqr(xx[:NQ] - qref))
             cost = cost + wgt * lj
         crs, cones = [], []
         for j in range(d):

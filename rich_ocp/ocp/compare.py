@@ -1,0 +1,102 @@
+"""The OCP against the per-step LP with and without RICH on the same path and grasp:
+``results/ocp/<path>/comparison.csv``.
+
+One row per method: the OCP (``mode`` ``ocp``: its dense trajectory at the control period;
+tracking error from its MuJoCo replay) and every LP run found in the path's simulation
+directory (``<mode>_<variant>.csv`` + ``_summary.json`` of ``rich-ocp simulate``; ``rich_lp`` =
+RICH-LP, ``norich_lp`` = the LP without RICH; ``mode`` ``object`` or ``hand``). Columns:
+
+* ``torque_effort_Nm2s``: ``∫ ‖τ‖² dt`` of the 12 writing joints (the OCP's torques include
+  inertia, gravity and damping; object mode's logged ``τ = Jᵀ f`` at an IK posture has no
+  gravity or inertia; hand mode's includes bias, inertia and PD);
+* ``mean_total_force_N``, ``peak_total_force_N``: ``‖f_1‖ + ‖f_2‖ + ‖f_3‖`` over time;
+* ``min_friction_margin_N``: the smallest ``μ c_r − |c_θ|``, ``μ c_r − |c_z|`` (pyramid, the
+  LP's model) over contacts and time, with the physical ``friction.mu`` for every method
+  (the OCP designs with ``ocp.mu_scale · μ``), contact frames from the logged contact points
+  and the pen axis (tip → COM);
+* ``tip_rms_error_mm``, ``tip_max_error_mm``: pen-down tracking error in MuJoCo (OCP: its
+  replay);
+* ``mean_palm_reaction_N``, ``peak_palm_reaction_N``: the palm reaction used (OCP ``ξ``, LP
+  ``ξ*``), ``mean_palm_reaction_measured_N`` (hand mode's measured palm force);
+* ``solve_time_s`` (OCP: the solver; LP: median per-step controller time × steps),
+  ``iterations``, ``status``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["comparison", "friction_margin"]
+
+
+def friction_margin(F, C, com, tip, mu: float) -> float:
+    """Smallest pyramid margin ``min(μ c_r − |c_θ|, μ c_r − |c_z|)`` [N] of forces ``F``
+    (n, 3, 3) on the pen at contacts ``C`` (n, 3, 3), pen axis from ``tip`` to ``com`` (n, 3)."""
+    from rich_ocp import rich as R_
+
+    z = com - tip
+    z = z / np.linalg.norm(z, axis=1, keepdims=True)
+    e_r, e_t, e_z = R_.contact_frames(C, com, z)
+    c_r = -(e_r * F).sum(-1)
+    m = np.minimum(mu * c_r - np.abs((e_t * F).sum(-1)), mu * c_r - np.abs((e_z * F).sum(-1)))
+    return float(m.min())
+
+
+def _lp_row(csv: Path, summ: dict, method: str, mode: str, mu: float) -> dict:
+    import pandas as pd
+
+    df = pd.read_csv(csv)
+    tot = df[["f1", "f2", "f3"]].sum(axis=1).to_numpy()
+    tau = df[[f"tau{i}" for i in range(12)]].to_numpy()
+    dt = float(np.median(np.diff(df["t"].to_numpy()))) if len(df) > 1 else float("nan")
+    F = df[[f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy().reshape(-1, 3, 3)
+    C = df[[f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy().reshape(-1, 3, 3)
+    com = df[["com_x", "com_y", "com_z"]].to_numpy()
+    tip = df[["tip_x", "tip_y", "tip_z"]].to_numpy()
+    xi = df["xi_pred"].to_numpy()
+    xm = df["xi_meas"].to_numpy() if "xi_meas" in df else np.full(len(df), np.nan)
+    return {
+        "method": method, "mode": mode,
+        "torque_effort_Nm2s": float((tau ** 2).sum() * dt),
+        "mean_total_force_N": float(tot.mean()), "peak_total_force_N": float(tot.max()),
+        "min_friction_margin_N": friction_margin(F, C, com, tip, mu),
+        "tip_rms_error_mm": float(summ.get("rms_tip_error_mm", np.nan)),
+        "tip_max_error_mm": float(summ.get("max_tip_error_mm", np.nan)),
+        "mean_palm_reaction_N": float(xi.mean()), "peak_palm_reaction_N": float(xi.max()),
+        "mean_palm_reaction_measured_N": float(np.nanmean(xm)) if np.isfinite(xm).any() else np.nan,
+        "solve_time_s": float(summ.get("control_us_median", np.nan)) * len(df) * 1e-6,
+        "iterations": np.nan, "status": summ.get("status", ""),
+    }
+
+
+def comparison(summary: dict, traj, sim_dir: Path, mu: float):
+    """The table as a DataFrame; ``traj`` the OCP's dense trajectory at the control period."""
+    import pandas as pd
+
+    from rich_ocp.io import read_json
+
+    F = traj.f.reshape(-1, 3, 3)
+    tot = np.linalg.norm(F, axis=2).sum(axis=1)
+
+    rp = summary.get("replay", {})
+    rows = [{
+        "method": "ocp", "mode": "ocp",
+        "torque_effort_Nm2s": float(np.trapezoid(np.sum(traj.tau ** 2, axis=1), traj.t)),
+        "mean_total_force_N": float(tot.mean()), "peak_total_force_N": float(tot.max()),
+        "min_friction_margin_N": friction_margin(F, traj.contacts, traj.pen_p, traj.tip_p, mu),
+        "tip_rms_error_mm": float(rp.get("rms_tip_error_mm", np.nan)),
+        "tip_max_error_mm": float(rp.get("max_tip_error_mm", np.nan)),
+        "mean_palm_reaction_N": float(traj.xi.mean()), "peak_palm_reaction_N": float(traj.xi.max()),
+        "mean_palm_reaction_measured_N": np.nan,
+        "solve_time_s": float(summary["solve_time_s"]), "iterations": summary["iterations"],
+        "status": summary["status"],
+    }]
+    for mode in ("object", "hand"):
+        for variant, name in (("rich", "rich_lp"), ("norich", "norich_lp")):
+            csv = Path(sim_dir) / f"{mode}_{variant}.csv"
+            js = Path(sim_dir) / f"{mode}_{variant}_summary.json"
+            if csv.exists() and js.exists():
+                rows.append(_lp_row(csv, read_json(js), name, mode, mu))
+    return pd.DataFrame(rows)

@@ -1,0 +1,210 @@
+"""``rich-ocp ocp``: the trajectory-optimisation stage (I/O at the edge of the package).
+
+Plan, problem, transcription, initial guess, compiled NLP, solve, verification, the dense
+trajectory at the control period, the MuJoCo replay, and the outputs (``docs/data.md``,
+results/ocp): ``solution.csv`` (one row per knot), ``trajectory.csv`` (the dense
+trajectory), ``replay.csv``, ``comparison.csv`` (with ``--sim``) and ``summary.json``. A
+failed solve raises :class:`rich_ocp.errors.StageFailure` (exit 3, one line, no outputs).
+
+This is the only module of :mod:`rich_ocp.ocp` that uses the simulation package; it does so
+through :class:`SimAdapter` (inputs, plan, grasp) and :func:`replay_hook` (the replay), so
+that moving the simulation code is a change here only.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rich_ocp.errors import StageFailure
+
+log = logging.getLogger(__name__)
+
+__all__ = ["SimAdapter", "replay_hook", "run", "solution_columns", "solution_table", "trajectory_table",
+           "replay_table"]
+
+
+# --------------------------------------------------------------------------------------
+# The one place that touches the simulation package
+# --------------------------------------------------------------------------------------
+class SimAdapter:
+    """Stage inputs from the simulation package: registration and grasp summary, the
+    initial contacts and posture, the path's plan."""
+
+    @staticmethod
+    def read_inputs(registration: Path, grasp: Path | None):
+        from rich_ocp import sim
+        from rich_ocp.ocp.problem import OCPError
+
+        return sim.read_stage_inputs(registration, grasp, error=OCPError)
+
+    @staticmethod
+    def contacts(reg, grasp) -> tuple[np.ndarray, np.ndarray]:
+        from rich_ocp import sim
+
+        return sim.initial_contacts(reg, grasp)
+
+    @staticmethod
+    def plan(cfg, reg, path: str, base_dir: Path):
+        from rich_ocp import sim
+
+        return sim.make_plan(cfg, reg, path, base_dir)
+
+
+def replay_hook(traj, pb, cfg) -> dict:
+    """THE REPLAY HOOK: replay the dense trajectory ``traj``
+    (:class:`rich_ocp.ocp.dense.DenseTrajectory` at the control period from ``t = 0``) of the
+    problem ``pb`` in the MuJoCo hand mode. Returns a JSON-able dict with at least
+    ``status``, ``held``, ``rms_tip_error_mm``, ``max_tip_error_mm``,
+    ``min_fingertips_in_contact``, ``torque_clipped_steps``, and a ``_trace`` entry (``t``,
+    ``tip``, ``tip_des``, ``n_touch`` arrays) for ``replay.csv``. Today: the open-loop
+    feedforward + joint PD of :func:`rich_ocp.ocp_replay.replay`."""
+    from rich_ocp import ocp_replay
+
+    return ocp_replay.replay(traj, pb, cfg)
+
+
+# --------------------------------------------------------------------------------------
+# Tables
+# --------------------------------------------------------------------------------------
+def solution_columns(joint_names) -> list[str]:
+    cols = ["t"] + [f"q_{n}" for n in joint_names] + [f"dq_{n}" for n in joint_names]
+    cols += [f"tau_{n}" for n in joint_names]
+    cols += [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"] + [f"c{i}{a}" for i in (1, 2, 3) for a in "xyz"]
+    cols += ["xi", "fn_paper", "pen_px", "pen_py", "pen_pz", "pen_qw", "pen_qx", "pen_qy", "pen_qz"]
+    cols += [f"tip_des_{a}" for a in "xyz"] + [f"tip_{a}" for a in "xyz"]
+    return cols
+
+
+def solution_table(traj):
+    """``solution.csv`` from the dense trajectory sampled at the knots: one row per knot, the
+    torques and forces of the interval that starts there (their value at its start; the last
+    knot: the last interval's at its end)."""
+    import pandas as pd
+
+    n = len(traj)
+    arr = np.hstack([traj.t[:, None], traj.q, traj.dq, traj.tau, traj.f, traj.contacts.reshape(n, 9),
+                     traj.xi[:, None], traj.fn[:, None], traj.pen_p, traj.pen_quat, traj.tip_des, traj.tip_p])
+    return pd.DataFrame(arr, columns=solution_columns(traj.joint_names))
+
+
+def trajectory_table(traj):
+    """``trajectory.csv``: the dense trajectory (``solution.csv``'s columns plus ``ddq_<joint>``,
+    the tip's velocity and acceleration, ``pen_down``)."""
+    import pandas as pd
+
+    df = solution_table(traj)
+    for j, n in enumerate(traj.joint_names):
+        df[f"ddq_{n}"] = traj.ddq[:, j]
+    for i, a in enumerate("xyz"):
+        df[f"tip_v{a}"] = traj.tip_v[:, i]
+    for i, a in enumerate("xyz"):
+        df[f"tip_a{a}"] = traj.tip_a[:, i]
+    df["pen_down"] = traj.pen_down.astype(int)
+    return df
+
+
+def replay_table(trace: dict):
+    """``replay.csv`` from a replay's ``_trace``: ``t``, ``tip_des_x..z``, ``tip_x..z``, ``n_fingertips``."""
+    import pandas as pd
+
+    return pd.DataFrame({"t": trace["t"], **{f"tip_des_{a}": trace["tip_des"][:, i] for i, a in enumerate("xyz")},
+                         **{f"tip_{a}": trace["tip"][:, i] for i, a in enumerate("xyz")},
+                         "n_fingertips": trace["n_touch"]})
+
+
+# --------------------------------------------------------------------------------------
+# The stage
+# --------------------------------------------------------------------------------------
+def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
+        sim_dir: Path | None = None, base_dir: Path = Path("."), guess_csv: Path | None = None) -> dict:
+    """``rich-ocp ocp``: see the module docstring. With ``ocp.guess: lp_run`` the initial
+    guess's forces come from ``guess_csv`` (default ``sim_dir/object_rich.csv``)."""
+    from rich_ocp.io import write_json
+    from rich_ocp.ocp import compare, dense, guess, problem, solver, transcription, verify
+
+    t_start = time.perf_counter()
+    reg, g = SimAdapter.read_inputs(registration, grasp)
+    contacts, q_grasp = SimAdapter.contacts(reg, g)
+    plan = SimAdapter.plan(cfg, reg, path, base_dir)
+    oc = cfg.ocp
+    pb = problem.build_problem(cfg, reg, plan, contacts, q_grasp)
+    t0 = time.perf_counter()
+    tr = transcription.make_transcription(pb)
+    lp_run, why = None, ""
+    if oc.guess == "lp_run":
+        if guess_csv is None and sim_dir is not None:
+            guess_csv = Path(sim_dir) / "object_rich.csv"
+        lp_run, why = guess.load_lp_run(guess_csv)
+    Zn, ginfo = guess.z_guess(pb, tr.nodes, lp_run, why)
+    if ginfo["source"] == "lp_run":
+        ginfo["lp_run_csv"] = str(guess_csv)
+    sol0 = tr.guess(Zn)
+    t_guess = time.perf_counter() - t0
+    log.info("ocp %s: %s (%s %d, degree %d), N = %d, h = %.1f ms; guess from %s in %.1f s", path,
+             tr.kind, oc.collocation, tr.d, tr.d, tr.N, tr.h * 1e3, ginfo["source"], t_guess)
+    nlp = tr.build(compile=tr.kind == "collocation")
+    log.info("ocp %s: NLP %d variables, %d constraints; built in %.1f s, compiled/loaded in %.1f s (%s)", path,
+             nlp.nw, nlp.ngt, nlp.build_time_s, nlp.compile_time_s, "compiled" if nlp.compiled else "interpreted")
+    res = solver.solve(tr, nlp, sol0)
+    if not res.success:
+        raise StageFailure(f"ocp {path}: {res.solver.upper()} returned {res.status} after {res.iterations} iterations "
+                           f"({res.solve_time_s:.1f} s): no trajectory satisfies the constraints from this guess "
+                           f"(check friction.mu, ocp.mu_scale, torque limits and the path)")
+    # ---- verification and the dense trajectory
+    t0 = time.perf_counter()
+    ver = verify.residuals(tr, res.w, res.g)
+    dt_ctrl = 1.0 / cfg.sim.control_hz
+    traj = dense.dense_trajectory(tr, res.sol, dt=dt_ctrl)
+    checks = verify.dense_checks(tr, traj)
+    rest = verify.rest_conditions(tr, traj)
+    reint = verify.reintegrate(tr, res.sol)
+    knots = dense.dense_trajectory(tr, res.sol, t=tr.t)
+    t_verify = time.perf_counter() - t0
+    F = traj.f.reshape(-1, 3, 3)
+    tot = np.linalg.norm(F, axis=2).sum(axis=1)
+    summary: dict[str, Any] = {
+        "path": path, "status": res.status, "success": res.success, "status_code": 0, "failure_reason": "",
+        "solver": res.solver, "transcription": tr.kind, "collocation": oc.collocation, "degree": tr.d,
+        "objective": res.objective, "iterations": res.iterations, "solve_time_s": res.solve_time_s,
+        "N": tr.N, "n_intervals": tr.N, "h_s": tr.h, "n_variables": int(nlp.nw), "n_constraints": int(nlp.ngt),
+        "guess_time_s": t_guess, "transcribe_time_s": t_guess, "build_time_s": nlp.build_time_s,
+        "compile_time_s": nlp.compile_time_s, "nlpsol_build_time_s": nlp.build_time_s + nlp.compile_time_s,
+        "compiled": nlp.compiled, "verify_time_s": t_verify, "guess": ginfo, "solver_timing": res.stats,
+        "redundant_joints": ([pb.joint_names[j] for j in tr.jr] if hasattr(tr, "jr") else []),
+        "contacts_source": "grasp optimum" if g is not None else "registration nominal",
+        "armature": pb.armature, "damping": pb.damping, "friction_model": pb.friction_model,
+        "design_mu": pb.mu_d,
+        "torque_effort_Nm2s": float(np.trapezoid(np.sum(traj.tau ** 2, axis=1), traj.t)),
+        "force_term_N2s": float(np.trapezoid(np.sum(traj.f ** 2, axis=1), traj.t)),
+        "mean_total_force_N": float(tot.mean()), "peak_total_force_N": float(tot.max()),
+        "tip_error_at_knots_m": float(np.abs(knots.tip_p - knots.tip_des).max()),
+        "verification": ver, "dense_checks": checks, "rest": rest, "reintegration": reint,
+        "between_knot_contact_deviation_m": max(reint["max_contact_dev_m"], checks["max_contact_dev_m"]),
+        "settings": {k: getattr(oc, k) for k in oc.__dataclass_fields__},
+    }
+    log.info("ocp %s: between-knot contact deviation %.2e m (re-integration: MuJoCo %.2e, Lagrangian %.2e); "
+             "rest: |dq| %.1e / %.1e rad/s at start / end", path, summary["between_knot_contact_deviation_m"],
+             reint["mujoco"]["max_contact_dev_m"], reint["lagrangian"]["max_contact_dev_m"],
+             rest["dq_start_rad_s"], rest["dq_end_rad_s"])
+    if oc.replay:
+        t0 = time.perf_counter()
+        rp = replay_hook(traj, pb, cfg)
+        tr_ = rp.pop("_trace")
+        summary["replay"] = rp
+        replay_table(tr_).to_csv(out_dir / "replay.csv", index=False, float_format="%.9g")
+        log.info("ocp %s: replay %s, RMS tip error %.2f mm, max %.2f mm, min fingertips %d (%.1f s)", path,
+                 rp.get("status"), rp.get("rms_tip_error_mm", np.nan), rp.get("max_tip_error_mm", np.nan),
+                 rp.get("min_fingertips_in_contact", -1), time.perf_counter() - t0)
+    solution_table(knots).to_csv(out_dir / "solution.csv", index=False, float_format="%.10g")
+    trajectory_table(traj).to_csv(out_dir / "trajectory.csv", index=False, float_format="%.10g")
+    if sim_dir is not None:
+        cmp = compare.comparison(summary, traj, Path(sim_dir), pb.mu)
+        cmp.to_csv(out_dir / "comparison.csv", index=False, float_format="%.6g")
+    summary["stage_time_s"] = time.perf_counter() - t_start
+    write_json(out_dir / "summary.json", summary)
+    return summary
