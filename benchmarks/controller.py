@@ -45,6 +45,7 @@ def _time_steps(fn, states, repeat=1):
 def main(argv=None) -> int:
     import mujoco
 
+    from rich_ocp.registration import Registration
     from rich_ocp import config as C
     from rich_ocp import sim
     from rich_ocp.controller import Controller, TipJacobians
@@ -60,7 +61,7 @@ def main(argv=None) -> int:
     files = args.config or [ROOT / "configs/config.yaml"]
     data = C.deep_merge(C.merged_dict(files), C.parse_overrides(args.overrides))
     cfg = C.from_dict(data)
-    reg = json.loads(args.registration.read_text())
+    reg = Registration.load(args.registration)
     desc = load_hand_description(cfg.hand.description)
     plan = sim.make_plan(cfg, reg, args.path)
     print(f"path {args.path}: {plan.duration:.2f} s, {len(plan.t)} control steps at {cfg.sim.control_hz:g} Hz")
@@ -86,9 +87,9 @@ def main(argv=None) -> int:
     del com
     m = build_spec(desc).compile()
     d = mujoco.MjData(m)
-    d.qpos[joint_qpos_adr(m, desc, reg["fingers"])] = np.asarray(reg["nominal_q"]).reshape(-1)
+    d.qpos[joint_qpos_adr(m, desc, reg.fingers)] = np.asarray(reg.nominal_q).reshape(-1)
     mujoco.mj_forward(m, d)
-    tj = TipJacobians(m, desc, reg["fingers"])
+    tj = TipJacobians(m, desc, reg.fingers)
 
     def fused(st):
         ctrl.step(*st, jac=tj(d))

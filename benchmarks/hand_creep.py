@@ -42,6 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--hold", type=float, default=3.0, help="hold duration [s] (default: 3)")
     args = ap.parse_args(argv)
 
+    from rich_ocp.registration import Registration
     from rich_ocp import config as C
     from rich_ocp import sim, sim_hand
     from rich_ocp.hand import load_hand_description
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
     files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
     base = C.merged_dict(files)
     cfg0 = C.from_dict(base)
-    reg = json.loads((ROOT / "results" / "workspace" / "registration.json").read_text())
+    reg = Registration.load(ROOT / "results" / "workspace" / "registration.json")
     gfile = ROOT / "results" / "grasp" / "summary.json"
     grasp = json.loads(gfile.read_text()) if gfile.exists() else None
     desc = load_hand_description(ROOT / cfg0.hand.description)

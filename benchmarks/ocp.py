@@ -22,12 +22,13 @@ def main() -> None:
     ap.add_argument("--config", type=Path, action="append", default=None)
     ap.add_argument("--no-default", action="store_true", help="skip the config's default N")
     args = ap.parse_args()
+    from rich_ocp.registration import Registration
     from rich_ocp import config as C
     from rich_ocp import ocp, sim
     from rich_ocp.io import read_json
 
     cfg = C.load_config(args.config or [Path("configs/config.yaml")])
-    reg = read_json("results/workspace/registration.json")
+    reg = Registration.load("results/workspace/registration.json")
     g = read_json("results/grasp/summary.json")
     plan = sim.make_plan(cfg, reg, args.path)
     contacts, q0 = sim.initial_contacts(reg, g)

@@ -51,12 +51,13 @@ def _bare_physics(desc, reg, cfg, hc, seconds: float = 1.0) -> float:
     import mujoco
     import numpy as np
 
+    from rich_ocp.registration import Registration
     from rich_ocp import sim_hand
 
-    sc = sim_hand.HandScene(desc, reg, -cfg.paper.gravity * np.asarray(reg["paper_normal"], float),
+    sc = sim_hand.HandScene(desc, reg, -cfg.paper.gravity * np.asarray(reg.paper_normal, float),
                             cfg.friction.mu, hc)
     d = mujoco.MjData(sc.model)
-    d.qpos[sc.qadr] = np.asarray(reg["nominal_q"], float).ravel()
+    d.qpos[sc.qadr] = np.asarray(reg.nominal_q, float).ravel()
     mujoco.mj_forward(sc.model, d)
     n = int(round(seconds / hc.physics_dt))
     c0 = time.process_time()
@@ -81,7 +82,7 @@ def main(argv=None) -> int:
     files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
     cfg = C.load_config(files, args.set) if hasattr(C, "load_config") else C.from_dict(C.merged_dict(files))
     os.chdir(ROOT)
-    reg = json.loads((ROOT / "results" / "workspace" / "registration.json").read_text())
+    reg = Registration.load(ROOT / "results" / "workspace" / "registration.json")
     gfile = ROOT / "results" / "grasp" / "summary.json"
     grasp = json.loads(gfile.read_text()) if gfile.exists() else None
     desc = load_hand_description(ROOT / cfg.hand.description)

@@ -47,6 +47,11 @@ Per step
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich_ocp.registration import Registration
+
 import math
 from dataclasses import dataclass
 
@@ -114,21 +119,21 @@ class Controller:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_registration(cls, reg: dict, contacts_world, cfg, rich_on: bool = True,
+    def from_registration(cls, reg: Registration, contacts_world, cfg, rich_on: bool = True,
                           lp: str = "direct", inertia=None) -> Controller:
         """Build from ``registration.json`` and a :class:`rich_ocp.config.Config` (blocks
         ``paper``, ``friction``, ``wrench``). ``contacts_world`` at the registered pose."""
         pen = PenModel.from_registration(reg, inertia)
         pivot = Pivot.from_registration(reg, cfg.wrench.pivot)
         pm = PoseMap(pen, pivot, cfg.wrench.model)
-        n = np.asarray(reg["paper_normal"], float)  # the workspace stage's paper plane
+        n = np.asarray(reg.paper_normal, float)  # the workspace stage's paper plane
         n = n / np.linalg.norm(n)
         g = -cfg.paper.gravity * n if cfg.wrench.gravity else np.zeros(3)
         w = cfg.wrench
         gains = FeedbackGains(w.pos_hz, w.pos_zeta, w.rot_hz, w.rot_zeta)
         dw = DesiredWrench(pm, g, n, cfg.paper.normal_force, cfg.paper.c0, cfg.paper.cv,
                            cfg.paper.eps_v, gains)
-        c_local = cls.to_pen_frame(contacts_world, pen.R0, np.asarray(reg["pen_com"], float))
+        c_local = cls.to_pen_frame(contacts_world, pen.R0, np.asarray(reg.pen_com, float))
         return cls(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich_on, lp)
 
     @staticmethod

@@ -59,6 +59,7 @@ import numpy as np
 
 from rich_ocp.errors import UserError
 from rich_ocp.hand import HandDescription, chain_frames_np, load_hand_description
+from rich_ocp.registration import Registration
 
 log = logging.getLogger(__name__)
 
@@ -251,22 +252,16 @@ def centred_grid(centre: float, span: float, n: int) -> np.ndarray:
     return centre + span * (np.arange(n) / (n - 1) - 0.5)
 
 
-def _vec(reg: dict, key: str) -> np.ndarray:
-    if key not in reg:
-        raise GraspError(f"registration.json has no key '{key}'; rerun the workspace stage")
-    return np.asarray(reg[key], dtype=float)
-
-
-def candidates(reg: dict, s: GraspSettings) -> dict[str, np.ndarray]:
+def candidates(reg: Registration, s: GraspSettings) -> dict[str, np.ndarray]:
     """Per-finger candidate angles, axial offsets, contact points and fingertip centres.
 
     Returns ``theta`` (3, K), ``axial`` (3, K), ``i_theta``/``i_axial`` (K,), ``contacts``
     (3, K, 3) on the pen surface and ``centres`` (3, K, 3) of the fingertip spheres."""
-    c = _vec(reg, "workspace_center")
-    x, y, z = _vec(reg, "x_o"), _vec(reg, "y_o"), _vec(reg, "z_o")
-    r = float(reg["pen_radius"])
-    r_tip = float(reg["tip_radius"])
-    th0, s0 = _vec(reg, "nominal_theta"), _vec(reg, "nominal_axial")
+    c = reg.workspace_center
+    x, y, z = reg.x_o, reg.y_o, reg.z_o
+    r = float(reg.pen_radius)
+    r_tip = float(reg.tip_radius)
+    th0, s0 = reg.nominal_theta, reg.nominal_axial
     i_t, i_a = np.meshgrid(np.arange(s.n_theta), np.arange(s.n_axial), indexing="ij")
     i_t, i_a = i_t.ravel(), i_a.ravel()
     theta = np.stack([centred_grid(th0[i], s.span_theta, s.n_theta)[i_t] for i in range(3)])
@@ -343,7 +338,7 @@ def ik_starts(desc: HandDescription, finger: str, q_nominal: np.ndarray, M: int,
     return np.broadcast_to(s, (M, n_starts, 4)).copy()
 
 
-def solve_ik(desc: HandDescription, reg: dict, fingers: Sequence[str], centres: np.ndarray,
+def solve_ik(desc: HandDescription, reg: Registration, fingers: Sequence[str], centres: np.ndarray,
              q_nominal: np.ndarray, n_starts: int = 16, seed: int = 0) -> dict[str, np.ndarray]:
     """IK of every candidate fingertip centre, resolving the redundancy against the pen.
 
@@ -357,7 +352,7 @@ def solve_ik(desc: HandDescription, reg: dict, fingers: Sequence[str], centres: 
     Returns ``q`` (3, K, 4), ``residual`` (3, K) [m], ``start`` (3, K) index of the start used.
     """
     tip, back = pen_segment(reg)
-    r_pen = float(reg["pen_radius"])
+    r_pen = float(reg.pen_radius)
     n_f, K, _ = centres.shape
     Qout = np.empty((n_f, K, 4))
     res = np.empty((n_f, K))
@@ -381,17 +376,15 @@ def solve_ik(desc: HandDescription, reg: dict, fingers: Sequence[str], centres: 
 # --------------------------------------------------------------------------------------
 # Filter
 # --------------------------------------------------------------------------------------
-def pen_segment(reg: dict) -> tuple[np.ndarray, np.ndarray]:
-    tip = _vec(reg, "pen_tip")
-    back = _vec(reg, "pen_back") if "pen_back" in reg else tip + float(reg["pen_length"]) * _vec(reg, "z_o")
-    return tip, back
+def pen_segment(reg: Registration) -> tuple[np.ndarray, np.ndarray]:
+    return reg.pen_tip, reg.pen_back
 
 
-def filter_candidates(desc: HandDescription, reg: dict, fingers: Sequence[str], Q: np.ndarray,
+def filter_candidates(desc: HandDescription, reg: Registration, fingers: Sequence[str], Q: np.ndarray,
                       residual: np.ndarray, margin: float) -> dict[str, Any]:
     """Per-candidate reachability and link–pen clearance, per-pair finger clearances."""
     tip, back = pen_segment(reg)
-    r = float(reg["pen_radius"])
+    r = float(reg.pen_radius)
     prims = [finger_primitives(desc, f, Q[i]) for i, f in enumerate(fingers)]
     link_clear = np.stack([link_pen_clearance(p, tip, back, r) for p in prims])  # (3,K,4)
     reachable = residual < IK_TOL
@@ -473,13 +466,13 @@ def grasp_quality(contacts: np.ndarray, geo: dict[str, np.ndarray], s: GraspSett
     return _merge(parts)
 
 
-def pen_geometry(reg: dict) -> dict[str, np.ndarray]:
+def pen_geometry(reg: Registration) -> dict[str, np.ndarray]:
     return {
-        "p_o": _vec(reg, "pen_com"),
-        "p_e": _vec(reg, "pen_tip"),
-        "p_r": _vec(reg, "p_r"),
-        "z_o": _vec(reg, "z_o"),
-        "x_o": _vec(reg, "x_o"),
+        "p_o": reg.pen_com,
+        "p_e": reg.pen_tip,
+        "p_r": reg.p_r,
+        "z_o": reg.z_o,
+        "x_o": reg.x_o,
     }
 
 
@@ -492,21 +485,21 @@ def _best(q_g: np.ndarray) -> int | None:
 # --------------------------------------------------------------------------------------
 # The stage as data
 # --------------------------------------------------------------------------------------
-def compute(desc: HandDescription, reg: dict, s: GraspSettings, progress_factory=None) -> dict[str, Any]:
+def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress_factory=None) -> dict[str, Any]:
     """The whole stage without I/O. Returns candidates, filter data, counts, the evaluated
     samples' table data, both quality results and the optima.
 
     ``progress_factory(total, desc)`` -> a progress object with ``update(n)``/``close()``
     (e.g. :class:`rich_ocp.progress.Progress`), or None."""
     s.validate()
-    fingers = list(reg["fingers"])
+    fingers = list(reg.fingers)
     if len(fingers) != 3:
         raise GraspError(f"registration.json lists {len(fingers)} fingers; the grasp stage needs 3")
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     cand = candidates(reg, s)
     K = cand["contacts"].shape[1]
-    q_nom = _vec(reg, "nominal_q")
+    q_nom = reg.nominal_q
     timing["candidates"] = time.perf_counter() - t0
 
     t = time.perf_counter()
@@ -756,22 +749,21 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
 def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> dict[str, Any]:
     """Run the grasp stage for a validated config; write ``samples.csv`` and ``summary.json``
     into ``out_dir`` (the CLI passes a temporary directory that it publishes atomically)."""
-    from rich_ocp.io import read_json, write_json
+    from rich_ocp.io import write_json
     from rich_ocp.progress import Progress
+    from rich_ocp.registration import Registration
 
     reg_path = Path(workspace_dir) / "registration.json"
-    if not reg_path.exists():
-        raise GraspError(f"{reg_path} not found; run the workspace stage first (rich-ocp workspace --out {workspace_dir})")
-    reg = read_json(reg_path)
+    reg = Registration.load(reg_path)
     desc = load_hand_description(cfg.hand.description)
-    fingers = list(reg.get("fingers", []))
+    fingers = list(reg.fingers)
     if fingers != list(cfg.hand.writing_fingers):
         raise GraspError(
             f"hand.writing_fingers = {list(cfg.hand.writing_fingers)} differs from the registration's "
             f"fingers {fingers} in {reg_path}; rerun the workspace stage with the same config"
         )
-    if abs(float(reg["pen_radius"]) - cfg.pen.radius) > 1e-12:
-        raise GraspError(f"pen.radius = {cfg.pen.radius} differs from {reg_path} ({reg['pen_radius']}); rerun the workspace stage")
+    if abs(float(reg.pen_radius) - cfg.pen.radius) > 1e-12:
+        raise GraspError(f"pen.radius = {cfg.pen.radius} differs from {reg_path} ({reg.pen_radius}); rerun the workspace stage")
     s = settings(cfg)
     res = compute(desc, reg, s, progress_factory=lambda n, d: Progress(n, d))
     t = time.perf_counter()

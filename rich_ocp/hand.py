@@ -760,19 +760,19 @@ def paper_surface_origin(tip, axis, normal, tip_sphere_radius: float = PenPlacem
     return np.asarray(tip, float) - tip_sphere_radius * (1.0 - float(z @ n)) * n
 
 
-def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) -> SceneOptions:
+def scene_options_from_registration(reg, gravity_mag: float = 9.81, **kw) -> SceneOptions:
     """Scene with the pen at its registered pose (tip on the paper) and the paper through the
     registered tip; gravity points along -paper_normal. Extra keywords go to SceneOptions."""
-    n = np.asarray(reg.get("paper_normal", -np.asarray(reg["pen_axis"])), float)
+    n = np.asarray(reg.paper_normal, float)
     n = n / np.linalg.norm(n)
     return SceneOptions(
         gravity=tuple(-gravity_mag * n),
         pen=PenPlacement(
-            tip=tuple(reg["pen_tip"]), axis=tuple(reg["pen_axis"]), radius=float(reg["pen_radius"]),
-            length=float(reg["pen_length"]), mass=float(reg["pen_mass"]),
+            tip=tuple(reg.pen_tip), axis=tuple(reg.pen_axis), radius=float(reg.pen_radius),
+            length=float(reg.pen_length), mass=float(reg.pen_mass),
         ),
         paper=PaperPlacement(
-            origin=tuple(paper_surface_origin(reg.get("paper_origin", reg["pen_tip"]), reg["pen_axis"], n)),
+            origin=tuple(paper_surface_origin(reg.paper_origin, reg.pen_axis, n)),
             normal=tuple(n),
         ),
         **kw,
@@ -782,7 +782,8 @@ def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) 
 def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict:
     """Write ``hand.xml`` (the hand alone) and, given the workspace stage's registration,
     ``scene.xml`` (hand + registered pen + paper), both built with MjSpec."""
-    from rich_ocp.io import atomic_outputs, read_json
+    from rich_ocp.io import atomic_outputs
+    from rich_ocp.registration import Registration
 
     desc = load_hand_description(cfg.hand.description)
     out = {}
@@ -792,7 +793,7 @@ def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict
         (tmp / "hand.xml").write_text(spec.to_xml())
         out["hand_xml"] = str(Path(out_dir) / "hand.xml")
         if workspace_dir is not None:
-            reg = read_json(Path(workspace_dir) / "registration.json")
+            reg = Registration.load(Path(workspace_dir) / "registration.json")
             sspec = build_spec(desc, scene_options_from_registration(reg, cfg.paper.gravity))
             sspec.compile()
             (tmp / "scene.xml").write_text(sspec.to_xml())

@@ -178,7 +178,7 @@ class Problem:
         from rich_ocp.hand import HandKinematics
 
         self.desc, self.reg, self.plan, self.s = desc, reg, plan, settings
-        self.fingers = tuple(reg["fingers"])
+        self.fingers = tuple(reg.fingers)
         self.joint_names = [n for f in self.fingers for n in desc.finger(f).joint_names]
         self.mu, self.c_max = float(mu), float(c_max)
         n = np.asarray(paper_normal, float)
@@ -191,13 +191,13 @@ class Problem:
         self.kin = HandKinematics(desc, self.g_vec)
         self.pen = W.PenModel.from_registration(reg)
         self.pm = W.PoseMap(self.pen, W.Pivot.from_registration(reg, "point"), "exact")
-        self.p_r = np.asarray(reg["p_r"], float)
+        self.p_r = np.asarray(reg.p_r, float)
         self.q_grasp = np.asarray(q_grasp, float).reshape(3, 4)
         lim = np.vstack([desc.finger(f).limits for f in self.fingers])
         self.q_lo, self.q_hi = lim[:, 0], lim[:, 1]
         # contacts and sphere centres in the pen (body) frame, from the registered pose
         R0 = np.asarray(self.pen.R0, float)
-        com = np.asarray(reg["pen_com"], float)
+        com = np.asarray(reg.pen_com, float)
         contacts = np.asarray(contacts, float).reshape(3, 3)
         e_r, _, _ = R_.contact_frames(contacts, com, R0[:, 2])
         self.c_body = (contacts - com) @ R0
@@ -350,7 +350,7 @@ def build_problem(cfg, reg: dict, plan, contacts, q_grasp, settings: OCPSettings
     if st.transcription != "multiple_shooting":
         raise OCPError(f"ocp.transcription: {st.transcription!r} is not one of ['multiple_shooting']")
     return Problem(desc, reg, contacts, q_grasp, plan, mu=cfg.friction.mu, c_max=cfg.friction.c_max,
-                   gravity=cfg.paper.gravity, paper_normal=reg["paper_normal"], c0=cfg.paper.c0,
+                   gravity=cfg.paper.gravity, paper_normal=reg.paper_normal, c0=cfg.paper.c0,
                    cv=cfg.paper.cv, eps_v=cfg.paper.eps_v, fn_min=cfg.paper.normal_force,
                    armature=cfg.sim.hand.armature, damping=cfg.sim.hand.damping, settings=st)
 

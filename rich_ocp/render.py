@@ -24,6 +24,11 @@ actual tip ``tip_x..z`` at the control rate, for the ink).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich_ocp.registration import Registration
+
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,21 +77,21 @@ class Camera:
         return cam
 
 
-def writing_camera(reg: dict, *, normal_w: float = 1.0, lateral_w: float = 0.9, up_w: float = 0.35,
+def writing_camera(reg: Registration, *, normal_w: float = 1.0, lateral_w: float = 0.9, up_w: float = 0.35,
                    distance: float = 0.25, lookat=None) -> Camera:
     """Camera on the pen's side of the paper (see the module docstring).
 
     The lateral axis ``l`` is the pen axis projected onto the paper plane, turned by 90° about
     ``n`` (so the pen is seen from its side, not end-on); ``up`` is world ``z``."""
-    n = np.asarray(reg["paper_normal"], float)
+    n = np.asarray(reg.paper_normal, float)
     n = n / np.linalg.norm(n)
-    z = np.asarray(reg["pen_axis"], float)
+    z = np.asarray(reg.pen_axis, float)
     zp = z - (z @ n) * n
     lat = np.cross(n, zp / np.linalg.norm(zp))
     up = np.array([0.0, 0.0, 1.0])
     horiz = normal_w * n + lateral_w * lat
     d = horiz / np.linalg.norm(horiz) + up_w * up
-    target = np.asarray(reg["pen_tip"], float) if lookat is None else np.asarray(lookat, float)
+    target = np.asarray(reg.pen_tip, float) if lookat is None else np.asarray(lookat, float)
     return Camera.looking_from(target, d, distance)
 
 
@@ -154,7 +159,7 @@ def ink_trace(t, tips, plane_point, normal, *, touch_mm: float = 0.3, lift_mm: f
     return InkTrace(np.array(ts), np.array(ps), np.array(ss))
 
 
-def scene_model(mode: str, desc, reg: dict, cfg):
+def scene_model(mode: str, desc, reg: Registration, cfg):
     """The MuJoCo model of the run's scene (object or hand mode), whose qpos the frames hold."""
     if mode == "object":
         from rich_ocp.sim import build_object_scene
@@ -163,7 +168,7 @@ def scene_model(mode: str, desc, reg: dict, cfg):
     if mode == "hand":
         from rich_ocp import sim_hand
 
-        n = np.asarray(reg["paper_normal"], float)
+        n = np.asarray(reg.paper_normal, float)
         g = -float(cfg.paper.gravity) * n / np.linalg.norm(n)
         return sim_hand.HandScene(desc, reg, g, float(cfg.friction.mu), sim_hand.config_from(cfg)).model
     raise ValueError(f"render: mode {mode!r} is not one of ['object', 'hand']")

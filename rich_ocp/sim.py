@@ -135,12 +135,12 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
     )
 
     s = cfg.sim
-    n = np.asarray(reg["paper_normal"], float)  # the workspace stage's paper plane
+    n = np.asarray(reg.paper_normal, float)  # the workspace stage's paper plane
     n = n / np.linalg.norm(n)
-    z0 = np.asarray(reg["z_o"], float)
-    pen = PenPlacement(tip=tuple(reg["pen_tip"]), axis=tuple(z0), radius=float(reg["pen_radius"]),
-                       length=float(reg["pen_length"]), mass=float(reg["pen_mass"]))
-    origin = paper_surface_origin(reg["pen_tip"], z0, n, pen.tip_radius)
+    z0 = np.asarray(reg.z_o, float)
+    pen = PenPlacement(tip=tuple(reg.pen_tip), axis=tuple(z0), radius=float(reg.pen_radius),
+                       length=float(reg.pen_length), mass=float(reg.pen_mass))
+    origin = paper_surface_origin(reg.pen_tip, z0, n, pen.tip_radius)
     opts = SceneOptions(timestep=s.physics_dt, gravity=tuple(-cfg.paper.gravity * n), cone="elliptic",
                         impratio=10.0, finger_friction=cfg.friction.mu, pen=pen,
                         paper=PaperPlacement(origin=tuple(origin), normal=tuple(n)))
@@ -173,7 +173,7 @@ def build_object_scene(desc, reg: dict, cfg) -> ObjectScene:
         spec.geom("paper").condim = 1
         spec.geom("pen_tip_geom").condim = 1
     m = spec.compile()
-    fingers = list(reg["fingers"])
+    fingers = list(reg.fingers)
     return ObjectScene(
         model=m, spec=spec, pen_body=m.body("pen").id,
         pen_qadr=int(m.jnt_qposadr[m.joint("pen_free").id]),
@@ -194,9 +194,9 @@ def initial_contacts(reg: dict, grasp: dict | None = None) -> tuple[np.ndarray, 
         if not opt or "contacts" not in opt:
             raise UserError("grasp summary: no 'optimal.contacts' (did the grasp stage find an optimum?)")
         return (np.asarray(opt["contacts"], float).reshape(3, 3),
-                np.asarray(opt.get("q", reg["nominal_q"]), float).reshape(3, 4))
-    return (np.asarray(reg["nominal_contacts"], float).reshape(3, 3),
-            np.asarray(reg["nominal_q"], float).reshape(3, 4))
+                np.asarray(opt.get("q", reg.nominal_q), float).reshape(3, 4))
+    return (np.asarray(reg.nominal_contacts, float).reshape(3, 3),
+            np.asarray(reg.nominal_q, float).reshape(3, 4))
 
 
 # --------------------------------------------------------------------------------------
@@ -218,7 +218,7 @@ def path_spec(cfg, name: str, base_dir: str | Path = "."):
 def paper_frame(reg: dict, cfg):
     from rich_ocp.paths import PaperFrame
 
-    return PaperFrame.from_normal(np.asarray(reg["pen_tip"], float), np.asarray(reg["paper_normal"], float),
+    return PaperFrame.from_normal(np.asarray(reg.pen_tip, float), np.asarray(reg.paper_normal, float),
                                   np.asarray(cfg.sim.paper_x_hint, float))
 
 
@@ -330,15 +330,15 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
     ctrl = Controller.from_registration(reg, contacts0, cfg, rich_on=rich, lp=lp or s.lp, inertia=inertia)
     pm = ctrl.pm
     pen = pm.pen
-    fingers = list(reg["fingers"])
+    fingers = list(reg.fingers)
 
     # initial posture (IK of the grasp) for the torques and the drawn fingers
     ik = None
     if s.object_torques == "ik":
         from rich_ocp.hand import ik_tip
 
-        z0 = np.asarray(reg["z_o"], float)
-        v = contacts0 - np.asarray(reg["pen_com"], float)
+        z0 = np.asarray(reg.z_o, float)
+        v = contacts0 - np.asarray(reg.pen_com, float)
         v = v - np.outer(v @ z0, z0)
         centres = contacts0 + desc.tip_radius * v / np.linalg.norm(v, axis=1, keepdims=True)
         q0 = np.concatenate([ik_tip(desc, f, centres[i], q_guess[i])[0] for i, f in enumerate(fingers)])
@@ -365,9 +365,9 @@ def simulate_object(desc, reg: dict, plan, cfg, *, rich: bool = True, grasp: dic
     n = scene.paper_normal
     c0, cv, eps = cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v
     model_friction = s.paper_friction == "model"
-    link_c = np.asarray(reg["internal_link_center"], float)
-    link_R = float(reg["internal_link_radius"])
-    pr_radius = float(reg["pen_radius"])
+    link_c = np.asarray(reg.internal_link_center, float)
+    link_R = float(reg.internal_link_radius)
+    pr_radius = float(reg.pen_radius)
     pivot = pm.pivot
     warn_ids = np.array([int(getattr(mujoco.mjtWarning, w)) for w in _WARN_FATAL])
     c6 = np.zeros(6)
@@ -602,10 +602,9 @@ def read_stage_inputs(registration, grasp=None, error=UserError) -> tuple[dict, 
     """The workspace stage's ``registration.json`` and, if given, the grasp stage's
     ``summary.json``; a missing file raises ``error`` naming the stage that makes it."""
     from rich_ocp.io import read_json
+    from rich_ocp.registration import Registration
 
-    if not Path(registration).exists():
-        raise error(f"registration file {registration} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(registration)
+    reg = Registration.load(registration)
     if grasp is None:
         return reg, None
     if not Path(grasp).exists():

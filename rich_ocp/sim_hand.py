@@ -186,18 +186,18 @@ class HandModeConfig:
 # Scene
 # --------------------------------------------------------------------------------------
 def _scene_options(reg: dict, gravity_vec, hc: HandModeConfig, mu: float) -> SceneOptions:
-    n = np.asarray(reg["paper_normal"], float)
+    n = np.asarray(reg.paper_normal, float)
     return SceneOptions(
         timestep=hc.physics_dt,
         gravity=tuple(float(x) for x in gravity_vec),
         cone=hc.cone,
         impratio=hc.impratio,
         finger_friction=mu,
-        pen=PenPlacement(tip=tuple(reg["pen_tip"]), axis=tuple(reg["pen_axis"]),
-                         radius=float(reg["pen_radius"]), length=float(reg["pen_length"]),
-                         mass=float(reg["pen_mass"])),
-        paper=PaperPlacement(origin=tuple(paper_surface_origin(reg.get("paper_origin", reg["pen_tip"]),
-                                                              reg["pen_axis"], n)),
+        pen=PenPlacement(tip=tuple(reg.pen_tip), axis=tuple(reg.pen_axis),
+                         radius=float(reg.pen_radius), length=float(reg.pen_length),
+                         mass=float(reg.pen_mass)),
+        paper=PaperPlacement(origin=tuple(paper_surface_origin(reg.paper_origin,
+                                                              reg.pen_axis, n)),
                              normal=tuple(n / np.linalg.norm(n))),
     )
 
@@ -210,7 +210,7 @@ class HandScene:
         import mujoco
 
         self.desc, self.reg, self.hc = desc, reg, hc
-        self.fingers = tuple(reg["fingers"])
+        self.fingers = tuple(reg.fingers)
         spec = build_spec(desc, _scene_options(reg, gravity_vec, hc, mu))
         spec.option.noslip_iterations = int(hc.noslip_iterations)
         for j in spec.joints:
@@ -264,7 +264,7 @@ class HandScene:
         for i, b in enumerate(self.distal_body):
             self.geom_finger[m.geom_bodyid == b] = i
         self.tip_radius = float(desc.tip_radius)
-        self.pen_radius = float(reg["pen_radius"])
+        self.pen_radius = float(reg.pen_radius)
 
 
 def initial_grasp(reg: dict, grasp: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -274,8 +274,8 @@ def initial_grasp(reg: dict, grasp: dict | None = None) -> tuple[np.ndarray, np.
     if grasp is not None and "optimal" in grasp:
         opt = grasp["optimal"]
         return np.asarray(opt["contacts"], float).reshape(3, 3), np.asarray(opt["q"], float).reshape(3, 4)
-    return (np.asarray(reg["nominal_contacts"], float).reshape(3, 3),
-            np.asarray(reg["nominal_q"], float).reshape(3, 4))
+    return (np.asarray(reg.nominal_contacts, float).reshape(3, 3),
+            np.asarray(reg.nominal_q, float).reshape(3, 4))
 
 
 def _sphere_centres(contacts: np.ndarray, tip: np.ndarray, z: np.ndarray, r_tip: float) -> np.ndarray:
@@ -533,7 +533,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
 
     if abs(plan.dt - hc.control_dt) > 1e-12:
         raise ValueError(f"sim_hand: plan dt {plan.dt} differs from control_dt {hc.control_dt}")
-    n_paper = np.asarray(reg["paper_normal"], float)
+    n_paper = np.asarray(reg.paper_normal, float)
     n_paper = n_paper / np.linalg.norm(n_paper)
     if gravity_vec is None:
         gravity_vec = -float(cfg.paper.gravity) * n_paper
@@ -551,7 +551,7 @@ def simulate_hand(desc: HandDescription, reg: dict, plan, cfg, *, rich: bool = T
     ctrl = _make_controller(reg, cfg, contacts_reg, rich)
     pm = ctrl.pm
     R_reg = pm.pen.R0
-    com_reg = np.asarray(reg["pen_com"], float)
+    com_reg = np.asarray(reg.pen_com, float)
     R_start, com_start = pm.pose(plan.pos[0])
     contacts0 = com_start + (contacts_reg - com_reg) @ (R_start @ R_reg.T).T
     tip0 = com_start - pm.pen.l_c * R_start[:, 2]
@@ -830,7 +830,7 @@ def _contact_fidelity(df, rich_active, reg: dict, n_paper: np.ndarray, hc: HandM
     steps); plus the pen-down tip heights' median, 5th/95th percentiles and largest magnitude."""
     out: dict[str, Any] = {}
     down = df["pen_down"].to_numpy() > 0.5
-    origin = np.asarray(reg.get("paper_origin", reg["pen_tip"]), float)
+    origin = np.asarray(reg.paper_origin, float)
     h = (df[["tip_x", "tip_y", "tip_z"]].to_numpy() - origin) @ n_paper * 1e3
     hd = h[down]
     out["paper_contact_fraction"] = float(np.mean(np.abs(hd) <= hc.paper_height_tol_mm)) if hd.size else float("nan")

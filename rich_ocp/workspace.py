@@ -32,6 +32,7 @@ centres, and per-finger sample counts), ``registration.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 import time
@@ -48,6 +49,8 @@ from rich_ocp.hand import (
     ik_tip,
     load_hand_description,
 )
+from rich_ocp.io import to_jsonable
+from rich_ocp.registration import Registration
 
 log = logging.getLogger(__name__)
 
@@ -326,8 +329,9 @@ def compute(
     reg["paper_normal"] = paper_plane_normal(reg, paper_normal, paper_tilt)
     reg["paper_origin"] = reg["pen_tip"]
     reg["paper_tilt_deg"] = float(np.rad2deg(np.arccos(np.clip(reg["paper_normal"] @ reg["z_o"], -1, 1))))
-    timing = {"sampling_s": t1 - t1 + (t1 - t0), "voxels_s": t2 - t1, "registration_s": t3 - t2}
-    return {"samples": samples, "cells": centres, "cell_counts": counts, "registration": reg, "timing": timing}
+    reg["timing_s"] = {"sampling_s": t1 - t0, "voxels_s": t2 - t1, "registration_s": t3 - t2}
+    return {"samples": samples, "cells": centres, "cell_counts": counts,
+            "registration": Registration.from_dict(to_jsonable(reg)), "timing": reg["timing_s"]}
 
 
 def samples_frame(samples: dict[str, tuple[np.ndarray, np.ndarray]]):
@@ -346,7 +350,7 @@ def run(cfg, out_dir: Path) -> dict:
     """Run the workspace stage for a validated :class:`rich_ocp.config.Config`; write outputs."""
     import pandas as pd
 
-    from rich_ocp.io import atomic_outputs, write_json
+    from rich_ocp.io import atomic_outputs
 
     desc = load_hand_description(cfg.hand.description)
     pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
@@ -361,17 +365,16 @@ def run(cfg, out_dir: Path) -> dict:
         paper_normal=cfg.paper.normal,
         paper_tilt=np.deg2rad(cfg.paper.tilt_deg),
     )
-    reg = res["registration"]
-    reg["timing_s"] = dict(res["timing"], total_s=time.perf_counter() - t0)
+    reg = dataclasses.replace(res["registration"], timing_s=dict(res["timing"], total_s=time.perf_counter() - t0))
     cells = pd.DataFrame(res["cells"], columns=["x", "y", "z"])
-    for i, f in enumerate(reg["fingers"]):
+    for i, f in enumerate(reg.fingers):
         cells[f"n_{f}"] = res["cell_counts"][:, i]
     with atomic_outputs(out_dir) as tmp:
         samples_frame(res["samples"]).to_csv(tmp / "samples.csv", index=False, float_format="%.9g")
         cells.to_csv(tmp / "common_cells.csv", index=False, float_format="%.9g")
-        write_json(tmp / "registration.json", reg)
+        reg.write(tmp / "registration.json")
     log.info(
         "workspace: %d samples, %d common cells, centre %s mm, %.2f s",
-        reg["n_samples_total"], reg["n_common_cells"], np.round(reg["workspace_center"] * 1000, 1), reg["timing_s"]["total_s"],
+        reg.n_samples_total, reg.n_common_cells, np.round(reg.workspace_center * 1000, 1), reg.timing_s["total_s"],
     )
-    return reg
+    return reg.to_dict()

@@ -53,6 +53,11 @@ an extra desired wrench ``w_fb = [M (a_c − a*); I (α_c − α*)]`` on top of 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich_ocp.registration import Registration
+
 import math
 from dataclasses import dataclass
 
@@ -111,15 +116,15 @@ class PenModel:
     R0: np.ndarray
 
     @classmethod
-    def from_registration(cls, reg: dict, inertia=None) -> PenModel:
+    def from_registration(cls, reg: Registration, inertia=None) -> PenModel:
         """From ``registration.json``; inertia of a uniform cylinder unless given; ``R0`` as in
         ``hand.build_spec`` (``rotation_from_z(z_o)``)."""
         from rich_ocp.hand import cylinder_inertia, rotation_from_z
 
-        m, r, L = float(reg["pen_mass"]), float(reg["pen_radius"]), float(reg["pen_length"])
+        m, r, L = float(reg.pen_mass), float(reg.pen_radius), float(reg.pen_length)
         I = cylinder_inertia(m, r, L) if inertia is None else inertia
         return cls(m, tuple(float(x) for x in np.asarray(I).reshape(3)), L / 2.0, r,
-                   rotation_from_z(reg["z_o"]))
+                   rotation_from_z(reg.z_o))
 
 
 @dataclass(frozen=True)
@@ -134,15 +139,15 @@ class Pivot:
     p_r: np.ndarray
 
     @classmethod
-    def from_registration(cls, reg: dict, kind: str = "point") -> Pivot:
+    def from_registration(cls, reg: Registration, kind: str = "point") -> Pivot:
         if kind not in PIVOTS:
             raise ValueError(f"wrench.pivot: {kind!r} is not one of {list(PIVOTS)}")
-        n_r = np.asarray(reg["n_r"], float)
-        p_r = np.asarray(reg["p_r"], float)
+        n_r = np.asarray(reg.n_r, float)
+        p_r = np.asarray(reg.p_r, float)
         if kind == "point":
-            return cls(np.asarray(reg["axis_point_r"], float), 0.0, n_r, p_r)
-        c = np.asarray(reg["internal_link_center"], float)
-        rho = float(reg["internal_link_radius"]) + float(reg["pen_radius"])
+            return cls(np.asarray(reg.axis_point_r, float), 0.0, n_r, p_r)
+        c = np.asarray(reg.internal_link_center, float)
+        rho = float(reg.internal_link_radius) + float(reg.pen_radius)
         return cls(c, rho, n_r, p_r)
 
     def axis_point(self, p_e, z) -> np.ndarray:

@@ -10,7 +10,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, no display needed
 
-import json
 from pathlib import Path
 
 import pytest
@@ -29,5 +28,7 @@ def quick_reg_file(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def quick_reg(quick_reg_file) -> dict:
-    return json.loads(quick_reg_file.read_text())
+def quick_reg(quick_reg_file):
+    from rich_ocp.registration import Registration
+
+    return Registration.load(quick_reg_file)

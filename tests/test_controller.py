@@ -28,7 +28,7 @@ def reg(quick_reg):
 
 def _states(reg, ctrl, n, seed=0, scale=1.0):
     rng = np.random.default_rng(seed)
-    tip0 = np.asarray(reg["pen_tip"], float)
+    tip0 = np.array(reg.pen_tip, float)
     for k in range(n):
         p_des = tip0 + rng.normal(size=3) * 0.004
         v_des = rng.normal(size=3) * 0.02
@@ -54,7 +54,7 @@ def _check_step(res, mu, c_max):
 @pytest.mark.parametrize("rich_on", [True, False])
 def test_every_step_balances_and_respects_friction(reg, rich_on):
     cfg = C.from_dict(TILTED)
-    ctrl = Controller.from_registration(reg, reg["nominal_contacts"], cfg, rich_on=rich_on)
+    ctrl = Controller.from_registration(reg, reg.nominal_contacts, cfg, rich_on=rich_on)
     n_active = 0
     for st in _states(reg, ctrl, 300):
         res = ctrl.step(*st)
@@ -72,7 +72,7 @@ def test_every_step_balances_and_respects_friction(reg, rich_on):
 
 def test_fused_path_equals_module_path(reg):
     cfg = C.from_dict(TILTED)
-    ctrl = Controller.from_registration(reg, reg["nominal_contacts"], cfg)
+    ctrl = Controller.from_registration(reg, reg.nominal_contacts, cfg)
     assert ctrl.fused is not None
     for st in _states(reg, ctrl, 200, seed=3):
         a = ctrl.step(*st)
@@ -91,8 +91,8 @@ def test_lp_reference_agrees_with_direct(reg):
     has a whole optimal face; there the reference's forces are checked to be optimal)."""
     cfg = C.from_dict(TILTED)
     mu, cmax = cfg.friction.mu, cfg.friction.c_max
-    direct = Controller.from_registration(reg, reg["nominal_contacts"], cfg, lp="direct")
-    ref = Controller.from_registration(reg, reg["nominal_contacts"], cfg, lp="cvxpy")
+    direct = Controller.from_registration(reg, reg.nominal_contacts, cfg, lp="direct")
+    ref = Controller.from_registration(reg, reg.nominal_contacts, cfg, lp="cvxpy")
     n_unique = 0
     for st in _states(reg, direct, 200, seed=5):
         a = direct.step(*st)
@@ -110,7 +110,7 @@ def test_lp_reference_agrees_with_direct(reg):
 
 def test_infeasible_demand_is_recorded_not_raised(reg):
     cfg = C.from_dict(TILTED)
-    ctrl = Controller.from_registration(reg, reg["nominal_contacts"], cfg)
+    ctrl = Controller.from_registration(reg, reg.nominal_contacts, cfg)
     st = next(_states(reg, ctrl, 1))
     t, p_des, v_des, a_des, down, p_o, R, v_o, om = st
     # a demanded tip acceleration of 2000 m/s² needs ~40 N, beyond 3 fingers x c_max x mu
@@ -120,7 +120,7 @@ def test_infeasible_demand_is_recorded_not_raised(reg):
     G = rich.grasp_matrix(res.contacts, res.com)
     np.testing.assert_allclose(G @ res.f, res.w_tilde, atol=1e-9)     # equality still exact
     assert ctrl.counts[res.lp_status] == 1
-    ref = Controller.from_registration(reg, reg["nominal_contacts"], cfg, lp="cvxpy")
+    ref = Controller.from_registration(reg, reg.nominal_contacts, cfg, lp="cvxpy")
     rr = ref.step(t, p_des, v_des, a_des + np.array([0.0, 2000.0, 0.0]), down, p_o, R, v_o, om)
     assert rr.lp_status == res.lp_status
     assert rr.d == pytest.approx(res.d, rel=1e-5)
@@ -131,9 +131,9 @@ def test_torques_are_jacobian_transpose_forces(reg):
 
     cfg = C.from_dict(TILTED)
     desc = load_hand_description(cfg.hand.description)
-    ctrl = Controller.from_registration(reg, reg["nominal_contacts"], cfg)
-    q = np.asarray(reg["nominal_q"], float)
-    J = np.stack([jac_tip_np(desc, f, q[i]) for i, f in enumerate(reg["fingers"])])
+    ctrl = Controller.from_registration(reg, reg.nominal_contacts, cfg)
+    q = np.array(reg.nominal_q, float)
+    J = np.stack([jac_tip_np(desc, f, q[i]) for i, f in enumerate(reg.fingers)])
     res = ctrl.step(*next(_states(reg, ctrl, 1)), jac=J)
     for i in range(3):
         np.testing.assert_allclose(res.tau[4 * i:4 * i + 4], J[i].T @ res.f[3 * i:3 * i + 3], atol=1e-14)
@@ -145,6 +145,6 @@ def test_torques_are_jacobian_transpose_forces(reg):
 
     m = build_spec(desc).compile()
     d = mujoco.MjData(m)
-    d.qpos[joint_qpos_adr(m, desc, reg["fingers"])] = q.reshape(-1)
+    d.qpos[joint_qpos_adr(m, desc, reg.fingers)] = q.reshape(-1)
     mujoco.mj_forward(m, d)
-    np.testing.assert_allclose(TipJacobians(m, desc, reg["fingers"])(d), J, atol=1e-9)
+    np.testing.assert_allclose(TipJacobians(m, desc, reg.fingers)(d), J, atol=1e-9)

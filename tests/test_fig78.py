@@ -20,6 +20,7 @@ import pytest
 from rich_ocp import config as C
 from rich_ocp import sim
 from rich_ocp.figures import writing
+from rich_ocp.registration import Registration
 
 REF = Path(__file__).parent / "reference"
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
@@ -93,7 +94,7 @@ def _compare(got: pd.DataFrame, name: str):
 @pytest.mark.parametrize("fig,path", [("fig7", "triangle"), ("fig8", "logo")])
 def test_figure_data_matches_reference(setup, fig, path):
     cfg, root, dirs = setup
-    reg = pd.read_json(root / "registration.json", typ="series").to_dict()
+    reg = Registration.load(root / "registration.json")
     data = writing.figure_data(dirs[path], sim.paper_frame(reg, cfg), ("object",))
     _compare(data, fig)
 
@@ -129,13 +130,13 @@ def test_render_shows_ink_at_projected_tips(setup, tmp_path):
     from rich_ocp.hand import load_hand_description
 
     cfg, root, dirs = setup
-    reg = pd.read_json(root / "registration.json", typ="series").to_dict()
+    reg = Registration.load(root / "registration.json")
     desc = load_hand_description(cfg.hand.description)
     ft, fq, df = fig6.load_frames(dirs["triangle"], "object", "rich")
     model = R.scene_model("object", desc, reg, cfg)
     pp, n = R.paper_plane(model)
     ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                      touch_plane=reg["paper_origin"])
+                      touch_plane=reg.paper_origin)
     assert len(ink.t) > 20
     # the ink lies just above the paper's top face
     assert np.allclose((ink.xyz - pp) @ n, 0.15e-3, atol=1e-9)

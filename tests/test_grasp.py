@@ -17,6 +17,7 @@ import pytest
 
 from rich_ocp import grasp as G
 from rich_ocp import rich
+from rich_ocp.registration import Registration
 from rich_ocp.config import load_config
 from rich_ocp.hand import fk_tip_batch, ik_tip, load_hand_description
 
@@ -34,7 +35,7 @@ def quick_ws(tmp_path_factory):
     cfg = load_config(QUICK)
     out = tmp_path_factory.mktemp("ws_quick")
     workspace.run(cfg, out)
-    return cfg, out, json.loads((out / "registration.json").read_text())
+    return cfg, out, Registration.load(out / "registration.json")
 
 
 @pytest.fixture(scope="module")
@@ -133,21 +134,21 @@ def test_candidates_on_the_pen_surface(quick_ws):
     c = G.candidates(reg, s)
     K = s.n_theta * s.n_axial
     assert c["contacts"].shape == (3, K, 3)
-    a = np.asarray(reg["workspace_center"])
-    z = np.asarray(reg["z_o"])
+    a = np.asarray(reg.workspace_center)
+    z = np.asarray(reg.z_o)
 
     def radial(P):
         v = P - a
         return np.linalg.norm(v - np.outer(v @ z, z).reshape(v.shape), axis=-1)
 
     for i in range(3):
-        np.testing.assert_allclose(radial(c["contacts"][i]), reg["pen_radius"], atol=1e-12)
-        np.testing.assert_allclose(radial(c["centres"][i]), reg["pen_radius"] + reg["tip_radius"], atol=1e-12)
+        np.testing.assert_allclose(radial(c["contacts"][i]), reg.pen_radius, atol=1e-12)
+        np.testing.assert_allclose(radial(c["centres"][i]), reg.pen_radius + reg.tip_radius, atol=1e-12)
         th, ax = c["theta"][i], c["axial"][i]
         assert th.max() - th.min() == pytest.approx(s.span_theta)
         assert ax.max() - ax.min() == pytest.approx(s.span_axial)
-        assert th.mean() == pytest.approx(reg["nominal_theta"][i])
-        assert ax.mean() == pytest.approx(reg["nominal_axial"][i], abs=1e-12)
+        assert th.mean() == pytest.approx(reg.nominal_theta[i])
+        assert ax.mean() == pytest.approx(reg.nominal_axial[i], abs=1e-12)
         assert len(np.unique(np.round(th, 12))) == s.n_theta
         np.testing.assert_allclose((c["contacts"][i] - a) @ z, ax, atol=1e-12)
 
@@ -166,7 +167,7 @@ def test_ik_verdicts(quick_res, quick_ws, desc):
         assert np.all(err[reach[i]] < G.IK_TOL)
         # unreachable verdicts confirmed by the independent scipy IK with restarts
         for k in np.flatnonzero(~reach[i])[:3]:
-            _, r = ik_tip(desc, f, res["candidates"]["centres"][i, k], q0=reg["nominal_q"][i], restarts=8)
+            _, r = ik_tip(desc, f, res["candidates"]["centres"][i, k], q0=reg.nominal_q[i], restarts=8)
             assert r > G.IK_TOL, (f, k, r)
     assert (~reach).any(), "quick grid should contain unreachable candidates (checks the verdict path)"
 
@@ -208,7 +209,7 @@ def test_filter_verdicts_by_brute_force(quick_res, quick_ws):
     margin = res["settings"].margin
     K = res["K"]
     tip, back = G.pen_segment(reg)
-    r = float(reg["pen_radius"])
+    r = float(reg.pen_radius)
     prims = res["filter"]["primitives"]
     reach = res["filter"]["reachable"]
     pen_clear = np.array([[min(_point_segment(_dense(prims[i].start[k, j], prims[i].end[k, j]), tip, back).min()
@@ -253,8 +254,8 @@ def test_collision_primitives_detect_constructed_collisions(quick_ws, desc, quic
     tip, back = G.pen_segment(reg)
     p = dataclasses.replace(prims[0], start=prims[0].start[:1].copy(), end=prims[0].end[:1].copy())
     p.start[0, 1], p.end[0, 1] = tip, back
-    cl = G.link_pen_clearance(p, tip, back, reg["pen_radius"])
-    assert cl[0, 1] == pytest.approx(-desc.link_radius - reg["pen_radius"])
+    cl = G.link_pen_clearance(p, tip, back, reg.pen_radius)
+    assert cl[0, 1] == pytest.approx(-desc.link_radius - reg.pen_radius)
 
 
 # --------------------------------------------------------------------------------------

@@ -63,10 +63,10 @@ def test_pen_newton_euler_at_knots(solved, cfg, quick_reg):
     res, _ = solved
     pb = res.nlp.pb
     pm = W.PoseMap(W.PenModel.from_registration(quick_reg), W.Pivot.from_registration(quick_reg, "point"))
-    n = np.asarray(quick_reg["paper_normal"], float)
+    n = np.array(quick_reg.paper_normal, float)
     n /= np.linalg.norm(n)
     g = -cfg.paper.gravity * n
-    p_r = np.asarray(quick_reg["p_r"], float)
+    p_r = np.array(quick_reg.p_r, float)
     Ib = np.asarray(pm.pen.inertia)
     worst = 0.0
     for k in range(res.nlp.N):
@@ -130,7 +130,7 @@ def test_rnea_bias_and_contact_jacobian_match_hand_kinematics(solved, quick_reg)
     res, _ = solved
     pb = res.nlp.pb
     rng = np.random.default_rng(0)
-    p = np.asarray(quick_reg["pen_tip"], float)
+    p = np.array(quick_reg.pen_tip, float)
     _, _, C, *_ = pb.f_geom(p, np.zeros(3), np.zeros(3), 0.0, 0.0)
     C = np.asarray(C)
     for _ in range(3):

@@ -44,7 +44,7 @@ def setup(quick_reg, quick_reg_file, tmp_path_factory):
           workspace_dir=quick_reg_file.parent)
     grasp = json.loads((out / "summary.json").read_text())
     assert "optimal" in grasp
-    paper = P.PaperFrame.from_normal(reg["pen_tip"], reg["paper_normal"], cfg.sim.paper_x_hint)
+    paper = P.PaperFrame.from_normal(reg.pen_tip, reg.paper_normal, cfg.sim.paper_x_hint)
     spec = P.parse_path_spec({"name": "short", "kind": "triangle", "side_mm": 6.0})
     plan = P.plan(spec, P.WritingConfig(), paper, 0.001)
     return cfg, desc, reg, plan, grasp
@@ -84,13 +84,13 @@ def test_sliding_velocity_is_the_relative_contact_velocity(setup):
     m, d = sc.model, mujoco.MjData(sc.model)
     contacts, q_guess = initial_grasp(reg, grasp)
     # fingertip spheres 0.2 mm inside the pen surface at the nominal contacts, so all touch
-    centres = _sphere_centres(contacts, np.asarray(reg["pen_tip"], float), np.asarray(reg["pen_axis"], float),
+    centres = _sphere_centres(contacts, np.array(reg.pen_tip, float), np.array(reg.pen_axis, float),
                               sc.tip_radius - 2e-4)
     for i, f in enumerate(sc.fingers):
         q, res = ik_tip(desc, f, centres[i], q_guess[i])
         assert res < 1e-6
         d.qpos[sc.qadr[4 * i:4 * i + 4]] = q
-    z = np.asarray(reg["pen_axis"], float)       # the pen starts at its registered pose (qpos0)
+    z = np.array(reg.pen_axis, float)       # the pen starts at its registered pose (qpos0)
     v = 0.01 * z + 0.004 * np.cross(z, [0.0, 0.0, 1.0])      # m/s, along and across the axis
     w_local = np.array([0.0, 0.0, 3.0])                        # rad/s about the pen axis (local z)
     d.qvel[sc.pen_dadr:sc.pen_dadr + 3] = v
@@ -182,9 +182,9 @@ def test_quick_run_keeps_paper_and_palm_contacts(setup):
     run = simulate_hand(desc, reg, plan, cfg, rich=True, grasp=grasp, hc=config_from(cfg, record_hz=0))
     s, df = run.summary, run.rows
     assert s["status"] == "ok", s["failure_reason"]
-    n = np.asarray(reg["paper_normal"], float)
+    n = np.array(reg.paper_normal, float)
     n /= np.linalg.norm(n)
-    h = (df[["tip_x", "tip_y", "tip_z"]].to_numpy() - np.asarray(reg["paper_origin"], float)) @ n * 1e3
+    h = (df[["tip_x", "tip_y", "tip_z"]].to_numpy() - np.array(reg.paper_origin, float)) @ n * 1e3
     down = df["pen_down"].to_numpy() > 0.5
     assert down.all()
     assert s["paper_contact_fraction"] == pytest.approx(np.mean(np.abs(h[down]) <= 0.15))

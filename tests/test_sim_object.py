@@ -28,8 +28,8 @@ def reg_file(quick_reg_file):
 
 
 @pytest.fixture(scope="module")
-def reg(reg_file):
-    return json.loads(Path(reg_file).read_text())
+def reg(quick_reg):
+    return quick_reg
 
 
 def _cfg(extra=None):
@@ -70,7 +70,7 @@ def test_rows_use_their_own_geometry(runs, reg):
     """ξ*, w̃ and G_f f = w̃ recomputed from a row's logged geometry alone."""
     r, cfg = runs
     df = r["rich"].rows
-    p_r = np.asarray(reg["p_r"], float)
+    p_r = np.array(reg.p_r, float)
     for k in np.linspace(0, len(df) - 1, 25).astype(int):
         row = df.iloc[k]
         P = row[[f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy(float).reshape(3, 3)
@@ -112,7 +112,7 @@ def test_dropped_pen_is_a_failure(reg):
     cfg = _cfg()
     desc = load_hand_description(cfg.hand.description)
     plan = sim.make_plan(cfg, reg, "triangle")
-    n = np.asarray(reg["paper_normal"], float)
+    n = np.array(reg.paper_normal, float)
     push = np.concatenate([3.0 * n, np.zeros(3)])
     run = sim.simulate_object(desc, reg, plan, cfg, rich=False,
                               w_extra=lambda t: push if t >= 0.2 else np.zeros(6))

@@ -45,7 +45,7 @@ def test_common_workspace_nonempty_and_centroid_inside(result):
     cfg, desc, res = result
     cells = res["cells"]
     assert len(cells) >= 5
-    centre = res["registration"]["workspace_center"]
+    centre = res["registration"].workspace_center
     np.testing.assert_allclose(centre, cells.mean(axis=0))
     # inside the common workspace: inside the convex hull of the common cells
     assert Delaunay(cells).find_simplex(centre) >= 0
@@ -54,12 +54,12 @@ def test_common_workspace_nonempty_and_centroid_inside(result):
 def test_pen_registration_geometry(result):
     cfg, desc, res = result
     reg = res["registration"]
-    z, x, y = (np.asarray(reg[k]) for k in ("z_o", "x_o", "y_o"))
+    z, x, y = (np.asarray(getattr(reg, k)) for k in ("z_o", "x_o", "y_o"))
     for v in (z, x, y):
         assert abs(np.linalg.norm(v) - 1) < 1e-12
     assert abs(z @ x) < 1e-12 and np.allclose(np.cross(z, x), y)
-    np.testing.assert_allclose(reg["pen_axis"], z)
-    c, tip, pr, nr = (np.asarray(reg[k]) for k in ("workspace_center", "pen_tip", "p_r", "n_r"))
+    np.testing.assert_allclose(reg.pen_axis, z)
+    c, tip, pr, nr = (np.asarray(getattr(reg, k)) for k in ("workspace_center", "pen_tip", "p_r", "n_r"))
     r = cfg.pen.radius
 
     def dist_to_axis(p):
@@ -78,23 +78,23 @@ def test_pen_registration_geometry(result):
     s_c, s_r = (c - tip) @ z, (pr - tip) @ z
     assert 0 < s_c < s_r
     np.testing.assert_allclose(s_c, cfg.pen.tip_offset, atol=1e-12)
-    for p in reg["nominal_contacts"]:
+    for p in reg.nominal_contacts:
         assert 0 < (np.asarray(p) - tip) @ z < s_r
-    np.testing.assert_allclose(reg["pen_com"], tip + z * cfg.pen.length / 2, atol=1e-12)
-    assert reg["pen_length"] > s_r  # the pen reaches past the palm contact
+    np.testing.assert_allclose(reg.pen_com, tip + z * cfg.pen.length / 2, atol=1e-12)
+    assert reg.pen_length > s_r  # the pen reaches past the palm contact
 
 
 def test_nominal_contacts_reachable_within_limits(result):
     cfg, desc, res = result
     reg = res["registration"]
-    assert reg["fingers"] == list(cfg.hand.writing_fingers)
-    tip, z = np.asarray(reg["pen_tip"]), np.asarray(reg["z_o"])
+    assert reg.fingers == tuple(cfg.hand.writing_fingers)
+    tip, z = np.asarray(reg.pen_tip), np.asarray(reg.z_o)
     centres = []
-    for i, f in enumerate(reg["fingers"]):
-        q = np.asarray(reg["nominal_q"][i])
+    for i, f in enumerate(reg.fingers):
+        q = np.asarray(reg.nominal_q[i])
         lim = desc.finger(f).limits
         assert np.all(q >= lim[:, 0]) and np.all(q <= lim[:, 1])
-        p = np.asarray(reg["nominal_contacts"][i])
+        p = np.asarray(reg.nominal_contacts[i])
         v = p - tip
         radial = v - (v @ z) * z
         assert abs(np.linalg.norm(radial) - cfg.pen.radius) < 1e-12  # on the pen surface
@@ -112,10 +112,10 @@ def test_nominal_contacts_reachable_within_limits(result):
 def test_counts_and_determinism(result):
     cfg, desc, res = result
     reg = res["registration"]
-    assert reg["n_common_cells"] == len(res["cells"])
-    assert reg["n_samples_total"] == sum(len(res["samples"][f][0]) for f in reg["fingers"])
+    assert reg.n_common_cells == len(res["cells"])
+    assert reg.n_samples_total == sum(len(res["samples"][f][0]) for f in reg.fingers)
     pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
     again = compute(desc, cfg.hand.writing_fingers, np.deg2rad(cfg.workspace.step_deg),
                     cfg.workspace.cell_mm / 1000, pen, cfg.hand.internal_normal_hint, cfg.paper.normal)
     np.testing.assert_array_equal(again["cells"], res["cells"])
-    np.testing.assert_array_equal(again["registration"]["nominal_q"], reg["nominal_q"])
+    np.testing.assert_array_equal(again["registration"].nominal_q, reg.nominal_q)

@@ -36,7 +36,7 @@ def _traj(p0, amp=0.01):
 def test_pose_map_derivatives_match_finite_differences(reg, pivot):
     pen = W.PenModel.from_registration(reg)
     pm = W.PoseMap(pen, W.Pivot.from_registration(reg, pivot))
-    p, v, a = _traj(np.asarray(reg["pen_tip"], float))
+    p, v, a = _traj(np.array(reg.pen_tip, float))
     h = 1e-5
     for t in (0.0, 0.37, 1.1):
         m = pm(p(t), v(t), a(t))
@@ -59,17 +59,17 @@ def test_pose_map_derivatives_match_finite_differences(reg, pivot):
 def test_pose_map_geometry(reg):
     pen = W.PenModel.from_registration(reg)
     R0 = pen.R0
-    a = np.asarray(reg["axis_point_r"], float)
+    a = np.array(reg.axis_point_r, float)
     pm = W.PoseMap(pen, W.Pivot.from_registration(reg, "point"))
     piv_s = W.Pivot.from_registration(reg, "sphere")
     ps = W.PoseMap(pen, piv_s)
     rng = np.random.default_rng(1)
-    tip0 = np.asarray(reg["pen_tip"], float)
+    tip0 = np.array(reg.pen_tip, float)
     # at the registered tip both maps give the registered pose
     for m in (pm, ps):
         R, po = m.pose(tip0)
         np.testing.assert_allclose(R, R0, atol=1e-12)
-        np.testing.assert_allclose(po, reg["pen_com"], atol=1e-12)
+        np.testing.assert_allclose(po, reg.pen_com, atol=1e-12)
     for _ in range(50):
         p = tip0 + rng.normal(size=3) * 0.01
         R, _ = pm.pose(p)
@@ -91,7 +91,7 @@ def test_pose_map_geometry(reg):
         assert abs(dist - piv_s.radius) < 1e-12
         # and the contact point lies on the link sphere and on the pen surface
         pr = ps.contact_point(p + pen.l_c * zs, zs)
-        assert abs(np.linalg.norm(pr - piv_s.center) - reg["internal_link_radius"]) < 1e-12
+        assert abs(np.linalg.norm(pr - piv_s.center) - reg.internal_link_radius) < 1e-12
         q = pr - p
         assert abs(np.linalg.norm(q - (q @ zs) * zs) - pen.radius) < 1e-12
 
@@ -100,7 +100,7 @@ def test_newton_euler_matches_momentum_rate(reg):
     """w_obj = d/dt [M v_o; I_w ω] + [−M g; 0], the momentum taken by finite differences."""
     pen = W.PenModel.from_registration(reg)
     pm = W.PoseMap(pen, W.Pivot.from_registration(reg, "point"))
-    p, v, a = _traj(np.asarray(reg["pen_tip"], float), amp=0.02)
+    p, v, a = _traj(np.array(reg.pen_tip, float), amp=0.02)
     g = np.array([9.81, 0.0, 0.0])
     Ib = np.diag(pen.inertia)
     h = 1e-5
@@ -123,7 +123,7 @@ def test_paper15_close_to_exact_for_small_motions(reg):
     pen = W.PenModel.from_registration(reg)
     piv = W.Pivot.from_registration(reg, "point")
     ex, p15 = W.PoseMap(pen, piv, "exact"), W.PoseMap(pen, piv, "paper15")
-    tip = np.asarray(reg["pen_tip"], float)
+    tip = np.array(reg.pen_tip, float)
     z = pen.R0[:, 2]
     acc = np.cross(z, [0.0, 0.0, 1.0])
     acc = acc / np.linalg.norm(acc)
@@ -153,7 +153,7 @@ def test_paper_friction_and_desired_wrench(reg):
     pm = W.PoseMap(pen, W.Pivot.from_registration(reg, "point"))
     g = -9.81 * n
     dw = W.DesiredWrench(pm, g, n, 0.5, 0.05, 0.5, 1e-3)
-    tip = np.asarray(reg["pen_tip"], float)
+    tip = np.array(reg.pen_tip, float)
     R, po = pm.pose(tip)
     z3 = np.zeros(3)
     out = dw(tip, z3, z3, True, po, R, z3, z3)

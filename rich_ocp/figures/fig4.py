@@ -10,6 +10,11 @@ with the samples thinned exactly as drawn).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich_ocp.registration import Registration
+
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +25,7 @@ FINGER_COLOURS = {"thumb": "tab:red", "index": "tab:green", "middle": "tab:blue"
 MAX_SAMPLES_DRAWN = 2500  # per finger, deterministic thinning for legibility
 
 
-def scene_model(desc, reg: dict):
+def scene_model(desc, reg: Registration):
     """Compile hand + registered pen + paper, exactly as results/hand/scene.xml."""
     from rich_ocp.hand import build_spec, scene_options_from_registration
 
@@ -47,14 +52,15 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     import pandas as pd
 
     from rich_ocp.hand import load_hand_description
-    from rich_ocp.io import atomic_outputs, read_json
+    from rich_ocp.io import atomic_outputs
+    from rich_ocp.registration import Registration
 
     workspace_dir = Path(workspace_dir)
-    reg = read_json(workspace_dir / "registration.json")
+    reg = Registration.load(workspace_dir / "registration.json")
     samples = pd.read_csv(workspace_dir / "samples.csv")
     cells = pd.read_csv(workspace_dir / "common_cells.csv")
     desc = load_hand_description(cfg.hand.description)
-    fingers = reg["fingers"]
+    fingers = reg.fingers
     spec, model = scene_model(desc, reg)
     data = mujoco.MjData(model)
     rows: list[tuple] = []
@@ -76,8 +82,8 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
         gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{f}_tip")
         tips.append(data.geom_xpos[gid].copy())
         rec("a", "fingertip_home", f, data.geom_xpos[gid])
-    rec("a", "p_r", "", reg["p_r"])
-    ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=40, marker="*", label="$p_r$ (internal contact)")
+    rec("a", "p_r", "", reg.p_r)
+    ax.scatter(*np.asarray(reg.p_r) * MM, color="orange", s=40, marker="*", label="$p_r$ (internal contact)")
     set_equal(ax, np.vstack([np.asarray(tips), [[0, 0, 0]], [[0, 0, 0.24]]]) * MM)
     ax.set_title("(a) Robot hand in home configuration")
     ax.legend(loc="upper left", fontsize=8)
@@ -106,34 +112,34 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     rec("c", "common_cell", "", C)
     ax.scatter(*(C * MM).T, s=18, marker="s", color="purple", alpha=0.6,
                label=f"common cells ({len(C)}, {cfg.workspace.cell_mm:g} mm)")
-    c = np.asarray(reg["workspace_center"])
+    c = np.asarray(reg.workspace_center)
     rec("c", "workspace_center", "", c)
     ax.scatter(*(c * MM), color="k", s=60, marker="x", label="centroid")
-    rec("c", "p_r", "", reg["p_r"])
-    ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=60, marker="*", label="$p_r$")
-    tip, back = np.asarray(reg["pen_tip"]), np.asarray(reg["pen_back"])
+    rec("c", "p_r", "", reg.p_r)
+    ax.scatter(*np.asarray(reg.p_r) * MM, color="orange", s=60, marker="*", label="$p_r$")
+    tip, back = np.asarray(reg.pen_tip), np.asarray(reg.pen_back)
     rec("c", "pen_axis", "", np.vstack([tip, back]))
     ax.plot(*np.vstack([tip, back]).T * MM, "k--", lw=0.8)
-    _set_q(model, data, desc, fingers, reg["nominal_q"])
+    _set_q(model, data, desc, fingers, reg.nominal_q)
     draw_geoms(ax, model, data, names=["pen_body", "pen_tip_geom", "pen_cone", "palm_box", "internal_link"], alpha=0.35)
-    set_equal(ax, np.vstack([C, tip, back, reg["p_r"]]) * MM)
+    set_equal(ax, np.vstack([C, tip, back, reg.p_r]) * MM)
     ax.set_title("(c) Pen registered through $p_r$ and the common-workspace centre")
     ax.legend(loc="upper left", fontsize=8)
     ax.view_init(elev=25, azim=-35)
 
     # (d) nominal configuration
     ax = fig.add_subplot(2, 2, 4, projection="3d")
-    _set_q(model, data, desc, fingers, reg["nominal_q"])
+    _set_q(model, data, desc, fingers, reg.nominal_q)
     ring_home = np.array([0.0, 1.4, 1.4, 1.0])  # curled out of the way, only for drawing
     data.qpos[[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in desc.finger("ring").joint_names]] = ring_home
     mujoco.mj_kinematics(model, data)
     draw_geoms(ax, model, data, skip=["paper"], alpha=0.8)
-    P = np.asarray(reg["nominal_contacts"])
+    P = np.asarray(reg.nominal_contacts)
     for f, p in zip(fingers, P):
         rec("d", "nominal_contact", f, p)
         ax.scatter(*(p * MM), color=FINGER_COLOURS[f], s=50, edgecolor="k", depthshade=False, label=f"{f} contact")
-    ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=60, marker="*", label="$p_r$")
-    set_equal(ax, np.vstack([P, tip, back, reg["p_r"], [[0, 0.05, 0.02]]]) * MM)
+    ax.scatter(*np.asarray(reg.p_r) * MM, color="orange", s=60, marker="*", label="$p_r$")
+    set_equal(ax, np.vstack([P, tip, back, reg.p_r, [[0, 0.05, 0.02]]]) * MM)
     ax.set_title("(d) Nominal finger configuration for the pen")
     ax.legend(loc="upper left", fontsize=8)
     ax.view_init(elev=35, azim=-20)

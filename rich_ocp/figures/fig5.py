@@ -55,7 +55,7 @@ def figure_data(samples, summary: dict):
     return out
 
 
-def _optimum_rows(summary: dict, reg: dict) -> list[tuple]:
+def _optimum_rows(summary: dict, reg) -> list[tuple]:
     rows: list[tuple] = []
     nan = float("nan")
     opt = summary["optimal"]
@@ -65,7 +65,7 @@ def _optimum_rows(summary: dict, reg: dict) -> list[tuple]:
         rows.append(("contact", f, nan, *(np.asarray(p) * MM)))
         rows.append(("fingertip_centre", f, nan, *(np.asarray(c) * MM)))
     for k in ("pen_tip", "pen_back", "p_r"):
-        rows.append((k, "", nan, *(np.asarray(reg[k]) * MM)))
+        rows.append((k, "", nan, *(np.asarray(getattr(reg, k)) * MM)))
     for j, w in enumerate(WRENCHES):
         for kind, key in (("R_rich", "R"), ("R_norich", "R_norich")):
             v = opt[key][j]
@@ -84,14 +84,15 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
     from rich_ocp.grasp import finger_primitives
     from rich_ocp.hand import load_hand_description
     from rich_ocp.io import atomic_outputs, read_json
+    from rich_ocp.registration import Registration
 
     grasp_dir, workspace_dir = Path(grasp_dir), Path(workspace_dir)
-    for p in (grasp_dir / "samples.csv", grasp_dir / "summary.json", workspace_dir / "registration.json"):
+    reg = Registration.load(workspace_dir / "registration.json")
+    for p in (grasp_dir / "samples.csv", grasp_dir / "summary.json"):
         if not p.exists():
             raise UserError(f"{p} not found; run the workspace and grasp stages first")
     samples = pd.read_csv(grasp_dir / "samples.csv")
     summary = read_json(grasp_dir / "summary.json")
-    reg = read_json(workspace_dir / "registration.json")
     desc = load_hand_description(cfg.hand.description)
     data_df = figure_data(samples, summary)
     opt = summary["optimal"]
@@ -155,10 +156,10 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
 
     # (d) optimal configuration on the pen: the collision primitives the filter checked
     ax = fig.add_subplot(gs[1, 0:2], projection="3d", computed_zorder=False)  # contacts drawn on top
-    fingers = reg["fingers"]
-    tip, back = np.asarray(reg["pen_tip"]), np.asarray(reg["pen_back"])
+    fingers = reg.fingers
+    tip, back = np.asarray(reg.pen_tip), np.asarray(reg.pen_back)
     if opt is not None:
-        pts = [tip, np.asarray(reg["p_r"])]
+        pts = [tip, np.asarray(reg.p_r)]
         for f, q in zip(fingers, opt["q"]):
             pr = finger_primitives(desc, f, np.asarray(q)[None])
             col = FINGER_COLOURS.get(f, "k")
@@ -168,15 +169,14 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
                 _sphere(ax, a, pr.radius[k], col, 0.30, n=10)
                 pts += [a, b]
             _sphere(ax, pr.start[0, 4], pr.radius[4], col, 0.45, n=16)
-        _cylinder(ax, tip, back, float(reg["pen_radius"]), "goldenrod", 0.8, n=24)
-        if "internal_link_center" in reg:
-            _sphere(ax, np.asarray(reg["internal_link_center"]), float(reg["internal_link_radius"]), "orange", 0.35, n=16)
+        _cylinder(ax, tip, back, float(reg.pen_radius), "goldenrod", 0.8, n=24)
+        _sphere(ax, np.asarray(reg.internal_link_center), float(reg.internal_link_radius), "orange", 0.35, n=16)
         P = np.asarray(opt["contacts"])
         for f, p, ctr in zip(fingers, P, opt["fingertip_centres"]):
             col = FINGER_COLOURS.get(f, "k")
             ax.plot(*np.vstack([p, ctr]).T * MM, color=col, lw=2.0, zorder=19)
             ax.scatter(*(p * MM), color=col, s=90, edgecolor="k", depthshade=False, zorder=20, label=f"{f} contact")
-        ax.scatter(*np.asarray(reg["p_r"]) * MM, color="orange", s=90, marker="*", edgecolor="k", depthshade=False,
+        ax.scatter(*np.asarray(reg.p_r) * MM, color="orange", s=90, marker="*", edgecolor="k", depthshade=False,
                    label="$p_r$ (palm contact)")
         set_equal(ax, np.vstack(pts) * MM, pad=5.0)
         ax.set_box_aspect((1, 1, 1), zoom=1.2)

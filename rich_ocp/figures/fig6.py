@@ -26,7 +26,7 @@ LABELS = {"triangle": "(a) Drawing a simple triangle", "logo": "(b) Drawing the 
 def overview_camera(reg):
     from rich_ocp.render import writing_camera
 
-    mid = 0.5 * (np.asarray(reg["pen_tip"], float) + np.asarray(reg["p_r"], float))
+    mid = 0.5 * (np.asarray(reg.pen_tip, float) + np.asarray(reg.p_r, float))
     return writing_camera(reg, lookat=mid, **OVERVIEW)
 
 
@@ -70,13 +70,10 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
 
     from rich_ocp import render as R
     from rich_ocp.hand import load_hand_description
-    from rich_ocp.io import read_json
+    from rich_ocp.registration import Registration
     from rich_ocp.sim import paper_frame
 
-    reg_p = Path(workspace_dir) / "registration.json"
-    if not reg_p.exists():
-        raise UserError(f"{reg_p} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(reg_p)
+    reg = Registration.load(Path(workspace_dir) / "registration.json")
     desc = load_hand_description(Path(cfg.hand.description))
     frame = paper_frame(reg, cfg)
     names: Sequence[str] = list(sim_dirs)
@@ -87,7 +84,7 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
         model = R.scene_model(mode, desc, reg, cfg)
         pp, n = R.paper_plane(model)
         ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                          touch_plane=reg["paper_origin"])
+                          touch_plane=reg.paper_origin)
         with R.Renderer(model, *PANEL) as r:
             img_o = r.render(fq[-1], overview_camera(reg), ink)
             translucent(model)
@@ -122,18 +119,15 @@ def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, var
     """``<mode>_<variant>.mp4`` of one run (``rich-ocp render``): the overview camera."""
     from rich_ocp import render as R
     from rich_ocp.hand import load_hand_description
-    from rich_ocp.io import read_json
+    from rich_ocp.registration import Registration
 
-    reg_p = Path(workspace_dir) / "registration.json"
-    if not reg_p.exists():
-        raise UserError(f"{reg_p} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(reg_p)
+    reg = Registration.load(Path(workspace_dir) / "registration.json")
     desc = load_hand_description(Path(cfg.hand.description))
     ft, fq, df = load_frames(sim_dir, mode, variant)
     model = R.scene_model(mode, desc, reg, cfg)
     pp, n = R.paper_plane(model)
     ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                      touch_plane=reg["paper_origin"])
+                      touch_plane=reg.paper_origin)
     out = Path(out_dir) / f"{mode}_{variant}.mp4"
     with R.Renderer(model, *size) as r:
         nf = R.write_video(out, r, ft, fq, overview_camera(reg), ink, fps=fps)

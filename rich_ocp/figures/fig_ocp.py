@@ -33,15 +33,16 @@ def make(ocp_dir: Path, sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg) 
     import pandas as pd
 
     from rich_ocp.io import read_json
+    from rich_ocp.registration import Registration
     from rich_ocp.sim import paper_frame
 
     ocp_dir, sim_dir = Path(ocp_dir), Path(sim_dir)
-    for f in (ocp_dir / "solution.csv", ocp_dir / "summary.json", Path(workspace_dir) / "registration.json"):
+    reg = Registration.load(Path(workspace_dir) / "registration.json")
+    for f in (ocp_dir / "solution.csv", ocp_dir / "summary.json"):
         if not f.exists():
             raise UserError(f"fig_ocp: {f} does not exist (run `rich-ocp ocp` / the workspace stage)")
     sol = pd.read_csv(ocp_dir / "solution.csv")
     summ = read_json(ocp_dir / "summary.json")
-    reg = read_json(Path(workspace_dir) / "registration.json")
     frame = paper_frame(reg, cfg)
     mode = "hand" if (sim_dir / "hand_rich.csv").exists() else "object"
     lp = {}

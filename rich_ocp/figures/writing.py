@@ -226,19 +226,16 @@ def _plot(data, st, title: str, fingers: Sequence[str]):
 def make(fig_name: str, title: str, sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg,
          modes: Sequence[str] = ("object",)) -> dict[str, Any]:
     """Write ``<fig_name>.png|pdf|csv`` for the path directory ``sim_dir``; returns the numbers."""
-    from rich_ocp.io import read_json
+    from rich_ocp.registration import Registration
     from rich_ocp.sim import paper_frame
 
-    reg_p = Path(workspace_dir) / "registration.json"
-    if not reg_p.exists():
-        raise UserError(f"{reg_p} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(reg_p)
+    reg = Registration.load(Path(workspace_dir) / "registration.json")
     bad = [m for m in modes if m not in ("object", "hand")]
     if bad or not modes:
         raise UserError(f"--modes {','.join(modes)!r} is not allowed; must be a comma-separated list of: object, hand")
     data = figure_data(sim_dir, paper_frame(reg, cfg), modes)
     st = stats(data, sim_dir)
-    fig = _plot(data, st, title, list(reg["fingers"]))
+    fig = _plot(data, st, title, list(reg.fingers))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_dir / f"{fig_name}.png", dpi=130)
