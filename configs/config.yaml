@@ -73,7 +73,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
   physics_dt: 0.0005    # s, (0, 0.01]: MuJoCo step; must divide 1/control_hz
   modes: [object]       # object | hand: modes of the default targets (rule all)
   variants: [rich, norich]   # controller variants of the default targets
-  lp: direct            # direct (DAQP) | cvxpy (reference)
+  lp: simplex            # simplex (compiled, default) | direct (DAQP) | cvxpy (reference)
   paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
   paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
   palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)

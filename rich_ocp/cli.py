@@ -204,10 +204,10 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
     arguments=_simulate_args,
 )
 def _simulate(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import sim
+    from rich_ocp.sim import stage
 
-    return sim.run(cfg, out_dir, path=args.path, mode=args.mode, variant=args.variant,
-                   registration=args.registration, grasp=args.grasp)
+    return stage.run(cfg, out_dir, path=args.path, mode=args.mode, variant=args.variant,
+                     registration=args.registration, grasp=args.grasp)
 
 
 def _ocp_args(p: argparse.ArgumentParser) -> None:

@@ -446,7 +446,9 @@ class SimConfig:
     variants: tuple[Literal["rich", "norich"], ...] = param(
         ("rich", "norich"), "controller variants of the default workflow targets", min_length=1, distinct=True
     )
-    lp: Literal["direct", "cvxpy"] = param("direct", "per-step LP path: direct DAQP, or the cvxpy reference")
+    lp: Literal["simplex", "direct", "cvxpy"] = param(
+        "simplex", "per-step LP solver: simplex (the exact simplex method of the compiled control step; its Python "
+        "mirror without a C compiler), direct (DAQP, stepping in Python), cvxpy (HiGHS through cvxpy, a reference)")
     paper_x_hint: tuple[float, ...] = param(
         (0.0, 0.0, 1.0),
         "direction of the paper's x axis (projected onto the paper; must not be parallel to paper.normal); "

@@ -67,7 +67,7 @@ from rich_ocp.wrench import (
     cross3,
 )
 
-__all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES"]
+__all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES", "fused_graph"]
 
 LP_PATHS = ("direct", "cvxpy")
 STATUSES = ("optimal", "relaxed", "fallback", "failed")
@@ -247,102 +247,118 @@ class TipJacobians:
         return self.J
 
 
-class _Fused:
-    """Steps 1–3 of :meth:`Controller.step` and the LP's rows, fused into one CasADi SX
-    function evaluated through its buffer interface (one call, no per-op numpy overhead).
+def fused_graph(dw: DesiredWrench, c_local, mu: float, c_max: float, rich_on: bool, p_des, v_des, a_des,
+                down, p_o, R, v_o, om, w_add=None) -> dict:
+    """Steps 1–3 of :meth:`Controller.step` and the LP's rows as CasADi SX expressions of the
+    given symbols (``R`` a 3x3 SX, ``c_local`` (3, 3) numbers or an SX with the contact points
+    in the pen frame as rows): the one graph behind the fused controller and the simulation's
+    compiled control steps.
 
     Same formulas as the module-by-module path (``DesiredWrench``, the RICH closed form,
     ``ForceLP.build``): ``f0 = G_f^# w̃`` in closed form, the null space from the contact
-    differences orthonormalised by Gram–Schmidt, ``M = A B N_f``, ``b = P − A B f0``.
-    """
+    differences orthonormalised by Gram–Schmidt, ``M = A B N_f``, ``b = P − A B f0``. Returns
+    ``w_d, w_fb, w_t, xi, xi_rich, s, tip, C (3 points), p_r, x_o, M (18x3), b (18), f0 (9),
+    Nf (9x3), Rd``."""
+    import casadi as ca
+
+    pm, pen = dw.pm, dw.pen
+    Rd, pod, vod, aod, omd, ald = pm.symbolic(p_des, v_des, a_des)
+    kp, dp, kr, dr = dw.kp, dw.dp, dw.kr, dw.dr
+    z = R[:, 2]
+    r_oe = -pen.l_c * z
+    tip = p_o + r_oe
+    tip_v = v_o + ca.cross(om, r_oe)
+    E = Rd @ R.T
+    e_R = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+    d_alpha = kr * e_R + dr * (omd - om)
+    d_tip = kp * (p_des - tip) + dp * (v_des - tip_v)
+    d_com = d_tip + ca.cross(d_alpha, -r_oe)
+    a_c = aod + d_com
+    alpha_c = ald + d_alpha
+    Iw = R @ ca.diag(ca.DM(list(pen.inertia))) @ R.T
+    F_obj = pen.mass * (a_c - ca.DM(dw.g))
+    M_obj = Iw @ alpha_c + ca.cross(om, Iw @ om)
+    sv = ca.sqrt(ca.dot(v_des, v_des) + dw.eps**2)
+    f_e = down * (dw.f_en * ca.DM(dw.n) - (dw.c0 / sv + dw.cv) * v_des)
+    F_d = F_obj - f_e
+    M_d = M_obj - ca.cross(r_oe, f_e)
+    w_d = ca.vertcat(F_d, M_d)
+    if w_add is not None:
+        w_d = w_d + w_add                                # an extra demand (tests)
+    F_d = w_d[:3]
+    w_fb = ca.vertcat(pen.mass * d_com, Iw @ d_alpha)
+    # geometry of this pose
+    if isinstance(c_local, ca.SX):
+        C = [p_o + R @ c_local[i, :].T for i in range(3)]
+    else:
+        C = [p_o + R @ ca.DM(np.asarray(c_local, float)[i]) for i in range(3)]
+    piv = pm.pivot
+    if piv.radius == 0.0:
+        p_r = ca.DM(piv.p_r)
+    else:
+        dd = ca.DM(piv.center) - p_o
+        perp = dd - ca.dot(dd, z) * z
+        p_r = ca.DM(piv.center) - (piv.radius - pen.radius) * perp / ca.norm_2(perp)
+    vr = p_r - p_o
+    vr = vr - ca.dot(vr, z) * z
+    x_o = vr / ca.norm_2(vr)
+    p_c = (C[0] + C[1] + C[2]) / 3
+    ratio = ca.norm_2(tip - p_c) / ca.norm_2(p_r - p_c)
+    s = ca.dot(x_o, F_d)
+    xi_rich = ca.fmax(0, ratio * s)
+    xi = xi_rich if rich_on else ca.SX(0)
+    w_t = w_d + xi * ca.vertcat(x_o, ca.cross(p_r - p_o, x_o))
+    # G_f^# w̃ (closed form) and the null space
+    r = [Ci - p_c for Ci in C]
+    F, Mo = w_t[:3], w_t[3:]
+    Mc = Mo - ca.cross(p_c - p_o, F)
+    J = ca.SX.zeros(3, 3)
+    for ri in r:
+        J += ca.dot(ri, ri) * ca.SX.eye(3) - ri @ ri.T
+    beta = ca.solve(J, Mc)
+    f0 = [F / 3 + ca.cross(beta, ri) for ri in r]
+    d12, d13, d23 = C[1] - C[0], C[2] - C[0], C[2] - C[1]
+    Z = ca.SX.zeros(3, 1)
+    V = [ca.vertcat(d12, -d12, Z), ca.vertcat(d13, Z, -d13), ca.vertcat(Z, d23, -d23)]
+    Nc = []
+    for vk in V:
+        for q in Nc:
+            vk = vk - ca.dot(q, vk) * q
+        Nc.append(vk / ca.norm_2(vk))
+    Nf = ca.horzcat(*Nc)                                   # (9, 3)
+    A6 = ca.DM([[1, 0, 0], [-1, 0, 0], [mu, 1, 0], [mu, -1, 0], [mu, 0, 1], [mu, 0, -1]])
+    Ms, bs = [], []
+    for i in range(3):
+        v = C[i] - p_o
+        v = v - ca.dot(v, z) * z
+        e_r = v / ca.norm_2(v)
+        e_t = ca.cross(z, e_r)
+        B = ca.horzcat(-e_r, e_t, z).T
+        AB = A6 @ B
+        Ms.append(AB @ Nf[3 * i:3 * i + 3, :])
+        P = ca.DM([0, -c_max, 0, 0, 0, 0])
+        bs.append(P - AB @ f0[i])
+    return {"w_d": w_d, "w_fb": w_fb, "w_t": w_t, "xi": xi, "xi_rich": xi_rich, "s": s, "tip": tip, "C": C,
+            "p_r": p_r, "x_o": x_o, "M": ca.vertcat(*Ms), "b": ca.vertcat(*bs), "f0": ca.vertcat(*f0),
+            "Nf": Nf, "Rd": Rd}
+
+
+class _Fused:
+    """:func:`fused_graph` as one CasADi SX function evaluated through its buffer interface
+    (one call, no per-op numpy overhead)."""
 
     N_IN = 3 + 3 + 3 + 1 + 3 + 9 + 3 + 3 + 6
 
     def __init__(self, dw: DesiredWrench, c_local, mu: float, c_max: float, rich_on: bool):
         import casadi as ca
 
-        pm, pen = dw.pm, dw.pen
         x = ca.SX.sym("x", self.N_IN)
-        p_des, v_des, a_des = x[0:3], x[3:6], x[6:9]
-        down = x[9]
-        p_o, Rv, v_o, om = x[10:13], x[13:22], x[22:25], x[25:28]
-        R = ca.reshape(Rv, 3, 3)                      # column-major: R[:, j] = Rv[3j:3j+3]
-        Rd, pod, vod, aod, omd, ald = pm.symbolic(p_des, v_des, a_des)
-        kp, dp, kr, dr = dw.kp, dw.dp, dw.kr, dw.dr
-        z = R[:, 2]
-        r_oe = -pen.l_c * z
-        tip = p_o + r_oe
-        tip_v = v_o + ca.cross(om, r_oe)
-        E = Rd @ R.T
-        e_R = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
-        d_alpha = kr * e_R + dr * (omd - om)
-        d_tip = kp * (p_des - tip) + dp * (v_des - tip_v)
-        d_com = d_tip + ca.cross(d_alpha, -r_oe)
-        a_c = aod + d_com
-        alpha_c = ald + d_alpha
-        Iw = R @ ca.diag(ca.DM(list(pen.inertia))) @ R.T
-        F_obj = pen.mass * (a_c - ca.DM(dw.g))
-        M_obj = Iw @ alpha_c + ca.cross(om, Iw @ om)
-        sv = ca.sqrt(ca.dot(v_des, v_des) + dw.eps**2)
-        f_e = down * (dw.f_en * ca.DM(dw.n) - (dw.c0 / sv + dw.cv) * v_des)
-        F_d = F_obj - f_e
-        M_d = M_obj - ca.cross(r_oe, f_e)
-        w_d = ca.vertcat(F_d, M_d) + x[28:34]              # + an extra demand (tests)
-        F_d = w_d[:3]
-        w_fb = ca.vertcat(pen.mass * d_com, Iw @ d_alpha)
-        # geometry of this pose
-        C = [p_o + R @ ca.DM(c_local[i]) for i in range(3)]
-        piv = pm.pivot
-        if piv.radius == 0.0:
-            p_r = ca.DM(piv.p_r)
-        else:
-            dd = ca.DM(piv.center) - p_o
-            perp = dd - ca.dot(dd, z) * z
-            p_r = ca.DM(piv.center) - (piv.radius - pen.radius) * perp / ca.norm_2(perp)
-        vr = p_r - p_o
-        vr = vr - ca.dot(vr, z) * z
-        x_o = vr / ca.norm_2(vr)
-        p_c = (C[0] + C[1] + C[2]) / 3
-        ratio = ca.norm_2(tip - p_c) / ca.norm_2(p_r - p_c)
-        s = ca.dot(x_o, F_d)
-        xi_rich = ca.fmax(0, ratio * s)
-        xi = xi_rich if rich_on else ca.SX(0)
-        w_t = w_d + xi * ca.vertcat(x_o, ca.cross(p_r - p_o, x_o))
-        # G_f^# w̃ (closed form) and the null space
-        r = [Ci - p_c for Ci in C]
-        F, Mo = w_t[:3], w_t[3:]
-        Mc = Mo - ca.cross(p_c - p_o, F)
-        J = ca.SX.zeros(3, 3)
-        for ri in r:
-            J += ca.dot(ri, ri) * ca.SX.eye(3) - ri @ ri.T
-        beta = ca.solve(J, Mc)
-        f0 = [F / 3 + ca.cross(beta, ri) for ri in r]
-        d12, d13, d23 = C[1] - C[0], C[2] - C[0], C[2] - C[1]
-        Z = ca.SX.zeros(3, 1)
-        V = [ca.vertcat(d12, -d12, Z), ca.vertcat(d13, Z, -d13), ca.vertcat(Z, d23, -d23)]
-        Nc = []
-        for vk in V:
-            for q in Nc:
-                vk = vk - ca.dot(q, vk) * q
-            Nc.append(vk / ca.norm_2(vk))
-        Nf = ca.horzcat(*Nc)                                   # (9, 3)
-        A6 = ca.DM([[1, 0, 0], [-1, 0, 0], [mu, 1, 0], [mu, -1, 0], [mu, 0, 1], [mu, 0, -1]])
-        Ms, bs = [], []
-        for i in range(3):
-            v = C[i] - p_o
-            v = v - ca.dot(v, z) * z
-            e_r = v / ca.norm_2(v)
-            e_t = ca.cross(z, e_r)
-            B = ca.horzcat(-e_r, e_t, z).T
-            AB = A6 @ B
-            Ms.append(AB @ Nf[3 * i:3 * i + 3, :])
-            P = ca.DM([0, -c_max, 0, 0, 0, 0])
-            bs.append(P - AB @ f0[i])
-        Mrows = ca.vertcat(*Ms)                                # (18, 3)
-        brows = ca.vertcat(*bs)
-        out = ca.vertcat(w_d, w_fb, w_t, xi, xi_rich, s, tip, ca.vertcat(*C), p_r, x_o,
-                         ca.reshape(Mrows, 54, 1), brows, ca.vertcat(*f0), ca.reshape(Nf, 27, 1),
-                         ca.reshape(Rd, 9, 1))
+        R = ca.reshape(x[13:22], 3, 3)                 # column-major: R[:, j] = Rv[3j:3j+3]
+        g = fused_graph(dw, c_local, mu, c_max, rich_on, x[0:3], x[3:6], x[6:9], x[9], x[10:13], R,
+                        x[22:25], x[25:28], x[28:34])
+        out = ca.vertcat(g["w_d"], g["w_fb"], g["w_t"], g["xi"], g["xi_rich"], g["s"], g["tip"],
+                         ca.vertcat(*g["C"]), g["p_r"], g["x_o"], ca.reshape(g["M"], 54, 1), g["b"], g["f0"],
+                         ca.reshape(g["Nf"], 27, 1), ca.reshape(g["Rd"], 9, 1))
         self.n_out = out.shape[0]
         self.f = ca.Function("controller_step", [x], [out])
         self.x = np.zeros(self.N_IN)

@@ -814,10 +814,20 @@ def replay_table(trace: dict):
 
 
 def replay(res: OCPResult, cfg, fine=None, kp: float | None = None, kd: float | None = None) -> dict:
-    """MuJoCo replay in hand mode: see :mod:`rich_ocp.ocp_replay`."""
-    from rich_ocp import ocp_replay
+    """MuJoCo replay in hand mode (:mod:`rich_ocp.sim.replay`): the optimal torques held over
+    each interval plus a joint PD towards the fine re-integration's joints (``fine`` = ``(t, q,
+    dq)``; default: the knots)."""
+    from rich_ocp.sim.replay import Trajectory, replay as sim_replay
 
-    return ocp_replay.replay(res, cfg, fine, kp=kp, kd=kd)
+    nlp, pb = res.nlp, res.nlp.pb
+    X, U = res.X, res.U
+    ft, fq, fdq = (nlp.t, X[:, IQ], X[:, IDQ]) if fine is None else fine
+    k = np.minimum((np.asarray(ft) / nlp.h + 1e-9).astype(int), nlp.N - 1)
+    traj = Trajectory(np.asarray(ft, float), np.asarray(fq, float), np.asarray(fdq, float), U[k][:, UT], U[k][:, UF])
+    out = sim_replay(traj, pb.desc, pb.reg, pb.plan, cfg, kp=float(cfg.ocp.replay_kp if kp is None else kp),
+                     kd=float(cfg.ocp.replay_kd if kd is None else kd), settle_s=float(cfg.ocp.replay_settle_s))
+    out.pop("_rows", None)
+    return out
 
 
 def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
@@ -826,13 +836,15 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     ``summary.json`` (and ``comparison.csv`` when the LP runs are in ``sim_dir``). With
     ``ocp.guess: lp_run`` the initial guess comes from ``guess_csv`` (default
     ``sim_dir/object_rich.csv``)."""
-    from rich_ocp import sim
     from rich_ocp.io import write_json
+    from rich_ocp.registration import Registration
+    from rich_ocp.sim.inputs import initial_grasp, load_grasp_summary, make_plan
 
-    reg, g = sim.read_stage_inputs(registration, grasp, error=OCPError)
-    contacts, q_grasp = sim.initial_contacts(reg, g)
-    plan = sim.make_plan(cfg, reg, path, base_dir)
-    pb = build_problem(cfg, reg, plan, contacts, q_grasp)
+    reg = Registration.load(registration)
+    g = load_grasp_summary(grasp) if grasp is not None else None
+    gr = initial_grasp(reg, g)
+    plan = make_plan(cfg, reg, path, base_dir)
+    pb = build_problem(cfg, reg, plan, gr.contacts, gr.q)
     lp_run, why = None, ""
     if pb.s.guess == "lp_run":
         if guess_csv is None and sim_dir is not None:
@@ -852,7 +864,7 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         "transcribe_time_s": t_tr, "nlpsol_build_time_s": res.build_time_s,
         "n_intervals": nlp.N, "h_s": nlp.h, "n_variables": int(len(res.w)),
         "n_constraints": int(len(res.g)), "guess": nlp.guess_info, "ipopt_timing": res.stats,
-        "contacts_source": "grasp optimum" if g is not None else "registration nominal",
+        "contacts_source": gr.source,
         "settings": {k: getattr(pb.s, k) for k in pb.s.__dataclass_fields__},
         "armature": pb.armature, "damping": pb.damping,
     }

@@ -1,14 +1,13 @@
 """Offscreen MuJoCo renders of a writing run: Fig. 6 stills and one mp4 per run (``MUJOCO_GL=egl``).
 
 Input: a run's recorded poses ``<mode>_<variant>_frames.npz`` (``t`` [s] plan time, ``qpos``
-(K, nq) at ~50 Hz, written by ``rich_ocp.sim.run`` beside the CSV) and its per-step CSV (the
+(K, nq) at ~50 Hz, written by ``rich-ocp simulate`` beside the CSV) and its per-step CSV (the
 actual tip ``tip_x..z`` at the control rate, for the ink).
 
-* **Model**: the run's own scene, so that ``qpos`` fits it: object mode
-  :func:`rich_ocp.sim.build_object_scene`, hand mode :class:`rich_ocp.sim_hand.HandScene`.
-  Object mode frames hold the fingers at the IK posture that follows the pen
-  (``sim.object_torques: ik``, the sim's own tracker), so the fingers are drawn posed by IK;
-  they do not touch anything in that mode.
+* **Model**: the run's own scene (:func:`rich_ocp.sim.scene.build_scene`), so that ``qpos``
+  fits it. With ``sim.object_hand: true`` object mode frames hold the fingers at the IK
+  posture that follows the pen (the sim's own tracker), so the fingers are drawn posed by IK;
+  they do not touch anything in that mode (by default object mode's scene has no fingers).
 * **Ink** (:func:`ink_trace`): the pen-tip positions of the CSV rows whose tip is within
   ``touch_mm`` of the paper plane (the top face of the ``paper`` box geom, i.e. where the tip
   actually touches), projected onto that plane, lifted ``lift_mm`` above it and thinned to
@@ -161,17 +160,11 @@ def ink_trace(t, tips, plane_point, normal, *, touch_mm: float = 0.3, lift_mm: f
 
 def scene_model(mode: str, desc, reg: Registration, cfg):
     """The MuJoCo model of the run's scene (object or hand mode), whose qpos the frames hold."""
-    if mode == "object":
-        from rich_ocp.sim import build_object_scene
+    if mode not in ("object", "hand"):
+        raise ValueError(f"render: mode {mode!r} is not one of ['object', 'hand']")
+    from rich_ocp.sim.scene import build_scene
 
-        return build_object_scene(desc, reg, cfg).model
-    if mode == "hand":
-        from rich_ocp import sim_hand
-
-        n = np.asarray(reg.paper_normal, float)
-        g = -float(cfg.paper.gravity) * n / np.linalg.norm(n)
-        return sim_hand.HandScene(desc, reg, g, float(cfg.friction.mu), sim_hand.config_from(cfg)).model
-    raise ValueError(f"render: mode {mode!r} is not one of ['object', 'hand']")
+    return build_scene(desc, reg, cfg, mode).model
 
 
 def project(model, data, camera: Camera, points, width: int, height: int) -> np.ndarray:

@@ -32,3 +32,30 @@ def quick_reg(quick_reg_file):
     from rich_ocp.registration import Registration
 
     return Registration.load(quick_reg_file)
+
+
+@pytest.fixture(scope="session")
+def quick_grasp_file(quick_reg_file, tmp_path_factory) -> Path:
+    """The quick grasp stage's summary.json (about 1 s), computed once per session."""
+    from rich_ocp import config as C
+    from rich_ocp import grasp as G
+
+    out = tmp_path_factory.mktemp("quick_grasp")
+    G.run(C.load_config(QUICK), out, workspace_dir=quick_reg_file.parent)
+    return out / "summary.json"
+
+
+@pytest.fixture(scope="session")
+def quick_grasp(quick_grasp_file) -> dict:
+    import json
+
+    return json.loads(quick_grasp_file.read_text())
+
+
+def quick_inputs(cfg, reg, grasp_summary=None, path="triangle", plan=None):
+    """StageInputs of the quick registration (and the grasp stage's optimum if given)."""
+    from rich_ocp.hand import load_hand_description
+    from rich_ocp.sim.inputs import StageInputs, initial_grasp, make_plan
+
+    desc = load_hand_description(cfg.hand.description)
+    return StageInputs(desc, reg, initial_grasp(reg, grasp_summary), plan or make_plan(cfg, reg, path))

@@ -18,7 +18,8 @@ import pandas as pd
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import sim
+from rich_ocp.sim import stage
+from rich_ocp.sim.inputs import paper_frame
 from rich_ocp.figures import writing
 from rich_ocp.registration import Registration
 
@@ -61,7 +62,7 @@ def setup(tmp_path_factory):
         d = root / "sim" / path
         d.mkdir(parents=True)
         for v in ("rich", "norich"):
-            s = sim.run(cfg, d, path=path, mode="object", variant=v, registration=reg_p)
+            s = stage.run(cfg, d, path=path, mode="object", variant=v, registration=reg_p)
             assert s["status"] == "ok", s
         dirs[path] = d
     return cfg, root, dirs
@@ -95,7 +96,7 @@ def _compare(got: pd.DataFrame, name: str):
 def test_figure_data_matches_reference(setup, fig, path):
     cfg, root, dirs = setup
     reg = Registration.load(root / "registration.json")
-    data = writing.figure_data(dirs[path], sim.paper_frame(reg, cfg), ("object",))
+    data = writing.figure_data(dirs[path], paper_frame(reg, cfg), ("object",))
     _compare(data, fig)
 
 

@@ -29,11 +29,12 @@ def cfg():
 
 @pytest.fixture(scope="module")
 def solved(cfg, quick_reg):
-    from rich_ocp import ocp, sim
+    from rich_ocp import ocp
+    from rich_ocp.sim.inputs import initial_grasp, make_plan
 
-    plan = sim.make_plan(cfg, quick_reg, "triangle")
-    contacts, q0 = sim.initial_contacts(quick_reg, None)
-    pb = ocp.build_problem(cfg, quick_reg, plan, contacts, q0)
+    plan = make_plan(cfg, quick_reg, "triangle")
+    g = initial_grasp(quick_reg, None)
+    pb = ocp.build_problem(cfg, quick_reg, plan, g.contacts, g.q)
     nlp = ocp.transcribe(pb)
     res = ocp.solve(nlp)
     return res, ocp.verify(res)

@@ -38,9 +38,9 @@ def test_text_path_runs_end_to_end(repo, hello_cfg):
     assert s["status"] == "ok" and s["path"] == "hello" and s["contacts_source"] == "grasp optimum"
     assert s["rms_tip_error_mm"] <= 0.5
     header = (repo / target).read_text().splitlines()[0].split(",")
-    from rich_ocp.sim import csv_columns
+    from rich_ocp.sim.schema import csv_columns
 
-    assert header == csv_columns()
+    assert header == csv_columns("object")
     # same config: nothing to do; editing this path's entry reruns its simulation
     r = snakemake(repo, "-n", target, *hello_cfg)
     assert r.returncode == 0 and "Nothing to be done" in r.stdout + r.stderr, r.stdout

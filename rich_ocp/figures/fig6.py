@@ -71,7 +71,7 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     from rich_ocp import render as R
     from rich_ocp.hand import load_hand_description
     from rich_ocp.registration import Registration
-    from rich_ocp.sim import paper_frame
+    from rich_ocp.sim.inputs import paper_frame
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")
     desc = load_hand_description(Path(cfg.hand.description))

@@ -34,7 +34,7 @@ def make(ocp_dir: Path, sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg) 
 
     from rich_ocp.io import read_json
     from rich_ocp.registration import Registration
-    from rich_ocp.sim import paper_frame
+    from rich_ocp.sim.inputs import paper_frame
 
     ocp_dir, sim_dir = Path(ocp_dir), Path(sim_dir)
     reg = Registration.load(Path(workspace_dir) / "registration.json")

@@ -227,7 +227,7 @@ def make(fig_name: str, title: str, sim_dir: Path, workspace_dir: Path, out_dir:
          modes: Sequence[str] = ("object",)) -> dict[str, Any]:
     """Write ``<fig_name>.png|pdf|csv`` for the path directory ``sim_dir``; returns the numbers."""
     from rich_ocp.registration import Registration
-    from rich_ocp.sim import paper_frame
+    from rich_ocp.sim.inputs import paper_frame
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")
     bad = [m for m in modes if m not in ("object", "hand")]

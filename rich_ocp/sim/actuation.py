@@ -1,0 +1,413 @@
+"""Actuations and their steppers: a mode's per-step law as data, run natively or in Python.
+
+An :class:`Actuation` is what a mode (object, hand, OCP replay) does in one control step,
+expressed as CasADi functions with fixed signatures, plus its data:
+
+* ``cmd1(qpos, qvel, qfrc_bias, sensordata, state, ref, par) -> (rows, aux)``: the per-step
+  force LP's rows ``M`` (n x 3, row-major) and ``b`` (optional: modes without a force LP);
+* the LP ``max d s.t. M λ − W d ≥ b`` (:mod:`rich_ocp.sim.lp`), with the fallback weights when
+  it is infeasible;
+* ``cmd2(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp, code) -> (ctrl, xfrc,
+  state', row)``: the controls (``ctrl`` of the actuators ``act``, ``xfrc_applied`` of the pen),
+  the next internal state and the log row;
+* ``post(state, acc, row) -> (state', row')`` after the physics steps, with ``acc`` the sums of
+  the sensordata entries ``acc_idx`` over them (optional).
+
+``ref`` is row ``k − k0`` of the actuation's reference table (the plan and whatever else the
+mode needs per step), ``par`` its constant parameters, ``state`` its internal state (filters,
+latched contact points, ...). Nothing else is hidden in the law, so a step is a pure function
+of MuJoCo's data and these arrays.
+
+Steppers run one control step — command, ``n_sub`` physics steps, post — and log its row:
+:class:`NativeStepper` (the default) compiles the three functions with the glue in
+``native/step.c`` and the LP in ``native/lp.c`` into one shared library (cached on disk by
+hash, :mod:`rich_ocp.codegen`) and runs a step in one call; :class:`PyStepper` does the same
+in Python (the path without a C compiler, and the one that takes another LP solver such as
+DAQP). Both give the same numbers (tests).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rich_ocp.sim import lp as LP
+from rich_ocp.sim.schema import LP_STATUSES, log_columns
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Actuation", "Symbols", "row_vector", "NativeStepper", "PyStepper", "make_stepper"]
+
+NATIVE_DIR = Path(__file__).resolve().parent / "native"
+N_ROWS = 18
+
+
+@dataclass
+class Actuation:
+    """A mode's per-step law (see the module docstring)."""
+
+    name: str
+    mode: str
+    cmd2: Any
+    state0: np.ndarray
+    par: np.ndarray
+    ref: np.ndarray
+    k0: int
+    cmd1: Any = None
+    post: Any = None
+    act: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    pen_body: int = -1
+    acc_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    W: np.ndarray = field(default_factory=lambda: np.zeros(N_ROWS))
+    W_fb: np.ndarray = field(default_factory=lambda: np.zeros(N_ROWS))
+    n_aux: int = 0
+    hook: Callable[[int, Any, np.ndarray], None] | None = None
+    hook_every: int = 0
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.ref.shape[0])
+
+
+class Symbols:
+    """The symbolic inputs of ``cmd1``/``cmd2`` for a model and an actuation's sizes."""
+
+    def __init__(self, model, n_state: int, n_ref: int, n_par: int, n_aux: int = 0):
+        import casadi as ca
+
+        self.qpos = ca.SX.sym("qpos", model.nq)
+        self.qvel = ca.SX.sym("qvel", model.nv)
+        self.bias = ca.SX.sym("qfrc_bias", model.nv)
+        self.sens = ca.SX.sym("sensordata", max(1, model.nsensordata))
+        self.state = ca.SX.sym("state", max(1, n_state))
+        self.ref = ca.SX.sym("ref", max(1, n_ref))
+        self.par = ca.SX.sym("par", max(1, n_par))
+        self.aux = ca.SX.sym("aux", max(1, n_aux))
+        self.lp = ca.SX.sym("lp", 4)
+        self.code = ca.SX.sym("code")
+
+    def set_aux(self, n: int):
+        """The ``aux`` input sized to ``cmd1``'s second output; returns it."""
+        import casadi as ca
+
+        self.aux = ca.SX.sym("aux", max(1, int(n)))
+        return self.aux
+
+    def cmd1_inputs(self):
+        return [self.qpos, self.qvel, self.bias, self.sens, self.state, self.ref, self.par]
+
+    def cmd2_inputs(self):
+        return self.cmd1_inputs() + [self.aux, self.lp, self.code]
+
+
+def row_vector(mode: str, values: dict):
+    """The log row (SX column) of ``mode`` from ``values`` keyed by column name (vector values
+    fill consecutive columns from the named one); columns not given are NaN. Unknown names
+    raise."""
+    import casadi as ca
+
+    cols = log_columns(mode)
+    index = {c: i for i, c in enumerate(cols)}
+    row = [ca.SX(float("nan"))] * len(cols)
+    for name, v in values.items():
+        if name not in index:
+            raise KeyError(f"log column {name!r} is not in mode {mode!r}'s schema")
+        v = ca.SX(v) if not isinstance(v, ca.SX) else v
+        i = index[name]
+        for j in range(v.numel()):
+            row[i + j] = v[j]
+    return ca.vertcat(*row)
+
+
+# --------------------------------------------------------------------------------------
+# Native stepper
+# --------------------------------------------------------------------------------------
+class _Ctx(ctypes.Structure):
+    _fields_ = [
+        ("m", ctypes.c_void_p), ("d", ctypes.c_void_p), ("n_sub", ctypes.c_int), ("pen_body", ctypes.c_int),
+        ("nu", ctypes.c_int), ("act", ctypes.c_void_p), ("n_state", ctypes.c_int), ("state", ctypes.c_void_p),
+        ("par", ctypes.c_void_p), ("ref", ctypes.c_void_p), ("n_ref", ctypes.c_int), ("k0", ctypes.c_int),
+        ("log", ctypes.c_void_p), ("n_col", ctypes.c_int), ("n_log_rows", ctypes.c_int),
+        ("n_acc", ctypes.c_int), ("acc_idx", ctypes.c_void_p), ("acc", ctypes.c_void_p), ("nrow", ctypes.c_int),
+        ("W", ctypes.c_void_p), ("W_fb", ctypes.c_void_p), ("n_aux", ctypes.c_int), ("rec", ctypes.c_void_p),
+        ("n_rec_rows", ctypes.c_int), ("col_ctrl_us", ctypes.c_int), ("col_cmd_us", ctypes.c_int),
+        ("col_phys_us", ctypes.c_int),
+        ("arg", ctypes.c_void_p), ("res", ctypes.c_void_p), ("iw", ctypes.c_void_p), ("w", ctypes.c_void_p),
+        ("rows", ctypes.c_void_p), ("aux", ctypes.c_void_p), ("state_new", ctypes.c_void_p),
+        ("ctrl", ctypes.c_void_p), ("xfrc", ctypes.c_void_p), ("row_new", ctypes.c_void_p),
+    ]
+
+
+def _mujoco_paths() -> tuple[Path, Path, str]:
+    import mujoco
+
+    root = Path(mujoco.__file__).resolve().parent
+    libs = sorted(root.glob("libmujoco.so*")) or sorted(root.glob("libmujoco*.dylib"))
+    if not libs:
+        raise FileNotFoundError(f"libmujoco not found in {root}")
+    return root / "include", libs[0], mujoco.__version__
+
+
+def build_library(act: Actuation) -> Path:
+    """Generate the actuation's functions and compile them with the glue; returns the .so."""
+    import casadi as ca
+
+    from rich_ocp import codegen
+
+    fns = [f for f in (act.cmd1, act.cmd2, act.post) if f is not None]
+    for f, want in ((act.cmd1, "rich_cmd1"), (act.cmd2, "rich_cmd2"), (act.post, "rich_post")):
+        if f is not None and f.name() != want:
+            raise ValueError(f"actuation function named {f.name()!r}, expected {want!r}")
+    gen = codegen.casadi_source(fns, f"rich_{act.name}_gen")
+    inc, lib, mj_version = _mujoco_paths()
+    sources = {"gen.c": f"/* casadi {ca.__version__}, mujoco {mj_version} */\n{gen}",
+               "step.c": (NATIVE_DIR / "step.c").read_text(), "lp.c": (NATIVE_DIR / "lp.c").read_text(),
+               "lp.h": (NATIVE_DIR / "lp.h").read_text()}
+    flags = (*codegen.DEFAULT_FLAGS, f"-DRICH_HAS_LP={int(act.cmd1 is not None)}",
+             f"-DRICH_HAS_POST={int(act.post is not None)}")
+    return codegen.build_shared(f"rich_sim_{act.name}", sources, include_dirs=[inc, "."], libs=[str(lib)],
+                                rpath=[lib.parent], flags=flags)
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+class NativeStepper:
+    """One control step in one call into the actuation's compiled library."""
+
+    native = True
+
+    def __init__(self, model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, record: bool = False):
+        self.model, self.data, self.act = model, data, act
+        path = build_library(act)
+        self.lib = ctypes.CDLL(str(path))
+        self.lib.rich_step.argtypes = [ctypes.POINTER(_Ctx), ctypes.c_int]
+        self.lib.rich_step.restype = ctypes.c_int
+        self.lib.rich_replay_physics.argtypes = [ctypes.POINTER(_Ctx), ctypes.c_int]
+        self.lib.rich_replay_physics.restype = ctypes.c_int
+        self.lib.rich_controller.argtypes = [ctypes.POINTER(_Ctx), ctypes.c_int, ctypes.c_void_p]
+        self.lib.rich_controller.restype = ctypes.c_int
+        self.lib.rich_init.argtypes = [ctypes.POINTER(_Ctx)]
+        self.lib.rich_free.argtypes = [ctypes.POINTER(_Ctx)]
+        # the arrays the context points at (kept alive here)
+        self.state = np.ascontiguousarray(act.state0, dtype=np.float64).copy()
+        if self.state.size == 0:
+            self.state = np.zeros(1)
+        self.par = np.ascontiguousarray(act.par, dtype=np.float64)
+        self.ref = np.ascontiguousarray(act.ref, dtype=np.float64)
+        self.actv = np.ascontiguousarray(act.act, dtype=np.int32)
+        self.acc_idx = np.ascontiguousarray(act.acc_idx, dtype=np.int32)
+        self.acc = np.zeros(max(1, len(self.acc_idx)))
+        self.W = np.ascontiguousarray(act.W, dtype=np.float64)
+        self.W_fb = np.ascontiguousarray(act.W_fb, dtype=np.float64)
+        self.log = log_arr
+        flat = log_arr.view(np.float64).reshape(len(log_arr), -1)
+        cols = log_columns(act.mode)
+        n_rec = act.n_steps if record else 0
+        self.rec = np.zeros((max(1, n_rec), len(self.actv) + 6))
+        c = _Ctx()
+        c.m, c.d, c.n_sub, c.pen_body = model._address, data._address, int(n_sub), int(act.pen_body)
+        c.nu, c.act = len(self.actv), _ptr(self.actv)
+        c.n_state, c.state, c.par = self.state.size, _ptr(self.state), _ptr(self.par)
+        c.ref, c.n_ref, c.k0 = _ptr(self.ref), self.ref.shape[1], int(act.k0)
+        c.log, c.n_col, c.n_log_rows = _ptr(flat), flat.shape[1], flat.shape[0]
+        c.n_acc, c.acc_idx, c.acc = len(self.acc_idx), _ptr(self.acc_idx), _ptr(self.acc)
+        c.nrow, c.W, c.W_fb, c.n_aux = N_ROWS, _ptr(self.W), _ptr(self.W_fb), max(1, int(act.n_aux))
+        c.rec, c.n_rec_rows = (_ptr(self.rec) if record else None), n_rec
+        c.col_ctrl_us, c.col_cmd_us, c.col_phys_us = (cols.index("ctrl_us"), cols.index("cmd_us"),
+                                                       cols.index("phys_us"))
+        if not self.lib.rich_init(ctypes.byref(c)):
+            raise MemoryError("rich_init failed")
+        self._c = c
+        self._cref = ctypes.byref(c)
+        self.step = self._step
+        self._x = np.zeros(4)
+
+    def _step(self, k: int) -> int:
+        return self.lib.rich_step(self._cref, k)
+
+    def replay_physics(self, k: int) -> int:
+        return self.lib.rich_replay_physics(self._cref, k)
+
+    def controller(self, k: int) -> tuple[int, np.ndarray]:
+        code = self.lib.rich_controller(self._cref, k, self._x.ctypes.data)
+        return int(code), self._x
+
+    def __del__(self):
+        try:
+            self.lib.rich_free(ctypes.byref(self._c))
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
+# --------------------------------------------------------------------------------------
+# Python stepper
+# --------------------------------------------------------------------------------------
+class PyStepper:
+    """The same control step in Python (CasADi functions called from Python, compiled when a
+    compiler is available; the LP from :mod:`rich_ocp.sim.lp` or a given solver)."""
+
+    native = False
+
+    def __init__(self, model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, record: bool = False,
+                 lp_solver: Callable | None = None, compiled: bool = True):
+        import mujoco
+
+        from rich_ocp import codegen
+
+        self.mj = mujoco
+        self.model, self.data, self.act, self.n_sub = model, data, act, int(n_sub)
+        fns = [f for f in (act.cmd1, act.cmd2, act.post) if f is not None]
+        self.f = codegen.compiled_functions(fns, f"rich_py_{act.name}") if compiled else {f.name(): f for f in fns}
+        self.state = np.asarray(act.state0, float).copy()
+        if self.state.size == 0:
+            self.state = np.zeros(1)
+        self.flat = log_arr.view(np.float64).reshape(len(log_arr), -1)
+        self.cols = log_columns(act.mode)
+        self.lp_solver = lp_solver or (lambda M, b: LP.solve_with_fallback(M, b, act.W, act.W_fb))
+        self.rec = np.zeros((act.n_steps if record else 0, len(act.act) + 6))
+        self.acc = np.zeros(len(act.acc_idx))
+        self._x = np.zeros(4)
+        self.step = self._step
+        self._i_ctrl, self._i_cmd, self._i_phys = (self.cols.index("ctrl_us"), self.cols.index("cmd_us"),
+                                                   self.cols.index("phys_us"))
+        self._warn = [int(getattr(mujoco.mjtWarning, w)) for w in
+                      ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_CONTACTFULL",
+                       "mjWARN_CNSTRFULL")]
+
+    def _inputs(self, k):
+        d, a = self.data, self.act
+        ref = a.ref[k - a.k0]
+        sens = d.sensordata if self.model.nsensordata else np.zeros(1)
+        return [d.qpos, d.qvel, d.qfrc_bias, sens, self.state, ref, a.par]
+
+    def controller(self, k: int) -> tuple[int, np.ndarray]:
+        a = self.act
+        rows, aux = self.f["rich_cmd1"](*self._inputs(k))
+        r = np.asarray(rows).reshape(-1)
+        M, b = r[:3 * N_ROWS].reshape(N_ROWS, 3), r[3 * N_ROWS:]
+        x, code = self.lp_solver(M, b)
+        if x is None:
+            x, code = np.array([0.0, 0.0, 0.0, np.nan]), 3
+        self._aux = np.asarray(aux).reshape(-1)
+        self._x[:] = x
+        return int(code), self._x
+
+    def _step(self, k: int) -> int:
+        d, a, mj = self.data, self.act, self.mj
+        i = k - a.k0
+        if i < 0 or i >= len(self.flat):
+            return 4
+        t0 = time.perf_counter()
+        if a.cmd1 is not None:
+            code, x = self.controller(k)
+            aux = self._aux
+        else:
+            code, x, aux = 0, self._x, np.zeros(max(1, a.n_aux))
+        t1 = time.perf_counter()
+        ctrl, xfrc, st, row = self.f["rich_cmd2"](*self._inputs(k), aux, x, float(code))
+        self.state[:] = np.asarray(st).reshape(-1)
+        self.flat[i] = np.asarray(row).reshape(-1)
+        ctrl = np.asarray(ctrl).reshape(-1)
+        xfrc = np.asarray(xfrc).reshape(-1)
+        if len(a.act):
+            d.ctrl[a.act] = ctrl[:len(a.act)]
+        if a.pen_body >= 0:
+            d.xfrc_applied[a.pen_body] = xfrc
+        if len(self.rec):
+            self.rec[i, :len(a.act)] = ctrl[:len(a.act)]
+            self.rec[i, len(a.act):] = xfrc
+        t2 = time.perf_counter()
+        flags = self._physics()
+        t3 = time.perf_counter()
+        if a.post is not None:
+            st, row = self.f["rich_post"](self.state, self.acc, self.flat[i])
+            self.state[:] = np.asarray(st).reshape(-1)
+            self.flat[i] = np.asarray(row).reshape(-1)
+        self.flat[i, self._i_ctrl] = (t1 - t0) * 1e6
+        self.flat[i, self._i_cmd] = (t2 - t0) * 1e6
+        self.flat[i, self._i_phys] = (t3 - t2) * 1e6
+        return flags
+
+    def _physics(self) -> int:
+        d, m = self.data, self.model
+        w0 = sum(d.warning[w].number for w in self._warn)
+        self.acc[:] = 0.0
+        idx = self.act.acc_idx
+        for _ in range(self.n_sub):
+            self.mj.mj_step(m, d)
+            if len(idx):
+                self.acc += d.sensordata[idx]
+        flags = 1 if sum(d.warning[w].number for w in self._warn) != w0 else 0
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            flags |= 2
+        return flags
+
+    def replay_physics(self, k: int) -> int:
+        d, a = self.data, self.act
+        i = k - a.k0
+        if len(a.act):
+            d.ctrl[a.act] = self.rec[i, :len(a.act)]
+        if a.pen_body >= 0:
+            d.xfrc_applied[a.pen_body] = self.rec[i, len(a.act):]
+        return self._physics()
+
+
+def make_stepper(model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, *, lp: str = "simplex",
+                 record: bool = False):
+    """The native stepper when the LP is the simplex and a compiler is available, else the
+    Python one (``lp``: ``simplex``, ``direct`` = DAQP, ``cvxpy``)."""
+    from rich_ocp import codegen
+
+    if lp == "simplex" and codegen.compilation_enabled("the simulation's control step"):
+        try:
+            return NativeStepper(model, data, act, log_arr, n_sub, record)
+        except codegen.CompileError as exc:
+            log.warning("native control step not available (%s); stepping in Python", exc)
+    solver = None
+    if lp in ("direct", "cvxpy"):
+        solver = _lp_solver(lp, act)
+    return PyStepper(model, data, act, log_arr, n_sub, record, lp_solver=solver)
+
+
+def _lp_solver(kind: str, act: Actuation):
+    """An LP solver ``(M, b) -> (x, code)`` other than the built-in simplex, on the same rows:
+    ``direct`` = DAQP (:class:`rich_ocp.rich.ForceLP`), ``cvxpy`` = cvxpy with HiGHS (a
+    reference)."""
+    if kind == "direct":
+        from rich_ocp import rich
+
+        F = rich.ForceLP(1.0 / float(act.W[1]), 1.0)      # the weights depend on mu only
+
+        def solve(M, b):
+            try:
+                x, status = F.solve_rows(M, b)
+            except Exception:  # noqa: BLE001 - recorded as failed, counted
+                return None, 3
+            return x, LP_STATUSES.index(status)
+
+        return solve
+    import cvxpy as cp
+
+    Mp, bp, Wp = cp.Parameter((N_ROWS, 3)), cp.Parameter(N_ROWS), cp.Parameter(N_ROWS)
+    lam, dv = cp.Variable(3), cp.Variable()
+    prob = cp.Problem(cp.Maximize(dv), [Mp @ lam - cp.multiply(Wp, dv) >= bp, dv <= 1e6])
+
+    def solve(M, b):
+        Mp.value, bp.value = M, b
+        for W, ok in ((act.W, (0, 1)), (act.W_fb, (2, 2))):
+            Wp.value = W
+            prob.solve(solver=cp.HIGHS)
+            if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                x = np.concatenate([lam.value, [dv.value]])
+                return x, (ok[0] if x[3] >= 0 else ok[1]) if ok[0] == 0 else 2
+        return None, 3
+
+    return solve

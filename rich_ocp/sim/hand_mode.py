@@ -1,0 +1,452 @@
+"""Hand mode: the torque-controlled hand holds the pen through real MuJoCo contacts only.
+
+The pen is a free body held only by the three fingertips, the internal link on the palm
+(``p_r``) and the paper under the tip; there is no weld, equality constraint or mocap body.
+Per control step (``sim.control_hz``; physics ``sim.physics_dt``), one compiled law
+(:func:`build`; its state — posture reference and filters, latched contacts, slip integrals
+— is explicit):
+
+1. **Sensing** (MuJoCo's sensors of the last physics step, :mod:`rich_ocp.sim.scene`): the
+   pen's pose and twist (frame sensors); per finger the contact sensor of its distal body on
+   the pen (``found``, net force on the pen ``fm_i``, the force-weighted contact point ``p_i``)
+   and of its largest-force contact (the pen's velocity relative to the fingertip there, whose
+   tangential part is the sliding velocity); the palm's and the paper's forces; the largest
+   normal force on any finger capsule (a *link contact*). A finger that touches nothing keeps
+   its last contact point, carried with the pen.
+2. **Controller** (:func:`rich_ocp.controller.fused_graph`, as object mode): the desired wrench
+   (pose map, gravity, paper friction, object-level PD) at the sensed pose, RICH (or not), the
+   per-step force LP on the sensed contact points.
+3. **Joint torques** of the 12 writing joints:
+   ``τ = J_c(q)ᵀ f + b(q, q̇) + M(q) q̈_ref + b_j q̇_ref + P τ_PD``,
+   ``τ_PD = K_p (q_ref − q) + K_d (q̇_ref − q̇)``. ``J_cᵀ f`` at the sensed contact point on the
+   distal link, ``b`` MuJoCo's bias forces, ``M`` the joint-space mass matrix with the hand
+   mode's armature, ``b_j`` the joints' damping. ``q_ref`` follows the pen: the fingertip-sphere
+   centres where they are on the pen (pen frame, low-passed at ``sim.hand.follow_grasp_hz``:
+   rolling, penetration and creep are followed) carried with the pen's *desired* pose; one
+   damped-least-squares IK step per control step from the previous ``q_ref`` plus a pull
+   towards the grasp posture in each finger's null space (``null_gain``), clipped to the joint
+   limits; ``q̇_ref``, ``q̈_ref`` its low-passed finite differences (``ref_filter_hz``).
+   ``P`` (``palm_free``, while RICH is active) removes the PD's generalised force on the
+   palm-gap motion (:func:`palm_push_torque`), so the push onto the palm is the LP's alone.
+   Torques are clipped to the actuator range (clipped steps are counted). The ring finger is
+   curled out of the way (:func:`rich_ocp.sim.env.ring_hold`).
+4. **Paper friction** (eq. 17) at the tip while it touches the paper (``sim.paper_friction:
+   model``).
+
+Start: the fingers at the IK posture of the grasp carried to the plan's first point, the pen
+on the pose map there, tip on the paper. For ``sim.hand.settle_s`` the controller holds that
+point while the LP's forces ramp up over ``grip_ramp_s``; then the plan runs.
+
+Failures (the run stops at the first): ``dropped`` (tip error above ``drop_mm``, or fewer than
+two fingertips on the pen for longer than ``lost_contact_s``), ``slip`` (a fingertip slid more
+than ``slip_mm`` on the pen since the plan started: the sliding velocity integrated in the pen
+frame, net, so creep accumulates and jitter does not; the contact point's drift on the pen —
+sliding *and* rolling — is reported separately), ``unstable``.
+
+Contact model (``sim.hand``): elliptic cones, fingertip friction ``μ`` = ``friction.mu``, stiff
+contacts (``solref`` 2 ms) and ``impratio`` 100: MuJoCo's friction is a soft constraint under
+which a squeezed pen *creeps* at a rate ~1/impratio (a numerical artefact, not Coulomb
+sliding; measured in ``benchmarks/hand_creep.py``: worst finger 0.35 mm/s at impratio 10,
+0.03 mm/s at 100). The joints get an armature (reflected motor inertia) and a little damping:
+without armature the 35 g distal links against the pen's tiny axial inertia make the contact
+solution ring and throw the pen.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rich_ocp.sim import env
+from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
+from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
+
+__all__ = ["build", "monitors", "palm_push_torque", "sensing", "simulate", "N_REF", "N_STATE"]
+
+N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, spare
+N_STATE = 73      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on
+N_PAR = 13        # grasp posture (12), zero grip (1)
+
+
+def _joint_frames(ca, kin, finger_desc, q):
+    """World axes and origins of a finger's four joints at ``q`` (CasADi)."""
+    frames = kin._frames(ca, finger_desc, q)
+    axes = [frames[k][0] @ ca.DM(np.asarray(finger_desc.joints[k].axis, float)) for k in range(4)]
+    origins = [frames[k][1] for k in range(4)]
+    return axes, origins
+
+
+def _contact_jacobian(ca, axes, origins, p):
+    """3x4 translational Jacobian of the distal link's material point at world point ``p``."""
+    return ca.horzcat(*[ca.cross(axes[k], p - origins[k]) for k in range(4)])
+
+
+def palm_push_torque(ca, tau_pd, Jc, pts, x, tip, p_r, x_o):
+    """The part (12,) of the joint-PD torques that pushes the pen onto or off the palm.
+
+    The PD's fingertip forces ``f_pd,i = (J_i J_iᵀ)⁻¹ J_i τ_pd,i`` (``J_i`` the Jacobians of the
+    contact points; the rest of the joints' torque rotates the distal link about its contact
+    point and exerts no force there) give a wrench on the pen whose generalised force ``Q`` on
+    the palm-gap motion — the rotation about the tip that moves the pen's point at ``p_r`` along
+    ``x_o`` — is removed: the returned torques are ``J_iᵀ Δf_i`` with ``Δf = (Q / a) G_f⁺ w_r``
+    (least-norm finger forces of ``w_r``, a unit force at ``p_r`` along ``x_o``, whose own
+    generalised force is ``a``)."""
+    f_pd = []
+    for i in range(3):
+        J = Jc[i]
+        JJ = J @ J.T + 1e-9 * ca.DM.eye(3)
+        f_pd.append(ca.solve(JJ, J @ tau_pd[4 * i:4 * i + 4]))
+    u = p_r - tip
+    om = ca.cross(u, x_o) / ca.dot(u, u)
+    r = [pts[i] - x for i in range(3)]
+    v_com = ca.cross(om, x - tip)
+    Q = ca.dot(f_pd[0] + f_pd[1] + f_pd[2], v_com) + ca.dot(sum((ca.cross(r[i], f_pd[i]) for i in range(3)),
+                                                                ca.SX.zeros(3)), om)
+    m_r = ca.cross(p_r - x, x_o)
+    a = ca.dot(x_o, v_com) + ca.dot(m_r, om)
+    # G_f G_fᵀ = [[3 I, -S], [S, K]], S = [Σ r_i]x, K = Σ (|r_i|² I - r_i r_iᵀ): block elimination
+    sv = r[0] + r[1] + r[2]
+    S = ca.skew(sv)
+    K = sum((ca.dot(ri, ri) * ca.DM.eye(3) - ri @ ri.T for ri in r), ca.SX.zeros(3, 3))
+    y2 = ca.solve(K + S @ S / 3.0, m_r - S @ x_o / 3.0)
+    y1 = (x_o + S @ y2) / 3.0
+    out = []
+    for i in range(3):
+        df = (Q / a) * (y1 + ca.cross(y2, r[i]))
+        out.append(Jc[i].T @ df)
+    return ca.vertcat(*out)
+
+
+def sensing(ca, scene, sens, last_pen):
+    """What hand mode reads from the sensors of the last physics step (CasADi expressions of
+    ``sensordata``; ``last_pen`` (3x3, rows) the fingers' last contact points in the pen frame):
+    the pen's pose ``x``, ``R`` and twist ``v``, ``omega``; per finger ``have`` (touching),
+    ``pts`` (the force-weighted contact point, else the last one carried with the pen), ``fm``
+    (the measured force on the pen), ``c_local`` (``pts`` in the pen frame) and ``v_slide``
+    (the fingertip's material point relative to the pen's at its largest-force contact,
+    tangential: the sliding velocity); the palm's force ``palm``, the paper's normal force
+    ``paper_fn`` and the largest finger-capsule normal force ``link_n``."""
+    def sv(name, off, n):
+        a, _ = scene.sensor(name)
+        return sens[a + off:a + off + n]
+
+    x = sv("pen_pos", 0, 3)
+    R = env.quat_to_mat(ca, sv("pen_quat", 0, 4))
+    out = {"x": x, "R": R, "v": sv("pen_linvel", 0, 3), "omega": sv("pen_angvel", 0, 3),
+           "have": [], "pts": [], "fm": [], "c_local": [], "v_slide": []}
+    for i in range(3):
+        found = sv(f"tip{i}", 0, 1) > 0
+        p_i = ca.if_else(found, sv(f"tip{i}", 7, 3), x + R @ last_pen[i, :].T)
+        out["have"].append(found)
+        out["pts"].append(p_i)
+        out["fm"].append(ca.if_else(found, sv(f"tip{i}", 1, 3), ca.SX.zeros(3)))
+        out["c_local"].append(R.T @ (p_i - x))
+        nrm, tng, lv = sv(f"slip{i}", 1, 3), sv(f"slip{i}", 4, 3), sv(f"slip{i}", 7, 3)
+        t2 = ca.cross(nrm, tng)
+        # linvel: the pen (second body) relative to the finger (first), contact frame [n, t1, t2]
+        out["v_slide"].append(ca.if_else(sv(f"slip{i}", 0, 1) > 0, -(lv[1] * tng + lv[2] * t2), ca.SX.zeros(3)))
+    out["palm"] = sv("palm", 0, 3)
+    out["paper_fn"] = ca.dot(sv("paper", 0, 3), ca.DM(scene.paper_normal))
+    link_n = ca.SX(0)
+    for name in scene.link_sensors:
+        link_n = ca.fmax(link_n, ca.if_else(sv(name, 0, 1) > 0, sv(name, 1, 1), 0))
+    out["link_n"] = link_n
+    return out
+
+
+def reference(plan, n_settle: int, n_ramp: int, w_extra=None, f_ext=None) -> np.ndarray:
+    """Rows ``k = −n_settle .. N−1``: the plan (held at its first point while settling), plan
+    time, writing flag, an extra demand added to ``w_d`` (tests), an external wrench on the pen
+    (disturbances), and the grip ramp."""
+    from rich_ocp.sim.object_mode import reference as object_reference
+
+    base = object_reference(plan, n_settle, w_extra, f_ext)
+    ref = np.zeros((base.shape[0], N_REF))
+    ref[:, :base.shape[1]] = base
+    ref[:n_settle, 9] = float(plan.pen_down[0])
+    ref[:, 24] = np.minimum(1.0, (np.arange(base.shape[0]) + 1) / max(1, n_ramp))
+    return ref
+
+
+def build(scene, inputs, cfg, *, rich: bool, controller, q0) -> tuple[Actuation, dict]:
+    """The hand mode's :class:`Actuation` for ``scene`` (see the module docstring)."""
+    import casadi as ca
+
+    from rich_ocp.controller import fused_graph
+    from rich_ocp.hand import HandKinematics
+    from rich_ocp.rich import lp_weights
+
+    m = scene.model
+    s, hc = cfg.sim, cfg.sim.hand
+    dt = 1.0 / s.control_hz
+    desc, reg = inputs.desc, inputs.reg
+    dw = controller.dw
+    pm = dw.pm
+    l_c = pm.pen.l_c
+    n_paper = scene.paper_normal
+    kin = HandKinematics(desc, -cfg.paper.gravity * n_paper)
+    fingers = scene.fingers
+    fdesc = [desc.finger(f) for f in fingers]
+    lo = np.concatenate([fd.limits[:, 0] for fd in fdesc])
+    hi = np.concatenate([fd.limits[:, 1] for fd in fdesc])
+    d_arm = float(hc.armature) - float(desc.armature)       # HandKinematics.mass includes desc.armature
+    alpha_g = 1.0 - math.exp(-2 * math.pi * hc.follow_grasp_hz * dt) if hc.follow_grasp_hz > 0 else 0.0
+    alpha_f = 1.0 - math.exp(-2 * math.pi * hc.ref_filter_hz * dt)
+    tau_lim = float(scene.tau_limit)
+    S = Symbols(m, n_state=N_STATE, n_ref=N_REF, n_par=N_PAR)
+    st, ref, par = S.state, S.ref, S.par
+    q_ref, dq_ref, ddq_ref = st[0:12], st[12:24], st[24:36]
+    cent_pen = ca.reshape(st[36:45], 3, 3).T        # rows: finger
+    last_pen = ca.reshape(st[45:54], 3, 3).T
+    slide = ca.reshape(st[54:63], 3, 3).T
+    drift_ref = ca.reshape(st[63:72], 3, 3).T
+    drift_on = st[72]
+    sn = sensing(ca, scene, S.sens, last_pen)
+    x, R, v_s, om_s = sn["x"], sn["R"], sn["v"], sn["omega"]
+    have, pts, fm, c_loc, v_slide = sn["have"], sn["pts"], sn["fm"], sn["c_local"], sn["v_slide"]
+    have_v = ca.vertcat(*have)
+    c_local = ca.vertcat(*[c.T for c in c_loc])      # (3, 3) rows
+    palm, paper_fn, link_n = sn["palm"], sn["paper_fn"], sn["link_n"]
+
+    def sv(name, off, n):
+        a, _ = scene.sensor(name)
+        return S.sens[a + off:a + off + n]
+
+    # ---- controller
+    g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich, ref[0:3], ref[3:6], ref[6:9], ref[9],
+                    x, R, v_s, om_s, ref[12:18])
+    rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])
+    aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
+                     g["p_r"], g["x_o"], g["s"], ca.reshape(g["Rd"], 9, 1))
+    cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
+    a = S.set_aux(aux.numel())
+    f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
+    w_d, xi, tip = a[36:42], a[42], a[43:46]
+    C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
+    p_r, x_o, sgn = a[55:58], a[58:61], a[61]
+    R_des = ca.reshape(a[62:71], 3, 3)
+    failed = S.code >= 2.5
+    f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    f = f_lp * ref[24] * (1 - par[12])
+    F = [f[3 * i:3 * i + 3] for i in range(3)]
+    writing = ref[11]
+    # ---- posture reference: the sphere centres, where they are on the pen, carried with the desired pose
+    c_des = ref[0:3] + l_c * R_des[:, 2]
+    cent_new = []
+    for i, fg in enumerate(fingers):
+        cent_act = R.T @ (sv(f"site_{fg}", 0, 3) - x)
+        upd = writing * alpha_g * have[i]
+        cent_new.append(cent_pen[i, :].T + upd * (cent_act - cent_pen[i, :].T))
+    q = S.qpos[scene.qadr.tolist()]
+    dq = S.qvel[scene.dadr.tolist()]
+    q_grasp = par[0:12]
+    dq_ik = []
+    for i, fg in enumerate(fingers):
+        qi = q_ref[4 * i:4 * i + 4]
+        target = c_des + R_des @ cent_new[i]
+        e = target - kin.fk_tip[fg](qi)
+        J = kin.jac_tip[fg](qi)
+        X = ca.solve(J @ J.T + 1e-6 * ca.DM.eye(3), ca.horzcat(e, J))
+        JtX = J.T @ X
+        u = hc.null_gain * (q_grasp[4 * i:4 * i + 4] - qi)
+        dq_ik.append(JtX[:, 0] + (u - JtX[:, 1:] @ u) if hc.null_gain > 0 else JtX[:, 0])
+    q_new = ca.fmin(ca.fmax(q_ref + ca.vertcat(*dq_ik), ca.DM(lo)), ca.DM(hi))
+    dq_new = (q_new - q_ref) / dt
+    dq_f = dq_ref + alpha_f * (dq_new - dq_ref)
+    ddq_new = ddq_ref + alpha_f * ((dq_f - dq_ref) / dt - ddq_ref)
+    # ---- torques
+    bias = S.bias[scene.dadr.tolist()]
+    Macc, JcTf, Jc = [], [], []
+    for i, (fg, fd) in enumerate(zip(fingers, fdesc)):
+        qi = q[4 * i:4 * i + 4]
+        Mi = kin.mass[fg](qi) + d_arm * ca.DM.eye(4)
+        Macc.append(Mi @ ddq_new[4 * i:4 * i + 4])
+        axes, origins = _joint_frames(ca, kin, fd, qi)
+        Ji = _contact_jacobian(ca, axes, origins, pts[i])
+        Jc.append(Ji)
+        JcTf.append(Ji.T @ F[i])
+    tau_pd = hc.kp * (q_new - q) + hc.kd * (dq_f - dq)
+    tip_now = x - l_c * R[:, 2]
+    if hc.palm_free:
+        push = palm_push_torque(ca, tau_pd, Jc, pts, x, tip_now, p_r, x_o)
+        tau_pd = tau_pd - ca.if_else(sgn > 0, push, ca.SX.zeros(12))
+    tau = bias + ca.vertcat(*Macc) + ca.vertcat(*JcTf) + tau_pd + float(hc.damping) * dq_f
+    tau_c = ca.fmin(ca.fmax(tau, -tau_lim), tau_lim)
+    clipped = ca.mmax(ca.fabs(tau_c - tau)) > 0
+    ring = env.ring_hold(S.bias[scene.ring_dadr.tolist()], S.qpos[scene.ring_qadr.tolist()],
+                         S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
+    ring = ca.fmin(ca.fmax(ring, -tau_lim), tau_lim)
+    # ---- paper friction at the tip (the pen's latest velocity)
+    pq, pv = scene.pen_qadr, scene.pen_dadr
+    v_o = S.qvel[pv:pv + 3]
+    om_q = R @ S.qvel[pv + 3:pv + 6]
+    if s.paper_friction == "model":
+        fr = env.paper_friction_wrench(ca, x, v_o, om_q, tip_now, n_paper, cfg.paper.c0, cfg.paper.cv,
+                                       cfg.paper.eps_v, paper_fn > 0)
+    else:
+        fr = ca.SX.zeros(6)
+    xfrc = fr + ref[18:24]
+    # ---- slip (net sliding in the pen frame) and drift since the plan started
+    start = writing * (1 - drift_on)
+    slide_new, slip, drift, drift_new = [], [], [], []
+    for i in range(3):
+        dr = drift_ref[i, :].T + start * (c_loc[i] - drift_ref[i, :].T)
+        drift_new.append(dr)
+        sl = slide[i, :].T + writing * dt * have[i] * (R.T @ v_slide[i])
+        slide_new.append(sl)
+        slip.append(ca.norm_2(sl) * 1e3)
+        drift.append(ca.norm_2(c_loc[i] - dr) * 1e3)
+    last_new = ca.vertcat(*c_loc)
+    state_new = ca.vertcat(q_new, dq_f, ddq_new, ca.vertcat(*cent_new), last_new, ca.vertcat(*slide_new),
+                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing))
+    fn = ca.vertcat(*[ca.norm_2(Fi) for Fi in F])
+    fmn = ca.vertcat(*[ca.norm_2(v) for v in fm])
+    row = row_vector("hand", {
+        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9], "p1x": ca.vertcat(*C),
+        "com_x": x, "wd0": w_d, "xi_pred": xi, "xi_meas": -ca.dot(x_o, palm), "f1x": f, "f1": fn,
+        "fm1x": ca.vertcat(*fm), "fm1": fmn, "d": ca.if_else(failed, np.nan, S.lp[3]), "lp_status": S.code,
+        "tau0": tau_c, "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
+        "n_contacts": ca.sum1(have_v), "link_force": link_n, "writing": writing, "rich_active": sgn > 0,
+        "clipped": clipped, "flags": ca.SX(0),
+    })
+    ctrl = ca.vertcat(tau_c, ring)
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ctrl, xfrc, state_new, row])
+    act = Actuation(name=f"hand_{'rich' if rich else 'norich'}", mode="hand", cmd1=cmd1, cmd2=cmd2,
+                    state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0]]), ref=np.zeros((0, N_REF)), k0=0,
+                    act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body,
+                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel())
+    return act, {"n_sub": int(round(dt / s.physics_dt))}
+
+
+def monitors(cfg) -> list[Monitor]:
+    hc = cfg.sim.hand
+    dt = 1.0 / cfg.sim.control_hz
+    lost_max = int(round(hc.lost_contact_s / dt))
+    return [
+        UnstableMonitor(),
+        TipDropMonitor(hc.drop_mm, "drop_mm"),
+        ThresholdRunMonitor(lambda log, sl: 2.0 - log["n_contacts"][sl], 0.5, lost_max, "dropped",
+                            lambda v, n: f"fewer than 2 fingertips on the pen for > {hc.lost_contact_s:g} s"),
+        ThresholdRunMonitor(lambda log, sl: np.fmax(np.fmax(log["slip1"][sl], log["slip2"][sl]), log["slip3"][sl]),
+                            hc.slip_mm, 0, "slip",
+                            lambda v, n: f"a fingertip slid {v:.1f} mm on the pen > slip_mm {hc.slip_mm:g}",
+                            only_writing=True),
+    ]
+
+
+def _contact_fidelity(df, rich_active, reg, n_paper, hc) -> dict:
+    """Whether hand mode keeps the contacts the paper's model assumes: the tip on the paper
+    while the pen is down and the pen on the palm while RICH is active (docs/data.md)."""
+    out: dict = {}
+    down = df["pen_down"].to_numpy() > 0.5
+    h = (df[["tip_x", "tip_y", "tip_z"]].to_numpy() - np.asarray(reg.paper_origin, float)) @ n_paper * 1e3
+    hd = h[down]
+    out["paper_contact_fraction"] = float(np.mean(np.abs(hd) <= hc.paper_height_tol_mm)) if hd.size else float("nan")
+    for key, val in (("tip_height_median_mm", np.median), ("tip_height_p05_mm", lambda v: np.percentile(v, 5)),
+                     ("tip_height_p95_mm", lambda v: np.percentile(v, 95)),
+                     ("tip_height_max_abs_mm", lambda v: np.max(np.abs(v)))):
+        out[key] = float(val(hd)) if hd.size else float("nan")
+    ra = np.asarray(rich_active, bool)
+    xm = df["xi_meas"].to_numpy()
+    out["palm_contact_fraction"] = float(np.mean(xm[ra] > hc.palm_contact_N)) if ra.any() else float("nan")
+    out["palm_contact_fraction_all"] = float(np.mean(xm > hc.palm_contact_N)) if len(xm) else float("nan")
+    return out
+
+
+def initial_state(scene, data, inputs, pm, hc):
+    """Fingers at the IK posture of the grasp carried to the plan's first point, the pen on the
+    pose map there (tip on the paper), the ring finger curled. Returns ``(q0, state0)``."""
+    import mujoco
+
+    reg, grasp = inputs.reg, inputs.grasp
+    R_start, com_start, quat = env.start_pose(pm, inputs.plan.pos[0])
+    R_reg = pm.pen.R0
+    com_reg = np.asarray(reg.pen_com, float)
+    contacts0 = com_start + (grasp.contacts - com_reg) @ (R_start @ R_reg.T).T
+    tip0 = com_start - pm.pen.l_c * R_start[:, 2]
+    q0, _ = env.grasp_posture(inputs.desc, scene.fingers, contacts0, tip0, R_start[:, 2], grasp.q)
+    centres0 = env.sphere_centres(contacts0, tip0, R_start[:, 2], float(inputs.desc.tip_radius))
+    data.qpos[scene.qadr] = q0
+    data.qpos[scene.ring_qadr] = np.asarray(hc.ring_q, float)
+    data.qpos[scene.pen_qadr:scene.pen_qadr + 3] = com_start
+    data.qpos[scene.pen_qadr + 3:scene.pen_qadr + 7] = quat
+    mujoco.mj_forward(scene.model, data)
+    x = data.xpos[scene.pen_body].copy()
+    Rm = data.xmat[scene.pen_body].reshape(3, 3).copy()
+    state0 = np.zeros(N_STATE)
+    state0[0:12] = q0
+    state0[36:45] = ((centres0 - x) @ Rm).reshape(-1)
+    state0[45:54] = ((contacts0 - x) @ Rm).reshape(-1)
+    return q0, state0
+
+
+def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
+             record: bool = False, zero_grip: bool = False, scene=None):
+    """Hand mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
+    ``zero_grip`` zeroes the LP's finger forces (a deliberate failure, for tests of the
+    failure detection); ``w_extra``, ``f_ext``, ``record`` as in object mode."""
+    import mujoco
+
+    from rich_ocp.controller import Controller
+    from rich_ocp.sim import loop, scene as S
+    from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
+
+    s, hc = cfg.sim, cfg.sim.hand
+    plan, reg, grasp = inputs.plan, inputs.reg, inputs.grasp
+    dt = 1.0 / s.control_hz
+    if abs(plan.dt - dt) > 1e-12:
+        raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
+    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "hand")
+    m = sc.model
+    d = mujoco.MjData(m)
+    ctrl = Controller.from_registration(reg, grasp.contacts, cfg, rich_on=rich)
+    try:
+        q0, state0 = initial_state(sc, d, inputs, ctrl.pm, hc)
+    except ValueError as exc:
+        raise ValueError(f"hand mode: {exc} at the plan's first point") from None
+    act, info = build(sc, inputs, cfg, rich=rich, controller=ctrl, q0=q0)
+    n_settle = int(round(hc.settle_s / dt))
+    act.state0 = state0
+    act.par = np.concatenate([q0, [1.0 if zero_grip else 0.0]])
+    act.ref = reference(plan, n_settle, int(round(hc.grip_ramp_s / dt)), w_extra, f_ext)
+    act.k0 = -n_settle
+    res, log, stepper = loop.execute(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp,
+                                     frames_hz=hc.record_hz, control_hz=s.control_hz, progress=progress,
+                                     record=record)
+    writing = slice(n_settle, res.n_rows)
+    wl = log[writing]
+    df = to_frame(wl, "hand")
+    ra = wl["rich_active"] > 0.5
+    summary = summarize(df, ra, wl["ctrl_us"])
+    n_settle_done = min(res.n_rows, n_settle)
+    sim_time = res.n_rows * dt
+    fmtot = df[["fm1", "fm2", "fm3"]].sum(axis=1).to_numpy() if len(df) else np.zeros(0)
+    sl = np.fmax(np.fmax(wl["slip1"], wl["slip2"]), wl["slip3"]) if len(wl) else np.zeros(0)
+    dr = np.fmax(np.fmax(wl["drift1"], wl["drift2"]), wl["drift3"]) if len(wl) else np.zeros(0)
+    counts = summary["lp_status_counts"]
+    summary.update({
+        "status": res.status, "status_code": STATUS_CODES[res.status], "failure_reason": res.reason,
+        "mode": "hand", "variant": "rich" if rich else "norich", "path": plan.name,
+        "completed": bool(res.status == "ok" and len(df) == len(plan.t)),
+        "steps_planned": int(len(plan.t)), "steps_done": int(len(df)),
+        "plan_duration_s": float(plan.duration), "settle_s": float(n_settle_done * dt),
+        "wall_time_s": float(res.wall_s), "cpu_time_s": float(res.cpu_s), "simulated_time_s": float(sim_time),
+        "real_time_factor": float(sim_time / res.wall_s) if res.wall_s > 0 else float("nan"),
+        "real_time_factor_cpu": float(sim_time / res.cpu_s) if res.cpu_s > 0 else float("nan"),
+        "slip_events": int(res.status == "slip"), "drop_events": int(res.status == "dropped"),
+        "max_slip_mm": float(np.max(sl)) if len(sl) else 0.0,
+        "max_contact_drift_mm": float(np.max(dr)) if len(dr) else 0.0,
+        "link_contact_steps": int(np.sum(wl["link_force"] > hc.link_contact_N)),
+        "link_contact_max_N": float(np.max(wl["link_force"])) if len(wl) else 0.0,
+        "mean_total_measured_force_N": float(fmtot.mean()) if len(fmtot) else float("nan"),
+        "lp_status_counts_writing": counts,
+        "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)),
+        "contacts_source": grasp.source, "grasp_sample_id": grasp.sample_id,
+        "lp_path": lp or s.lp, "stepper": "native" if stepper.native else "python",
+        "time_split_us": {"controller": float(np.median(log["ctrl_us"])) if len(log) else float("nan"),
+                          "command": float(np.median(log["cmd_us"])) if len(log) else float("nan"),
+                          "physics": float(np.median(log["phys_us"])) if len(log) else float("nan")},
+    })
+    summary.update(_contact_fidelity(df, ra, reg, sc.paper_normal, hc))
+    return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, stepper, sc)

@@ -1,0 +1,229 @@
+"""The per-step force LP (eqs. 21-22) of the simulation: ``max d  s.t.  M λ − W d ≥ b``.
+
+The simulation solves it inside its compiled control step (``native/lp.c``: the simplex
+method on the dual, Bland's rule, the primal from the optimal basis' active rows). This is
+the same algorithm in Python — the path used when no C compiler is available, and the mirror
+the tests compare the C code with. Statuses follow :mod:`rich_ocp.controller`: ``optimal``
+(the LP with the paper's weights ``W_d`` has ``d ≥ 0``), ``relaxed`` (its optimum has
+``d < 0``: NOTES' least-violating solution), ``fallback`` (that LP is infeasible because a
+weight-0 row ``c_r ≥ 0`` cannot hold: all rows weighted), ``failed``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["OPTIMAL", "INFEASIBLE", "FAILED", "lp4", "solve_with_fallback", "STATUS_NAMES"]
+
+OPTIMAL, INFEASIBLE, FAILED = 1, 0, -1
+STATUS_NAMES = ("optimal", "relaxed", "fallback", "failed")     # codes 0..3 in the logs
+
+
+NR = 4
+TOL_R = 1e-10       # reduced cost
+TOL_H = 1e-9        # primal feasibility relaxation of the Harris ratio test
+PASS_TOL = (1e-9, 1e-7, 1e-7)   # pivot tolerance (relative to the pivot column) per pass
+PASS_HARRIS = (False, False, True)
+MAXIT = 200
+_G0 = (0.0, 0.0, 0.0, 1.0)
+
+
+def _lu_factor(a):
+    """In-place LU with partial pivoting of a 4x4 list of lists -> permutation, or None."""
+    p = list(range(NR))
+    for c in range(NR):
+        q = c
+        for i in range(c + 1, NR):
+            if abs(a[i][c]) > abs(a[q][c]):
+                q = i
+        if abs(a[q][c]) < 1e-13:
+            return None
+        if q != c:
+            a[c], a[q] = a[q], a[c]
+            p[c], p[q] = p[q], p[c]
+        for i in range(c + 1, NR):
+            a[i][c] /= a[c][c]
+            for j in range(c + 1, NR):
+                a[i][j] -= a[i][c] * a[c][j]
+    return p
+
+
+def _lu_solve(a, p, r):
+    y = [0.0] * NR
+    for i in range(NR):
+        s = r[p[i]]
+        for j in range(i):
+            s -= a[i][j] * y[j]
+        y[i] = s
+    x = [0.0] * NR
+    for i in range(NR - 1, -1, -1):
+        s = y[i]
+        for j in range(i + 1, NR):
+            s -= a[i][j] * x[j]
+        x[i] = s / a[i][i]
+    return x
+
+
+def _lu_solve_t(a, p, r):
+    y = [0.0] * NR
+    for i in range(NR):
+        s = r[i]
+        for j in range(i):
+            s -= a[j][i] * y[j]
+        y[i] = s / a[i][i]
+    z = [0.0] * NR
+    for i in range(NR - 1, -1, -1):
+        s = y[i]
+        for j in range(i + 1, NR):
+            s -= a[j][i] * z[j]
+        z[i] = s
+    x = [0.0] * NR
+    for i in range(NR):
+        x[p[i]] = z[i]
+    return x
+
+
+class _Dual:
+    def __init__(self, M, W):
+        self.m = len(W)
+        self.cols = [[float(M[j][0]), float(M[j][1]), float(M[j][2]), float(W[j])] for j in range(self.m)]
+
+    def column(self, j):
+        if j < self.m:
+            return self.cols[j]
+        c = [0.0] * NR
+        c[j - self.m] = 1.0
+        return c
+
+    def factor(self, B):
+        a = [[self.column(B[k])[i] for k in range(NR)] for i in range(NR)]
+        p = _lu_factor(a)
+        return None if p is None else (a, p)
+
+
+def _simplex(D, B, obj, ncol, npass) -> int:
+    harris = PASS_HARRIS[npass]
+    for _ in range(MAXIT):
+        f = D.factor(B)
+        if f is None:
+            return -1
+        a, p = f
+        xb = _lu_solve(a, p, _G0)
+        pi = _lu_solve_t(a, p, [obj[B[k]] for k in range(NR)])
+        e = -1
+        for j in range(ncol):
+            if j in B:
+                continue
+            c = D.column(j)
+            if obj[j] - (pi[0] * c[0] + pi[1] * c[1] + pi[2] * c[2] + pi[3] * c[3]) > TOL_R:
+                e = j
+                break
+        if e < 0:
+            return 1
+        dcol = _lu_solve(a, p, D.column(e))
+        dmax = max(abs(v) for v in dcol)
+        tp = PASS_TOL[npass] * (dmax if dmax > 1.0 else 1.0)
+        rows = [k for k in range(NR) if dcol[k] > tp]
+        lrow = -1
+        if rows and harris:   # Harris: relaxed bound, then the largest pivot within it
+            theta = min(((xb[k] if xb[k] > 0.0 else 0.0) + TOL_H) / dcol[k] for k in rows)
+            for k in rows:
+                if (xb[k] if xb[k] > 0.0 else 0.0) / dcol[k] > theta:
+                    continue
+                if lrow < 0 or dcol[k] > dcol[lrow] or (dcol[k] == dcol[lrow] and B[k] < B[lrow]):
+                    lrow = k
+        elif rows:            # Bland: the smallest ratio, ties to the smallest basis index
+            best = 0.0
+            for k in rows:
+                ratio = (xb[k] if xb[k] > 0.0 else 0.0) / dcol[k]
+                if lrow < 0 or ratio < best or (ratio == best and B[k] < B[lrow]):
+                    best, lrow = ratio, k
+        if lrow < 0:
+            return 0
+        B[lrow] = e
+    return -1
+
+
+def lp4(M, W, b):
+    """Strict Bland (no cycling); a numerical failure (singular basis, a final basis that is not
+    primal and dual feasible) retries with a larger pivot tolerance, then Harris' ratio test.
+
+    ``(status, x = [λ, d])`` of ``max d s.t. M λ − W d ≥ b`` (``M`` (m, 3)): status
+    :data:`OPTIMAL`, :data:`INFEASIBLE` or :data:`FAILED` (x is None then)."""
+    st, x = FAILED, None
+    for npass in range(3):
+        st, x = _lp_pass(M, W, b, npass)
+        if st != FAILED:
+            break
+    return st, x
+
+
+def _lp_pass(M, W, b, npass):
+    M = np.asarray(M, float)
+    W = np.asarray(W, float)
+    b = [float(v) for v in np.asarray(b, float)]
+    m = M.shape[0]
+    D = _Dual(M, W)
+    B = [m, m + 1, m + 2, m + 3]
+    obj = [0.0] * m + [-1.0] * NR
+    if _simplex(D, B, obj, m + NR, npass) != 1:
+        return FAILED, None
+    f = D.factor(B)
+    if f is None:
+        return FAILED, None
+    xb = _lu_solve(*f, _G0)
+    if sum(abs(xb[k]) for k in range(NR) if B[k] >= m) > 1e-9:
+        return INFEASIBLE, None
+    for k in range(NR):
+        if B[k] < m:
+            continue
+        e, best = -1, 1e-9
+        for j in range(m):
+            if j in B:
+                continue
+            d = _lu_solve(*f, D.column(j))[k]
+            if abs(d) > best:
+                best, e = abs(d), j
+        if e < 0:
+            return FAILED, None
+        B[k] = e
+        f = D.factor(B)
+        if f is None:
+            return FAILED, None
+    st = _simplex(D, B, b + [0.0] * NR, m, npass)
+    if st == 0:
+        return INFEASIBLE, None
+    if st != 1:
+        return FAILED, None
+    f = D.factor(B)
+    if f is None:
+        return FAILED, None
+    xb = _lu_solve(*f, _G0)                    # dual feasibility of the final basis
+    ymax = max([1.0] + [abs(v) for v in xb])
+    if any(v < -1e-9 * ymax for v in xb):
+        return FAILED, None
+    a = [[float(M[j, 0]), float(M[j, 1]), float(M[j, 2]), -float(W[j])] for j in B]
+    p = _lu_factor(a)
+    if p is None:
+        return FAILED, None
+    x = _lu_solve(a, p, [b[j] for j in B])
+    bmax, viol = 1.0, 0.0      # check the primal solution: every row holds (round-off aside)
+    for j in range(m):
+        bmax = max(bmax, abs(b[j]))
+        viol = max(viol, b[j] - (float(M[j, 0]) * x[0] + float(M[j, 1]) * x[1] + float(M[j, 2]) * x[2]
+                                 - float(W[j]) * x[3]))
+    if not viol <= 1e-9 * bmax:
+        return FAILED, None
+    return OPTIMAL, np.array(x)
+
+
+def solve_with_fallback(M, b, W, W_fallback):
+    """``(x, code)``: the LP with ``W`` (code 0 optimal if d ≥ 0, 1 relaxed), else with
+    ``W_fallback`` (code 2), else code 3 (failed, x None)."""
+    st, x = lp4(M, W, b)
+    if st == OPTIMAL:
+        return x, (0 if x[3] >= 0.0 else 1)
+    st, x = lp4(M, W_fallback, b)
+    if st == OPTIMAL:
+        return x, 2
+    return None, 3

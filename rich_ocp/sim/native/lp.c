@@ -1,0 +1,213 @@
+/* See lp.h. Revised simplex on the dual, the 4x4 basis refactorised at every iteration (no
+ * accumulated round-off), Bland's rule; a numerical failure retries with a larger pivot
+ * tolerance, then with Harris' ratio test. */
+#include <math.h>
+#include "lp.h"
+
+#define NR 4
+#define TOL_R 1e-10       /* reduced cost */
+#define TOL_H 1e-9        /* primal feasibility relaxation of the Harris ratio test */
+#define MAXIT 200
+
+typedef struct { double a[NR][NR]; int p[NR]; } lu4;
+
+static int lu_factor(lu4* f) {
+  for (int i = 0; i < NR; ++i) f->p[i] = i;
+  for (int c = 0; c < NR; ++c) {
+    int q = c;
+    for (int i = c + 1; i < NR; ++i) if (fabs(f->a[i][c]) > fabs(f->a[q][c])) q = i;
+    if (fabs(f->a[q][c]) < 1e-13) return 0;
+    if (q != c) {
+      for (int j = 0; j < NR; ++j) { double s = f->a[c][j]; f->a[c][j] = f->a[q][j]; f->a[q][j] = s; }
+      int s = f->p[c]; f->p[c] = f->p[q]; f->p[q] = s;
+    }
+    for (int i = c + 1; i < NR; ++i) {
+      f->a[i][c] /= f->a[c][c];
+      for (int j = c + 1; j < NR; ++j) f->a[i][j] -= f->a[i][c] * f->a[c][j];
+    }
+  }
+  return 1;
+}
+
+static void lu_solve(const lu4* f, const double* r, double* x) {      /* A x = r */
+  double y[NR];
+  for (int i = 0; i < NR; ++i) {
+    double s = r[f->p[i]];
+    for (int j = 0; j < i; ++j) s -= f->a[i][j] * y[j];
+    y[i] = s;
+  }
+  for (int i = NR - 1; i >= 0; --i) {
+    double s = y[i];
+    for (int j = i + 1; j < NR; ++j) s -= f->a[i][j] * x[j];
+    x[i] = s / f->a[i][i];
+  }
+}
+
+static void lu_solve_t(const lu4* f, const double* r, double* x) {    /* A' x = r */
+  double y[NR];
+  for (int i = 0; i < NR; ++i) {                 /* U' y = r */
+    double s = r[i];
+    for (int j = 0; j < i; ++j) s -= f->a[j][i] * y[j];
+    y[i] = s / f->a[i][i];
+  }
+  double z[NR];
+  for (int i = NR - 1; i >= 0; --i) {            /* L' z = y */
+    double s = y[i];
+    for (int j = i + 1; j < NR; ++j) s -= f->a[j][i] * z[j];
+    z[i] = s;
+  }
+  for (int i = 0; i < NR; ++i) x[f->p[i]] = z[i];
+}
+
+typedef struct { int m; const double* M; const double* W; } dual;
+
+/* column j of [E | I]: E = [M'; W'] */
+static void column(const dual* D, int j, double* c) {
+  if (j < D->m) {
+    c[0] = D->M[3 * j]; c[1] = D->M[3 * j + 1]; c[2] = D->M[3 * j + 2]; c[3] = D->W[j];
+  } else {
+    c[0] = c[1] = c[2] = c[3] = 0.0;
+    c[j - D->m] = 1.0;
+  }
+}
+
+static int factor_basis(const dual* D, const int* B, lu4* f) {
+  double c[NR];
+  for (int k = 0; k < NR; ++k) {
+    column(D, B[k], c);
+    for (int i = 0; i < NR; ++i) f->a[i][k] = c[i];
+  }
+  return lu_factor(f);
+}
+
+static int is_basic(const int* B, int j) {
+  for (int k = 0; k < NR; ++k) if (B[k] == j) return 1;
+  return 0;
+}
+
+/* max obj'z s.t. [E|I] z = (0,0,0,1), z >= 0, over columns j < ncol; 1 optimal, 0 unbounded, -1 failed */
+/* pivot tolerances relative to the pivot column's largest entry, and the ratio test, per pass */
+static const double PASS_TOL[3] = {1e-9, 1e-7, 1e-7};
+static const int PASS_HARRIS[3] = {0, 0, 1};
+
+static int simplex(const dual* D, int* B, const double* obj, int ncol, int pass) {
+  int harris = PASS_HARRIS[pass];
+  static const double g0[NR] = {0.0, 0.0, 0.0, 1.0};
+  for (int it = 0; it < MAXIT; ++it) {
+    lu4 f;
+    if (!factor_basis(D, B, &f)) return -1;
+    double xb[NR], ob[NR], pi[NR], c[NR], dcol[NR];
+    lu_solve(&f, g0, xb);
+    for (int k = 0; k < NR; ++k) ob[k] = obj[B[k]];
+    lu_solve_t(&f, ob, pi);
+    int e = -1;
+    for (int j = 0; j < ncol && e < 0; ++j) {
+      if (is_basic(B, j)) continue;
+      column(D, j, c);
+      double r = obj[j] - (pi[0] * c[0] + pi[1] * c[1] + pi[2] * c[2] + pi[3] * c[3]);
+      if (r > TOL_R) e = j;
+    }
+    if (e < 0) return 1;
+    column(D, e, c);
+    lu_solve(&f, c, dcol);
+    double dmax = 0.0;
+    for (int k = 0; k < NR; ++k) if (fabs(dcol[k]) > dmax) dmax = fabs(dcol[k]);
+    double tp = PASS_TOL[pass] * (dmax > 1.0 ? dmax : 1.0);
+    int l = -1;
+    if (harris) {
+      /* Harris: the bound theta of the relaxed ratios, then the largest pivot among the rows
+         whose ratio is within it (ties: the smallest basis index) */
+      double theta = 0.0;
+      int any = 0;
+      for (int k = 0; k < NR; ++k) {
+        if (dcol[k] <= tp) continue;
+        double ratio = ((xb[k] > 0.0 ? xb[k] : 0.0) + TOL_H) / dcol[k];
+        if (!any || ratio < theta) theta = ratio;
+        any = 1;
+      }
+      for (int k = 0; k < NR && any; ++k) {
+        if (dcol[k] <= tp) continue;
+        double ratio = (xb[k] > 0.0 ? xb[k] : 0.0) / dcol[k];
+        if (ratio > theta) continue;
+        if (l < 0 || dcol[k] > dcol[l] || (dcol[k] == dcol[l] && B[k] < B[l])) l = k;
+      }
+    } else {
+      /* Bland: the smallest ratio, ties to the smallest basis index */
+      double best = 0.0;
+      for (int k = 0; k < NR; ++k) {
+        if (dcol[k] <= tp) continue;
+        double ratio = (xb[k] > 0.0 ? xb[k] : 0.0) / dcol[k];
+        if (l < 0 || ratio < best || (ratio == best && B[k] < B[l])) { best = ratio; l = k; }
+      }
+    }
+    if (l < 0) return 0;
+    B[l] = e;
+  }
+  return -1;
+}
+
+static int lp_pass(int m, const double* M, const double* W, const double* b, double* x, int pass) {
+  if (m < 4 || m > RICH_LP_MAXROWS) return RICH_LP_FAILED;
+  dual D = {m, M, W};
+  int B[NR] = {m, m + 1, m + 2, m + 3};
+  double obj[RICH_LP_MAXROWS + NR];
+  for (int j = 0; j < m + NR; ++j) obj[j] = j < m ? 0.0 : -1.0;       /* phase 1 */
+  if (simplex(&D, B, obj, m + NR, pass) != 1) return RICH_LP_FAILED;
+  static const double g0[NR] = {0.0, 0.0, 0.0, 1.0};
+  lu4 f;
+  if (!factor_basis(&D, B, &f)) return RICH_LP_FAILED;
+  double xb[NR];
+  lu_solve(&f, g0, xb);
+  double art = 0.0;
+  for (int k = 0; k < NR; ++k) if (B[k] >= m) art += fabs(xb[k]);
+  if (art > 1e-9) return RICH_LP_INFEASIBLE;   /* dual infeasible: the (bounded) primal is infeasible */
+  for (int k = 0; k < NR; ++k) {                /* artificials at zero level leave the basis */
+    if (B[k] < m) continue;
+    int e = -1;
+    double best = 1e-9;
+    for (int j = 0; j < m; ++j) {
+      if (is_basic(B, j)) continue;
+      double c[NR], dcol[NR];
+      column(&D, j, c);
+      lu_solve(&f, c, dcol);
+      if (fabs(dcol[k]) > best) { best = fabs(dcol[k]); e = j; }
+    }
+    if (e < 0) return RICH_LP_FAILED;            /* rank-deficient rows */
+    B[k] = e;
+    if (!factor_basis(&D, B, &f)) return RICH_LP_FAILED;
+  }
+  for (int j = 0; j < m + NR; ++j) obj[j] = j < m ? b[j] : 0.0;        /* phase 2 */
+  int st = simplex(&D, B, obj, m, pass);
+  if (st == 0) return RICH_LP_INFEASIBLE;      /* dual unbounded: primal infeasible */
+  if (st != 1) return RICH_LP_FAILED;
+  if (!factor_basis(&D, B, &f)) return RICH_LP_FAILED;
+  lu_solve(&f, g0, xb);                        /* dual feasibility of the final basis */
+  double ymax = 1.0;
+  for (int k = 0; k < NR; ++k) if (fabs(xb[k]) > ymax) ymax = fabs(xb[k]);
+  for (int k = 0; k < NR; ++k) if (xb[k] < -1e-9 * ymax) return RICH_LP_FAILED;
+  for (int k = 0; k < NR; ++k) {               /* primal: the basis' rows are active */
+    int j = B[k];
+    f.a[k][0] = M[3 * j]; f.a[k][1] = M[3 * j + 1]; f.a[k][2] = M[3 * j + 2]; f.a[k][3] = -W[j];
+  }
+  double r[NR];
+  for (int k = 0; k < NR; ++k) r[k] = b[B[k]];
+  if (!lu_factor(&f)) return RICH_LP_FAILED;
+  lu_solve(&f, r, x);
+  /* check the primal solution: every row holds (round-off aside) */
+  double bmax = 1.0, viol = 0.0;
+  for (int j = 0; j < m; ++j) {
+    if (fabs(b[j]) > bmax) bmax = fabs(b[j]);
+    double v = b[j] - (M[3 * j] * x[0] + M[3 * j + 1] * x[1] + M[3 * j + 2] * x[2] - W[j] * x[3]);
+    if (v > viol) viol = v;
+  }
+  if (!(viol <= 1e-9 * bmax)) return RICH_LP_FAILED;
+  return RICH_LP_OPTIMAL;
+}
+
+int rich_lp4(int m, const double* M, const double* W, const double* b, double* x) {
+  /* strict Bland (no cycling); a numerical failure (singular basis, a final basis that is
+     not primal and dual feasible) retries with a larger pivot tolerance, then Harris' test */
+  int st = RICH_LP_FAILED;
+  for (int pass = 0; pass < 3 && st == RICH_LP_FAILED; ++pass) st = lp_pass(m, M, W, b, x, pass);
+  return st;
+}

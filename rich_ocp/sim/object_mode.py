@@ -1,0 +1,306 @@
+"""Object mode (the paper's assumption that the hand is fast): the per-step LP's fingertip forces
+are applied to the free pen directly.
+
+The pen is a free body; the fingertip forces of :func:`rich_ocp.controller.fused_graph`
+(desired wrench, RICH, the per-step LP) act on it at the contact points fixed in the pen frame,
+as one wrench about its centre of mass (``xfrc_applied``: ``Σ f_i`` and ``Σ (p_i − p_o) × f_i``),
+plus eq. (17)'s tangential paper friction while the tip touches the paper
+(:func:`rich_ocp.sim.env.paper_friction_wrench`). The fingers do not collide; the palm
+contact at ``p_r`` and the paper are real MuJoCo contacts (:mod:`rich_ocp.sim.scene`), so the
+palm's reaction arises by itself and is measured: ``xi_meas = −F_palm·x_o``, the mean over the
+physics steps of the control period that the row's command acts on (contact sensor ``palm``).
+The pen's state is read from ``qpos``/``qvel`` at the start of each control step.
+
+The pen starts on the pose map at the path's first point (the tip on the paper), at rest; the
+contacts are the grasp's (:func:`rich_ocp.sim.inputs.initial_grasp`). For ``sim.settle_s`` the
+controller holds the plan's first point, then the plan runs (row ``k`` at plan time ``t_k``;
+settling rows have ``t < 0`` and are not written to the CSV).
+
+Torques (``tau0..tau11``): with ``sim.object_torques: ik`` (default), ``τ = Jᵀ f`` at an IK
+posture that follows the pen: the fingertip-sphere centres at ``p_i + r_tip e_r``, one damped
+Gauss–Newton step every :data:`IK_EVERY` control steps from the previous posture (joint limits
+clipped), Jacobians from ``mj_jacSite`` on a hand-only model (between updates the last
+Jacobians are used). ``zero`` logs zeros. With ``sim.object_hand`` the scene also holds the
+(non-colliding, gravity-compensated) hand, posed at the IK posture (for renders).
+
+Failures (the run stops at the first; ``summary['status']`` not ``'ok'``): ``dropped`` (tip
+error > ``sim.drop_tip_mm``, or the axis farther than ``sim.drop_axis_mm`` from the pivot, or
+the pen surface more than ``sim.palm_gap_mm`` from the internal link for longer than
+``sim.palm_loss_s``), ``unstable`` (non-finite state or a MuJoCo instability warning).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rich_ocp.sim import env
+from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
+from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
+
+__all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF"]
+
+IK_EVERY = 50
+"""The IK posture (for the logged torques) is updated every this many control steps."""
+
+N_REF = 24   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6)
+
+
+class IKTracker:
+    """Posture whose fingertip-sphere centres follow the contacts (one damped Gauss–Newton
+    step per call), with the Jacobians at that posture."""
+
+    def __init__(self, desc, fingers, q0, lam: float = 1e-3):
+        import mujoco
+
+        from rich_ocp.controller import TipJacobians
+        from rich_ocp.hand import build_spec, joint_qpos_adr
+
+        self.mj = mujoco
+        self.m = build_spec(desc).compile()                    # the hand alone
+        self.d = mujoco.MjData(self.m)
+        self.qadr = joint_qpos_adr(self.m, desc, fingers)
+        self.q = np.asarray(q0, float).reshape(12).copy()
+        self.jac = TipJacobians(self.m, desc, fingers)
+        self.sites = self.jac.sites
+        self.lo = np.array([desc.finger(f).limits[:, 0] for f in fingers]).ravel()
+        self.hi = np.array([desc.finger(f).limits[:, 1] for f in fingers]).ravel()
+        self.r_tip = float(desc.tip_radius)
+        self.lam2 = lam * lam
+        self.residual = 0.0
+        self.residual_max = 0.0
+
+    def _fk(self):
+        self.d.qpos[self.qadr] = self.q
+        self.mj.mj_kinematics(self.m, self.d)
+        self.mj.mj_comPos(self.m, self.d)
+
+    def __call__(self, contacts, p_axis, z, iters: int = 1):
+        targets = env.sphere_centres(contacts, p_axis, z, self.r_tip)
+        for _ in range(iters):
+            self._fk()
+            J = self.jac(self.d)
+            for i in range(3):
+                e = targets[i] - self.d.site_xpos[self.sites[i]]
+                Ji = J[i]
+                dq = Ji.T @ np.linalg.solve(Ji @ Ji.T + self.lam2 * np.eye(3), e)
+                sl = slice(4 * i, 4 * i + 4)
+                self.q[sl] = np.clip(self.q[sl] + dq, self.lo[sl], self.hi[sl])
+        self._fk()
+        J = self.jac(self.d).copy()
+        self.residual = float(np.max(np.linalg.norm(targets - self.d.site_xpos[self.sites], axis=1)))
+        return J
+
+
+def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
+    """The reference table (rows ``k = −n_settle .. N−1``): desired tip position, velocity,
+    acceleration, pen-down, plan time, writing flag, an extra demand added to ``w_d``
+    (``w_extra(t)``, tests) and an external wrench on the pen (``f_ext(t)``, disturbances)."""
+    N = len(plan.t)
+    dt = float(plan.dt)
+    ref = np.zeros((n_settle + N, N_REF))
+    ref[:n_settle, 0:3] = plan.pos[0]
+    ref[:n_settle, 9] = 1.0
+    ref[:n_settle, 10] = (np.arange(n_settle) - n_settle) * dt
+    ref[n_settle:, 0:3] = plan.pos
+    ref[n_settle:, 3:6] = plan.vel
+    ref[n_settle:, 6:9] = plan.acc
+    ref[n_settle:, 9] = plan.pen_down.astype(float)
+    ref[n_settle:, 10] = plan.t
+    ref[n_settle:, 11] = 1.0
+    for col, fn in ((12, w_extra), (18, f_ext)):
+        if fn is not None:
+            ref[n_settle:, col:col + 6] = np.array([fn(t) for t in plan.t]).reshape(N, 6)
+    return ref
+
+
+def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dict]:
+    """The object mode's :class:`Actuation` (and facts for the summary) for ``scene``."""
+    import casadi as ca
+
+    from rich_ocp.controller import fused_graph
+    from rich_ocp.rich import lp_weights
+
+    m = scene.model
+    s = cfg.sim
+    n_sub = int(round(1.0 / (s.control_hz * s.physics_dt)))
+    dw = controller.dw
+    pm = dw.pm
+    pq, pv = scene.pen_qadr, scene.pen_dadr
+    S = Symbols(m, n_state=37, n_ref=N_REF, n_par=9)
+    p_o = S.qpos[pq:pq + 3]
+    R = env.quat_to_mat(ca, S.qpos[pq + 3:pq + 7])
+    v_o = S.qvel[pv:pv + 3]
+    om = R @ S.qvel[pv + 3:pv + 6]                     # free joint: local angular velocity
+    ref = S.ref
+    c_local = ca.reshape(S.par[0:9], 3, 3).T           # rows: contacts in the pen frame
+    g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich, ref[0:3], ref[3:6], ref[6:9],
+                    ref[9], p_o, R, v_o, om, ref[12:18])
+    rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])          # M row-major, then b
+    aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
+                     g["p_r"], g["x_o"], g["s"], p_o)
+    cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
+    # cmd2 from aux
+    a = S.set_aux(aux.numel())
+    f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
+    w_d, xi, tip = a[36:42], a[42], a[43:46]
+    C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
+    p_r, x_o, sgn, po = a[55:58], a[58:61], a[61], a[62:65]
+    failed = S.code >= 2.5
+    f = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    dmargin = ca.if_else(failed, np.nan, S.lp[3])
+    F = [f[3 * i:3 * i + 3] for i in range(3)]
+    Ftot = F[0] + F[1] + F[2]
+    Mtot = sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3))
+    touching = S.state[0]
+    if s.paper_friction == "model":
+        fr = env.paper_friction_wrench(ca, po, v_o, om, tip, scene.paper_normal, cfg.paper.c0, cfg.paper.cv,
+                                       cfg.paper.eps_v, touching)
+    else:
+        fr = ca.SX.zeros(6)
+    xfrc = ca.vertcat(Ftot, Mtot) + fr + ref[18:24]
+    J = [ca.reshape(S.state[1 + 12 * i:13 + 12 * i], 4, 3).T for i in range(3)]   # (3, 4) row-major
+    tau = ca.vertcat(*[J[i].T @ F[i] for i in range(3)])
+    z = R[:, 2]
+    link_c = np.asarray(inputs.reg.internal_link_center, float)
+    lc = ca.DM(link_c) - po
+    lp_ = lc - ca.dot(lc, z) * z
+    dist_c = ca.norm_2(lp_)
+    piv = pm.pivot
+    if piv.radius == 0.0:
+        ax = ca.DM(piv.center) - po
+        ax = ax - ca.dot(ax, z) * z
+        axis_err = ca.norm_2(ax)
+    else:
+        axis_err = ca.fabs(dist_c - piv.radius)
+    gap = dist_c - float(inputs.reg.internal_link_radius) - float(inputs.reg.pen_radius)
+    fn = ca.vertcat(*[ca.norm_2(Fi) for Fi in F])
+    row = row_vector("object", {
+        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9],
+        "p1x": ca.vertcat(*C), "com_x": po, "wd0": w_d, "xi_pred": xi, "f1x": f, "f1": fn,
+        "d": dmargin, "lp_status": S.code, "tau0": tau, "pr_x": p_r, "xo_x": x_o,
+        "writing": ref[11], "rich_active": sgn > 0, "clipped": ca.SX(0), "flags": ca.SX(0),
+        "axis_err": axis_err, "palm_gap": gap,
+    })
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.SX.zeros(1), xfrc, S.state, row])
+    # post: the palm's reaction over the control period, the paper contact for the next step
+    st, acc, r = ca.SX.sym("state", 37), ca.SX.sym("acc", 6), ca.SX.sym("row", row.numel())
+    from rich_ocp.sim.schema import log_columns
+
+    cols = log_columns("object")
+    ix = cols.index("xo_x")
+    xo = r[ix:ix + 3]
+    xi_meas = -ca.dot(acc[0:3] / n_sub, xo)
+    r2 = ca.vertcat(r[:cols.index("xi_meas")], xi_meas, r[cols.index("xi_meas") + 1:])
+    touch = ca.dot(acc[3:6], ca.DM(scene.paper_normal)) > 0
+    post = ca.Function("rich_post", [st, acc, r], [ca.vertcat(touch, st[1:]), r2])
+    pa, _ = scene.sensor("palm")
+    pp, _ = scene.sensor("paper")
+    state0 = np.zeros(37)
+    state0[0] = 1.0                                    # the tip starts on the paper
+    act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
+                    state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
+                    pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2], np.int32),
+                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel())
+    return act, {"n_sub": n_sub}
+
+
+def monitors(cfg) -> list[Monitor]:
+    """Object mode's failure criteria, in order of priority within a step."""
+    s = cfg.sim
+    dt = 1.0 / s.control_hz
+    return [
+        UnstableMonitor(),
+        TipDropMonitor(s.drop_tip_mm, "sim.drop_tip_mm"),
+        ThresholdRunMonitor(lambda log, sl: log["axis_err"][sl] * 1e3, s.drop_axis_mm, 0, "dropped",
+                            lambda v, n: f"pen axis {v:.2f} mm from the pivot (> {s.drop_axis_mm} mm)"),
+        ThresholdRunMonitor(lambda log, sl: log["palm_gap"][sl] * 1e3, s.palm_gap_mm,
+                            int(np.floor(s.palm_loss_s / dt + 1e-9)), "dropped",
+                            lambda v, n: f"palm contact lost for {n * dt:.3f} s (> {s.palm_loss_s} s)"),
+    ]
+
+
+def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
+             record: bool = False, scene=None):
+    """Object mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
+
+    ``lp`` overrides ``sim.lp``; ``w_extra(t) -> (6,)`` adds a wrench to ``w_d`` before RICH and
+    the LP (a demand the controller does not know the cause of, tests); ``f_ext(t) -> (6,)``
+    applies an external wrench to the pen (a disturbance). ``record`` keeps the applied
+    controls for :meth:`stepper.replay_physics` (benchmarks)."""
+    import mujoco
+
+    from rich_ocp.controller import Controller
+    from rich_ocp.sim import loop, scene as S
+    from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
+
+    s = cfg.sim
+    plan, reg, grasp = inputs.plan, inputs.reg, inputs.grasp
+    dt = 1.0 / s.control_hz
+    if abs(plan.dt - dt) > 1e-12:
+        raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
+    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "object")
+    m = sc.model
+    d = mujoco.MjData(m)
+    inertia = m.body_inertia[sc.pen_body].copy()
+    ctrl = Controller.from_registration(reg, grasp.contacts, cfg, rich_on=rich, inertia=inertia)
+    pm = ctrl.pm
+    act, info = build(sc, inputs, cfg, rich=rich, controller=ctrl)
+    n_settle = int(round(s.settle_s / dt))
+    act.par = ctrl.c_local.reshape(-1).copy()
+    act.ref = reference(plan, n_settle, w_extra, f_ext)
+    act.k0 = -n_settle
+    mujoco.mj_forward(m, d)
+    R0 = d.xmat[sc.pen_body].reshape(3, 3).copy()
+    if np.abs(R0 - pm.pen.R0).max() > 1e-9:
+        raise RuntimeError("sim: MuJoCo's registered pen orientation differs from the pose map's R0")
+    R_start, p_start, quat = env.start_pose(pm, plan.pos[0])
+    d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = p_start
+    d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
+    ik = None
+    if s.object_torques == "ik":
+        q0, _ = env.grasp_posture(inputs.desc, reg.fingers, grasp.contacts, reg.pen_com, reg.z_o, grasp.q,
+                                  tol=np.inf)
+        ik = IKTracker(inputs.desc, reg.fingers, q0)
+        ik(p_start + ctrl.c_local @ R_start.T, p_start, R_start[:, 2], iters=50)
+        if sc.qadr.size:
+            d.qpos[sc.qadr] = ik.q
+        c_local = ctrl.c_local.copy()
+        pq = sc.pen_qadr
+
+        def hook(k, data, state):
+            R9 = np.empty(9)
+            mujoco.mju_quat2Mat(R9, data.qpos[pq + 3:pq + 7])
+            Rk = R9.reshape(3, 3)
+            po = data.qpos[pq:pq + 3].copy()
+            J = ik(po + c_local @ Rk.T, po, Rk[:, 2])
+            ik.residual_max = max(ik.residual_max, ik.residual)
+            state[1:37] = J.reshape(-1)
+            if sc.qadr.size:
+                data.qpos[sc.qadr] = ik.q
+                data.qvel[sc.dadr] = 0.0
+
+        act.hook, act.hook_every = hook, IK_EVERY
+    mujoco.mj_forward(m, d)
+    res, log, stepper = loop.execute(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp,
+                                     frames_hz=50.0, control_hz=s.control_hz, progress=progress, record=record)
+    writing = slice(n_settle, res.n_rows)
+    df = to_frame(log[writing], "object")
+    k_done = max(0, res.n_rows - n_settle)
+    summary = summarize(df, log["rich_active"][writing] > 0.5, log["ctrl_us"][writing])
+    sim_time = res.n_rows * dt
+    summary.update({
+        "status": res.status, "status_code": STATUS_CODES[res.status], "failure_reason": res.reason,
+        "mode": "object", "variant": "rich" if rich else "norich", "path": plan.name,
+        "steps_planned": int(len(plan.t)), "steps_done": int(k_done), "plan_duration_s": float(plan.duration),
+        "settle_s": float(n_settle * dt), "wall_time_s": res.wall_s,
+        "real_time_factor": sim_time / res.wall_s if res.wall_s > 0 else float("nan"),
+        "cpu_time_s": res.cpu_s, "real_time_factor_cpu": sim_time / res.cpu_s if res.cpu_s > 0 else float("nan"),
+        "simulated_time_s": sim_time,
+        "slip_events": 0, "slip_note": "object mode: no fingertip contacts, slip not applicable",
+        "drop_events": int(res.status == "dropped"),
+        "ik_residual_max_mm": ik.residual_max * 1e3 if ik is not None else None,
+        "torques": s.object_torques, "lp_path": lp or s.lp, "stepper": "native" if stepper.native else "python",
+        "paper_friction": s.paper_friction, "palm_friction": bool(s.palm_friction),
+        "pivot": cfg.wrench.pivot, "wrench_model": cfg.wrench.model, "contacts_source": grasp.source,
+    })
+    return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, stepper, sc)

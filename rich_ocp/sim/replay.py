@@ -1,0 +1,190 @@
+"""Replay of an optimised trajectory in hand mode: the third actuation of the stepping loop.
+
+The scene is hand mode's (:func:`rich_ocp.sim.scene.build_scene`): the pen is a free body held
+only by real MuJoCo contacts, with the same armature, damping, contact parameters and time
+steps as ``rich-ocp simulate --mode hand``. The trajectory comes as plain arrays
+(:class:`Trajectory`; the OCP stage builds it from its solution, this package imports nothing
+from the OCP): joint angles and velocities and the feed-forward torques on a time grid, the
+fingertip forces the optimum expects (logged as the commanded forces).
+
+Law (``law="pd"``): the feed-forward torques plus a joint PD (``kp``, ``kd``) towards the
+trajectory's joints, clipped to the actuator range; the ring finger is curled by hand mode's
+PD; eq. (17)'s tangential friction at the tip while it touches the paper (hand mode's
+frictionless paper). No object-level feedback and no force controller: the pen is driven only
+by what the torques do through the contacts. Initial state: the trajectory's first joint state,
+the pen on the pose map at the plan's first point; for ``settle_s`` the first sample's torques
+and the PD towards its posture hold the pen while the contacts establish (rows with ``t < 0``),
+then the trajectory runs.
+
+Failures: ``dropped`` (tip error above ``sim.hand.drop_mm``, or fewer than two fingertips on
+the pen for more than ten control steps of the trajectory), ``unstable``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rich_ocp.sim import env
+from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
+from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
+
+__all__ = ["Trajectory", "replay", "N_REF"]
+
+N_REF = 57   # p, v, a, pen_down, t, writing (12), q_ref, dq_ref, tau_ff (12 each), f_ref (9)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A trajectory to replay: ``t`` (K,) [s] from 0; ``q``, ``dq`` (K, 12) the writing joints
+    (registration finger order, chain order), linearly interpolated between samples; ``tau``
+    (K, 12) feed-forward torques, held from a sample to the next (zero-order hold); ``f`` (K, 9)
+    the fingertip forces on the pen it expects (optional, logged)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    f: np.ndarray | None = None
+
+
+def reference(traj: Trajectory, plan, n_settle: int, dt: float) -> np.ndarray:
+    """Rows ``k = −n_settle .. K−1`` at the control period over the trajectory's span."""
+    T = float(traj.t[-1])
+    n = int(np.floor(T / dt + 1e-9)) + 1
+    t = np.arange(n) * dt
+    ref = np.zeros((n_settle + n, N_REF))
+    ref[:n_settle, 0:3] = plan.pos[0]
+    ref[:n_settle, 9] = float(plan.pen_down[0])
+    ref[:n_settle, 10] = (np.arange(n_settle) - n_settle) * dt
+    ref[:n_settle, 12:24] = traj.q[0]
+    ref[:n_settle, 36:48] = traj.tau[0]
+    w = slice(n_settle, None)
+    ref[w, 0:3] = np.column_stack([np.interp(t, plan.t, plan.pos[:, i]) for i in range(3)])
+    ref[w, 3:6] = np.column_stack([np.interp(t, plan.t, plan.vel[:, i]) for i in range(3)])
+    ref[w, 6:9] = np.column_stack([np.interp(t, plan.t, plan.acc[:, i]) for i in range(3)])
+    ref[w, 9] = plan.pen_down[np.minimum(np.round(t / plan.dt).astype(int), len(plan.t) - 1)].astype(float)
+    ref[w, 10] = t
+    ref[w, 11] = 1.0
+    ref[w, 12:24] = np.column_stack([np.interp(t, traj.t, traj.q[:, j]) for j in range(12)])
+    ref[w, 24:36] = np.column_stack([np.interp(t, traj.t, traj.dq[:, j]) for j in range(12)])
+    k = np.clip(np.searchsorted(traj.t, t + 1e-9, side="right") - 1, 0, len(traj.t) - 1)
+    ref[w, 36:48] = traj.tau[k]
+    if traj.f is not None:
+        ref[:n_settle, 48:57] = traj.f[0]
+        ref[w, 48:57] = traj.f[k]
+    return ref
+
+
+def build(scene, inputs, cfg, pm, *, kp: float, kd: float) -> tuple[Actuation, int]:
+    import casadi as ca
+
+    m = scene.model
+    s, hc = cfg.sim, cfg.sim.hand
+    dt = 1.0 / s.control_hz
+    l_c = pm.pen.l_c
+    n_paper = scene.paper_normal
+    S = Symbols(m, n_state=1, n_ref=N_REF, n_par=1)
+    ref, sens = S.ref, S.sens
+
+    def sv(name, off, n):
+        a, _ = scene.sensor(name)
+        return sens[a + off:a + off + n]
+
+    x = sv("pen_pos", 0, 3)
+    R = env.quat_to_mat(ca, sv("pen_quat", 0, 4))
+    tip = x - l_c * R[:, 2]
+    pts, fm, have = [], [], []
+    for i in range(3):
+        found = sv(f"tip{i}", 0, 1) > 0
+        have.append(found)
+        pts.append(ca.if_else(found, sv(f"tip{i}", 7, 3), ca.DM(np.full(3, np.nan))))
+        fm.append(ca.if_else(found, sv(f"tip{i}", 1, 3), ca.SX.zeros(3)))
+    link_n = ca.SX(0)
+    for name in scene.link_sensors:
+        link_n = ca.fmax(link_n, ca.if_else(sv(name, 0, 1) > 0, sv(name, 1, 1), 0))
+    q = S.qpos[scene.qadr.tolist()]
+    dq = S.qvel[scene.dadr.tolist()]
+    tau_ff = ref[36:48]
+    tau_fb = kp * (ref[12:24] - q) + kd * (ref[24:36] - dq)
+    tau = tau_ff + tau_fb
+    lim = float(scene.tau_limit)
+    tau_c = ca.fmin(ca.fmax(tau, -lim), lim)
+    ring = env.ring_hold(S.bias[scene.ring_dadr.tolist()], S.qpos[scene.ring_qadr.tolist()],
+                         S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
+    ring = ca.fmin(ca.fmax(ring, -lim), lim)
+    pv = scene.pen_dadr
+    paper_fn = ca.dot(sv("paper", 0, 3), ca.DM(n_paper))
+    if s.paper_friction == "model":
+        xfrc = env.paper_friction_wrench(ca, x, S.qvel[pv:pv + 3], R @ S.qvel[pv + 3:pv + 6], tip, n_paper,
+                                         cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v, paper_fn > 0)
+    else:
+        xfrc = ca.SX.zeros(6)
+    f = ref[48:57]
+    row = row_vector("replay", {
+        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9], "p1x": ca.vertcat(*pts),
+        "com_x": x, "f1x": f, "f1": ca.vertcat(*[ca.norm_2(f[3 * i:3 * i + 3]) for i in range(3)]),
+        "fm1x": ca.vertcat(*fm), "fm1": ca.vertcat(*[ca.norm_2(v) for v in fm]), "tau0": tau_c,
+        "n_contacts": ca.sum1(ca.vertcat(*have)), "link_force": link_n, "tau_ff_norm": ca.norm_2(tau_ff),
+        "tau_fb_norm": ca.norm_2(tau_fb), "writing": ref[11], "rich_active": ca.SX(0),
+        "clipped": ca.mmax(ca.fabs(tau_c - tau)) > 0, "flags": ca.SX(0), "lp_status": ca.SX(0),
+    })
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.vertcat(tau_c, ring), xfrc, S.state, row])
+    act = Actuation(name="replay", mode="replay", cmd2=cmd2, state0=np.zeros(1), par=np.zeros(1),
+                    ref=np.zeros((0, N_REF)), k0=0, act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32),
+                    pen_body=scene.pen_body)
+    return act, int(round(dt / s.physics_dt))
+
+
+def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float) -> dict:
+    """Replay ``traj`` in hand mode (see the module docstring). Returns a summary dict; its
+    ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
+    import mujoco
+
+    from rich_ocp.sim import loop, scene as S
+    from rich_ocp.sim.schema import to_frame
+    from rich_ocp.wrench import PenModel, Pivot, PoseMap
+
+    s, hc = cfg.sim, cfg.sim.hand
+    dt = 1.0 / s.control_hz
+    sc = S.build_scene(desc, reg, cfg, "hand")
+    m = sc.model
+    d = mujoco.MjData(m)
+    pm = PoseMap(PenModel.from_registration(reg), Pivot.from_registration(reg, cfg.wrench.pivot), cfg.wrench.model)
+    d.qpos[sc.qadr] = traj.q[0]
+    d.qvel[sc.dadr] = traj.dq[0]
+    d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
+    _, com0, quat = env.start_pose(pm, plan.pos[0])
+    d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
+    d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
+    mujoco.mj_forward(m, d)
+    act, n_sub = build(sc, None, cfg, pm, kp=kp, kd=kd)
+    n_settle = int(round(settle_s / dt))
+    act.ref = reference(traj, plan, n_settle, dt)
+    act.k0 = -n_settle
+    mons = [UnstableMonitor(), TipDropMonitor(hc.drop_mm, "drop_mm"),
+            ThresholdRunMonitor(lambda log, sl: 2.0 - log["n_contacts"][sl], 0.5, 10, "dropped",
+                                lambda v, n: "fewer than 2 fingertips on the pen", only_writing=True)]
+    res, log, stepper = loop.execute(sc, d, act, mons, n_sub=n_sub, lp="simplex", frames_hz=0.0,
+                                     control_hz=s.control_hz)
+    wl = log[n_settle:res.n_rows]
+    df = to_frame(wl, "replay")
+    tip = df[["tip_x", "tip_y", "tip_z"]].to_numpy()
+    des = df[["tip_des_x", "tip_des_y", "tip_des_z"]].to_numpy()
+    e = np.linalg.norm(tip - des, axis=1) * 1e3
+    dn = df["pen_down"].to_numpy(bool)
+    n_planned = act.n_steps - n_settle
+    return {
+        "status": res.status, "failure_reason": res.reason, "held": bool(res.status == "ok"),
+        "completed": bool(res.status == "ok" and len(df) == n_planned),
+        "steps": int(len(df)), "steps_planned": int(n_planned), "control_dt_s": dt,
+        "rms_tip_error_mm": float(np.sqrt(np.mean(e[dn] ** 2))) if dn.any() else float("nan"),
+        "max_tip_error_mm": float(e[dn].max()) if dn.any() else float("nan"),
+        "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
+        "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
+        "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)), "kp": float(kp), "kd": float(kd),
+        "settle_s": n_settle * dt, "wall_time_s": res.wall_s, "stepper": "native" if stepper.native else "python",
+        "_trace": {"t": df["t"].to_numpy(), "tip": tip, "tip_des": des, "n_touch": df["n_contacts"].to_numpy()},
+        "_rows": df,
+    }
