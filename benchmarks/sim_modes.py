@@ -1,22 +1,25 @@
-"""Real-time factor of the writing simulation's object and hand modes, from one run, on one core.
+"""Speed of the writing simulation's modes as ratios to their own physics, measured in one run.
 
-The process is pinned to one CPU (``os.sched_setaffinity``) and BLAS/OpenMP threads are
-limited to one before numpy is imported. Both modes simulate the same path (RICH variant,
-the grasp optimum of ``results/grasp/summary.json`` when present), alternately, ``--repeat``
-times each; the medians are printed. The machines are shared and noisy, so every figure is
-given per wall second and per CPU second of this process (``time.process_time``), and
-against baselines measured in the same run (the physics alone).
+For each mode (object, hand) the same path is simulated (RICH variant, the grasp optimum of
+``results/grasp/summary.json`` when present) ``--repeat`` times; each run records the controls
+it applied (``ctrl`` and the pen's ``xfrc_applied`` per control step). The baseline is the
+same scene stepped from the same initial state through the same steps with those recorded
+controls and no control law at all (``stepper.replay_physics``, one native call per control
+step like the run itself): MuJoCo is deterministic, so it follows the same trajectory with
+the same contacts. Reported per mode (medians over the repeats, CPU time of this process):
 
-Printed:
-* object mode and hand mode: real-time factor (wall, CPU), status;
-* hand mode: CPU µs per control step by phase (contact reading, controller = wrench + RICH
-  + LP, IK + torques, physics, logging + failure checks);
-* baselines: the real-time factor of hand mode's own physics phase (its mj_step calls, the
-  floor no controller can beat) and of the idle hand scene's mj_step; object / hand ratio.
+* ``rtf_cpu``: simulated time / CPU time of the run's loop;
+* ``physics_only_rtf_cpu``: the same for the physics-only replay;
+* ``ratio`` = rtf_cpu / physics_only_rtf_cpu (target >= 0.5 for both modes);
+* the run's own time split per control step (controller: desired wrench + RICH + LP;
+  command: the whole law; physics), wall µs timed inside the compiled step.
 
-Targets (issue 4): object mode >= 5x, hand mode >= 1x real time on one core.
+``controller_to_physics`` = the hand run's controller step (median, timed inside the step) /
+the hand scene's physics of one control period (physics-only replay, CPU) — target <= 0.25;
+``controller_to_physics_python_call`` is the same with the controller called from Python
+(ctypes included). The process is pinned to one CPU and BLAS/OpenMP threads limited to one.
 
-    uv run python benchmarks/sim_modes.py [--path triangle] [--repeat 3] [--config FILE ...]
+    uv run python benchmarks/sim_modes.py [--path triangle] [--repeat 3] [--json FILE] [--config FILE ...]
 """
 
 from __future__ import annotations
@@ -46,24 +49,36 @@ def _pin_one_core() -> str:
         return f"not pinned ({exc})"
 
 
-def _bare_physics(desc, reg, cfg, hc, seconds: float = 1.0) -> float:
-    """CPU real-time factor of the hand scene's physics alone (grasp posture, zero controls)."""
+def physics_only(run) -> float:
+    """CPU real-time factor of the run's physics alone: its scene, its initial state, its
+    recorded controls, the same steps."""
     import mujoco
-    import numpy as np
 
-    from rich_ocp.registration import Registration
-    from rich_ocp import sim_hand
-
-    sc = sim_hand.HandScene(desc, reg, -cfg.paper.gravity * np.asarray(reg.paper_normal, float),
-                            cfg.friction.mu, hc)
-    d = mujoco.MjData(sc.model)
-    d.qpos[sc.qadr] = np.asarray(reg.nominal_q, float).ravel()
-    mujoco.mj_forward(sc.model, d)
-    n = int(round(seconds / hc.physics_dt))
+    st = run.stepper
+    m = run.scene.model
+    mujoco.mj_copyData(st.data, m, st.data0)
+    k0 = st.act.k0
+    n = len(run.log)
+    replay = st.replay_physics
     c0 = time.process_time()
-    for _ in range(n):
-        mujoco.mj_step(sc.model, d)
-    return seconds / (time.process_time() - c0)
+    for i in range(n):
+        replay(k0 + i)
+    cpu = time.process_time() - c0
+    dt = float(run.log["t"][1] - run.log["t"][0]) if n > 1 else 1e-3
+    return n * dt / cpu
+
+
+def controller_call_us(run, n: int = 3000) -> float:
+    """Median µs of the controller (cmd1 + LP) called from Python on the run's final state."""
+    st = run.stepper
+    k0 = st.act.k0
+    ks = [k0 + (i % len(run.log)) for i in range(n)]
+    out = []
+    for k in ks:
+        t0 = time.perf_counter()
+        st.controller(k)
+        out.append((time.perf_counter() - t0) * 1e6)
+    return statistics.median(out)
 
 
 def main(argv=None) -> int:
@@ -72,51 +87,56 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], help="override key=value (YAML value), repeatable")
     ap.add_argument("--path", default="triangle", help="name of a paths: entry (default: triangle)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per mode (default: 3)")
+    ap.add_argument("--json", type=Path, default=None, help="write the figures to this JSON file")
     args = ap.parse_args(argv)
     pin = _pin_one_core()
 
     from rich_ocp import config as C
-    from rich_ocp import sim, sim_hand
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp import sim
+    from rich_ocp.sim.inputs import load_inputs
 
     files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
-    cfg = C.load_config(files, args.set) if hasattr(C, "load_config") else C.from_dict(C.merged_dict(files))
     os.chdir(ROOT)
-    reg = Registration.load(ROOT / "results" / "workspace" / "registration.json")
+    cfg = C.load_config(files, list(args.set) + ["sim.hand.record_hz=0"])
     gfile = ROOT / "results" / "grasp" / "summary.json"
-    grasp = json.loads(gfile.read_text()) if gfile.exists() else None
-    desc = load_hand_description(ROOT / cfg.hand.description)
-    plan = sim.make_plan(cfg, reg, args.path, ROOT)
-    hc = sim_hand.config_from(cfg, record_hz=0.0)
-    print(f"sim_modes: path {args.path} ({plan.t[-1]:.2f} s), {pin}, grasp "
-          f"{'optimum' if grasp else 'nominal (no results/grasp/summary.json)'}, {args.repeat} runs per mode")
-
-    res = {"object": [], "hand": []}
-    split = []
-    for _ in range(args.repeat):
-        so = sim.simulate_object(desc, reg, plan, cfg, rich=True, grasp=grasp).summary
-        res["object"].append((so["real_time_factor"], so["real_time_factor_cpu"], so["status"]))
-        sh = sim_hand.simulate_hand(desc, reg, plan, cfg, rich=True, grasp=grasp, hc=hc).summary
-        res["hand"].append((sh["real_time_factor"], sh["real_time_factor_cpu"], sh["status"]))
-        split.append(sh["time_split_us"])
-    bare = _bare_physics(desc, reg, cfg, hc)
-    med = {}
-    for mode, rows in res.items():
-        wall = statistics.median(r[0] for r in rows)
-        cpu = statistics.median(r[1] for r in rows)
-        med[mode] = cpu
-        target = 5.0 if mode == "object" else 1.0
-        print(f"{mode:6s} mode: real-time factor {wall:6.2f} (wall)  {cpu:6.2f} (CPU)  target >= {target:g}x "
-              f"{'met' if cpu >= target else 'NOT met'} (CPU); status {', '.join(sorted({r[2] for r in rows}))}")
-    keys = split[0].keys()
-    parts = {k: statistics.median(s[k] for s in split) for k in keys}
-    total = sum(parts.values())
-    print("hand mode, CPU µs per control step: " + ", ".join(f"{k} {v:.0f}" for k, v in parts.items())
-          + f", total {total:.0f}")
-    phys = 1e6 * hc.control_dt / parts["physics"]
-    print(f"baselines (same run, CPU): hand mode's own physics phase alone {phys:.2f}x real time (hand mode "
-          f"reaches {med['hand'] / phys:.2f} of it); the idle hand scene's mj_step {bare:.2f}x; "
-          f"object / hand = {med['object'] / med['hand']:.2f}")
+    inputs = load_inputs(cfg, ROOT / "results" / "workspace" / "registration.json",
+                         gfile if gfile.exists() else None, args.path, ROOT)
+    print(f"sim_modes: path {args.path} ({inputs.plan.t[-1]:.2f} s), {pin}, grasp {inputs.grasp.source}, "
+          f"{args.repeat} runs per mode")
+    out: dict = {"path": args.path, "repeat": args.repeat, "pinning": pin, "grasp": inputs.grasp.source}
+    for mode in ("object", "hand"):
+        rows = []
+        for _ in range(args.repeat):
+            run = sim.simulate(inputs, cfg, mode=mode, rich=True, record=True)
+            s = run.summary
+            po = physics_only(run)
+            log = run.log
+            rows.append({"rtf_cpu": s["real_time_factor_cpu"], "rtf_wall": s["real_time_factor"],
+                         "physics_only_rtf_cpu": po, "status": s["status"], "stepper": s["stepper"],
+                         "controller_us": float(statistics.median(log["ctrl_us"])),
+                         "command_us": float(statistics.median(log["cmd_us"])),
+                         "physics_us": float(statistics.median(log["phys_us"])),
+                         "controller_call_us": controller_call_us(run)})
+        med = {k: statistics.median(r[k] for r in rows) for k in rows[0] if k not in ("status", "stepper")}
+        med["ratio"] = med["rtf_cpu"] / med["physics_only_rtf_cpu"]
+        med["status"] = sorted({r["status"] for r in rows})
+        med["stepper"] = sorted({r["stepper"] for r in rows})
+        med["runs"] = rows
+        out[mode] = med
+        print(f"{mode:6s}: rtf_cpu {med['rtf_cpu']:6.2f}, physics-only {med['physics_only_rtf_cpu']:6.2f}, "
+              f"ratio {med['ratio']:.2f} (target >= 0.5); per step: controller {med['controller_us']:.1f} µs, "
+              f"command {med['command_us']:.1f} µs, physics {med['physics_us']:.1f} µs; status {med['status']}")
+    h = out["hand"]
+    phys_step_us = 1e6 / (h["physics_only_rtf_cpu"] * cfg.sim.control_hz)
+    out["hand_physics_per_control_period_us"] = phys_step_us
+    out["controller_to_physics"] = h["controller_us"] / phys_step_us
+    out["controller_to_physics_python_call"] = h["controller_call_us"] / phys_step_us
+    print(f"controller_to_physics {out['controller_to_physics']:.3f} (target <= 0.25): controller "
+          f"{h['controller_us']:.1f} µs vs the hand scene's physics {phys_step_us:.1f} µs per control period; "
+          f"called from Python {h['controller_call_us']:.1f} µs ({out['controller_to_physics_python_call']:.3f})")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.json}")
     return 0
 
 

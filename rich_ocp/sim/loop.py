@@ -110,7 +110,7 @@ class LoopResult:
 
 
 def run(stepper, data, log: np.ndarray, *, k0: int, n_steps: int, monitors: Sequence[Monitor] = (),
-        check_every: int = 10, frames_every: int = 0, progress: Callable[[int], None] | None = None,
+        check_every: int = 100, frames_every: int = 0, progress: Callable[[int], None] | None = None,
         hook: Callable[[int, Any, np.ndarray], None] | None = None, hook_every: int = 0) -> LoopResult:
     """Step ``k = k0 .. k0 + n_steps − 1`` (see the module docstring)."""
     frames_t: list[float] = []
@@ -166,18 +166,25 @@ class SimRun:
     log: np.ndarray | None = None
     stepper: Any = None
     scene: Any = None
+    data0: Any = None        # the MjData at the first step (benchmarks replay the physics from it)
 
 
 def execute(scene, data, act, monitors: Sequence[Monitor], *, n_sub: int, lp: str, frames_hz: float,
-            control_hz: float, progress=None, record: bool = False, check_every: int = 10):
+            control_hz: float, progress=None, record: bool = False, check_every: int = 100):
     """Run actuation ``act`` on ``scene`` from ``data``'s state: returns ``(LoopResult, log,
-    stepper)`` with the log cut at the last row logged."""
+    stepper)`` with the log cut at the last row logged. ``record`` keeps the applied controls
+    and a copy of the initial state (``stepper.data0``) for the physics-only baseline."""
     from rich_ocp.sim.actuation import make_stepper
     from rich_ocp.sim.schema import log_dtype
+
+    import mujoco
 
     log = np.zeros(act.n_steps, dtype=log_dtype(act.mode))
     log.view(np.float64)[:] = np.nan
     stepper = make_stepper(scene.model, data, act, log, n_sub, lp=lp, record=record)
+    stepper.data0 = mujoco.MjData(scene.model) if record else None
+    if record:
+        mujoco.mj_copyData(stepper.data0, scene.model, data)
     every = max(1, int(round(control_hz / frames_hz))) if frames_hz > 0 else 0
     res = run(stepper, data, log, k0=act.k0, n_steps=act.n_steps, monitors=monitors, check_every=check_every,
               frames_every=every, progress=progress, hook=act.hook, hook_every=act.hook_every)

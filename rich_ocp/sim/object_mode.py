@@ -19,8 +19,9 @@ settling rows have ``t < 0`` and are not written to the CSV).
 Torques (``tau0..tau11``): with ``sim.object_torques: ik`` (default), ``τ = Jᵀ f`` at an IK
 posture that follows the pen: the fingertip-sphere centres at ``p_i + r_tip e_r``, one damped
 Gauss–Newton step every :data:`IK_EVERY` control steps from the previous posture (joint limits
-clipped), Jacobians from ``mj_jacSite`` on a hand-only model (between updates the last
-Jacobians are used). ``zero`` logs zeros. With ``sim.object_hand`` the scene also holds the
+clipped), inside the compiled law, fingertip Jacobians of :class:`rich_ocp.hand.HandKinematics`
+(equal to MuJoCo's ``mj_jacSite`` to 1e-16; between updates the last Jacobians are used); the
+start posture is :class:`IKTracker`'s (50 steps, MuJoCo). ``zero`` logs zeros. With ``sim.object_hand`` the scene also holds the
 (non-colliding, gravity-compensated) hand, posed at the IK posture (for renders).
 
 Failures (the run stops at the first; ``summary['status']`` not ``'ok'``): ``dropped`` (tip
@@ -42,7 +43,8 @@ __all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF"]
 IK_EVERY = 50
 """The IK posture (for the logged torques) is updated every this many control steps."""
 
-N_REF = 24   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6)
+N_REF = 25   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag
+N_STATE = 49  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4)
 
 
 class IKTracker:
@@ -94,7 +96,8 @@ class IKTracker:
 def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
     """The reference table (rows ``k = −n_settle .. N−1``): desired tip position, velocity,
     acceleration, pen-down, plan time, writing flag, an extra demand added to ``w_d``
-    (``w_extra(t)``, tests) and an external wrench on the pen (``f_ext(t)``, disturbances)."""
+    (``w_extra(t)``, tests), an external wrench on the pen (``f_ext(t)``, disturbances) and
+    the IK posture's update flag (every :data:`IK_EVERY` steps from the first)."""
     N = len(plan.t)
     dt = float(plan.dt)
     ref = np.zeros((n_settle + N, N_REF))
@@ -110,6 +113,7 @@ def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
     for col, fn in ((12, w_extra), (18, f_ext)):
         if fn is not None:
             ref[n_settle:, col:col + 6] = np.array([fn(t) for t in plan.t]).reshape(N, 6)
+    ref[::IK_EVERY, 24] = 1.0                          # the IK posture is updated on these steps
     return ref
 
 
@@ -126,7 +130,14 @@ def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dic
     dw = controller.dw
     pm = dw.pm
     pq, pv = scene.pen_qadr, scene.pen_dadr
-    S = Symbols(m, n_state=37, n_ref=N_REF, n_par=9)
+    S = Symbols(m, n_state=N_STATE, n_ref=N_REF, n_par=9)
+    from rich_ocp.hand import HandKinematics
+
+    kin = HandKinematics(inputs.desc)
+    kin_r_tip = float(inputs.desc.tip_radius)
+    fdesc = [inputs.desc.finger(f) for f in inputs.reg.fingers]
+    lim_lo = np.concatenate([fd.limits[:, 0] for fd in fdesc])
+    lim_hi = np.concatenate([fd.limits[:, 1] for fd in fdesc])
     p_o = S.qpos[pq:pq + 3]
     R = env.quat_to_mat(ca, S.qpos[pq + 3:pq + 7])
     v_o = S.qvel[pv:pv + 3]
@@ -158,8 +169,33 @@ def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dic
     else:
         fr = ca.SX.zeros(6)
     xfrc = ca.vertcat(Ftot, Mtot) + fr + ref[18:24]
-    J = [ca.reshape(S.state[1 + 12 * i:13 + 12 * i], 4, 3).T for i in range(3)]   # (3, 4) row-major
+    # the IK posture for the logged torques: one damped Gauss-Newton step on the update steps
+    # (the fingertip-sphere centres at p_i + r_tip e_r), Jacobians at that posture
+    q_ik = S.state[1:13]
+    J_old = [ca.reshape(S.state[13 + 12 * i:25 + 12 * i], 4, 3).T for i in range(3)]     # (3, 4)
+    upd = ref[24]
+    q_new, J_new, res = [], [], ca.SX(0)
+    zax = R[:, 2]
+    for i, fg in enumerate(inputs.reg.fingers):
+        v = C[i] - po
+        v = v - ca.dot(v, zax) * zax
+        target = C[i] + kin_r_tip * v / ca.norm_2(v)
+        qi = q_ik[4 * i:4 * i + 4]
+        Ji = kin.jac_tip[fg](qi)
+        e = target - kin.fk_tip[fg](qi)
+        dq = Ji.T @ ca.solve(Ji @ Ji.T + 1e-6 * ca.DM.eye(3), e)
+        qn = ca.fmin(ca.fmax(qi + dq, ca.DM(lim_lo[4 * i:4 * i + 4])), ca.DM(lim_hi[4 * i:4 * i + 4]))
+        q_new.append(qn)
+        J_new.append(kin.jac_tip[fg](qn))
+        res = ca.fmax(res, ca.norm_2(target - kin.fk_tip[fg](qn)))
+    if s.object_torques == "ik":
+        J = [ca.if_else(upd > 0.5, J_new[i], J_old[i]) for i in range(3)]
+        q_ik_next = ca.if_else(upd > 0.5, ca.vertcat(*q_new), q_ik)
+        ik_res = ca.if_else(upd > 0.5, res, np.nan)
+    else:
+        J, q_ik_next, ik_res = J_old, q_ik, ca.SX(np.nan)
     tau = ca.vertcat(*[J[i].T @ F[i] for i in range(3)])
+    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)])
     z = R[:, 2]
     link_c = np.asarray(inputs.reg.internal_link_center, float)
     lc = ca.DM(link_c) - po
@@ -179,11 +215,11 @@ def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dic
         "p1x": ca.vertcat(*C), "com_x": po, "wd0": w_d, "xi_pred": xi, "f1x": f, "f1": fn,
         "d": dmargin, "lp_status": S.code, "tau0": tau, "pr_x": p_r, "xo_x": x_o,
         "writing": ref[11], "rich_active": sgn > 0, "clipped": ca.SX(0), "flags": ca.SX(0),
-        "axis_err": axis_err, "palm_gap": gap,
+        "axis_err": axis_err, "palm_gap": gap, "ik_residual": ik_res,
     })
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.SX.zeros(1), xfrc, S.state, row])
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.SX.zeros(1), xfrc, state_next, row])
     # post: the palm's reaction over the control period, the paper contact for the next step
-    st, acc, r = ca.SX.sym("state", 37), ca.SX.sym("acc", 6), ca.SX.sym("row", row.numel())
+    st, acc, r = ca.SX.sym("state", N_STATE), ca.SX.sym("acc", 6), ca.SX.sym("row", row.numel())
     from rich_ocp.sim.schema import log_columns
 
     cols = log_columns("object")
@@ -195,7 +231,7 @@ def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dic
     post = ca.Function("rich_post", [st, acc, r], [ca.vertcat(touch, st[1:]), r2])
     pa, _ = scene.sensor("palm")
     pp, _ = scene.sensor("paper")
-    state0 = np.zeros(37)
+    state0 = np.zeros(N_STATE)
     state0[0] = 1.0                                    # the tip starts on the paper
     act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
                     state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
@@ -256,30 +292,20 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     R_start, p_start, quat = env.start_pose(pm, plan.pos[0])
     d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = p_start
     d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
-    ik = None
     if s.object_torques == "ik":
         q0, _ = env.grasp_posture(inputs.desc, reg.fingers, grasp.contacts, reg.pen_com, reg.z_o, grasp.q,
                                   tol=np.inf)
         ik = IKTracker(inputs.desc, reg.fingers, q0)
         ik(p_start + ctrl.c_local @ R_start.T, p_start, R_start[:, 2], iters=50)
-        if sc.qadr.size:
+        act.state0[1:13] = ik.q
+        if sc.qadr.size:                               # renders: the drawn fingers follow the IK
             d.qpos[sc.qadr] = ik.q
-        c_local = ctrl.c_local.copy()
-        pq = sc.pen_qadr
 
-        def hook(k, data, state):
-            R9 = np.empty(9)
-            mujoco.mju_quat2Mat(R9, data.qpos[pq + 3:pq + 7])
-            Rk = R9.reshape(3, 3)
-            po = data.qpos[pq:pq + 3].copy()
-            J = ik(po + c_local @ Rk.T, po, Rk[:, 2])
-            ik.residual_max = max(ik.residual_max, ik.residual)
-            state[1:37] = J.reshape(-1)
-            if sc.qadr.size:
-                data.qpos[sc.qadr] = ik.q
+            def hook(k, data, state):
+                data.qpos[sc.qadr] = state[1:13]
                 data.qvel[sc.dadr] = 0.0
 
-        act.hook, act.hook_every = hook, IK_EVERY
+            act.hook, act.hook_every = hook, IK_EVERY
     mujoco.mj_forward(m, d)
     res, log, stepper = loop.execute(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp,
                                      frames_hz=50.0, control_hz=s.control_hz, progress=progress, record=record)
@@ -298,7 +324,8 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
         "simulated_time_s": sim_time,
         "slip_events": 0, "slip_note": "object mode: no fingertip contacts, slip not applicable",
         "drop_events": int(res.status == "dropped"),
-        "ik_residual_max_mm": ik.residual_max * 1e3 if ik is not None else None,
+        "ik_residual_max_mm": (float(np.nanmax(log["ik_residual"][writing])) * 1e3
+                               if s.object_torques == "ik" and k_done else None),
         "torques": s.object_torques, "lp_path": lp or s.lp, "stepper": "native" if stepper.native else "python",
         "paper_friction": s.paper_friction, "palm_friction": bool(s.palm_friction),
         "pivot": cfg.wrench.pivot, "wrench_model": cfg.wrench.model, "contacts_source": grasp.source,

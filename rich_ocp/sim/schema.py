@@ -61,11 +61,12 @@ REPLAY_COLUMNS: tuple[str, ...] = ("n_contacts", "link_force", "tau_ff_norm", "t
 """The OCP replay's extra columns."""
 
 INTERNAL: tuple[str, ...] = ("writing", "rich_active", "clipped", "flags", "axis_err", "palm_gap",
-                             "ctrl_us", "cmd_us", "phys_us")
+                             "ik_residual", "ctrl_us", "cmd_us", "phys_us")
 """Columns for the monitors and the summary, not written to the CSV: ``writing`` (1 from the
 plan's first step, 0 while settling; settling rows have ``t < 0``), ``rich_active`` (``x_oᵀ F_d > 0``),
 ``clipped`` (a torque hit the actuator range), ``flags`` (the physics step's instability bits),
-``axis_err`` and ``palm_gap`` [m] (object mode's drop criteria), and the step's timing [µs, wall]:
+``axis_err`` and ``palm_gap`` [m] (object mode's drop criteria), ``ik_residual`` [m] (object
+mode's IK posture on its update steps), and the step's timing [µs, wall]:
 ``ctrl_us`` the controller (desired wrench, RICH, LP), ``cmd_us`` the whole command (controller,
 IK, torques, log row), ``phys_us`` the physics steps."""
 
