@@ -6,7 +6,7 @@ nominal grasp). Printed per case: the net sliding rate of each fingertip on the 
 (slope of ``slip1..3`` after 0.5 s) [mm/s], the contact points' drift rate, the max
 sliding, the RMS tip error and the CPU real-time factor. Cases: the config's defaults
 (``sim.hand``), then one parameter changed at a time (impratio, cone, solref time constant,
-noslip iterations, friction mu). This is what the sim_hand docstring's numbers come from.
+noslip iterations, friction mu). This is what rich_ocp/sim/hand_mode.py's docstring numbers come from.
 
     uv run python benchmarks/hand_creep.py [--hold 3] [--config FILE ...]
 """
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -42,35 +41,35 @@ def main(argv=None) -> int:
     ap.add_argument("--hold", type=float, default=3.0, help="hold duration [s] (default: 3)")
     args = ap.parse_args(argv)
 
-    from rich_ocp.registration import Registration
     from rich_ocp import config as C
-    from rich_ocp import sim, sim_hand
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp import sim
+    from rich_ocp.sim.inputs import load_inputs
 
     files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
-    base = C.merged_dict(files)
+    base = C.deep_merge(C.merged_dict(files), {"sim": {"hand": {"record_hz": 0.0}}})
     cfg0 = C.from_dict(base)
-    reg = Registration.load(ROOT / "results" / "workspace" / "registration.json")
     gfile = ROOT / "results" / "grasp" / "summary.json"
-    grasp = json.loads(gfile.read_text()) if gfile.exists() else None
-    desc = load_hand_description(ROOT / cfg0.hand.description)
-    plan = sim.make_plan(cfg0, reg, args.path, ROOT)
+    inputs = load_inputs(cfg0, ROOT / "results" / "workspace" / "registration.json",
+                         gfile if gfile.exists() else None, args.path, ROOT)
+    plan = inputs.plan
     n = int(round(args.hold / plan.dt))
     z = np.zeros((n, 3))
     hold = dataclasses.replace(
         plan, name="hold", t=np.arange(n) * plan.dt, pos=np.repeat(plan.pos[:1], n, 0), vel=z, acc=z.copy(),
         pen_down=np.ones(n, bool), stroke=np.zeros(n, int), paper_xy=np.repeat(plan.paper_xy[:1], n, 0),
         height_mm=np.zeros(n))
+    inputs = dataclasses.replace(inputs, plan=hold)
     print(f"hand_creep: {args.hold:g} s hold at the first point of {args.path}, grasp "
-          f"{'optimum' if grasp else 'nominal'}; defaults: impratio {cfg0.sim.hand.impratio:g}, "
+          f"{inputs.grasp.source}; defaults: impratio {cfg0.sim.hand.impratio:g}, "
           f"cone {cfg0.sim.hand.cone}, solref {cfg0.sim.hand.contact_timeconst * 1e3:g} ms, "
           f"noslip {cfg0.sim.hand.noslip_iterations}, mu {cfg0.friction.mu:g}")
     for case in CASES:
         case = dict(case)
         mu = case.pop("mu", None)
-        cfg = C.from_dict(C.deep_merge(base, {"friction": {"mu": mu}})) if mu is not None else cfg0
-        hc = sim_hand.config_from(cfg, record_hz=0.0, **case)
-        r = sim_hand.simulate_hand(desc, reg, hold, cfg, rich=True, grasp=grasp, hc=hc)
+        over = {"sim": {"hand": case}}
+        if mu is not None:
+            over["friction"] = {"mu": mu}
+        r = sim.simulate(inputs, C.from_dict(C.deep_merge(base, over)), mode="hand", rich=True)
         df, s = r.rows, r.summary
         t = df["t"].to_numpy()
         sel = t > 0.5

@@ -24,14 +24,16 @@ def main() -> None:
     args = ap.parse_args()
     from rich_ocp.registration import Registration
     from rich_ocp import config as C
-    from rich_ocp import ocp, sim
+    from rich_ocp import ocp
+    from rich_ocp.sim.inputs import initial_grasp, make_plan
     from rich_ocp.io import read_json
 
     cfg = C.load_config(args.config or [Path("configs/config.yaml")])
     reg = Registration.load("results/workspace/registration.json")
     g = read_json("results/grasp/summary.json")
-    plan = sim.make_plan(cfg, reg, args.path)
-    contacts, q0 = sim.initial_contacts(reg, g)
+    plan = make_plan(cfg, reg, args.path)
+    gr = initial_grasp(reg, g)
+    contacts, q0 = gr.contacts, gr.q
     base = ocp.OCPSettings.from_config(cfg.ocp)
     Ns = ([] if args.no_default else [base.n_intervals]) + list(args.n)
     print(f"path {args.path}: {plan.duration:.2f} s, rk4_steps {base.rk4_steps}, hessian {base.hessian}")

@@ -57,6 +57,7 @@ grasp:
   processes: 2          # int, [1, 64]: worker processes for the QPs
   collision_margin_mm: 1.0   # mm, [0, 20]: minimum link-pen and finger-finger clearance
   ik_starts: 16         # int, [1, 256]: IK starts per candidate (nominal posture first, then seeded random)
+  min_hold_margin_N: 2.0  # N, [0, 100]: holdability filter: the LP margin d holding the pen still on the paper
   solver: auto          # auto | fast | cvxpy | daqp (auto: fast for pyramid, cvxpy for cone)
 
 wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedback (rich_ocp/wrench.py)

@@ -148,7 +148,7 @@ def _hand(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
 @stage(
     "grasp",
     help="grasp-quality search: contact samples, collision filter, Q_g with and without RICH (Sec. III-B)",
-    blocks=("seed", "hand", "pen", "friction", "grasp"),
+    blocks=("seed", "hand", "pen", "paper", "friction", "wrench", "grasp"),
     default_out="results/grasp",
     arguments=_workspace_dir_arg,
 )

@@ -331,6 +331,12 @@ class GraspConfig:
     ik_starts: int = param(
         16, "IK starts per candidate (the nominal posture, then seeded random ones)", range="[1, 256]"
     )
+    min_hold_margin_N: float = param(
+        2.0, "holdability filter: the writing controller's per-step LP (eq. 22), holding the pen still on the "
+        "paper at its registered pose, must keep this margin d; hand mode realises the commanded fingertip "
+        "forces only to within ~1.4 N while the grip settles (the 10 best grasps), and a grasp with less "
+        "margin is pushed out of its friction pyramids and drops or chatters; 0 keeps every non-degenerate "
+        "sample", unit="N", range="[0, 100]")
     solver: Literal["auto", "fast", "cvxpy", "daqp"] = param(
         "auto",
         "QP path: auto (fast for pyramid, cvxpy for cone), fast (batched active set, pyramid only), "
@@ -381,7 +387,7 @@ class WrenchConfig:
 
 @block
 class SimHandConfig:
-    """Hand mode of the writing simulation (rich_ocp/sim_hand.py): contact model, finger joints, posture
+    """Hand mode of the writing simulation (rich_ocp/sim/hand_mode.py): contact model, finger joints, posture
     control, failure detection."""
 
     impratio: float = param(
@@ -435,7 +441,7 @@ class SimHandConfig:
 
 @block
 class SimConfig:
-    """Writing simulation in MuJoCo (object mode; rich_ocp/sim.py)."""
+    """Writing simulation in MuJoCo (rich_ocp/sim/: object and hand mode)."""
 
     control_hz: float = param(1000.0, "control rate of the per-step LP", unit="Hz", range="[50, 20000]")
     physics_dt: float = param(0.0005, "MuJoCo physics step; 1/control_hz must be a multiple of it", unit="s",

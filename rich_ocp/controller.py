@@ -1,7 +1,8 @@
 """Per-step RICH force controller (Sec. IV, eqs. 2, 6–8, 15–22); no I/O, no MuJoCo stepping.
 
-API (used by ``sim.py`` for the object mode and by ``sim_hand.py`` for the hand mode)
--------------------------------------------------------------------------------------
+API (the simulation, ``rich_ocp/sim/``, compiles :func:`fused_graph`; the classes here evaluate it
+in Python)
+----------------------------------------------------------------------------------------------
 ::
 
     ctrl = Controller.from_registration(reg, contacts_world, cfg, rich=True)
@@ -67,7 +68,7 @@ from rich_ocp.wrench import (
     cross3,
 )
 
-__all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES", "fused_graph"]
+__all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES", "fused_graph", "desired_wrench"]
 
 LP_PATHS = ("direct", "cvxpy")
 STATUSES = ("optimal", "relaxed", "fallback", "failed")
@@ -100,6 +101,21 @@ class StepResult:
     tip_des_pose_R: np.ndarray  # (3,3) desired pen orientation (pose map)
 
 
+def desired_wrench(reg: Registration, cfg, inertia=None) -> DesiredWrench:
+    """The desired wrench (:class:`rich_ocp.wrench.DesiredWrench`) of the registered pen from a
+    :class:`rich_ocp.config.Config` (blocks ``paper``, ``wrench``): the pose map (pivot, model),
+    gravity along ``−paper.normal``, the paper's force (eq. 17) and the object-level feedback.
+    ``inertia`` (3,) overrides the pen's principal inertia (e.g. MuJoCo's)."""
+    pen = PenModel.from_registration(reg, inertia)
+    pm = PoseMap(pen, Pivot.from_registration(reg, cfg.wrench.pivot), cfg.wrench.model)
+    n = np.array(reg.paper_normal, float)  # the workspace stage's paper plane
+    n = n / np.linalg.norm(n)
+    g = -cfg.paper.gravity * n if cfg.wrench.gravity else np.zeros(3)
+    w = cfg.wrench
+    gains = FeedbackGains(w.pos_hz, w.pos_zeta, w.rot_hz, w.rot_zeta)
+    return DesiredWrench(pm, g, n, cfg.paper.normal_force, cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v, gains)
+
+
 class Controller:
     """The per-step RICH LP controller (see the module docstring)."""
 
@@ -123,17 +139,8 @@ class Controller:
                           lp: str = "direct", inertia=None) -> Controller:
         """Build from ``registration.json`` and a :class:`rich_ocp.config.Config` (blocks
         ``paper``, ``friction``, ``wrench``). ``contacts_world`` at the registered pose."""
-        pen = PenModel.from_registration(reg, inertia)
-        pivot = Pivot.from_registration(reg, cfg.wrench.pivot)
-        pm = PoseMap(pen, pivot, cfg.wrench.model)
-        n = np.asarray(reg.paper_normal, float)  # the workspace stage's paper plane
-        n = n / np.linalg.norm(n)
-        g = -cfg.paper.gravity * n if cfg.wrench.gravity else np.zeros(3)
-        w = cfg.wrench
-        gains = FeedbackGains(w.pos_hz, w.pos_zeta, w.rot_hz, w.rot_zeta)
-        dw = DesiredWrench(pm, g, n, cfg.paper.normal_force, cfg.paper.c0, cfg.paper.cv,
-                           cfg.paper.eps_v, gains)
-        c_local = cls.to_pen_frame(contacts_world, pen.R0, np.asarray(reg.pen_com, float))
+        dw = desired_wrench(reg, cfg, inertia)
+        c_local = cls.to_pen_frame(contacts_world, dw.pen.R0, np.asarray(reg.pen_com, float))
         return cls(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich_on, lp)
 
     @staticmethod

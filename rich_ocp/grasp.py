@@ -46,6 +46,7 @@ clearances, verdicts) and ``summary.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -177,6 +178,8 @@ class GraspSettings:
     ik_starts: int = 16
     seed: int = 0
     block: int = 2048                        # samples per QP task (fixed: results do not depend on processes)
+    min_hold_margin: float = 0.0             # N, the per-step LP's margin needed at the start of writing
+    hold_wrench: tuple | None = None         # (6,) w_d of the pen held still on the paper (registered pose)
 
     def qp_path(self) -> str:
         if self.solver == "auto":
@@ -242,6 +245,7 @@ def settings(cfg) -> GraspSettings:
         solver=g.solver,
         ik_starts=g.ik_starts,
         seed=cfg.seed,
+        min_hold_margin=g.min_hold_margin_N,
     )
 
 
@@ -476,7 +480,39 @@ def pen_geometry(reg: Registration) -> dict[str, np.ndarray]:
     }
 
 
-def _best(q_g: np.ndarray) -> int | None:
+def hold_wrench(reg: Registration, cfg) -> np.ndarray:
+    """``w_d`` (6,) of the pen held still on the paper at its registered pose: gravity and the
+    paper's normal force (eq. 17 at rest), the desired wrench the writing simulation's
+    controller starts from (:func:`rich_ocp.controller.desired_wrench`)."""
+    from rich_ocp.controller import desired_wrench
+
+    dw = desired_wrench(reg, cfg)
+    R, p_o = dw.pm.pose(reg.pen_tip)
+    z3 = np.zeros(3)
+    return np.asarray(dw(reg.pen_tip, z3, z3, True, p_o, R, z3, z3).w_d, float)
+
+
+def hold_margins(contacts: np.ndarray, geo: dict[str, np.ndarray], w_d: np.ndarray, mu: float, c_max: float,
+                 rich_on: bool) -> np.ndarray:
+    """The per-step LP's margin ``d`` (eq. 22) of each sample (N, 3, 3) for the holding wrench
+    ``w_d`` (reduced by RICH if ``rich_on``): how far inside the friction pyramids and force limits
+    the forces that hold the pen still can stay (NaN where the LP fails)."""
+    from rich_ocp.rich import ForceLP, reduced_wrench
+
+    lp = ForceLP(mu, c_max)
+    out = np.full(len(contacts), np.nan)
+    for i, C in enumerate(contacts):
+        w_t, _ = reduced_wrench(w_d, C, geo["p_o"], geo["p_e"], geo["p_r"], geo["x_o"], rich=rich_on)
+        try:
+            out[i] = lp.solve(C, geo["p_o"], geo["p_o"], geo["z_o"], w_t).d
+        except ValueError:
+            pass
+    return out
+
+
+def _best(q_g: np.ndarray, ok: np.ndarray | None = None) -> int | None:
+    if ok is not None:
+        q_g = np.where(ok, q_g, np.nan)
     if q_g.size == 0 or not np.any(np.isfinite(q_g)):
         return None
     return int(np.nanargmax(q_g))  # first maximum: lowest sample_id among ties
@@ -542,6 +578,21 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
         counts[f"degenerate{suffix}"] = int(np.count_nonzero(res["n_achievable"] < N_WRENCH))
         counts[f"solver_failures{suffix}"] = int(np.count_nonzero(res["status"] == 2))
         counts[f"infeasible_wrenches{suffix}"] = int(np.count_nonzero(res["status"] == 1))
+    # holdability: the margin the writing controller's LP keeps when it holds the pen still,
+    # for the non-degenerate samples (those the optimum can be chosen from)
+    t = time.perf_counter()
+    holdable = {}
+    for name, res in results.items():
+        suffix = "" if name == "rich" else "_norich"
+        m = np.full(ids.size, np.nan)
+        nd = np.isfinite(res["q_g"])
+        if s.hold_wrench is not None and nd.any():
+            m[nd] = hold_margins(contacts[nd], geo, np.asarray(s.hold_wrench, float), s.mu, s.c_max, name == "rich")
+        res["hold_margin"] = m
+        holdable[name] = nd & (m >= s.min_hold_margin) if s.hold_wrench is not None else nd
+        counts[f"low_margin{suffix}"] = int(np.count_nonzero(nd & ~holdable[name]))
+        counts[f"holdable{suffix}"] = int(np.count_nonzero(holdable[name]))
+    timing["hold_margin"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t0
     return {
         "fingers": fingers,
@@ -556,7 +607,8 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
         "index": idx,
         "contacts": contacts,
         "results": results,
-        "best": {name: _best(res["q_g"]) for name, res in results.items()},
+        "best": {name: _best(res["q_g"], holdable[name]) for name, res in results.items()},
+        "holdable": holdable,
         "geometry": geo,
         "timing": timing,
         "settings": s,
@@ -603,6 +655,7 @@ def optimum_record(res: dict[str, Any], name: str) -> dict[str, Any] | None:
         "passes_filter": bool(res["classes"][res["sample_id"][row]] == 3),
         "fingers": fingers,
         "q_g": float(q["q_g"][row]),
+        "hold_margin": float(q["hold_margin"][row]),
         "mean_force": float(q["mean_force"][row]),
         "n_achievable": int(q["n_achievable"][row]),
         "R": _nan_to_none(q["R"][row]),
@@ -638,6 +691,8 @@ def samples_table(res: dict[str, Any]):
         cols[f"mean_force{suffix}"] = q["mean_force"]
         cols[f"n_achievable{suffix}"] = q["n_achievable"].astype(np.int64)
         cols[f"q_g{suffix}"] = q["q_g"]
+        cols[f"hold_margin{suffix}"] = q["hold_margin"]
+        cols[f"holdable{suffix}"] = res["holdable"][name].astype(np.int8)
     return pd.DataFrame(cols)
 
 
@@ -736,6 +791,8 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
             "ik_tol": IK_TOL,
             "qp_path": s.qp_path(),
             "processes": s.processes,
+            "min_hold_margin_N": s.min_hold_margin,
+            "hold_wrench": list(s.hold_wrench) if s.hold_wrench is not None else None,
         },
         "fingers": names,
         "optimal": opt,
@@ -764,7 +821,7 @@ def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> 
         )
     if abs(float(reg.pen_radius) - cfg.pen.radius) > 1e-12:
         raise GraspError(f"pen.radius = {cfg.pen.radius} differs from {reg_path} ({reg.pen_radius}); rerun the workspace stage")
-    s = settings(cfg)
+    s = dataclasses.replace(settings(cfg), hold_wrench=tuple(float(v) for v in hold_wrench(reg, cfg)))
     res = compute(desc, reg, s, progress_factory=lambda n, d: Progress(n, d))
     t = time.perf_counter()
     out_dir = Path(out_dir)

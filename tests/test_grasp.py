@@ -488,3 +488,54 @@ def test_default_settings_acceptance(default_run):
     assert df.loc[both, "q_g"].mean() > df.loc[both, "q_g_norich"].mean()
     assert cmp_["mean_q_g_gain_percent"] > 0
     assert df["q_g"].notna().sum() > df["q_g_norich"].notna().sum()
+
+
+# --------------------------------------------------------------------------------------
+# holdability filter (issue 8): the optimum is a grasp hand mode can hold
+# --------------------------------------------------------------------------------------
+def test_holdability_filter_counts_and_optimum(quick_run, quick_ws):
+    """Every non-degenerate sample gets the per-step LP's margin for holding the pen still; the
+    ones below grasp.min_hold_margin_N are counted as low_margin and never chosen; the
+    optimum's margin is recomputed with the cvxpy reference LP (Clarabel), a solver the
+    stage does not use."""
+    from rich_ocp.rich import ForceLPReference, reduced_wrench
+
+    cfg, _, reg = quick_ws
+    summ = json.loads((quick_run / "summary.json").read_text())
+    df = pd.read_csv(quick_run / "samples.csv")
+    c = summ["counts"]
+    nd = df["q_g"].notna()
+    assert c["holdable"] + c["low_margin"] == int(nd.sum()) == c["evaluated"] - c["degenerate"]
+    assert c["holdable"] == int(df["holdable"].sum()) > 0
+    thr = summ["params"]["min_hold_margin_N"]
+    assert thr == cfg.grasp.min_hold_margin_N > 0
+    np.testing.assert_array_equal(df["holdable"].to_numpy() == 1, nd.to_numpy() & (df["hold_margin"] >= thr).to_numpy())
+    opt = summ["optimal"]
+    best = df[df["holdable"] == 1].sort_values(["q_g", "sample_id"], ascending=[False, True]).iloc[0]
+    assert opt["sample_id"] == int(best["sample_id"]) and opt["hold_margin"] >= thr
+    # independent recomputation of the optimum's margin
+    w_d = np.asarray(summ["params"]["hold_wrench"], float)
+    geo = G.pen_geometry(reg)
+    C = np.asarray(opt["contacts"], float)
+    w_t, _ = reduced_wrench(w_d, C, geo["p_o"], geo["p_e"], geo["p_r"], geo["x_o"], rich=True)
+    ref = ForceLPReference(cfg.friction.mu, cfg.friction.c_max).solve(C, geo["p_o"], geo["p_o"], geo["z_o"], w_t)
+    assert ref.d == pytest.approx(opt["hold_margin"], abs=1e-5)
+
+
+def test_holdability_threshold_moves_the_optimum(quick_ws, desc):
+    """Threshold 0 keeps every non-degenerate sample; a threshold above the unfiltered optimum's
+    margin excludes it and the optimum moves to the best sample that still has the margin."""
+    cfg, _, reg = quick_ws
+    s0 = dataclasses.replace(G.settings(cfg), min_hold_margin=0.0,
+                             hold_wrench=tuple(G.hold_wrench(reg, cfg)))
+    r0 = G.compute(desc, reg, s0)
+    q, m = r0["results"]["rich"]["q_g"], r0["results"]["rich"]["hold_margin"]
+    assert np.array_equal(r0["holdable"]["rich"], np.isfinite(q))
+    b0 = r0["best"]["rich"]
+    thr = float(m[b0]) + 1e-6
+    r1 = G.compute(desc, reg, dataclasses.replace(s0, min_hold_margin=thr))
+    b1 = r1["best"]["rich"]
+    if b1 is not None:
+        assert b1 != b0 and m[b1] >= thr
+        assert q[b1] == np.nanmax(np.where(m >= thr, q, np.nan))
+    assert r1["counts"]["low_margin"] >= 1

@@ -26,8 +26,9 @@ Per control step (``sim.control_hz``; physics ``sim.physics_dt``), one compiled 
    damped-least-squares IK step per control step from the previous ``q_ref`` plus a pull
    towards the grasp posture in each finger's null space (``null_gain``), clipped to the joint
    limits; ``q̇_ref``, ``q̈_ref`` its low-passed finite differences (``ref_filter_hz``).
-   ``P`` (``palm_free``, while RICH is active) removes the PD's generalised force on the
-   palm-gap motion (:func:`palm_push_torque`), so the push onto the palm is the LP's alone.
+   ``P`` (``palm_free``, while RICH is active and all three fingertips touch the pen) removes
+   the PD's generalised force on the palm-gap motion (:func:`palm_push_torque`), so the push
+   onto the palm is the LP's alone.
    Torques are clipped to the actuator range (clipped steps are counted). The ring finger is
    curled out of the way (:func:`rich_ocp.sim.env.ring_hold`).
 4. **Paper friction** (eq. 17) at the tip while it touches the paper (``sim.paper_friction:
@@ -137,12 +138,16 @@ def sensing(ca, scene, sens, last_pen):
            "have": [], "pts": [], "fm": [], "c_local": [], "v_slide": []}
     for i in range(3):
         found = sv(f"tip{i}", 0, 1) > 0
-        p_i = ca.if_else(found, sv(f"tip{i}", 7, 3), x + R @ last_pen[i, :].T)
+        F = sv(f"tip{i}", 1, 3)
+        # the force-weighted centroid, or (no force yet: MuJoCo then reports the origin) the
+        # position of the touching contact itself; a finger that touches nothing keeps its point
+        p_touch = ca.if_else(ca.dot(F, F) > 1e-18, sv(f"tip{i}", 7, 3), sv(f"slip{i}", 1, 3))
+        p_i = ca.if_else(found, p_touch, x + R @ last_pen[i, :].T)
         out["have"].append(found)
         out["pts"].append(p_i)
-        out["fm"].append(ca.if_else(found, sv(f"tip{i}", 1, 3), ca.SX.zeros(3)))
+        out["fm"].append(ca.if_else(found, F, ca.SX.zeros(3)))
         out["c_local"].append(R.T @ (p_i - x))
-        nrm, tng, lv = sv(f"slip{i}", 1, 3), sv(f"slip{i}", 4, 3), sv(f"slip{i}", 7, 3)
+        nrm, tng, lv = sv(f"slip{i}", 4, 3), sv(f"slip{i}", 7, 3), sv(f"slip{i}", 10, 3)
         t2 = ca.cross(nrm, tng)
         # linvel: the pen (second body) relative to the finger (first), contact frame [n, t1, t2]
         out["v_slide"].append(ca.if_else(sv(f"slip{i}", 0, 1) > 0, -(lv[1] * tng + lv[2] * t2), ca.SX.zeros(3)))
@@ -169,7 +174,7 @@ def reference(plan, n_settle: int, n_ramp: int, w_extra=None, f_ext=None) -> np.
     return ref
 
 
-def build(scene, inputs, cfg, *, rich: bool, controller, q0) -> tuple[Actuation, dict]:
+def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     """The hand mode's :class:`Actuation` for ``scene`` (see the module docstring)."""
     import casadi as ca
 
@@ -181,7 +186,6 @@ def build(scene, inputs, cfg, *, rich: bool, controller, q0) -> tuple[Actuation,
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
     desc, reg = inputs.desc, inputs.reg
-    dw = controller.dw
     pm = dw.pm
     l_c = pm.pen.l_c
     n_paper = scene.paper_normal
@@ -269,8 +273,11 @@ def build(scene, inputs, cfg, *, rich: bool, controller, q0) -> tuple[Actuation,
     tau_pd = hc.kp * (q_new - q) + hc.kd * (dq_f - dq)
     tip_now = x - l_c * R[:, 2]
     if hc.palm_free:
+        # the PD's forces act at the contact points only where the fingertips touch: the
+        # projection applies while RICH is active and all three do
         push = palm_push_torque(ca, tau_pd, Jc, pts, x, tip_now, p_r, x_o)
-        tau_pd = tau_pd - ca.if_else(sgn > 0, push, ca.SX.zeros(12))
+        all_touch = have[0] * have[1] * have[2]
+        tau_pd = tau_pd - ca.if_else((sgn > 0) * all_touch, push, ca.SX.zeros(12))
     tau = bias + ca.vertcat(*Macc) + ca.vertcat(*JcTf) + tau_pd + float(hc.damping) * dq_f
     tau_c = ca.fmin(ca.fmax(tau, -tau_lim), tau_lim)
     clipped = ca.mmax(ca.fabs(tau_c - tau)) > 0
@@ -365,12 +372,17 @@ def initial_state(scene, data, inputs, pm, hc):
     com_reg = np.asarray(reg.pen_com, float)
     contacts0 = com_start + (grasp.contacts - com_reg) @ (R_start @ R_reg.T).T
     tip0 = com_start - pm.pen.l_c * R_start[:, 2]
-    q0, _ = env.grasp_posture(inputs.desc, scene.fingers, contacts0, tip0, R_start[:, 2], grasp.q)
     centres0 = env.sphere_centres(contacts0, tip0, R_start[:, 2], float(inputs.desc.tip_radius))
+    q0, _ = env.grasp_posture(inputs.desc, scene.fingers, contacts0, tip0, R_start[:, 2], grasp.q)
     data.qpos[scene.qadr] = q0
     data.qpos[scene.ring_qadr] = np.asarray(hc.ring_q, float)
     data.qpos[scene.pen_qadr:scene.pen_qadr + 3] = com_start
     data.qpos[scene.pen_qadr + 3:scene.pen_qadr + 7] = quat
+    mujoco.mj_forward(scene.model, data)
+    # the fingers start gravity-compensated (as the first control step holds them): the first
+    # sensed contacts are the grasp's, not the fingers' weight on the pen
+    data.ctrl[scene.act] = np.clip(data.qfrc_bias[scene.dadr], -scene.tau_limit, scene.tau_limit)
+    data.ctrl[scene.ring_act] = np.clip(data.qfrc_bias[scene.ring_dadr], -scene.tau_limit, scene.tau_limit)
     mujoco.mj_forward(scene.model, data)
     x = data.xpos[scene.pen_body].copy()
     Rm = data.xmat[scene.pen_body].reshape(3, 3).copy()
@@ -388,7 +400,7 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     failure detection); ``w_extra``, ``f_ext``, ``record`` as in object mode."""
     import mujoco
 
-    from rich_ocp.controller import Controller
+    from rich_ocp.controller import desired_wrench
     from rich_ocp.sim import loop, scene as S
     from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
 
@@ -400,12 +412,12 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "hand")
     m = sc.model
     d = mujoco.MjData(m)
-    ctrl = Controller.from_registration(reg, grasp.contacts, cfg, rich_on=rich)
+    dw = desired_wrench(reg, cfg)
     try:
-        q0, state0 = initial_state(sc, d, inputs, ctrl.pm, hc)
+        q0, state0 = initial_state(sc, d, inputs, dw.pm, hc)
     except ValueError as exc:
         raise ValueError(f"hand mode: {exc} at the plan's first point") from None
-    act, info = build(sc, inputs, cfg, rich=rich, controller=ctrl, q0=q0)
+    act, info = build(sc, inputs, cfg, rich=rich, dw=dw, q0=q0)
     n_settle = int(round(hc.settle_s / dt))
     act.state0 = state0
     act.par = np.concatenate([q0, [1.0 if zero_grip else 0.0]])

@@ -117,7 +117,7 @@ def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
     return ref
 
 
-def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dict]:
+def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     """The object mode's :class:`Actuation` (and facts for the summary) for ``scene``."""
     import casadi as ca
 
@@ -127,7 +127,6 @@ def build(scene, inputs, cfg, *, rich: bool, controller) -> tuple[Actuation, dic
     m = scene.model
     s = cfg.sim
     n_sub = int(round(1.0 / (s.control_hz * s.physics_dt)))
-    dw = controller.dw
     pm = dw.pm
     pq, pv = scene.pen_qadr, scene.pen_dadr
     S = Symbols(m, n_state=N_STATE, n_ref=N_REF, n_par=9)
@@ -265,7 +264,7 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     controls for :meth:`stepper.replay_physics` (benchmarks)."""
     import mujoco
 
-    from rich_ocp.controller import Controller
+    from rich_ocp.controller import Controller, desired_wrench
     from rich_ocp.sim import loop, scene as S
     from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
 
@@ -278,11 +277,12 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     m = sc.model
     d = mujoco.MjData(m)
     inertia = m.body_inertia[sc.pen_body].copy()
-    ctrl = Controller.from_registration(reg, grasp.contacts, cfg, rich_on=rich, inertia=inertia)
-    pm = ctrl.pm
-    act, info = build(sc, inputs, cfg, rich=rich, controller=ctrl)
+    dw = desired_wrench(reg, cfg, inertia)
+    pm = dw.pm
+    c_local = Controller.to_pen_frame(grasp.contacts, pm.pen.R0, np.asarray(reg.pen_com, float))
+    act, info = build(sc, inputs, cfg, rich=rich, dw=dw)
     n_settle = int(round(s.settle_s / dt))
-    act.par = ctrl.c_local.reshape(-1).copy()
+    act.par = c_local.reshape(-1).copy()
     act.ref = reference(plan, n_settle, w_extra, f_ext)
     act.k0 = -n_settle
     mujoco.mj_forward(m, d)
@@ -296,7 +296,7 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
         q0, _ = env.grasp_posture(inputs.desc, reg.fingers, grasp.contacts, reg.pen_com, reg.z_o, grasp.q,
                                   tol=np.inf)
         ik = IKTracker(inputs.desc, reg.fingers, q0)
-        ik(p_start + ctrl.c_local @ R_start.T, p_start, R_start[:, 2], iters=50)
+        ik(p_start + c_local @ R_start.T, p_start, R_start[:, 2], iters=50)
         act.state0[1:13] = ik.q
         if sc.qadr.size:                               # renders: the drawn fingers follow the IK
             d.qpos[sc.qadr] = ik.q

@@ -99,7 +99,9 @@ def build(scene, inputs, cfg, pm, *, kp: float, kd: float) -> tuple[Actuation, i
     for i in range(3):
         found = sv(f"tip{i}", 0, 1) > 0
         have.append(found)
-        pts.append(ca.if_else(found, sv(f"tip{i}", 7, 3), ca.DM(np.full(3, np.nan))))
+        F = sv(f"tip{i}", 1, 3)
+        p_touch = ca.if_else(ca.dot(F, F) > 1e-18, sv(f"tip{i}", 7, 3), sv(f"slip{i}", 1, 3))
+        pts.append(ca.if_else(found, p_touch, ca.DM(np.full(3, np.nan))))
         fm.append(ca.if_else(found, sv(f"tip{i}", 1, 3), ca.SX.zeros(3)))
     link_n = ca.SX(0)
     for name in scene.link_sensors:

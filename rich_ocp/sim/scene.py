@@ -27,8 +27,9 @@ sensors, ``data`` and ``reduce`` as named; forces on the pen, world frame):
 * both modes: ``palm`` (internal link on the pen body: net force), ``paper`` (paper on the pen's
   tip sphere: net force);
 * hand mode, per writing finger ``i``: ``tip{i}`` (distal body on the pen body: ``found``, net
-  force, torque, force-weighted contact point), ``slip{i}`` (its largest-force contact:
-  ``found``, normal, tangent, velocity of the pen relative to the finger in the contact frame),
+  force, torque, force-weighted contact point — MuJoCo reports the origin there when the net
+  force is zero), ``slip{i}`` (its largest-force contact: ``found``, position, normal, tangent,
+  velocity of the pen relative to the finger in the contact frame),
   ``link_<geom>`` (each finger capsule on the pen body: ``found``, the largest contact force in
   the contact frame), ``pen_pos``, ``pen_quat``, ``pen_linvel``, ``pen_angvel`` (the pen body
   frame), ``site_<finger>`` (fingertip sphere centres).
@@ -190,7 +191,7 @@ def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
             _contact_sensor(spec, f"tip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
                             "found force torque pos", "netforce")
             _contact_sensor(spec, f"slip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
-                            "found normal tangent linvel", "maxforce")
+                            "found pos normal tangent linvel", "maxforce")
         for f in FINGER_NAMES:
             for k in range(1, 5):
                 gname = f"{f}_link{k}_geom"
