@@ -75,6 +75,8 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
   modes: [object]       # object | hand: modes of the default targets (rule all)
   variants: [rich, norich]   # controller variants of the default targets
   lp: simplex            # simplex (compiled, default) | direct (DAQP) | cvxpy (reference)
+  force_objective: margin  # margin (the paper's LP) | margin_then_min_force (then least total normal force)
+  min_force_eps: 0.05   # [0, 1): margin_then_min_force keeps d >= (1 - eps) d*
   paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
   paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
   palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)

@@ -455,6 +455,11 @@ class SimConfig:
     lp: Literal["simplex", "direct", "cvxpy"] = param(
         "simplex", "per-step LP solver: simplex (the exact simplex method of the compiled control step; its Python "
         "mirror without a C compiler), direct (DAQP, stepping in Python), cvxpy (HiGHS through cvxpy, a reference)")
+    force_objective: Literal["margin", "margin_then_min_force"] = param(
+        "margin", "per-step LP: margin = the paper's LP (22), maximise the margin d; margin_then_min_force = then, "
+        "among the forces that keep d >= (1 - min_force_eps) d*, the least total normal force (a second LP)")
+    min_force_eps: float = param(0.05, "margin_then_min_force: the fraction of the optimal margin d* the second "
+                                 "LP may give up", range="[0, 1)")
     paper_x_hint: tuple[float, ...] = param(
         (0.0, 0.0, 1.0),
         "direction of the paper's x axis (projected onto the paper; must not be parallel to paper.normal); "

@@ -6,7 +6,8 @@ expressed as CasADi functions with fixed signatures, plus its data:
 * ``cmd1(qpos, qvel, qfrc_bias, sensordata, state, ref, par) -> (rows, aux)``: the per-step
   force LP's rows ``M`` (n x 3, row-major) and ``b`` (optional: modes without a force LP);
 * the LP ``max d s.t. M λ − W d ≥ b`` (:mod:`rich_ocp.sim.lp`), with the fallback weights when
-  it is infeasible;
+  it is infeasible (and, with ``sim.force_objective: margin_then_min_force``, its second stage:
+  the least total normal force that keeps ``d ≥ (1 − ε) d*``);
 * ``cmd2(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp, code) -> (ctrl, xfrc,
   state', row)``: the controls (``ctrl`` of the actuators ``act``, ``xfrc_applied`` of the pen),
   the next internal state and the log row;
@@ -69,6 +70,7 @@ class Actuation:
     n_aux: int = 0
     hook: Callable[[int, Any, np.ndarray], None] | None = None
     hook_every: int = 0
+    min_force_eps: float | None = None     # sim.force_objective: margin_then_min_force (its epsilon)
 
     @property
     def n_steps(self) -> int:
@@ -137,7 +139,7 @@ class _Ctx(ctypes.Structure):
         ("n_acc", ctypes.c_int), ("acc_idx", ctypes.c_void_p), ("acc", ctypes.c_void_p), ("nrow", ctypes.c_int),
         ("W", ctypes.c_void_p), ("W_fb", ctypes.c_void_p), ("n_aux", ctypes.c_int), ("rec", ctypes.c_void_p),
         ("n_rec_rows", ctypes.c_int), ("col_ctrl_us", ctypes.c_int), ("col_cmd_us", ctypes.c_int),
-        ("col_phys_us", ctypes.c_int),
+        ("col_phys_us", ctypes.c_int), ("force_objective", ctypes.c_int), ("min_force_eps", ctypes.c_double),
         ("arg", ctypes.c_void_p), ("res", ctypes.c_void_p), ("iw", ctypes.c_void_p), ("w", ctypes.c_void_p),
         ("rows", ctypes.c_void_p), ("aux", ctypes.c_void_p), ("state_new", ctypes.c_void_p),
         ("ctrl", ctypes.c_void_p), ("xfrc", ctypes.c_void_p), ("row_new", ctypes.c_void_p),
@@ -201,7 +203,7 @@ class NativeStepper:
         if self.state.size == 0:
             self.state = np.zeros(1)
         self.par = np.ascontiguousarray(act.par, dtype=np.float64)
-        self.ref = np.ascontiguousarray(act.ref, dtype=np.float64)
+        self.ref = np.ascontiguousarray(act.ref, dtype=np.float64).copy()      # capacity: the log's rows
         self.actv = np.ascontiguousarray(act.act, dtype=np.int32)
         self.acc_idx = np.ascontiguousarray(act.acc_idx, dtype=np.int32)
         self.acc = np.zeros(max(1, len(self.acc_idx)))
@@ -223,6 +225,8 @@ class NativeStepper:
         c.rec, c.n_rec_rows = (_ptr(self.rec) if record else None), n_rec
         c.col_ctrl_us, c.col_cmd_us, c.col_phys_us = (cols.index("ctrl_us"), cols.index("cmd_us"),
                                                        cols.index("phys_us"))
+        c.force_objective = 1 if act.min_force_eps is not None else 0
+        c.min_force_eps = float(act.min_force_eps or 0.0)
         if not self.lib.rich_init(ctypes.byref(c)):
             raise MemoryError("rich_init failed")
         self._c = c
@@ -232,6 +236,17 @@ class NativeStepper:
 
     def _step(self, k: int) -> int:
         return self.lib.rich_step(self._cref, k)
+
+    def reset(self, ref: np.ndarray, state0: np.ndarray, k0: int) -> None:
+        """A new run on the same law: the reference table (at most the log's rows), the initial
+        internal state and the first step's index (the caller resets MuJoCo's data)."""
+        n = len(ref)
+        if n > len(self.ref) or ref.shape[1] != self.ref.shape[1]:
+            raise ValueError(f"reference table {ref.shape} does not fit the stepper's {self.ref.shape}")
+        self.ref[:n] = ref
+        self.state[:len(state0)] = state0
+        self._c.k0 = int(k0)
+        self.act.k0 = int(k0)
 
     def replay_physics(self, k: int) -> int:
         return self.lib.rich_replay_physics(self._cref, k)
@@ -271,7 +286,7 @@ class PyStepper:
             self.state = np.zeros(1)
         self.flat = log_arr.view(np.float64).reshape(len(log_arr), -1)
         self.cols = log_columns(act.mode)
-        self.lp_solver = lp_solver or (lambda M, b: LP.solve_with_fallback(M, b, act.W, act.W_fb))
+        self.lp_solver = lp_solver or (lambda M, b: LP.solve_with_fallback(M, b, act.W, act.W_fb, act.min_force_eps))
         self.rec = np.zeros((act.n_steps if record else 0, len(act.act) + 6))
         self.acc = np.zeros(len(act.acc_idx))
         self._x = np.zeros(4)
@@ -281,6 +296,12 @@ class PyStepper:
         self._warn = [int(getattr(mujoco.mjtWarning, w)) for w in
                       ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_CONTACTFULL",
                        "mjWARN_CNSTRFULL")]
+
+    def reset(self, ref: np.ndarray, state0: np.ndarray, k0: int) -> None:
+        """A new run on the same law (see :meth:`NativeStepper.reset`)."""
+        self.act.ref = np.asarray(ref, float)
+        self.act.k0 = int(k0)
+        self.state[:len(state0)] = state0
 
     def _inputs(self, k):
         d, a = self.data, self.act

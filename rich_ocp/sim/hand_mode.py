@@ -63,7 +63,8 @@ from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 
-__all__ = ["build", "monitors", "palm_push_torque", "sensing", "simulate", "N_REF", "N_STATE"]
+__all__ = ["build", "monitors", "palm_push_torque", "reference", "sensing", "session", "simulate",
+           "summarize_run", "N_REF", "N_STATE"]
 
 N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, spare
 N_STATE = 73      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on
@@ -322,7 +323,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     act = Actuation(name=f"hand_{'rich' if rich else 'norich'}", mode="hand", cmd1=cmd1, cmd2=cmd2,
                     state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0]]), ref=np.zeros((0, N_REF)), k0=0,
                     act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body,
-                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel())
+                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
+                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None)
     return act, {"n_sub": int(round(dt / s.physics_dt))}
 
 
@@ -393,19 +395,16 @@ def initial_state(scene, data, inputs, pm, hc):
     return q0, state0
 
 
-def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
-             record: bool = False, zero_grip: bool = False, scene=None):
-    """Hand mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
-    ``zero_grip`` zeroes the LP's finger forces (a deliberate failure, for tests of the
-    failure detection); ``w_extra``, ``f_ext``, ``record`` as in object mode."""
+def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bool = False, scene=None,
+            w_extra=None, f_ext=None, zero_grip: bool = False):
+    """Hand mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (see :func:`simulate`)."""
     import mujoco
 
     from rich_ocp.controller import desired_wrench
     from rich_ocp.sim import loop, scene as S
-    from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
 
     s, hc = cfg.sim, cfg.sim.hand
-    plan, reg, grasp = inputs.plan, inputs.reg, inputs.grasp
+    plan, reg = inputs.plan, inputs.reg
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
@@ -423,9 +422,19 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     act.par = np.concatenate([q0, [1.0 if zero_grip else 0.0]])
     act.ref = reference(plan, n_settle, int(round(hc.grip_ramp_s / dt)), w_extra, f_ext)
     act.k0 = -n_settle
-    res, log, stepper = loop.execute(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp,
-                                     frames_hz=hc.record_hz, control_hz=s.control_hz, progress=progress,
-                                     record=record)
+    ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=hc.record_hz,
+                       control_hz=s.control_hz, record=record)
+    ses.info = {"n_settle": n_settle, "pm": dw.pm, "dt": dt, "rich": rich, "lp": lp or s.lp,
+                "n_ramp": int(round(hc.grip_ramp_s / dt))}
+    return ses
+
+
+def summarize_run(ses, res, log, plan, cfg, grasp, reg) -> tuple:
+    """The run's CSV table and summary (docs/data.md) from its log."""
+    from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
+
+    hc = cfg.sim.hand
+    n_settle, dt = ses.info["n_settle"], ses.info["dt"]
     writing = slice(n_settle, res.n_rows)
     wl = log[writing]
     df = to_frame(wl, "hand")
@@ -439,7 +448,7 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     counts = summary["lp_status_counts"]
     summary.update({
         "status": res.status, "status_code": STATUS_CODES[res.status], "failure_reason": res.reason,
-        "mode": "hand", "variant": "rich" if rich else "norich", "path": plan.name,
+        "mode": "hand", "variant": "rich" if ses.info["rich"] else "norich", "path": plan.name,
         "completed": bool(res.status == "ok" and len(df) == len(plan.t)),
         "steps_planned": int(len(plan.t)), "steps_done": int(len(df)),
         "plan_duration_s": float(plan.duration), "settle_s": float(n_settle_done * dt),
@@ -455,10 +464,25 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
         "lp_status_counts_writing": counts,
         "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)),
         "contacts_source": grasp.source, "grasp_sample_id": grasp.sample_id,
-        "lp_path": lp or s.lp, "stepper": "native" if stepper.native else "python",
+        "lp_path": ses.info["lp"], "force_objective": cfg.sim.force_objective,
+        "stepper": "native" if ses.stepper.native else "python",
         "time_split_us": {"controller": float(np.median(log["ctrl_us"])) if len(log) else float("nan"),
                           "command": float(np.median(log["cmd_us"])) if len(log) else float("nan"),
                           "physics": float(np.median(log["phys_us"])) if len(log) else float("nan")},
     })
-    summary.update(_contact_fidelity(df, ra, reg, sc.paper_normal, hc))
-    return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, stepper, sc)
+    summary.update(_contact_fidelity(df, ra, reg, ses.scene.paper_normal, hc))
+    return df, summary
+
+
+def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
+             record: bool = False, zero_grip: bool = False, scene=None):
+    """Hand mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
+    ``zero_grip`` zeroes the LP's finger forces (a deliberate failure, for tests of the
+    failure detection); ``w_extra``, ``f_ext``, ``record`` as in object mode."""
+    from rich_ocp.sim import loop
+
+    ses = session(inputs, cfg, rich=rich, lp=lp, record=record, scene=scene, w_extra=w_extra, f_ext=f_ext,
+                  zero_grip=zero_grip)
+    res, log = ses.run(progress=progress)
+    df, summary = summarize_run(ses, res, log, inputs.plan, cfg, inputs.grasp, inputs.reg)
+    return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, ses.stepper, ses.scene)

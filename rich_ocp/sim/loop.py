@@ -169,23 +169,58 @@ class SimRun:
     data0: Any = None        # the MjData at the first step (benchmarks replay the physics from it)
 
 
+class Session:
+    """A mode's scene, compiled law and stepper, built once and run along any number of
+    reference tables (each run starts from the same initial MuJoCo state and internal state):
+    the disturbance search and the claims' sensitivity runs reuse one session."""
+
+    def __init__(self, scene, data, act, monitors: Sequence[Monitor], *, n_sub: int, lp: str, frames_hz: float,
+                 control_hz: float, record: bool = False, check_every: int = 100):
+        import mujoco
+
+        from rich_ocp.sim.actuation import make_stepper
+        from rich_ocp.sim.schema import log_dtype
+
+        self.mj, self.scene, self.data, self.act = mujoco, scene, data, act
+        self.monitors, self.check_every = list(monitors), int(check_every)
+        self.frames_every = max(1, int(round(control_hz / frames_hz))) if frames_hz > 0 else 0
+        self.state0 = np.asarray(act.state0, float).copy()
+        self.data0 = mujoco.MjData(scene.model)
+        mujoco.mj_copyData(self.data0, scene.model, data)
+        self.log = np.zeros(act.n_steps, dtype=log_dtype(act.mode))
+        self.stepper = make_stepper(scene.model, data, act, self.log, n_sub, lp=lp, record=record)
+        self.stepper.data0 = self.data0
+        self._first = True
+
+    def run(self, ref: np.ndarray | None = None, k0: int | None = None, progress=None,
+            monitors: Sequence[Monitor] | None = None) -> tuple[LoopResult, np.ndarray]:
+        """One run along ``ref`` (rows ``k = k0 ..``; default: the actuation's own table).
+        Returns the loop's result and the log cut at its last row."""
+        if ref is None:
+            ref, k0 = self.act.ref, self.act.k0
+        if not self._first:
+            self.mj.mj_copyData(self.data, self.scene.model, self.data0)
+            for mon in (monitors or self.monitors):
+                if hasattr(mon, "run"):
+                    mon.run = 0
+        if not self._first or ref is not self.act.ref:
+            self.stepper.reset(np.asarray(ref, float), self.state0, int(k0))
+        self._first = False
+        n = len(ref)
+        log = self.log[:n]
+        log.view(np.float64)[:] = np.nan
+        res = run(self.stepper, self.data, log, k0=int(k0), n_steps=n, monitors=monitors or self.monitors,
+                  check_every=self.check_every, frames_every=self.frames_every, progress=progress,
+                  hook=self.act.hook, hook_every=self.act.hook_every)
+        return res, log[:res.n_rows].copy()
+
+
 def execute(scene, data, act, monitors: Sequence[Monitor], *, n_sub: int, lp: str, frames_hz: float,
             control_hz: float, progress=None, record: bool = False, check_every: int = 100):
-    """Run actuation ``act`` on ``scene`` from ``data``'s state: returns ``(LoopResult, log,
+    """Run actuation ``act`` once on ``scene`` from ``data``'s state: returns ``(LoopResult, log,
     stepper)`` with the log cut at the last row logged. ``record`` keeps the applied controls
-    and a copy of the initial state (``stepper.data0``) for the physics-only baseline."""
-    from rich_ocp.sim.actuation import make_stepper
-    from rich_ocp.sim.schema import log_dtype
-
-    import mujoco
-
-    log = np.zeros(act.n_steps, dtype=log_dtype(act.mode))
-    log.view(np.float64)[:] = np.nan
-    stepper = make_stepper(scene.model, data, act, log, n_sub, lp=lp, record=record)
-    stepper.data0 = mujoco.MjData(scene.model) if record else None
-    if record:
-        mujoco.mj_copyData(stepper.data0, scene.model, data)
-    every = max(1, int(round(control_hz / frames_hz))) if frames_hz > 0 else 0
-    res = run(stepper, data, log, k0=act.k0, n_steps=act.n_steps, monitors=monitors, check_every=check_every,
-              frames_every=every, progress=progress, hook=act.hook, hook_every=act.hook_every)
-    return res, log[:res.n_rows], stepper
+    for the physics-only baseline (``stepper.data0`` is the initial state)."""
+    ses = Session(scene, data, act, monitors, n_sub=n_sub, lp=lp, frames_hz=frames_hz, control_hz=control_hz,
+                  record=record, check_every=check_every)
+    res, log = ses.run(progress=progress)
+    return res, log, ses.stepper

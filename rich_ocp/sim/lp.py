@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["OPTIMAL", "INFEASIBLE", "FAILED", "lp4", "solve_with_fallback", "STATUS_NAMES"]
+__all__ = ["OPTIMAL", "INFEASIBLE", "FAILED", "lp", "lp4", "min_force", "solve_with_fallback", "STATUS_NAMES"]
 
 OPTIMAL, INFEASIBLE, FAILED = 1, 0, -1
 STATUS_NAMES = ("optimal", "relaxed", "fallback", "failed")     # codes 0..3 in the logs
@@ -25,7 +25,6 @@ TOL_H = 1e-9        # primal feasibility relaxation of the Harris ratio test
 PASS_TOL = (1e-9, 1e-7, 1e-7)   # pivot tolerance (relative to the pivot column) per pass
 PASS_HARRIS = (False, False, True)
 MAXIT = 200
-_G0 = (0.0, 0.0, 0.0, 1.0)
 
 
 def _lu_factor(a):
@@ -84,9 +83,14 @@ def _lu_solve_t(a, p, r):
 
 
 class _Dual:
-    def __init__(self, M, W):
-        self.m = len(W)
-        self.cols = [[float(M[j][0]), float(M[j][1]), float(M[j][2]), float(W[j])] for j in range(self.m)]
+    """The dual of ``max gᵀx s.t. A x ≥ b``: ``max bᵀy s.t. Aᵀy = −g, y ≥ 0``, its rows signed
+    so that the right-hand side ``rhs = sgn (−g) ≥ 0``."""
+
+    def __init__(self, A, g):
+        self.m = len(A)
+        self.sgn = [1.0 if -float(gi) >= 0.0 else -1.0 for gi in g]
+        self.rhs = [sg * -float(gi) for sg, gi in zip(self.sgn, g)]
+        self.cols = [[self.sgn[i] * float(A[j][i]) for i in range(NR)] for j in range(self.m)]
 
     def column(self, j):
         if j < self.m:
@@ -108,7 +112,7 @@ def _simplex(D, B, obj, ncol, npass) -> int:
         if f is None:
             return -1
         a, p = f
-        xb = _lu_solve(a, p, _G0)
+        xb = _lu_solve(a, p, D.rhs)
         pi = _lu_solve_t(a, p, [obj[B[k]] for k in range(NR)])
         e = -1
         for j in range(ncol):
@@ -145,25 +149,42 @@ def _simplex(D, B, obj, ncol, npass) -> int:
 
 
 def lp4(M, W, b):
-    """Strict Bland (no cycling); a numerical failure (singular basis, a final basis that is not
-    primal and dual feasible) retries with a larger pivot tolerance, then Harris' ratio test.
-
-    ``(status, x = [λ, d])`` of ``max d s.t. M λ − W d ≥ b`` (``M`` (m, 3)): status
+    """``(status, x = [λ, d])`` of ``max d s.t. M λ − W d ≥ b`` (``M`` (m, 3)): status
     :data:`OPTIMAL`, :data:`INFEASIBLE` or :data:`FAILED` (x is None then)."""
+    M = np.asarray(M, float)
+    A = np.column_stack([M, -np.asarray(W, float)])
+    return lp(A, b, (0.0, 0.0, 0.0, 1.0))
+
+
+def lp(A, b, g):
+    """``(status, x)`` of ``max gᵀx s.t. A x ≥ b`` (``A`` (m, 4), x free). Strict Bland (no
+    cycling); a numerical failure (singular basis, a final basis that is not primal and dual
+    feasible) retries with a larger pivot tolerance, then Harris' ratio test."""
     st, x = FAILED, None
     for npass in range(3):
-        st, x = _lp_pass(M, W, b, npass)
+        st, x = _lp_pass(A, b, g, npass)
         if st != FAILED:
             break
     return st, x
 
 
-def _lp_pass(M, W, b, npass):
+def min_force(M, W, b, x, eps: float):
+    """Second stage (``sim.force_objective: margin_then_min_force``): from the first stage's
+    optimum ``x``, the least total normal force ``Σ_i c_r,i`` (rows 0, 6, 12 of ``M``: ``M_6i λ −
+    b_6i``) keeping ``d ≥ d* − ε |d*|``. Returns ``(status, x2)``."""
     M = np.asarray(M, float)
-    W = np.asarray(W, float)
-    b = [float(v) for v in np.asarray(b, float)]
     m = M.shape[0]
-    D = _Dual(M, W)
+    A = np.vstack([np.column_stack([M, -np.asarray(W, float)]), [0.0, 0.0, 0.0, 1.0]])
+    b2 = np.concatenate([np.asarray(b, float), [x[3] - eps * abs(x[3])]])
+    c = M[0:m:6].sum(axis=0)
+    return lp(A, b2, (-c[0], -c[1], -c[2], 0.0))
+
+
+def _lp_pass(A, b, g, npass):
+    A = np.asarray(A, float)
+    b = [float(v) for v in np.asarray(b, float)]
+    m = A.shape[0]
+    D = _Dual(A, g)
     B = [m, m + 1, m + 2, m + 3]
     obj = [0.0] * m + [-1.0] * NR
     if _simplex(D, B, obj, m + NR, npass) != 1:
@@ -171,7 +192,7 @@ def _lp_pass(M, W, b, npass):
     f = D.factor(B)
     if f is None:
         return FAILED, None
-    xb = _lu_solve(*f, _G0)
+    xb = _lu_solve(*f, D.rhs)
     if sum(abs(xb[k]) for k in range(NR) if B[k] >= m) > 1e-9:
         return INFEASIBLE, None
     for k in range(NR):
@@ -198,11 +219,11 @@ def _lp_pass(M, W, b, npass):
     f = D.factor(B)
     if f is None:
         return FAILED, None
-    xb = _lu_solve(*f, _G0)                    # dual feasibility of the final basis
+    xb = _lu_solve(*f, D.rhs)                  # dual feasibility of the final basis
     ymax = max([1.0] + [abs(v) for v in xb])
     if any(v < -1e-9 * ymax for v in xb):
         return FAILED, None
-    a = [[float(M[j, 0]), float(M[j, 1]), float(M[j, 2]), -float(W[j])] for j in B]
+    a = [[float(A[j, i]) for i in range(NR)] for j in B]
     p = _lu_factor(a)
     if p is None:
         return FAILED, None
@@ -210,19 +231,27 @@ def _lp_pass(M, W, b, npass):
     bmax, viol = 1.0, 0.0      # check the primal solution: every row holds (round-off aside)
     for j in range(m):
         bmax = max(bmax, abs(b[j]))
-        viol = max(viol, b[j] - (float(M[j, 0]) * x[0] + float(M[j, 1]) * x[1] + float(M[j, 2]) * x[2]
-                                 - float(W[j]) * x[3]))
+        v = b[j]
+        for i in range(NR):
+            v -= float(A[j, i]) * x[i]
+        viol = max(viol, v)
     if not viol <= 1e-9 * bmax:
         return FAILED, None
     return OPTIMAL, np.array(x)
 
 
-def solve_with_fallback(M, b, W, W_fallback):
-    """``(x, code)``: the LP with ``W`` (code 0 optimal if d ≥ 0, 1 relaxed), else with
-    ``W_fallback`` (code 2), else code 3 (failed, x None)."""
+def solve_with_fallback(M, b, W, W_fallback, min_force_eps: float | None = None):
+    """``(x, code)``: the LP with ``W`` (code 0 optimal if d ≥ 0, 1 relaxed; with
+    ``min_force_eps`` followed by :func:`min_force`), else with ``W_fallback`` (code 2), else code
+    3 (failed, x None)."""
     st, x = lp4(M, W, b)
     if st == OPTIMAL:
-        return x, (0 if x[3] >= 0.0 else 1)
+        code = 0 if x[3] >= 0.0 else 1
+        if min_force_eps is not None:
+            st2, x2 = min_force(M, W, b, x, min_force_eps)
+            if st2 == OPTIMAL:
+                x = x2
+        return x, code
     st, x = lp4(M, W_fallback, b)
     if st == OPTIMAL:
         return x, 2

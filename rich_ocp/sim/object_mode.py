@@ -38,7 +38,8 @@ from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 
-__all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF"]
+__all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF", "reference", "session", "simulate",
+           "summarize_run"]
 
 IK_EVERY = 50
 """The IK posture (for the logged torques) is updated every this many control steps."""
@@ -235,7 +236,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
                     state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
                     pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2], np.int32),
-                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel())
+                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
+                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None)
     return act, {"n_sub": n_sub}
 
 
@@ -254,19 +256,15 @@ def monitors(cfg) -> list[Monitor]:
     ]
 
 
-def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
-             record: bool = False, scene=None):
-    """Object mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
-
-    ``lp`` overrides ``sim.lp``; ``w_extra(t) -> (6,)`` adds a wrench to ``w_d`` before RICH and
-    the LP (a demand the controller does not know the cause of, tests); ``f_ext(t) -> (6,)``
-    applies an external wrench to the pen (a disturbance). ``record`` keeps the applied
-    controls for :meth:`stepper.replay_physics` (benchmarks)."""
+def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bool = False, scene=None,
+            w_extra=None, f_ext=None):
+    """Object mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (its own reference
+    table: ``inputs.plan`` with ``w_extra`` and ``f_ext``, see :func:`simulate`); a session runs
+    any other table of the same plan length or shorter (:func:`reference`)."""
     import mujoco
 
     from rich_ocp.controller import Controller, desired_wrench
     from rich_ocp.sim import loop, scene as S
-    from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
 
     s = cfg.sim
     plan, reg, grasp = inputs.plan, inputs.reg, inputs.grasp
@@ -307,8 +305,18 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
 
             act.hook, act.hook_every = hook, IK_EVERY
     mujoco.mj_forward(m, d)
-    res, log, stepper = loop.execute(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp,
-                                     frames_hz=50.0, control_hz=s.control_hz, progress=progress, record=record)
+    ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=50.0,
+                       control_hz=s.control_hz, record=record)
+    ses.info = {"n_settle": n_settle, "pm": pm, "dt": dt, "rich": rich, "lp": lp or s.lp}
+    return ses
+
+
+def summarize_run(ses, res, log, plan, cfg, grasp) -> dict:
+    """The run's summary (docs/data.md) from its log."""
+    from rich_ocp.sim.schema import STATUS_CODES, summarize, to_frame
+
+    s = cfg.sim
+    n_settle, dt = ses.info["n_settle"], ses.info["dt"]
     writing = slice(n_settle, res.n_rows)
     df = to_frame(log[writing], "object")
     k_done = max(0, res.n_rows - n_settle)
@@ -316,7 +324,7 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
     sim_time = res.n_rows * dt
     summary.update({
         "status": res.status, "status_code": STATUS_CODES[res.status], "failure_reason": res.reason,
-        "mode": "object", "variant": "rich" if rich else "norich", "path": plan.name,
+        "mode": "object", "variant": "rich" if ses.info["rich"] else "norich", "path": plan.name,
         "steps_planned": int(len(plan.t)), "steps_done": int(k_done), "plan_duration_s": float(plan.duration),
         "settle_s": float(n_settle * dt), "wall_time_s": res.wall_s,
         "real_time_factor": sim_time / res.wall_s if res.wall_s > 0 else float("nan"),
@@ -326,8 +334,25 @@ def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=N
         "drop_events": int(res.status == "dropped"),
         "ik_residual_max_mm": (float(np.nanmax(log["ik_residual"][writing])) * 1e3
                                if s.object_torques == "ik" and k_done else None),
-        "torques": s.object_torques, "lp_path": lp or s.lp, "stepper": "native" if stepper.native else "python",
+        "torques": s.object_torques, "lp_path": ses.info["lp"], "force_objective": s.force_objective,
+        "stepper": "native" if ses.stepper.native else "python",
         "paper_friction": s.paper_friction, "palm_friction": bool(s.palm_friction),
         "pivot": cfg.wrench.pivot, "wrench_model": cfg.wrench.model, "contacts_source": grasp.source,
     })
-    return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, stepper, sc)
+    return df, summary
+
+
+def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
+             record: bool = False, scene=None):
+    """Object mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
+
+    ``lp`` overrides ``sim.lp``; ``w_extra(t) -> (6,)`` adds a wrench to ``w_d`` before RICH and
+    the LP (a demand the controller does not know the cause of, tests); ``f_ext(t) -> (6,)``
+    applies an external wrench to the pen about its COM (a disturbance). ``record`` keeps the
+    applied controls for :meth:`stepper.replay_physics` (benchmarks)."""
+    from rich_ocp.sim import loop
+
+    ses = session(inputs, cfg, rich=rich, lp=lp, record=record, scene=scene, w_extra=w_extra, f_ext=f_ext)
+    res, log = ses.run(progress=progress)
+    df, summary = summarize_run(ses, res, log, inputs.plan, cfg, inputs.grasp)
+    return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, ses.stepper, ses.scene)

@@ -59,12 +59,14 @@ static void lu_solve_t(const lu4* f, const double* r, double* x) {    /* A' x = 
   for (int i = 0; i < NR; ++i) x[f->p[i]] = z[i];
 }
 
-typedef struct { int m; const double* M; const double* W; } dual;
+/* the dual of max g'x s.t. A x >= b: max b'y s.t. A'y = -g, y >= 0, its rows signed so that the
+   right-hand side rhs = sgn (-g) >= 0 */
+typedef struct { int m; const double* A; double sgn[NR]; double rhs[NR]; } dual;
 
-/* column j of [E | I]: E = [M'; W'] */
+/* column j of [E | I]: E = sgn A' */
 static void column(const dual* D, int j, double* c) {
   if (j < D->m) {
-    c[0] = D->M[3 * j]; c[1] = D->M[3 * j + 1]; c[2] = D->M[3 * j + 2]; c[3] = D->W[j];
+    for (int i = 0; i < NR; ++i) c[i] = D->sgn[i] * D->A[NR * j + i];
   } else {
     c[0] = c[1] = c[2] = c[3] = 0.0;
     c[j - D->m] = 1.0;
@@ -92,7 +94,7 @@ static const int PASS_HARRIS[3] = {0, 0, 1};
 
 static int simplex(const dual* D, int* B, const double* obj, int ncol, int pass) {
   int harris = PASS_HARRIS[pass];
-  static const double g0[NR] = {0.0, 0.0, 0.0, 1.0};
+  const double* g0 = D->rhs;
   for (int it = 0; it < MAXIT; ++it) {
     lu4 f;
     if (!factor_basis(D, B, &f)) return -1;
@@ -146,14 +148,20 @@ static int simplex(const dual* D, int* B, const double* obj, int ncol, int pass)
   return -1;
 }
 
-static int lp_pass(int m, const double* M, const double* W, const double* b, double* x, int pass) {
+static int lp_pass(int m, const double* A, const double* b, const double* g, double* x, int pass) {
   if (m < 4 || m > RICH_LP_MAXROWS) return RICH_LP_FAILED;
-  dual D = {m, M, W};
+  dual D;
+  D.m = m;
+  D.A = A;
+  for (int i = 0; i < NR; ++i) {
+    D.sgn[i] = -g[i] >= 0.0 ? 1.0 : -1.0;
+    D.rhs[i] = D.sgn[i] * -g[i];
+  }
   int B[NR] = {m, m + 1, m + 2, m + 3};
   double obj[RICH_LP_MAXROWS + NR];
   for (int j = 0; j < m + NR; ++j) obj[j] = j < m ? 0.0 : -1.0;       /* phase 1 */
   if (simplex(&D, B, obj, m + NR, pass) != 1) return RICH_LP_FAILED;
-  static const double g0[NR] = {0.0, 0.0, 0.0, 1.0};
+  const double* g0 = D.rhs;
   lu4 f;
   if (!factor_basis(&D, B, &f)) return RICH_LP_FAILED;
   double xb[NR];
@@ -185,10 +193,8 @@ static int lp_pass(int m, const double* M, const double* W, const double* b, dou
   double ymax = 1.0;
   for (int k = 0; k < NR; ++k) if (fabs(xb[k]) > ymax) ymax = fabs(xb[k]);
   for (int k = 0; k < NR; ++k) if (xb[k] < -1e-9 * ymax) return RICH_LP_FAILED;
-  for (int k = 0; k < NR; ++k) {               /* primal: the basis' rows are active */
-    int j = B[k];
-    f.a[k][0] = M[3 * j]; f.a[k][1] = M[3 * j + 1]; f.a[k][2] = M[3 * j + 2]; f.a[k][3] = -W[j];
-  }
+  for (int k = 0; k < NR; ++k)                 /* primal: the basis' rows are active */
+    for (int i = 0; i < NR; ++i) f.a[k][i] = A[NR * B[k] + i];
   double r[NR];
   for (int k = 0; k < NR; ++k) r[k] = b[B[k]];
   if (!lu_factor(&f)) return RICH_LP_FAILED;
@@ -197,17 +203,46 @@ static int lp_pass(int m, const double* M, const double* W, const double* b, dou
   double bmax = 1.0, viol = 0.0;
   for (int j = 0; j < m; ++j) {
     if (fabs(b[j]) > bmax) bmax = fabs(b[j]);
-    double v = b[j] - (M[3 * j] * x[0] + M[3 * j + 1] * x[1] + M[3 * j + 2] * x[2] - W[j] * x[3]);
+    double v = b[j];
+    for (int i = 0; i < NR; ++i) v -= A[NR * j + i] * x[i];
     if (v > viol) viol = v;
   }
   if (!(viol <= 1e-9 * bmax)) return RICH_LP_FAILED;
   return RICH_LP_OPTIMAL;
 }
 
-int rich_lp4(int m, const double* M, const double* W, const double* b, double* x) {
+int rich_lp(int m, const double* A, const double* b, const double* g, double* x) {
   /* strict Bland (no cycling); a numerical failure (singular basis, a final basis that is
      not primal and dual feasible) retries with a larger pivot tolerance, then Harris' test */
   int st = RICH_LP_FAILED;
-  for (int pass = 0; pass < 3 && st == RICH_LP_FAILED; ++pass) st = lp_pass(m, M, W, b, x, pass);
+  for (int pass = 0; pass < 3 && st == RICH_LP_FAILED; ++pass) st = lp_pass(m, A, b, g, x, pass);
+  return st;
+}
+
+int rich_lp4(int m, const double* M, const double* W, const double* b, double* x) {
+  if (m < 4 || m > RICH_LP_MAXROWS) return RICH_LP_FAILED;
+  double A[NR * RICH_LP_MAXROWS];
+  for (int j = 0; j < m; ++j) {
+    A[NR * j] = M[3 * j]; A[NR * j + 1] = M[3 * j + 1]; A[NR * j + 2] = M[3 * j + 2]; A[NR * j + 3] = -W[j];
+  }
+  static const double g[NR] = {0.0, 0.0, 0.0, 1.0};
+  return rich_lp(m, A, b, g, x);
+}
+
+int rich_lp_min_force(int m, const double* M, const double* W, const double* b, double eps, double* x) {
+  /* second stage: among the solutions that keep d >= d* - eps |d*| (x holds the first stage's
+     optimum), the one with the least total normal force sum_i c_r,i = sum_i (M_6i . lambda - b_6i) */
+  if (m + 1 > RICH_LP_MAXROWS || m % 6) return RICH_LP_FAILED;
+  double A[NR * RICH_LP_MAXROWS], b2[RICH_LP_MAXROWS], g[NR] = {0.0, 0.0, 0.0, 0.0}, x2[NR];
+  for (int j = 0; j < m; ++j) {
+    A[NR * j] = M[3 * j]; A[NR * j + 1] = M[3 * j + 1]; A[NR * j + 2] = M[3 * j + 2]; A[NR * j + 3] = -W[j];
+    b2[j] = b[j];
+  }
+  A[NR * m] = A[NR * m + 1] = A[NR * m + 2] = 0.0;
+  A[NR * m + 3] = 1.0;
+  b2[m] = x[3] - eps * fabs(x[3]);
+  for (int j = 0; j < m; j += 6) { g[0] -= M[3 * j]; g[1] -= M[3 * j + 1]; g[2] -= M[3 * j + 2]; }
+  int st = rich_lp(m + 1, A, b2, g, x2);
+  if (st == RICH_LP_OPTIMAL) for (int i = 0; i < NR; ++i) x[i] = x2[i];
   return st;
 }

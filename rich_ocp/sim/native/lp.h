@@ -18,4 +18,12 @@
 
 int rich_lp4(int m, const double* M /* m x 3, row-major */, const double* W, const double* b, double* x);
 
+/* the general form the above is an instance of: max g'x s.t. A x >= b, A m x 4 row-major */
+int rich_lp(int m, const double* A, const double* b, const double* g, double* x);
+
+/* second stage (sim.force_objective: margin_then_min_force): from the first stage's optimum x,
+   the least total normal force sum_i c_r,i (rows 0, 6, 12 of M) with d >= d* - eps |d*|; x is
+   replaced if it succeeds */
+int rich_lp_min_force(int m, const double* M, const double* W, const double* b, double eps, double* x);
+
 #endif

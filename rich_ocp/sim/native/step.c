@@ -68,6 +68,8 @@ typedef struct {
   int col_ctrl_us;     /* log columns of the step's timing [us, wall]: controller, command, physics */
   int col_cmd_us;
   int col_phys_us;
+  int force_objective; /* 0: the margin LP; 1: then the least total normal force (rich_lp_min_force) */
+  double min_force_eps;
   /* owned by C (rich_init / rich_free) */
   const double** arg;
   double** res;
@@ -122,13 +124,18 @@ void rich_free(rich_ctx* c) {
   c->arg = NULL;
 }
 
-/* the LP with the paper's weights, else with the fallback weights; code 0 optimal (d >= 0),
-   1 relaxed (d < 0), 2 fallback, 3 failed (x = 0, d = NaN) */
+/* the LP with the paper's weights (and, with force_objective 1, its least-force second stage),
+   else with the fallback weights; code 0 optimal (d >= 0), 1 relaxed (d < 0), 2 fallback,
+   3 failed (x = 0, d = NaN) */
 static int force_lp(rich_ctx* c, const double* rows, double* x) {
   const double* M = rows;
   const double* b = rows + 3 * c->nrow;
   int st = rich_lp4(c->nrow, M, c->W, b, x);
-  if (st == RICH_LP_OPTIMAL) return x[3] >= 0.0 ? 0 : 1;
+  if (st == RICH_LP_OPTIMAL) {
+    int code = x[3] >= 0.0 ? 0 : 1;
+    if (c->force_objective == 1) rich_lp_min_force(c->nrow, M, c->W, b, c->min_force_eps, x);
+    return code;
+  }
   st = rich_lp4(c->nrow, M, c->W_fb, b, x);
   if (st == RICH_LP_OPTIMAL) return 2;
   x[0] = x[1] = x[2] = 0.0;
