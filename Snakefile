@@ -25,12 +25,15 @@ validate(config, "configs/schema.json", set_default=True)  # also fills in the d
 
 
 include: "workflow/rules/common.smk"
+include: "workflow/rules/resources.smk"
 include: "workflow/rules/workspace.smk"
 include: "workflow/rules/grasp.smk"
 include: "workflow/rules/sim_helpers.smk"
 include: "workflow/rules/sim.smk"
 include: "workflow/rules/ocp.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/sweep_helpers.smk"
+include: "workflow/rules/sweep.smk"
 
 
 rule all:

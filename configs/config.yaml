@@ -150,3 +150,10 @@ paths:                  # writing paths; add your own (kinds: triangle, logo, te
     side_mm: 20.0
   - name: logo          # the letters "RI" in a Hershey font (height_mm 15, font futural by default)
     kind: logo
+
+sweep:                  # parameter sweep: `snakemake sweep` (docs/sweep.md); not part of the default run
+  grid: {}              # dotted key -> list of values, e.g. {friction.mu: [0.5, 1.0], pen.radius: [0.004, 0.005]}; {}: no sweep
+  simulate: false       # also one writing simulation of `path` in `mode` per point and variant (rich, norich)
+  path: triangle        # the entry of paths: the sweep's simulations write
+  mode: object          # object | hand
+  max_points: 1000      # int, [1, 100000]: largest grid accepted

@@ -312,6 +312,23 @@ def _render(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str,
     return fig6.video(args.sim, args.workspace, out_dir, cfg, args.mode, args.variant)
 
 
+def _sweep_summary_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--points", type=Path, required=True, metavar="DIR",
+                   help="the sweep's points directory (results/sweep/<hash>/points) with <id>/grasp/summary.json")
+    p.add_argument("--hash", default=None, metavar="HASH",
+                   help="fail unless the config's sweep has this hash (the <hash> of its results directory)")
+
+
+@stage("sweep-summary", help="summary table (summary.csv) and figure of a parameter sweep (the sweep: block)",
+       blocks=("seed", "hand", "pen", "paper", "friction", "workspace", "grasp", "wrench", "sim", "writing",
+               "paths", "sweep"),
+       default_out="results/sweep", arguments=_sweep_summary_args)
+def _sweep_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import sweep
+
+    return sweep.run_summary(cfg, out_dir, args.points, expect_hash=args.hash)
+
+
 # --------------------------------------------------------------------------------------
 # Parser
 # --------------------------------------------------------------------------------------

@@ -12,8 +12,10 @@ vector length, ...) in the field metadata. From these declarations alone this mo
 
 Adding a block: write a `@block` dataclass and add one field to `Config`, e.g.
 ``grasp: GraspConfig = sub(GraspConfig)``. Supported field types: `bool`, `int`, `float`,
-`str`, `pathlib.Path`, `typing.Literal[...]`, `X | None`, a nested block, and
-`tuple[T, ...]` of any of these (vectors, lists of strings, lists of sub-blocks).
+`str`, `pathlib.Path`, `typing.Literal[...]`, `X | None`, a nested block,
+`tuple[T, ...]` of any of these (vectors, lists of strings, lists of sub-blocks), and
+`dict[str, T]` (a mapping of names to values, held as a `FrozenMap`; `Scalar` as `T` or
+its element is any one number, string or boolean, e.g. the values of `sweep.grid`).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from rich_ocp.errors import ConfigError
 __all__ = [
     "ConfigError",
     "Range",
+    "Scalar",
+    "FrozenMap",
     "param",
     "sub",
     "block",
@@ -197,6 +201,36 @@ def block(cls: type) -> type:
     the block's dotted prefix).
     """
     return dataclass(frozen=True, kw_only=True)(cls)
+
+
+class Scalar:
+    """Field element type: any one number, string or boolean (what it must be is checked
+    elsewhere, e.g. the values of a `sweep.grid` axis against the key they set)."""
+
+
+class FrozenMap(Mapping):
+    """An immutable, hashable mapping that keeps its order: the value of a `dict[str, T]` field."""
+
+    def __init__(self, items: Mapping[str, Any] | Sequence[tuple[str, Any]] = ()):
+        self._items = tuple(dict(items).items())
+
+    def __getitem__(self, key: str) -> Any:
+        for k, v in self._items:
+            if k == key:
+                return v
+        raise KeyError(key)
+
+    def __iter__(self):
+        return (k for k, _ in self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(self._items)
+
+    def __repr__(self) -> str:
+        return f"FrozenMap({dict(self._items)!r})"
 
 
 # --------------------------------------------------------------------------------------
@@ -619,6 +653,27 @@ DEFAULT_PATHS = (
 
 
 @block
+class SweepConfig:
+    """Parameter sweep (rich_ocp/sweep.py, `snakemake sweep`): one grasp-quality job per grid point."""
+
+    grid: dict[str, tuple[Scalar, ...]] = param(
+        FrozenMap(),
+        "the sweep's axes: dotted config key -> list of values; the points are every combination "
+        "(the first key varies slowest), e.g. {friction.mu: [0.5, 1.0], pen.radius: [0.004, 0.005]}; "
+        "keys of the blocks that the workspace and grasp stages read (with simulate, also the simulate "
+        "stage's, paths excepted); empty: no sweep",
+        min_length=1,
+        distinct=True,
+    )
+    simulate: bool = param(
+        False, "also run one writing simulation of `path` in `mode` per point and controller variant (rich, norich)"
+    )
+    path: str = param("triangle", "the entry of paths: that the sweep's simulations write")
+    mode: Literal["object", "hand"] = param("object", "simulation mode of the sweep's simulations")
+    max_points: int = param(1000, "largest number of grid points accepted", range="[1, 100000]")
+
+
+@block
 class Config:
     """rich_ocp configuration (all blocks)."""
 
@@ -639,12 +694,17 @@ class Config:
         "text (text, font, height_mm), svg (file, width_mm); all take duration_s or speed_mm_s",
         min_length=1,
     )
+    sweep: SweepConfig = sub(SweepConfig)
 
     def check(self) -> None:
         names = [p.name for p in self.paths]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"paths: duplicate path name(s) {', '.join(dup)}; names must be distinct")
+        if isinstance(self.sweep, SweepConfig) and self.sweep.grid:
+            from rich_ocp import sweep  # its keys and values, checked against the other blocks
+
+            sweep.plan(self)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""
@@ -688,6 +748,16 @@ def _tuple_elem(tp: Any) -> Any | None:
     return None
 
 
+def _mapping_elem(tp: Any) -> Any | None:
+    """The value type `T` of a `dict[str, T]` field (None for other types)."""
+    if typing.get_origin(tp) is dict:
+        key, value = typing.get_args(tp)
+        if key is not str:
+            raise TypeError(f"config mappings must be dict[str, T], got {tp!r}")
+        return value
+    return None
+
+
 def _fields(cls: type) -> list[tuple[dataclasses.Field, Any, FieldInfo]]:
     hints = _hints(cls)
     return [(f, hints[f.name], _info(f)) for f in dataclasses.fields(cls)]
@@ -718,6 +788,8 @@ def _describe(tp: Any, info: FieldInfo) -> str:
         return "one of: " + ", ".join(str(c) for c in typing.get_args(tp))
     if info.choices is not None:
         return "one of: " + ", ".join(str(c) for c in info.choices)
+    if tp is Scalar:
+        return "a number, string or boolean"
     name = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", Path: "a path string"}.get(
         tp, str(tp)
     )
@@ -755,6 +827,10 @@ def _scalar(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
         if not isinstance(value, str) and not (tp is Path and isinstance(value, Path)):
             raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
         out = Path(value) if tp is Path else value
+    elif tp is Scalar:
+        if not isinstance(value, (bool, int, float, str)):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
+        out = value
     else:
         raise TypeError(f"unsupported config type {tp!r} at {key}")
     if info.choices is not None and out not in info.choices:
@@ -770,6 +846,15 @@ def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
         raise ConfigError(f"{key} must not be empty (null); must be {_describe(tp, info)}")
     if _is_block(tp):
         return _build(tp, value, key)
+    if (velem := _mapping_elem(tp)) is not None:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be a mapping of names to values")
+        out_map = {}
+        for k, v in value.items():
+            if not isinstance(k, str) or not k.strip():
+                raise ConfigError(f"{key}: key {_show(k)} must be a non-empty string")
+            out_map[k] = _value(velem, info, v, f"{key}[{k}]")
+        return FrozenMap(out_map)
     elem = _tuple_elem(tp)
     if elem is None:
         return _scalar(tp, info, value, key)
@@ -843,6 +928,8 @@ def to_dict(obj: Any) -> Any:
             for f in dataclasses.fields(obj)
             if not isinstance(getattr(obj, f.name), _Undeclared)
         }
+    if isinstance(obj, Mapping):
+        return {k: to_dict(v) for k, v in obj.items()}
     if isinstance(obj, (tuple, list)):
         # items of lists of blocks (e.g. `paths`) leave out their unset optional keys
         return [
@@ -868,9 +955,16 @@ def coerce_scalars(data: Any, cls: type = Config) -> Any:
         if _is_block(tp) and isinstance(value, Mapping):
             hints = _hints(tp)
             return {k: walk(hints[k], v) if k in hints else v for k, v in value.items()}
+        velem = _mapping_elem(tp)
+        if velem is not None and isinstance(value, Mapping):
+            return {k: walk(velem, v) for k, v in value.items()}
         elem = _tuple_elem(tp)
         if elem is not None and isinstance(value, list):
             return [walk(elem, v) for v in value]
+        if tp is Scalar and isinstance(value, str):
+            parsed = _number_from_str(value)
+            if isinstance(parsed, (int, float)) and not isinstance(parsed, bool):
+                return parsed
         if tp in (int, float, bool) and isinstance(value, str):
             parsed = _number_from_str(value)
             if isinstance(parsed, (int, float, bool)):
@@ -1028,6 +1122,8 @@ def restrict(cfg: Config, names: Sequence[str], stage: str) -> Config:
 # JSON schema
 # --------------------------------------------------------------------------------------
 def _scalar_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
+    if tp is Scalar:
+        return {"type": ["number", "string", "boolean"]}
     if typing.get_origin(tp) is Literal:
         s: dict[str, Any] = {"enum": list(typing.get_args(tp))}
         if info.choices is not None:
@@ -1050,6 +1146,8 @@ def _type_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
     tp, optional = _strip_optional(tp)
     if _is_block(tp):
         s = _block_schema(tp)
+    elif (velem := _mapping_elem(tp)) is not None:
+        s = {"type": "object", "additionalProperties": _type_schema(velem, info)}
     elif (elem := _tuple_elem(tp)) is not None:
         elem_info = dataclasses.replace(info, length=None, min_length=None, max_length=None, distinct=False, nonzero=False)
         s = {"type": "array", "items": _type_schema(elem, elem_info)}

@@ -11,6 +11,8 @@ rule workspace:
     params:
         cfg=stage_config("workspace"),
         out=lambda wildcards, output: os.path.dirname(output.samples),
+    resources:
+        **bench_resources("workspace"),  # for cluster executors (profiles/slurm)
     log:
         logfile("workspace"),
     benchmark:
