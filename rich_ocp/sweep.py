@@ -326,6 +326,24 @@ def plan(cfg: C.Config) -> Sweep | None:
                  stages=stages, blocks=tuple(blocks), spec=spec)
 
 
+def _sorted_keys(obj: Any, keep_order: bool = False) -> Any:
+    if isinstance(obj, Mapping):
+        items = list(obj.items()) if keep_order else sorted(obj.items())
+        return {k: _sorted_keys(v) for k, v in items}
+    if isinstance(obj, list):
+        return [_sorted_keys(v) for v in obj]
+    return obj
+
+
+def stage_json(cfg: C.Config, stage: str) -> str:
+    """`--config-json` of `stage` like ``stage_config`` in workflow/rules/common.smk (keys
+    sorted), except that ``sweep.grid`` keeps its order, which orders the points."""
+    data = _sorted_keys(C.select_blocks(cfg, _stage_blocks(stage)))
+    if "sweep" in data:
+        data["sweep"]["grid"] = _sorted_keys(C.to_dict(cfg.sweep.grid), keep_order=True)
+    return json.dumps(data)
+
+
 def point_json(point: Point, stage: str, sweep: Sweep | None = None) -> str:
     """`--config-json` of a point's job of `stage` (the blocks it reads, sorted JSON)."""
     path = sweep.spec.get("path") if (stage == "simulate" and sweep is not None) else None

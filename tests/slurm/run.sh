@@ -32,6 +32,7 @@ CTL_PORT=$PORT
 SLURMD_PORT=$((PORT + 1))
 DBD_PORT=$((PORT + 2))
 DB_PORT=$((PORT + 3))
+SYS_CONF=/etc/slurm/slurm.conf
 CLUSTER=richocp
 ACCOUNT=richocp
 PACKAGES=(slurm-wlm slurmdbd munge mariadb-server)
@@ -122,6 +123,9 @@ on_exit() {
         SLURM_CONF="$D/etc/slurm.conf" timeout 10 scancel --user="$(id -un)" >/dev/null 2>&1 || true
     fi
     stop_cluster
+    if [ -n "${LINKED:-}" ] && [ -L "$SYS_CONF" ] && [ "$(readlink "$SYS_CONF")" = "$D/etc/slurm.conf" ]; then
+        rm -f "$SYS_CONF"
+    fi
     if [ "$rc" != 0 ] && [ "$rc" != 77 ] && [ -d "$D/log" ]; then
         for f in "$D"/log/*.log; do
             [ -s "$f" ] && { echo "----- tail of $f"; tail -15 "$f"; }
@@ -226,6 +230,7 @@ AccountingStorageHost=localhost
 AccountingStoragePort=$DBD_PORT
 # with slurmdbd, the munge socket for the accounting connections (ours, not the system's)
 AccountingStoragePass=$MUNGE_SOCKET
+AccountingStoreFlags=job_comment
 JobCompType=jobcomp/none
 MpiDefault=none
 SchedulerType=sched/backfill
@@ -241,6 +246,19 @@ NodeName=$NODE NodeAddr=127.0.0.1 CPUs=$NCPU RealMemory=$MEM State=UNKNOWN
 PartitionName=main Nodes=$NODE Default=YES MaxTime=INFINITE State=UP
 EOF
 
+# Snakemake's jobstep executor runs each job's command with srun, from an environment
+# without SLURM_CONF: that srun reads the default path, /etc/slurm/slurm.conf, which points
+# to this configuration while the test runs (the trap removes the link). A configuration
+# of the machine's own there is left alone: the test cannot run then.
+if [ -L "$SYS_CONF" ] && [[ "$(readlink "$SYS_CONF")" == "$D/"* ]]; then
+    rm -f "$SYS_CONF"  # ours, from a run that was killed
+fi
+[ ! -e "$SYS_CONF" ] && [ ! -L "$SYS_CONF" ] \
+    || fail "$SYS_CONF exists (this machine's own SLURM configuration): not replacing it"
+mkdir -p "$(dirname "$SYS_CONF")"
+ln -s "$SLURM_CONF" "$SYS_CONF"
+LINKED=1
+
 say "slurmdbd (port $DBD_PORT)"
 PIDFILES+=("$D/run/slurmdbd.pid")
 slurmdbd  # reads slurmdbd.conf beside $SLURM_CONF
@@ -248,7 +266,7 @@ wait_for 60 "slurmdbd" sacctmgr -n list cluster
 say "cluster $CLUSTER, account $ACCOUNT"
 sacctmgr -i add cluster "$CLUSTER" >/dev/null
 sacctmgr -i add account "$ACCOUNT" cluster="$CLUSTER" description="rich_ocp test" organization=rich_ocp >/dev/null
-sacctmgr -i add user "$(id -un)" account="$ACCOUNT" cluster="$CLUSTER" >/dev/null
+sacctmgr -i add user "$(id -un)" account="$ACCOUNT" defaultaccount="$ACCOUNT" cluster="$CLUSTER" >/dev/null
 
 say "slurmctld (port $CTL_PORT), slurmd (node $NODE, $NCPU CPUs, $MEM MB)"
 PIDFILES+=("$D/run/slurmctld.pid")
@@ -259,7 +277,113 @@ slurmd -N "$NODE"
 wait_for 60 "node $NODE idle" sh -c "sinfo -h -N -o '%T' | grep -qx idle"
 sinfo
 # a first job through the whole chain: sbatch -> slurmd -> slurmdbd -> sacct
-JOB=$(sbatch --parsable -J probe -o "$D/log/probe.out" --wrap "hostname")
-wait_for 60 "probe job $JOB in sacct as COMPLETED" sh -c \
-    "sacct -n -X -P -j $JOB -o State | grep -qx COMPLETED"
+# srun inside the job without SLURM_CONF, as snakemake's jobstep executor runs it
+JOB=$(sbatch --parsable -J probe -o "$D/log/probe.out" --wrap "env -u SLURM_CONF srun -n1 true")
+wait_for 60 "probe job $JOB to end in sacct" sh -c \
+    "sacct -n -X -P -j $JOB -o State | grep -qE '^(COMPLETED|FAILED|CANCELLED|TIMEOUT|NODE_FAIL|OUT_OF_ME)'"
+STATE="$(sacct -n -X -P -j "$JOB" -o State)"
+[ "$STATE" = COMPLETED ] || { cat "$D/log/probe.out"; fail "probe job $JOB ended $STATE"; }
 say "probe job $JOB COMPLETED: the cluster works ($(( $(date +%s) - T0 )) s)"
+
+# ---------------------------------------------------------------------------------------
+# 6. the two-point sweep through profiles/slurm, in a copy of the repository
+# ---------------------------------------------------------------------------------------
+if command -v rich-ocp >/dev/null 2>&1 && command -v snakemake >/dev/null 2>&1; then
+    BIN="$(dirname "$(command -v snakemake)")"
+else
+    [ -x "$REPO/.venv/bin/snakemake" ] || (cd "$REPO" && uv sync --quiet) \
+        || fail "no snakemake: run this from \`uv run\`, or install uv"
+    BIN="$REPO/.venv/bin"
+fi
+export PATH="$BIN:$PATH"  # the jobs (sbatch --export=ALL) call rich-ocp from this environment
+export MUJOCO_GL="${MUJOCO_GL:-egl}"
+W="$D/repo"
+for f in Snakefile workflow configs profiles; do cp -r "$REPO/$f" "$W/"; done
+cat >"$W/configs/slurm_test_sweep.yaml" <<'EOF'
+# tests/slurm/run.sh: two points, one of them with a workspace job of its own (quick sizes)
+sweep:
+  grid:
+    pen.radius: [0.0045, 0.005]
+EOF
+cd "$W"
+SINCE="$(date +%Y-%m-%dT%H:%M:%S)"
+say "snakemake sweep --workflow-profile profiles/slurm (in $W)"
+set +e
+"$BIN/snakemake" sweep --workflow-profile profiles/slurm \
+    --slurm-init-seconds-before-status-checks 2 --seconds-between-status-checks 2 \
+    --configfile configs/quick.yaml configs/slurm_test_sweep.yaml >"$D/log/snakemake.log" 2>&1 &
+SWEEP_PID=$!
+wait "$SWEEP_PID"
+RC=$?
+SWEEP_PID=
+set -e
+grep -E "external jobid|SLURM run ID" "$D/log/snakemake.log" || true
+if [ "$RC" != 0 ]; then
+    tail -60 "$D/log/snakemake.log"
+    fail "snakemake exited with $RC (log: $D/log/snakemake.log)"
+fi
+say "snakemake finished ($(( $(date +%s) - T0 )) s)"
+
+# the jobs it ran on the cluster: the rules of its "Job stats" table but the local one
+EXPECTED="$(awk '/^Job stats:/ {on = 1; next} on && /^total/ {exit}
+    on && NF == 2 && $2 ~ /^[0-9]+$/ && $1 != "sweep" {print $1, $2}' "$D/log/snakemake.log" | sort)"
+[ -n "$EXPECTED" ] || fail "no job stats in the snakemake log"
+N_EXPECTED="$(awk '{n += $2} END {print n}' <<<"$EXPECTED")"
+
+# ---------------------------------------------------------------------------------------
+# 7. sacct: every job of the sweep ran as a SLURM job and ended COMPLETED
+# ---------------------------------------------------------------------------------------
+FORMAT=JobID,JobName%36,Comment%60,Partition,Account,AllocCPUS,ReqMem,Elapsed,State,ExitCode
+sacct_lines() { sacct -X -P -n --starttime "$SINCE" -o "$FORMAT" | grep -v '|probe|' || true; }
+LINES=""
+for _ in $(seq 30); do  # slurmdbd may record a job's end a moment after snakemake saw it
+    LINES="$(sacct_lines)"
+    if [ "$(grep -c . <<<"$LINES")" -ge "$N_EXPECTED" ] && ! grep -qvE '\|COMPLETED\|0:0$' <<<"$LINES"; then
+        break
+    fi
+    sleep 1
+done
+say "sacct -X -P --starttime $SINCE -o $FORMAT:"
+tr ',' '|' <<<"$FORMAT" | sed -E 's/%[0-9]+//g'
+echo "$LINES"
+GOT="$(cut -d'|' -f3 <<<"$LINES" | sed -E 's/^rule_//; s/_wildcards_.*$//' \
+    | sort | uniq -c | awk '{print $2, $1}' | sort)"
+[ "$GOT" = "$EXPECTED" ] || fail "sacct's jobs per rule:
+$GOT
+differ from the jobs snakemake ran on the cluster:
+$EXPECTED"
+BAD="$(grep -vE '\|COMPLETED\|0:0$' <<<"$LINES" || true)"
+[ -z "$BAD" ] || fail "jobs that did not end COMPLETED with exit code 0:0:
+$BAD"
+[ "$(cut -d'|' -f5 <<<"$LINES" | sort -u)" = "$ACCOUNT" ] || fail "jobs not charged to account $ACCOUNT"
+
+# the sweep's outputs
+SUMMARY="$(ls "$W"/results/sweep/*/summary.csv)"
+[ "$(wc -l <"$SUMMARY")" = 3 ] || fail "$SUMMARY does not have a header and 2 rows"
+for f in summary.png summary.pdf summary_plot.csv sweep.json; do
+    [ -s "$(dirname "$SUMMARY")/$f" ] || fail "missing $(dirname "$SUMMARY")/$f"
+done
+say "summary table $SUMMARY:"
+cat "$SUMMARY"
+# resources from the benchmark files: the jobs of a next sweep ask for what this one measured
+cat >"$W/configs/slurm_test_sweep2.yaml" <<'EOF'
+sweep:
+  grid:
+    pen.radius: [0.0045, 0.005]
+    friction.mu: [0.8]
+EOF
+read -r WANT_MEM WANT_RT RSS WALL < <("$BIN/python" -c 'from rich_ocp import resources as R
+s = R.read_benchmarks(R.benchmark_files("results", "grasp"))
+print(R.mem_mb(s), R.runtime_min(s), round(s.max_rss_mb), round(s.wall_s, 1))')
+"$BIN/snakemake" -n sweep --workflow-profile profiles/slurm \
+    --configfile configs/quick.yaml configs/slurm_test_sweep2.yaml >"$D/log/snakemake-next.log" 2>&1 \
+    || { tail -30 "$D/log/snakemake-next.log"; fail "dry run of a next sweep failed"; }
+NEXT="$(awk '/^rule sweep_grasp:/ {on = 1} on && /resources:/ {print; on = 0}' "$D/log/snakemake-next.log")"
+[ -n "$NEXT" ] || fail "no sweep_grasp jobs in the dry run of a next sweep"
+say "the grasp jobs measured max_rss $RSS MB, $WALL s: a next sweep's grasp jobs ask for mem_mb=$WANT_MEM, runtime=$WANT_RT:"
+echo "$NEXT"
+if grep -vqE "mem_mb=$WANT_MEM, .*runtime=$WANT_RT\b" <<<"$NEXT"; then
+    fail "the next sweep's grasp jobs do not ask for mem_mb=$WANT_MEM, runtime=$WANT_RT"
+fi
+
+say "OK: $N_EXPECTED SLURM jobs ($(tr '\n' ' ' <<<"$EXPECTED")) COMPLETED in $(( $(date +%s) - T0 )) s"
