@@ -320,8 +320,9 @@ def _sweep_summary_args(p: argparse.ArgumentParser) -> None:
 
 
 @stage("sweep-summary", help="summary table (summary.csv) and figure of a parameter sweep (the sweep: block)",
-       blocks=("seed", "hand", "pen", "paper", "friction", "workspace", "grasp", "wrench", "sim", "writing",
-               "paths", "sweep"),
+       # the blocks of every stage a sweep may run (rich_ocp.sweep.swept_stages), and the sweep
+       blocks=tuple(dict.fromkeys(b for st in ("workspace", "grasp", "simulate") for b in STAGES[st].blocks))
+       + ("sweep",),
        default_out="results/sweep", arguments=_sweep_summary_args)
 def _sweep_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp import sweep

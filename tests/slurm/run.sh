@@ -95,6 +95,9 @@ fi
 
 T0=$(date +%s)
 if ! why="$(can_install)"; then skip "$why"; fi
+# one run at a time on this machine (the ports, the state directory, /etc/slurm/slurm.conf)
+exec 9>"$D.lock"
+flock -w 1200 9 || fail "another run of this test holds $D.lock"
 
 # ---------------------------------------------------------------------------------------
 # 2. a clean state directory; the trap stops whatever this script started
