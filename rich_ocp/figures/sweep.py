@@ -137,9 +137,12 @@ def _heatmaps(plt, df, keys: list[str]):
             for a in range(len(v0)):
                 for b in range(len(v1)):
                     x = grid[a, b]
-                    shade = norm(x) if math.isfinite(x) else 0.9
-                    txt_c = "w" if (cmap != "RdBu" and shade < 0.45) or (cmap == "RdBu" and abs(shade - 0.5) > 0.35) \
-                        else "k"
+                    if not math.isfinite(x):
+                        txt_c = "k"
+                    elif cmap == "RdBu":
+                        txt_c = "w" if abs(float(norm(x)) - 0.5) > 0.35 else "k"
+                    else:
+                        txt_c = "w" if float(norm(x)) < 0.45 else "k"
                     ax.text(b, a, _fmt(x), ha="center", va="center", fontsize=8, color=txt_c)
             ax.set_xticks(range(len(v1)), [_label(v) for v in v1], fontsize=8)
             ax.set_yticks(range(len(v0)), [_label(v) for v in v0], fontsize=8)
@@ -163,7 +166,8 @@ def make(df, keys: list[str], out_dir: Path) -> dict:
 
     out_dir = Path(out_dir)
     fig = _lines(plt, df, keys[0]) if len(keys) == 1 else _heatmaps(plt, df, keys)
-    fig.suptitle(f"grasp quality over the sweep of {', '.join(keys)} ({len(df)} points)", fontsize=11)
+    n = len(df)
+    fig.suptitle(f"grasp quality over the sweep of {', '.join(keys)} ({n} point{'s' if n != 1 else ''})", fontsize=11)
     fig.savefig(out_dir / "summary.png", dpi=120)
     fig.savefig(out_dir / "summary.pdf")
     plt.close(fig)

@@ -35,6 +35,7 @@ DB_PORT=$((PORT + 3))
 SYS_CONF=/etc/slurm/slurm.conf
 CLUSTER=richocp
 ACCOUNT=richocp
+PARTITION=main
 PACKAGES=(slurm-wlm slurmdbd munge mariadb-server)
 BINARIES=(slurmctld slurmd slurmdbd sbatch sacct sacctmgr sinfo munged mungekey mariadbd mariadb-install-db)
 
@@ -246,7 +247,9 @@ InactiveLimit=0
 SlurmctldTimeout=30
 SlurmdTimeout=30
 NodeName=$NODE NodeAddr=127.0.0.1 CPUs=$NCPU RealMemory=$MEM State=UNKNOWN
-PartitionName=main Nodes=$NODE Default=YES MaxTime=INFINITE State=UP
+# the sweep's jobs must land in the partition and account they ask for, not the defaults
+PartitionName=debug Nodes=$NODE Default=YES MaxTime=INFINITE State=UP
+PartitionName=$PARTITION Nodes=$NODE Default=NO MaxTime=INFINITE State=UP
 EOF
 
 # Snakemake's jobstep executor runs each job's command with srun, from an environment
@@ -268,8 +271,8 @@ slurmdbd  # reads slurmdbd.conf beside $SLURM_CONF
 wait_for 60 "slurmdbd" sacctmgr -n list cluster
 say "cluster $CLUSTER, account $ACCOUNT"
 sacctmgr -i add cluster "$CLUSTER" >/dev/null
-sacctmgr -i add account "$ACCOUNT" cluster="$CLUSTER" description="rich_ocp test" organization=rich_ocp >/dev/null
-sacctmgr -i add user "$(id -un)" account="$ACCOUNT" defaultaccount="$ACCOUNT" cluster="$CLUSTER" >/dev/null
+sacctmgr -i add account "$ACCOUNT,other" cluster="$CLUSTER" description="rich_ocp test" organization=rich_ocp >/dev/null
+sacctmgr -i add user "$(id -un)" account="other,$ACCOUNT" defaultaccount=other cluster="$CLUSTER" >/dev/null
 
 say "slurmctld (port $CTL_PORT), slurmd (node $NODE, $NCPU CPUs, $MEM MB)"
 PIDFILES+=("$D/run/slurmctld.pid")
@@ -312,7 +315,10 @@ cd "$W"
 SINCE="$(date +%Y-%m-%dT%H:%M:%S)"
 say "snakemake sweep --workflow-profile profiles/slurm (in $W)"
 set +e
+# account and partition as docs/slurm.md says to give them for a real cluster; quicker
+# status checks than a real cluster wants
 "$BIN/snakemake" sweep --workflow-profile profiles/slurm \
+    --default-resources slurm_account="$ACCOUNT" slurm_partition="$PARTITION" mem_mb=4096 runtime=120 \
     --slurm-init-seconds-before-status-checks 2 --seconds-between-status-checks 2 \
     --configfile configs/quick.yaml configs/slurm_test_sweep.yaml >"$D/log/snakemake.log" 2>&1 &
 SWEEP_PID=$!
@@ -358,7 +364,8 @@ $EXPECTED"
 BAD="$(grep -vE '\|COMPLETED\|0:0$' <<<"$LINES" || true)"
 [ -z "$BAD" ] || fail "jobs that did not end COMPLETED with exit code 0:0:
 $BAD"
-[ "$(cut -d'|' -f5 <<<"$LINES" | sort -u)" = "$ACCOUNT" ] || fail "jobs not charged to account $ACCOUNT"
+[ "$(cut -d'|' -f4,5 <<<"$LINES" | sort -u)" = "$PARTITION|$ACCOUNT" ] \
+    || fail "jobs not all in partition $PARTITION and charged to account $ACCOUNT"
 
 # the sweep's outputs
 SUMMARY="$(ls "$W"/results/sweep/*/summary.csv)"
