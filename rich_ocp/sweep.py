@@ -31,7 +31,9 @@ keys), ``sweep.json`` (the spec, the points and their values, the base blocks),
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -251,13 +253,50 @@ def stage_data(cfg: C.Config, stage: str, path: str | None = None) -> dict[str, 
     return data
 
 
+def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any],
+             cache: dict[Any, Any]) -> C.Config:
+    """`base_cfg` with the dotted keys of `assign` set. Only the top-level entries they touch
+    are rebuilt, through the ordinary checks (`check()` of every block included); `cache`
+    holds the rebuilt entries, so that a block is built once per distinct set of its values."""
+    fields = {f.name: (tp, info) for f, tp, info in C._fields(C.Config)}
+    by_top: dict[str, list[tuple[str, Any]]] = {}
+    for k, v in assign.items():
+        by_top.setdefault(k.split(".")[0], []).append((k, _plain(v)))
+    changes = {}
+    for top, items in by_top.items():
+        ck = (top, json.dumps(items))
+        if ck not in cache:
+            data = {top: copy.deepcopy(base[top])}
+            for k, v in items:
+                _set(data, k, v)
+            tp, info = fields[top]
+            cache[ck] = C._value(tp, info, data[top], top)
+        changes[top] = cache[ck]
+    out = dataclasses.replace(base_cfg, **changes)
+    out.check()  # the cross-block checks of Config (its sweep block is the default: no recursion)
+    return out
+
+
 def plan(cfg: C.Config) -> Sweep | None:
     """Expand and check the config's sweep; None when `sweep.grid` is empty.
 
     Raises `ConfigError` (one line, naming the key) for a key that is unknown, not a scalar
     or in a block no swept stage reads, for a value its key does not allow, and for a grid
-    larger than `sweep.max_points`.
+    larger than `sweep.max_points`. The result of the last few configs is cached (the
+    Snakefile plans the sweep of one config several times).
     """
+    try:
+        return _plan_cached(cfg)
+    except TypeError:  # an unhashable config (cannot happen with from_dict's): no cache
+        return _plan(cfg)
+
+
+@functools.lru_cache(maxsize=4)
+def _plan_cached(cfg: C.Config) -> Sweep | None:
+    return _plan(cfg)
+
+
+def _plan(cfg: C.Config) -> Sweep | None:
     sw = cfg.sweep
     if not sw.grid:
         return None
@@ -275,15 +314,14 @@ def plan(cfg: C.Config) -> Sweep | None:
     base = cfg.to_dict()
     base.pop("sweep")
     base_cfg = C.from_dict(base)
+    cache: dict[Any, Any] = {}
     # each value checked on its own first, so that the error names it
     axes: list[tuple[Any, ...]] = []
     for key in keys:
         vals = []
         for i, v in enumerate(sw.grid[key]):
-            data = json.loads(json.dumps(base))
-            _set(data, key, v)
             try:
-                vals.append(_get(C.from_dict(data), key))
+                vals.append(_get(_rebuild(base_cfg, base, {key: v}, cache), key))
             except ConfigError as exc:
                 raise ConfigError(f"sweep.grid[{key}][{i}] = {_show(v)}: {exc}") from None
         if len({json.dumps(_plain(x)) for x in vals}) != len(vals):
@@ -291,24 +329,24 @@ def plan(cfg: C.Config) -> Sweep | None:
                               "they must be distinct")
         axes.append(tuple(vals))
     width = max(3, len(str(n - 1)))
+    ws_tops = set(_stage_blocks("workspace"))
+    ws_keys = [k for k in keys if k.split(".")[0] in ws_tops]
     base_ws = stage_data(base_cfg, "workspace")
+    ws_of: dict[str, str | None] = {}
     points = []
     for i, combo in enumerate(itertools.product(*axes)):
-        data = json.loads(json.dumps(base))
-        for key, v in zip(keys, combo):
-            _set(data, key, _plain(v))
-        label = ", ".join(f"{k} = {_show(v)}" for k, v in zip(keys, combo))
+        values = dict(zip(keys, combo))
         try:
-            pcfg = C.from_dict(data)
+            pcfg = _rebuild(base_cfg, base, values, cache)
         except ConfigError as exc:
+            label = ", ".join(f"{k} = {_show(v)}" for k, v in values.items())
             raise ConfigError(f"sweep point {label}: {exc}") from None
-        ws = stage_data(pcfg, "workspace")
-        points.append(Point(
-            id=f"p{i:0{width}d}",
-            values=tuple(zip(keys, combo)),
-            cfg=pcfg,
-            workspace=None if ws == base_ws else "w" + _digest(ws, 10),
-        ))
+        ws_id = json.dumps([_plain(values[k]) for k in ws_keys])
+        if ws_id not in ws_of:
+            ws = stage_data(pcfg, "workspace")
+            ws_of[ws_id] = None if ws == base_ws else "w" + _digest(ws, 10)
+        points.append(Point(id=f"p{i:0{width}d}", values=tuple(values.items()), cfg=pcfg,
+                            workspace=ws_of[ws_id]))
     stages = swept_stages(sw.simulate)
     blocks: list[str] = []
     for st in stages:
