@@ -320,14 +320,15 @@ def _sweep_summary_args(p: argparse.ArgumentParser) -> None:
 
 
 @stage("sweep-summary", help="summary table (summary.csv) and figure of a parameter sweep (the sweep: block)",
-       # the blocks of every stage a sweep may run (rich_ocp.sweep.swept_stages), and the sweep
+       # the blocks of every stage a sweep may run (rich_ocp.sweep.ALL_SWEPT_STAGES), and the sweep
        blocks=tuple(dict.fromkeys(b for st in ("workspace", "grasp", "simulate") for b in STAGES[st].blocks))
        + ("sweep",),
        default_out="results/sweep", arguments=_sweep_summary_args)
 def _sweep_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp import sweep
 
-    return sweep.run_summary(cfg, out_dir, args.points, expect_hash=args.hash)
+    blocks = {st: stage_blocks(st) for st in sweep.ALL_SWEPT_STAGES}
+    return sweep.run_summary(cfg, out_dir, args.points, blocks, expect_hash=args.hash)
 
 
 # --------------------------------------------------------------------------------------

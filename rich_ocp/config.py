@@ -703,10 +703,8 @@ class Config:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"paths: duplicate path name(s) {', '.join(dup)}; names must be distinct")
-        if isinstance(self.sweep, SweepConfig) and self.sweep.grid:
-            from rich_ocp import sweep  # its keys and values, checked against the other blocks
-
-            sweep.plan(self)
+        # sweep.grid's keys and values are checked against the other blocks by
+        # rich_ocp.sweep.plan (the Snakefile and `rich-ocp sweep-summary` call it)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""

@@ -6,7 +6,8 @@ the points are every combination of the values (the first key varies slowest: po
 takes every first value). :func:`plan` expands and checks it against the rest of the config:
 
 * a key must name a scalar (number, string, boolean) of a block that a swept stage reads:
-  the workspace and grasp stages (``rich_ocp.cli.stage_blocks``), and with
+  the workspace and grasp stages (``rich_ocp.cli.stage_blocks``, passed in by the caller:
+  this module does not import the CLI), and with
   ``sweep.simulate`` the simulate stage (its ``paths`` list excepted); anything else is a
   one-line `ConfigError` naming the key and the allowed ones;
 * every point's config must be valid: the values are checked by the ordinary config checks
@@ -39,7 +40,7 @@ import itertools
 import json
 import math
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -48,6 +49,8 @@ from rich_ocp import config as C
 from rich_ocp.errors import ConfigError, UserError
 
 SWEPT_STAGES = ("workspace", "grasp")  # plus "simulate" with sweep.simulate
+ALL_SWEPT_STAGES = (*SWEPT_STAGES, "simulate")
+StageBlocks = Mapping[str, "tuple[str, ...]"]  # stage -> the config blocks it reads (rich_ocp.cli.stage_blocks)
 SIM_VARIANTS = ("rich", "norich")
 HASH_LENGTH = 12
 SPEC_VERSION = 1  # part of the hash: bump when the meaning of a sweep's outputs changes
@@ -91,6 +94,7 @@ class Sweep:
     stages: tuple[str, ...]  # the stages run per point
     blocks: tuple[str, ...]  # the base config's blocks the sweep depends on
     spec: dict[str, Any]  # what the hash covers
+    stage_blocks: dict[str, tuple[str, ...]]  # the blocks of each stage a sweep may run
 
     @property
     def workspaces(self) -> dict[str, C.Config]:
@@ -115,24 +119,18 @@ def swept_stages(simulate: bool) -> tuple[str, ...]:
     return SWEPT_STAGES + (("simulate",) if simulate else ())
 
 
-def _stage_blocks(stage: str) -> tuple[str, ...]:
-    from rich_ocp.cli import stage_blocks
-
-    return stage_blocks(stage)
-
-
-def sweepable_blocks(simulate: bool) -> tuple[str, ...]:
+def sweepable_blocks(simulate: bool, stage_blocks: StageBlocks) -> tuple[str, ...]:
     """Top-level config entries whose scalars a sweep may set (the swept stages' blocks)."""
     out: list[str] = []
     for st in swept_stages(simulate):
-        for b in _stage_blocks(st):
+        for b in stage_blocks[st]:
             if b not in out and b != "paths":  # a list of entries: no dotted key reaches into it
                 out.append(b)
     return tuple(out)
 
 
-def _stage_blocks_of(simulate: bool) -> set[str]:
-    return {b for st in swept_stages(simulate) for b in _stage_blocks(st)}
+def _read_blocks(simulate: bool, stage_blocks: StageBlocks) -> set[str]:
+    return {b for st in swept_stages(simulate) for b in stage_blocks[st]}
 
 
 def _is_scalar_type(tp: Any) -> bool:
@@ -153,21 +151,21 @@ def _scalar_keys(cls: type, prefix: str) -> list[str]:
     return out
 
 
-def sweepable_keys(simulate: bool) -> list[str]:
+def sweepable_keys(simulate: bool, stage_blocks: StageBlocks) -> list[str]:
     """Every dotted key a sweep may set."""
     hints = C._hints(C.Config)
     out: list[str] = []
-    for b in sweepable_blocks(simulate):
+    for b in sweepable_blocks(simulate, stage_blocks):
         tp, _ = C._strip_optional(hints[b])
         out += _scalar_keys(tp, b) if C._is_block(tp) else ([b] if _is_scalar_type(tp) else [])
     return out
 
 
-def check_key(key: str, simulate: bool) -> None:
+def check_key(key: str, simulate: bool, stage_blocks: StageBlocks) -> None:
     """Raise a one-line `ConfigError` unless `key` is a dotted key a sweep may set."""
     where = "sweep.grid"
     stages = ", ".join(swept_stages(simulate))
-    allowed_blocks = sweepable_blocks(simulate)
+    allowed_blocks = sweepable_blocks(simulate, stage_blocks)
     parts = key.split(".")
     top = [f.name for f in dataclasses.fields(C.Config)]
     if any(not p for p in parts):
@@ -175,14 +173,14 @@ def check_key(key: str, simulate: bool) -> None:
     if parts[0] not in top:
         raise ConfigError(f"{where}: unknown key '{key}'; the first part must be one of the sweepable blocks: "
                           f"{', '.join(allowed_blocks)}")
-    if parts[0] == "paths" and "paths" in _stage_blocks_of(simulate):
+    if parts[0] == "paths" and "paths" in _read_blocks(simulate, stage_blocks):
         raise ConfigError(f"{where}: key '{key}': 'paths' is a list of paths, whose entries a sweep cannot "
                           f"set; sweepable blocks: {', '.join(allowed_blocks)}")
     if parts[0] not in allowed_blocks:
         more = "" if simulate else " (with sweep.simulate: true also those of the simulate stage)"
         raise ConfigError(f"{where}: key '{key}' is in '{parts[0]}', which no swept stage ({stages}) reads; "
                           f"sweepable blocks: {', '.join(allowed_blocks)}{more}")
-    if key in sweepable_keys(simulate):
+    if key in sweepable_keys(simulate, stage_blocks):
         return
     # walk down to say exactly what is wrong
     cls: Any = C.Config
@@ -245,9 +243,9 @@ def _digest(obj: Any, n: int = HASH_LENGTH) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:n]
 
 
-def stage_data(cfg: C.Config, stage: str, path: str | None = None) -> dict[str, Any]:
-    """The config blocks `stage` reads, as plain data; `paths` cut down to `path` if given."""
-    data = C.select_blocks(cfg, _stage_blocks(stage))
+def stage_data(cfg: C.Config, blocks: Sequence[str], path: str | None = None) -> dict[str, Any]:
+    """The config `blocks` (those a stage reads) as plain data; `paths` cut down to `path` if given."""
+    data = C.select_blocks(cfg, blocks)
     if path is not None and "paths" in data:
         data["paths"] = [p for p in data["paths"] if p["name"] == path]
     return data
@@ -277,32 +275,35 @@ def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any]
     return out
 
 
-def plan(cfg: C.Config) -> Sweep | None:
-    """Expand and check the config's sweep; None when `sweep.grid` is empty.
+def plan(cfg: C.Config, stage_blocks: StageBlocks) -> Sweep | None:
+    """Expand and check the config's sweep; None when `sweep.grid` is empty. `stage_blocks`
+    maps each stage of `ALL_SWEPT_STAGES` to the blocks it reads (``{st:
+    rich_ocp.cli.stage_blocks(st) for st in ALL_SWEPT_STAGES}``).
 
     Raises `ConfigError` (one line, naming the key) for a key that is unknown, not a scalar
     or in a block no swept stage reads, for a value its key does not allow, and for a grid
     larger than `sweep.max_points`. The result of the last few configs is cached (the
     Snakefile plans the sweep of one config several times).
     """
+    blocks = tuple((st, tuple(stage_blocks[st])) for st in ALL_SWEPT_STAGES)
     try:
-        return _plan_cached(cfg)
+        return _plan_cached(cfg, blocks)
     except TypeError:  # an unhashable config (cannot happen with from_dict's): no cache
-        return _plan(cfg)
+        return _plan(cfg, dict(blocks))
 
 
 @functools.lru_cache(maxsize=4)
-def _plan_cached(cfg: C.Config) -> Sweep | None:
-    return _plan(cfg)
+def _plan_cached(cfg: C.Config, blocks: tuple[tuple[str, tuple[str, ...]], ...]) -> Sweep | None:
+    return _plan(cfg, dict(blocks))
 
 
-def _plan(cfg: C.Config) -> Sweep | None:
+def _plan(cfg: C.Config, stage_blocks: dict[str, tuple[str, ...]]) -> Sweep | None:
     sw = cfg.sweep
     if not sw.grid:
         return None
     keys = tuple(sw.grid)
     for key in keys:
-        check_key(key, sw.simulate)
+        check_key(key, sw.simulate, stage_blocks)
     if sw.simulate and sw.path not in [p.name for p in cfg.paths]:
         raise ConfigError(f"sweep.path = {_show(sw.path)} is not in paths:; must be one of: "
                           f"{', '.join(p.name for p in cfg.paths)}")
@@ -329,9 +330,9 @@ def _plan(cfg: C.Config) -> Sweep | None:
                               "they must be distinct")
         axes.append(tuple(vals))
     width = max(3, len(str(n - 1)))
-    ws_tops = set(_stage_blocks("workspace"))
-    ws_keys = [k for k in keys if k.split(".")[0] in ws_tops]
-    base_ws = stage_data(base_cfg, "workspace")
+    ws_blocks = stage_blocks["workspace"]
+    ws_keys = [k for k in keys if k.split(".")[0] in ws_blocks]
+    base_ws = stage_data(base_cfg, ws_blocks)
     ws_of: dict[str, str | None] = {}
     points = []
     for i, combo in enumerate(itertools.product(*axes)):
@@ -343,14 +344,14 @@ def _plan(cfg: C.Config) -> Sweep | None:
             raise ConfigError(f"sweep point {label}: {exc}") from None
         ws_id = json.dumps([_plain(values[k]) for k in ws_keys])
         if ws_id not in ws_of:
-            ws = stage_data(pcfg, "workspace")
+            ws = stage_data(pcfg, ws_blocks)
             ws_of[ws_id] = None if ws == base_ws else "w" + _digest(ws, 10)
         points.append(Point(id=f"p{i:0{width}d}", values=tuple(values.items()), cfg=pcfg,
                             workspace=ws_of[ws_id]))
     stages = swept_stages(sw.simulate)
     blocks: list[str] = []
     for st in stages:
-        blocks += [b for b in _stage_blocks(st) if b not in blocks]
+        blocks += [b for b in stage_blocks[st] if b not in blocks]
     spec = {
         "version": SPEC_VERSION,
         "grid": [[k, [_plain(v) for v in vals]] for k, vals in zip(keys, axes)],  # a list: order matters
@@ -359,9 +360,9 @@ def _plan(cfg: C.Config) -> Sweep | None:
         "base": {b: v for b, v in C.select_blocks(base_cfg, blocks).items() if b != "paths"},
     }
     if sw.simulate:
-        spec["base"]["paths"] = stage_data(base_cfg, "simulate", sw.path)["paths"]
+        spec["base"]["paths"] = stage_data(base_cfg, stage_blocks["simulate"], sw.path)["paths"]
     return Sweep(hash=_digest(spec), keys=keys, axes=tuple(axes), points=tuple(points),
-                 stages=stages, blocks=tuple(blocks), spec=spec)
+                 stages=stages, blocks=tuple(blocks), spec=spec, stage_blocks=dict(stage_blocks))
 
 
 def _sorted_keys(obj: Any, keep_order: bool = False) -> Any:
@@ -373,19 +374,21 @@ def _sorted_keys(obj: Any, keep_order: bool = False) -> Any:
     return obj
 
 
-def stage_json(cfg: C.Config, stage: str) -> str:
-    """`--config-json` of `stage` like ``stage_config`` in workflow/rules/common.smk (keys
-    sorted), except that ``sweep.grid`` keeps its order, which orders the points."""
-    data = _sorted_keys(C.select_blocks(cfg, _stage_blocks(stage)))
+def stage_json(cfg: C.Config, blocks: Sequence[str]) -> str:
+    """`--config-json` of a stage that reads `blocks`, like ``stage_config`` in
+    workflow/rules/common.smk (keys sorted), except that ``sweep.grid`` keeps its order, which
+    orders the points."""
+    data = _sorted_keys(C.select_blocks(cfg, blocks))
     if "sweep" in data:
         data["sweep"]["grid"] = _sorted_keys(C.to_dict(cfg.sweep.grid), keep_order=True)
     return json.dumps(data)
 
 
-def point_json(point: Point, stage: str, sweep: Sweep | None = None) -> str:
-    """`--config-json` of a point's job of `stage` (the blocks it reads, sorted JSON)."""
-    path = sweep.spec.get("path") if (stage == "simulate" and sweep is not None) else None
-    return json.dumps(stage_data(point.cfg, stage, path), sort_keys=True)
+def point_json(point: Point, stage: str, sweep: Sweep) -> str:
+    """`--config-json` of a point's job of `stage` (the blocks it reads, sorted JSON; for the
+    simulate stage, `paths` cut down to the swept path)."""
+    path = sweep.spec.get("path") if stage == "simulate" else None
+    return json.dumps(stage_data(point.cfg, sweep.stage_blocks[stage], path), sort_keys=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -474,12 +477,13 @@ def sweep_record(sweep: Sweep) -> dict[str, Any]:
     }
 
 
-def run_summary(cfg: C.Config, out_dir: Path, points_dir: Path, expect_hash: str | None = None) -> dict[str, Any]:
+def run_summary(cfg: C.Config, out_dir: Path, points_dir: Path, stage_blocks: StageBlocks,
+                expect_hash: str | None = None) -> dict[str, Any]:
     """`rich-ocp sweep-summary`: summary.csv, sweep.json and the summary figure into `out_dir`."""
     from rich_ocp.figures import sweep as fig
     from rich_ocp.io import write_json
 
-    sweep = plan(cfg)
+    sweep = plan(cfg, stage_blocks)
     if sweep is None:
         raise UserError("sweep.grid is empty: nothing to summarise (set sweep.grid, e.g. "
                         "--set 'sweep.grid={friction.mu: [0.5, 1.0]}')")

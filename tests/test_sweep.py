@@ -17,6 +17,7 @@ import pytest
 from rich_ocp import config as C
 from rich_ocp import resources as R
 from rich_ocp import sweep as S
+from rich_ocp.cli import stage_blocks
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICK = [ROOT / "configs" / "config.yaml", ROOT / "configs" / "quick.yaml"]
@@ -29,6 +30,13 @@ snakemake = _wf.snakemake
 repo = _wf.repo  # the fixture: a temporary copy of the repository (one per module)
 
 
+BLOCKS = {st: stage_blocks(st) for st in S.ALL_SWEPT_STAGES}
+
+
+def plan(cfg: C.Config):
+    return S.plan(cfg, BLOCKS)
+
+
 def cfg_with(grid, files=QUICK, **sweep) -> C.Config:
     return C.load_config(files, {"sweep": {"grid": grid, **sweep}})
 
@@ -38,11 +46,11 @@ def cfg_with(grid, files=QUICK, **sweep) -> C.Config:
 # --------------------------------------------------------------------------------------
 def test_default_config_has_no_sweep():
     assert C.Config().sweep.grid == {}
-    assert S.plan(C.load_config(QUICK)) is None
+    assert plan(C.load_config(QUICK)) is None
 
 
 def test_issue_grid_expands_first_key_slowest():
-    sw = S.plan(cfg_with(ISSUE_GRID))
+    sw = plan(cfg_with(ISSUE_GRID))
     assert sw.keys == ("friction.mu", "friction.c_max", "pen.radius")
     assert len(sw.points) == 18 and [p.id for p in sw.points][:3] == ["p000", "p001", "p002"]
     combos = [tuple(v for _, v in p.values) for p in sw.points]
@@ -55,7 +63,7 @@ def test_issue_grid_expands_first_key_slowest():
 
 
 def test_workspace_jobs_only_for_points_that_change_a_workspace_block():
-    sw = S.plan(cfg_with(ISSUE_GRID))
+    sw = plan(cfg_with(ISSUE_GRID))
     by_radius: dict[float, set] = {}
     for p in sw.points:
         by_radius.setdefault(p.cfg.pen.radius, set()).add(p.workspace)
@@ -65,43 +73,43 @@ def test_workspace_jobs_only_for_points_that_change_a_workspace_block():
     assert set(sw.workspaces) == by_radius[0.004] | by_radius[0.006]
     assert sw.workspaces[next(iter(by_radius[0.004]))].pen.radius == 0.004
     # a friction-only sweep needs no workspace of its own; a paper tilt (read by the workspace) does
-    assert all(p.workspace is None for p in S.plan(cfg_with({"friction.mu": [0.5, 1.0]})).points)
-    assert all(p.workspace is not None for p in S.plan(cfg_with({"paper.tilt_deg": [30.0, 40.0]})).points)
+    assert all(p.workspace is None for p in plan(cfg_with({"friction.mu": [0.5, 1.0]})).points)
+    assert all(p.workspace is not None for p in plan(cfg_with({"paper.tilt_deg": [30.0, 40.0]})).points)
 
 
 def test_hash_covers_spec_and_base_blocks_of_the_swept_stages_only():
-    h = S.plan(cfg_with(ISSUE_GRID)).hash
-    assert h == S.plan(cfg_with(ISSUE_GRID)).hash and len(h) == S.HASH_LENGTH
-    assert S.plan(cfg_with({**ISSUE_GRID, "friction.mu": ["0.5", "1.0", "1.5"]})).hash == h  # same values
+    h = plan(cfg_with(ISSUE_GRID)).hash
+    assert h == plan(cfg_with(ISSUE_GRID)).hash and len(h) == S.HASH_LENGTH
+    assert plan(cfg_with({**ISSUE_GRID, "friction.mu": ["0.5", "1.0", "1.5"]})).hash == h  # same values
     reordered = dict(reversed(list(ISSUE_GRID.items())))
-    assert S.plan(cfg_with(reordered)).hash != h  # another point order
-    assert S.plan(cfg_with({**ISSUE_GRID, "friction.mu": [0.5, 1.0]})).hash != h
+    assert plan(cfg_with(reordered)).hash != h  # another point order
+    assert plan(cfg_with({**ISSUE_GRID, "friction.mu": [0.5, 1.0]})).hash != h
     for over in ({"grasp": {"n_theta": 5}}, {"workspace": {"cell_mm": 8.0}}, {"seed": 1}, {"paper": {"tilt_deg": 40.0}}):
-        assert S.plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash != h, over
+        assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash != h, over
     for over in ({"ocp": {"max_iter": 7}}, {"sim": {"control_hz": 500.0}}, {"writing": {"dwell_s": 0.1}}):
-        assert S.plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash == h, over
+        assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash == h, over
     # with simulate, the simulate stage's blocks count too, and only the swept path of paths:
-    hs = S.plan(cfg_with(ISSUE_GRID, simulate=True)).hash
+    hs = plan(cfg_with(ISSUE_GRID, simulate=True)).hash
     assert hs != h
-    assert S.plan(C.load_config(QUICK, {"sim": {"control_hz": 500.0},
+    assert plan(C.load_config(QUICK, {"sim": {"control_hz": 500.0},
                                         "sweep": {"grid": ISSUE_GRID, "simulate": True}})).hash != hs
     other_paths = {"paths": [{"name": "triangle", "kind": "triangle", "side_mm": 8.0}, {"name": "x", "kind": "logo"}]}
-    assert S.plan(C.load_config(QUICK, {**other_paths, "sweep": {"grid": ISSUE_GRID, "simulate": True}})).hash == hs
+    assert plan(C.load_config(QUICK, {**other_paths, "sweep": {"grid": ISSUE_GRID, "simulate": True}})).hash == hs
 
 
 def test_point_json_holds_exactly_the_stage_blocks_with_the_point_values():
-    sw = S.plan(cfg_with({"friction.mu": [0.7]}, simulate=True))
+    sw = plan(cfg_with({"friction.mu": [0.7]}, simulate=True))
     p = sw.points[0]
     g = json.loads(S.point_json(p, "grasp", sw))
-    assert sorted(g) == sorted(S._stage_blocks("grasp")) and g["friction"]["mu"] == 0.7
+    assert sorted(g) == sorted(stage_blocks("grasp")) and g["friction"]["mu"] == 0.7
     sim = json.loads(S.point_json(p, "simulate", sw))
     assert [e["name"] for e in sim["paths"]] == ["triangle"] and sim["friction"]["mu"] == 0.7
     # the summary stage's JSON keeps the grid's order (it orders the points), the rest sorted
     cfg = cfg_with(dict(reversed(list(ISSUE_GRID.items()))))
-    data = json.loads(S.stage_json(cfg, "sweep-summary"))
+    data = json.loads(S.stage_json(cfg, stage_blocks("sweep-summary")))
     assert list(data["sweep"]["grid"]) == ["pen.radius", "friction.c_max", "friction.mu"]
     assert list(data) == sorted(data)
-    assert S.plan(C.load_config(QUICK, data)).hash == S.plan(cfg).hash
+    assert plan(C.load_config(QUICK, data)).hash == plan(cfg).hash
 
 
 # --------------------------------------------------------------------------------------
@@ -135,21 +143,21 @@ BAD_GRIDS = [
 @pytest.mark.parametrize("grid, needle", BAD_GRIDS)
 def test_bad_grid_is_one_line_naming_the_key(grid, needle):
     with pytest.raises(C.ConfigError) as exc:
-        cfg_with(grid)
+        plan(cfg_with(grid))  # the block's own checks at loading, the keys and values by plan
     msg = str(exc.value)
     assert needle in msg and "\n" not in msg
 
 
 def test_simulate_opens_the_simulate_stage_blocks_but_not_paths():
     cfg = cfg_with({"sim.control_hz": [500.0, 1000.0], "wrench.pos_hz": [10.0]}, simulate=True)
-    assert len(S.plan(cfg).points) == 2
+    assert len(plan(cfg).points) == 2
     with pytest.raises(C.ConfigError, match="'paths' is a list of paths, whose entries a sweep cannot set"):
-        cfg_with({"paths.name": ["x"]}, simulate=True)
+        plan(cfg_with({"paths.name": ["x"]}, simulate=True))
     with pytest.raises(C.ConfigError, match=r"sweep.path = \"nosuch\" is not in paths:; must be one of: triangle"):
-        cfg_with({"friction.mu": [1.0]}, simulate=True, path="nosuch")
+        plan(cfg_with({"friction.mu": [1.0]}, simulate=True, path="nosuch"))
     # a point whose values break a cross-field check names the point
     with pytest.raises(C.ConfigError, match=r"sweep.grid\[sim.physics_dt\]\[0\] = 0.0003: sim.physics_dt = 0.0003"):
-        cfg_with({"sim.physics_dt": [0.0003]}, simulate=True)
+        plan(cfg_with({"sim.physics_dt": [0.0003]}, simulate=True))
 
 
 def test_schema_rejects_what_the_dataclasses_reject_for_the_sweep_block():
@@ -167,11 +175,13 @@ def test_schema_rejects_what_the_dataclasses_reject_for_the_sweep_block():
 
 
 def test_cli_reports_a_bad_sweep_key_in_one_line(tmp_path):
-    r = subprocess.run([str(Path(_wf.BIN) / "rich-ocp"), "show-config", "--set", "sweep.grid={ocp.max_iter: [3]}"],
+    r = subprocess.run([str(Path(_wf.BIN) / "rich-ocp"), "sweep-summary", "--points", str(tmp_path),
+                        "--set", "sweep.grid={ocp.max_iter: [3]}", "--out", str(tmp_path / "out")],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert lines[-1].startswith("error: sweep.grid: key 'ocp.max_iter' is in 'ocp'") and len(lines) == 1, r.stderr
+    err = [line for line in r.stderr.strip().splitlines() if " INFO " not in line]
+    assert len(err) == 1 and err[0].startswith("error: sweep.grid: key 'ocp.max_iter' is in 'ocp'"), r.stderr
+    assert not (tmp_path / "out").exists()
 
 
 # --------------------------------------------------------------------------------------
@@ -189,7 +199,7 @@ def _grasp_summary(q, q_n, mean, mean_n, gain, kept=10):
 
 
 def test_point_row_values():
-    sw = S.plan(cfg_with({"friction.mu": [0.5, 1.0]}))
+    sw = plan(cfg_with({"friction.mu": [0.5, 1.0]}))
     row = S.point_row(sw.points[1], _grasp_summary(0.3, 0.1, 0.2, 0.05, 300.0),
                       {"rich": {"status": "ok", "mean_total_force_N": 8.0, "rms_tip_error_mm": 0.1},
                        "norich": {"status": "dropped", "mean_total_force_N": 10.0, "rms_tip_error_mm": 0.2}})
@@ -267,7 +277,7 @@ def test_quick_two_point_sweep_runs_locally(repo):
     # one grasp job per point; a workspace job for the point off the base radius only
     assert counts == {"sweep_grasp": 2, "sweep_workspace": 1, "workspace": 1, "sweep_summary": 1, "sweep": 1}, counts
 
-    sw = S.plan(C.load_config([repo / "configs" / f for f in ("config.yaml", "quick.yaml", "sweep2.yaml")]))
+    sw = plan(C.load_config([repo / "configs" / f for f in ("config.yaml", "quick.yaml", "sweep2.yaml")]))
     out = repo / "results" / "sweep" / sw.hash
     assert sorted(p.name for p in out.iterdir()) == [
         "points", "summary.csv", "summary.pdf", "summary.png", "summary_plot.csv", "sweep.json", "workspace"]
@@ -331,7 +341,7 @@ def test_quick_sweep_with_simulations(repo):
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
     counts = _job_counts(r.stdout + r.stderr)
     assert counts.get("sweep_simulate") == 2 and counts.get("sweep_grasp") == 1 and "sweep_workspace" not in counts
-    sw = S.plan(C.load_config([repo / "configs" / f for f in ("config.yaml", "quick.yaml", "sweep_sim.yaml")]))
+    sw = plan(C.load_config([repo / "configs" / f for f in ("config.yaml", "quick.yaml", "sweep_sim.yaml")]))
     out = repo / "results" / "sweep" / sw.hash
     df = pd.read_csv(out / "summary.csv")
     assert list(df.columns) == ["point", "friction.mu", *S.SUMMARY_COLUMNS, *S.SIM_COLUMNS]

@@ -108,7 +108,7 @@ rule sweep_summary:
     wildcard_constraints:
         sweep=SWEEP_HASH,
     params:
-        cfg=_sweep.stage_json(CFG, "sweep-summary"),  # keeps the grid's order
+        cfg=_sweep.stage_json(CFG, stage_blocks("sweep-summary")),  # keeps the grid's order
         points=lambda wildcards, output: os.path.join(os.path.dirname(output.csv), "points"),
         out=lambda wildcards, output: os.path.dirname(output.csv),
     resources:

@@ -1,9 +1,14 @@
 # Helpers of workflow/rules/sweep.smk (functions and rules in different files, for the lint).
-# The sweep is expanded and checked once, when the Snakefile builds CFG (rich_ocp/sweep.py).
+# The sweep is expanded and its keys and values checked here, before any job runs
+# (rich_ocp/sweep.py), whatever the target.
 
 from rich_ocp import sweep as _sweep
 
-SWEEP = _sweep.plan(CFG)  # None when sweep.grid is empty
+SWEEP_STAGE_BLOCKS = {st: stage_blocks(st) for st in _sweep.ALL_SWEPT_STAGES}
+try:
+    SWEEP = _sweep.plan(CFG, SWEEP_STAGE_BLOCKS)  # None when sweep.grid is empty
+except ConfigError as exc:
+    raise WorkflowError(f"invalid config: {exc}") from None
 SWEEP_HASH = SWEEP.hash if SWEEP else "NO_SWEEP"
 SWEEP_POINTS = [p.id for p in SWEEP.points] if SWEEP else []
 SWEEP_WORKSPACES = list(SWEEP.workspaces) if SWEEP else []
@@ -24,7 +29,8 @@ def _sweep_registration(point):
 
 
 def sweep_workspace_config(wildcards):
-    return json.dumps(_sweep.stage_data(SWEEP.workspaces[wildcards.ws], "workspace"), sort_keys=True)
+    cfg = SWEEP.workspaces[wildcards.ws]
+    return json.dumps(_sweep.stage_data(cfg, SWEEP_STAGE_BLOCKS["workspace"]), sort_keys=True)
 
 
 def sweep_workspace_inputs(wildcards):
