@@ -69,7 +69,7 @@ wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedba
   rot_hz: 15.0          # Hz, [0, 200]: natural frequency of the pen-orientation feedback (0: off)
   rot_zeta: 1.0         # [0, 10]: its damping ratio
 
-sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
+sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
   control_hz: 1000.0    # Hz, [50, 20000]: control rate of the per-step LP
   physics_dt: 0.0005    # s, (0, 0.01]: MuJoCo step; must divide 1/control_hz
   modes: [object]       # object | hand: modes of the default targets (rule all)
@@ -146,6 +146,18 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp.py)
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   replay_kd: 0.02       # N m s/rad: replay joint PD damping
   print_level: 0        # int, [0, 12]: IPOPT print_level
+
+disturbance:            # external force pulses on the writing pen (rich_ocp/disturbance.py, Fig. 2's claim)
+  path: triangle        # the paths: entry written while the pulses are applied
+  modes: [object, hand]
+  directions: [into_palm, off_palm, lateral_pos, lateral_neg, into_paper, off_paper]   # object frame at the registered pose
+  t_pulse_s: 0.5        # s: plan time of the pulse
+  duration_s: 0.02      # s
+  point: tip            # tip | com: where the pulse acts
+  window_s: 0.5         # s simulated after the pulse
+  max_N: 10.0           # N: the search's upper end
+  resolution_N: 0.05    # N: bisection resolution
+  recovery_mm: 0.3      # mm: tip error counted as recovered
 
 paths:                  # writing paths; add your own (kinds: triangle, logo, text, svg)
   - name: triangle

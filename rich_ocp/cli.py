@@ -254,6 +254,41 @@ def _fig_ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str
     return fig_ocp.make(args.ocp, args.sim, args.workspace, out_dir, cfg)
 
 
+def _stage_inputs_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+
+
+@stage(
+    "disturbance",
+    help="the hypothesis under disturbance (Fig. 2): the largest force pulse the writing pen survives, with and "
+    "without RICH",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "disturbance"),
+    default_out="results/disturbance",
+    arguments=_stage_inputs_args,
+)
+def _disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import disturbance
+
+    return disturbance.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
+
+
+def _fig_disturbance_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--disturbance", type=Path, required=True, metavar="DIR",
+                   help="the disturbance stage's directory (table.csv, trials.csv)")
+
+
+@stage("fig_disturbance", group="figure", help="the largest survivable disturbance pulse, with and without RICH",
+       blocks=("disturbance",), default_out="results/figures", arguments=_fig_disturbance_args)
+def _fig_disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_disturbance
+
+    return fig_disturbance.make(args.disturbance, out_dir, cfg)
+
+
 def _writing_fig_args(p: argparse.ArgumentParser) -> None:
     _workspace_dir_arg(p)
     p.add_argument("--sim", type=Path, required=True, metavar="DIR",

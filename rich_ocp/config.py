@@ -658,6 +658,29 @@ class OcpConfig:
     print_level: int = param(0, "IPOPT print_level", range="[0, 12]")
 
 
+@block
+class DisturbanceConfig:
+    """The hypothesis under disturbance (rich_ocp/disturbance.py): external force pulses on the writing pen."""
+
+    path: str = param("triangle", "name of the paths: entry written while the pulses are applied")
+    modes: tuple[Literal["object", "hand"], ...] = param(("object", "hand"), "simulation modes", min_length=1,
+                                                         distinct=True)
+    directions: tuple[Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"],
+                      ...] = param(
+        ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"),
+        "pulse directions in the object frame at the registered pose: +-x_o (towards/away from the palm contact), "
+        "+-y_o, -+ the paper normal", min_length=1, distinct=True)
+    t_pulse_s: float = param(0.5, "plan time at which the pulse starts", unit="s", range="[0, 600]")
+    duration_s: float = param(0.02, "duration of the pulse", unit="s", range="(0, 10]")
+    point: Literal["tip", "com"] = param("tip", "where the pulse acts on the pen")
+    window_s: float = param(0.5, "simulated time after the pulse (recovery)", unit="s", range="(0, 60]")
+    max_N: float = param(10.0, "largest pulse tried (the search's upper end)", unit="N", range="(0, 1000]")
+    resolution_N: float = param(0.05, "bisection resolution of the largest survivable pulse", unit="N",
+                                range="(0, 100]")
+    recovery_mm: float = param(0.3, "tip error within which the pen counts as recovered", unit="mm",
+                               range="(0, 100]")
+
+
 WritingBlock, PathEntry = _path_blocks()
 DEFAULT_PATHS = (
     PathEntry(name="triangle", kind="triangle", side_mm=20.0),
@@ -701,6 +724,7 @@ class Config:
     sim: SimConfig = sub(SimConfig)
     writing: WritingBlock = sub(WritingBlock)  # type: ignore[valid-type]
     ocp: OcpConfig = sub(OcpConfig)
+    disturbance: DisturbanceConfig = sub(DisturbanceConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,
         "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "
