@@ -13,6 +13,9 @@ from rich_ocp.config import ConfigError, coerce_scalars, from_dict
 configfile: "configs/config.yaml"
 
 
+report: "workflow/report/workflow.rst"  # `snakemake --report results/report.html`
+
+
 # Snakemake passes nested --config values as strings: parse numbers/booleans first.
 _coerced = coerce_scalars(dict(config))
 config.clear()
@@ -32,6 +35,9 @@ include: "workflow/rules/sim_helpers.smk"
 include: "workflow/rules/sim.smk"
 include: "workflow/rules/ocp.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/claims_helpers.smk"
+include: "workflow/rules/disturbance.smk"
+include: "workflow/rules/claims.smk"
 include: "workflow/rules/sweep_helpers.smk"
 include: "workflow/rules/sweep.smk"
 
@@ -47,3 +53,4 @@ rule all:
         SIM_TARGETS,
         FIG_TARGETS,
         OCP_TARGETS,
+        CLAIMS_TARGETS,

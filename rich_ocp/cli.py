@@ -289,6 +289,62 @@ def _fig_disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> 
     return fig_disturbance.make(args.disturbance, out_dir, cfg)
 
 
+@stage(
+    "claims-sensitivity",
+    help="the force saving of RICH under changed c_max, paper force, pen mass, speed and LP objective "
+    "(quick object-mode runs)",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "claims"),
+    default_out="results/claims/sensitivity",
+    arguments=_stage_inputs_args,
+)
+def _claims_sensitivity(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import claims
+
+    return claims.run_sensitivity(cfg, out_dir, registration=args.registration, grasp=args.grasp)
+
+
+def _claims_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sim", type=Path, action="append", required=True, metavar="DIR",
+                   help="a path's simulation directory (results/sim/<path>); repeat for several paths")
+    p.add_argument("--modes", default="object,hand", metavar="LIST",
+                   help="comma-separated modes whose rich and norich runs each --sim holds (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="DIR",
+                   help="the grasp stage's directory (summary.json); default: no grasp claims")
+    p.add_argument("--disturbance", type=Path, default=None, metavar="DIR",
+                   help="the disturbance stage's directory (table.csv); default: no disturbance claim")
+    p.add_argument("--ocp", type=Path, default=None, metavar="DIR",
+                   help="a path's OCP directory (summary.json, comparison.csv); default: no OCP claim")
+    p.add_argument("--sensitivity", type=Path, default=None, metavar="DIR",
+                   help="the claims-sensitivity stage's directory (sensitivity.csv); default: none")
+
+
+@stage(
+    "claims",
+    help="the paper's claims one by one: force decomposition, verdicts, headline numbers",
+    blocks=("sim", "claims"),
+    default_out="results/claims",
+    arguments=_claims_args,
+)
+def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import claims
+
+    return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
+                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity)
+
+
+def _fig_claims_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--claims", type=Path, required=True, metavar="DIR",
+                   help="the claims stage's directory (savings.csv, force_decomposition.csv)")
+
+
+@stage("fig_claims", group="figure", help="RICH's force saving: total, manipulation and internal parts, and its "
+       "sensitivity", blocks=("claims",), default_out="results/figures", arguments=_fig_claims_args)
+def _fig_claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_claims
+
+    return fig_claims.make(args.claims, out_dir, cfg)
+
+
 def _writing_fig_args(p: argparse.ArgumentParser) -> None:
     _workspace_dir_arg(p)
     p.add_argument("--sim", type=Path, required=True, metavar="DIR",

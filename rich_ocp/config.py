@@ -681,6 +681,28 @@ class DisturbanceConfig:
                                range="(0, 100]")
 
 
+@block
+class ClaimsConfig:
+    """The paper's claims tested one by one (rich_ocp/claims.py): the force decomposition and its sensitivity."""
+
+    path: str = param("triangle", "name of the paths: entry of the sensitivity runs")
+    modes: tuple[Literal["object", "hand"], ...] = param(("object",), "simulation modes of the sensitivity runs",
+                                                         min_length=1, distinct=True)
+    sensitivity: dict[str, tuple[Scalar, ...]] = param(
+        FrozenMap({"friction.c_max": (2.0, 5.0, 10.0), "paper.normal_force": (0.5, 2.0), "pen.mass": (0.02, 0.1),
+                   "writing.max_speed_mm_s": (20.0, 60.0)}),
+        "one-at-a-time sensitivity: dotted key -> values, each run with and without RICH (the other keys at "
+        "their configured values); keys of friction, paper, wrench, writing, sim, and pen.mass (the registered "
+        "pen's mass)", distinct=True)
+    min_force_eps: tuple[float, ...] = param(
+        (0.05, 0.5), "every setting is also run with sim.force_objective margin_then_min_force at each of these "
+        "sim.min_force_eps (the second LP); empty: only the configured objective", distinct=True)
+    much_smaller_pct: float = param(25.0, "a force saving of at least this much counts as \"much smaller\"",
+                                    unit="%", range="(0, 100]")
+    max_plan_s: float | None = param(None, "cut the sensitivity runs' plan at this time (null: the whole path)",
+                                     unit="s", range="(0, 600]")
+
+
 WritingBlock, PathEntry = _path_blocks()
 DEFAULT_PATHS = (
     PathEntry(name="triangle", kind="triangle", side_mm=20.0),
@@ -725,6 +747,7 @@ class Config:
     writing: WritingBlock = sub(WritingBlock)  # type: ignore[valid-type]
     ocp: OcpConfig = sub(OcpConfig)
     disturbance: DisturbanceConfig = sub(DisturbanceConfig)
+    claims: ClaimsConfig = sub(ClaimsConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,
         "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "

@@ -275,6 +275,26 @@ def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any]
     return out
 
 
+def assign(cfg: C.Config, values: Mapping[str, Any], keys: Sequence[str] | None = None) -> C.Config:
+    """`cfg` with the dotted keys of `values` set, through the ordinary config checks (a bad
+    value is a one-line `ConfigError` naming the key). `keys`, when given, are the keys allowed
+    (anything else is a `ConfigError` listing them)."""
+    for k in values:
+        if keys is not None and k not in keys:
+            raise ConfigError(f"key '{k}' cannot be set here; allowed: {', '.join(keys)}")
+    return _rebuild(cfg, cfg.to_dict(), values, {})
+
+
+def scalar_keys(blocks: Sequence[str]) -> list[str]:
+    """Every dotted scalar key of the top-level config entries `blocks`."""
+    hints = C._hints(C.Config)
+    out: list[str] = []
+    for b in blocks:
+        tp, _ = C._strip_optional(hints[b])
+        out += _scalar_keys(tp, b) if C._is_block(tp) else ([b] if _is_scalar_type(tp) else [])
+    return out
+
+
 def plan(cfg: C.Config, stage_blocks: StageBlocks) -> Sweep | None:
     """Expand and check the config's sweep; None when `sweep.grid` is empty. `stage_blocks`
     maps each stage of `ALL_SWEPT_STAGES` to the blocks it reads (``{st:

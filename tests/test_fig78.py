@@ -45,6 +45,8 @@ TOL = {
     "f1_rich": 5e-3, "f2_rich": 5e-3, "f3_rich": 5e-3,
     "xi_pred": 2e-3,                # xi* ~ 0.01-0.1 N: 2 mN
     "xi_meas": 2e-2,                # the measured contact force is noisy (solver, 0.5 ms steps): 20 mN
+    # ||G_f^# w~|| ~ 2-3 N, a function of the row's geometry and w_d (feedback of ~um errors): 5 mN
+    "manip_norich": 5e-3, "manip_rich": 5e-3,
 }
 FLAG_MISMATCH = 0.01   # rich_active may differ on <= 1 % of steps: where x_o.F_d crosses zero
 
@@ -84,7 +86,8 @@ def _compare(got: pd.DataFrame, name: str):
             assert (a != b).mean() <= FLAG_MISMATCH, f"{name}.rich_active differs on {(a != b).mean():.1%}"
             continue
         err = np.abs(a[ok] - b[ok])
-        if c in ("f1_rich", "f2_rich", "f3_rich", "f1_norich", "f2_norich", "f3_norich", "xi_pred", "xi_meas"):
+        if c in ("f1_rich", "f2_rich", "f3_rich", "f1_norich", "f2_norich", "f3_norich", "xi_pred", "xi_meas",
+                 "manip_rich"):
             # the LP may switch vertex at a RICH on/off edge: allow those few steps
             bad = err > tol
             assert bad.mean() <= FLAG_MISMATCH, f"{name}.{c}: {bad.sum()} steps beyond {tol} (max {err.max():.3g})"

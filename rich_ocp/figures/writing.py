@@ -10,7 +10,11 @@ fast; then hand mode when asked for), four panels as in the paper:
 (b), (c) fingertip-force magnitudes ``f1..f3`` over time without and with RICH (same y
     scale);
 (d) the palm's reaction force with RICH: predicted ``ξ*`` (``xi_pred``) and measured
-    (``xi_meas``, MuJoCo's internal-link contact force along ``−x_o``).
+    (``xi_meas``, MuJoCo's internal-link contact force along ``−x_o``);
+(e) the manipulation part of the fingertip forces, ``‖G_f^# w̃‖`` (the least-norm forces that
+    produce the wrench the fingers owe, :func:`rich_ocp.claims.decompose`), without and with
+    RICH: the part RICH changes; the rest of (b)-(c) is the internal force the LP adds for
+    its margin.
 
 Shaded: the RICH-active steps, ``xi_pred > 0`` of the RICH run (equivalently
 ``x_oᵀ U w_d > 0``, eq. 6). Both variants follow the same plan sampled at the same times,
@@ -33,6 +37,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from rich_ocp.claims import decompose
 from rich_ocp.errors import UserError
 
 __all__ = ["TOUCH_MM", "COLUMNS", "figure_data", "stats", "make"]
@@ -42,7 +47,7 @@ TOUCH_MM = 0.3
 
 COLUMNS = ["mode", "t", "des_x_mm", "des_y_mm", "pen_down", "drawn_x_mm", "drawn_y_mm",
            "f1_norich", "f2_norich", "f3_norich", "f1_rich", "f2_rich", "f3_rich",
-           "xi_pred", "xi_meas", "rich_active"]
+           "xi_pred", "xi_meas", "rich_active", "manip_norich", "manip_rich"]
 
 FINGER_COLOURS = ("tab:red", "tab:green", "tab:blue")
 VARIANTS = ("norich", "rich")
@@ -92,6 +97,8 @@ def figure_data(sim_dir: Path, frame, modes: Sequence[str] = ("object",), touch_
         out["xi_pred"] = rich["xi_pred"].to_numpy()
         out["xi_meas"] = rich["xi_meas"].to_numpy()
         out["rich_active"] = (out["xi_pred"].to_numpy() > 0).astype(int)
+        for v in VARIANTS:
+            out[f"manip_{v}"] = decompose(runs[v].iloc[:n])["manipulation"]
         parts.append(out[COLUMNS])
     return pd.concat(parts, ignore_index=True)
 
@@ -114,6 +121,10 @@ def stats(data, sim_dir: Path | None = None) -> dict[str, dict[str, Any]]:
             tot = g[[f"f1_{v}", f"f2_{v}", f"f3_{v}"]].to_numpy().sum(axis=1)
             s[f"mean_total_force_active_{v}_N"] = float(tot[act].mean()) if act.any() else float("nan")
             s[f"mean_total_force_{v}_N"] = float(tot.mean())
+            man = g[f"manip_{v}"].to_numpy()
+            s[f"mean_manipulation_active_{v}_N"] = float(man[act].mean()) if act.any() else float("nan")
+        a, b = s["mean_manipulation_active_norich_N"], s["mean_manipulation_active_rich_N"]
+        s["manipulation_reduction_active_pct"] = float(100.0 * (a - b) / a) if act.any() and a > 0 else float("nan")
         a, b = s["mean_total_force_active_norich_N"], s["mean_total_force_active_rich_N"]
         s["force_reduction_active_pct"] = float(100.0 * (a - b) / a) if act.any() and a > 0 else float("nan")
         xp, xm = g["xi_pred"].to_numpy(), g["xi_meas"].to_numpy()
@@ -154,8 +165,8 @@ def _plot(data, st, title: str, fingers: Sequence[str]):
     from matplotlib.patches import Patch
 
     modes = list(dict.fromkeys(data["mode"]))
-    fig, axes = plt.subplots(len(modes), 4, figsize=(17, 3.9 * len(modes)), squeeze=False,
-                             gridspec_kw={"width_ratios": [1.0, 1.25, 1.25, 1.25]})
+    fig, axes = plt.subplots(len(modes), 5, figsize=(21, 3.9 * len(modes)), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.0, 1.25, 1.25, 1.25, 1.25]})
     for r, mode in enumerate(modes):
         g = data[data["mode"] == mode]
         s = st[mode]
@@ -218,6 +229,20 @@ def _plot(data, st, title: str, fingers: Sequence[str]):
         ax.set_title(f"(d) reaction force, with RICH — {tag}", fontsize=10)
         ax.legend(fontsize=7, loc="upper right", title_fontsize=7,
                   title=f"corr over RICH-active steps: {s['xi_corr']:.3f}")
+        # (e) manipulation part
+        ax = axes[r, 4]
+        _shade(ax, t, act)
+        for v, col, lab in (("norich", "tab:blue", "without RICH"), ("rich", "tab:red", "with RICH")):
+            ax.plot(t, g[f"manip_{v}"], color=col, lw=1.0, label=lab)
+        ax.set_xlim(t[0], t[-1])
+        ax.set_ylim(0, None)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(r"manipulation part $\|G_f^\# \tilde w\|$ [N]")
+        ax.set_title(f"(e) manipulation part of the force — {tag}", fontsize=10)
+        ax.legend(fontsize=7, loc="upper right")
+        ax.text(0.02, 0.03, f"mean over RICH-active steps: {s['mean_manipulation_active_norich_N']:.2f} → "
+                f"{s['mean_manipulation_active_rich_N']:.2f} N ({-s['manipulation_reduction_active_pct']:+.1f} %)",
+                transform=ax.transAxes, fontsize=7, bbox=dict(fc="lightyellow", ec="0.7", alpha=0.9))
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     return fig

@@ -1,0 +1,165 @@
+"""fig_claims: why RICH's force saving is small, and when it is large.
+
+Input: the claims stage's ``force_decomposition.csv`` and ``savings.csv`` (:mod:`rich_ocp.claims`).
+
+(a) The default runs (every path and mode): the mean fingertip force's manipulation part
+    ``‖G_f^# w̃‖`` and internal part ``‖N_f λ‖`` (bars; they add in squares to ``‖f‖``), with and
+    without RICH, and the total force Σ‖f_i‖ (diamonds), over the RICH-active steps.
+(b) RICH's effect on the default runs in per cent, ``1 − with/without``: on ``‖w̃‖`` (against
+    the same run's ``‖w_d‖``; negative: ``w̃`` is larger), on the manipulation part, on the
+    internal part and on the total.
+(c) The sensitivity runs: RICH's saving of the total force per setting, under the paper's
+    LP and the second LP at each ε (bars), the saving of the manipulation part (black ticks:
+    the same for every objective, it depends only on ``w̃`` and the contacts), and the
+    "much smaller" line (``claims.much_smaller_pct``). A setting where RICH is never active is
+    marked "RICH inactive".
+
+``fig_claims.csv`` (long format, the plotted data): ``panel`` (``a`` | ``b`` | ``c``), ``run`` (path and
+mode, or setting), ``variant`` (rich | norich | saving), ``objective``, ``quantity``
+(``manipulation_N``, ``internal_N``, ``total_N``; in per cent ``w_tilde_vs_w_d_pct`` (here
+``1 − ‖w̃‖/‖w_d‖``), ``saving_manipulation_pct``, ``saving_internal_pct``, ``saving_total_pct``), ``value``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rich_ocp.errors import UserError
+
+COLOURS = {"rich": "tab:red", "norich": "tab:blue"}
+LABELS = {"rich": "with RICH", "norich": "without RICH"}
+OBJ_COLOURS = ["tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink"]
+
+
+SHORT = {"friction.c_max": ("c_max", "N"), "paper.normal_force": ("F_n", "N"), "pen.mass": ("mass", "kg"),
+         "writing.max_speed_mm_s": ("speed", "mm/s")}
+
+
+def _short(name: str) -> str:
+    """A setting's tick label: ``friction.c_max=2`` -> ``c_max\\n2 N``."""
+    if "=" not in name:
+        return name
+    key, val = name.split("=", 1)
+    lab, unit = SHORT.get(key, (key.split(".")[-1], ""))
+    return f"{lab}\n{val} {unit}".strip()
+
+
+def make(claims_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from rich_ocp.io import atomic_outputs
+
+    claims_dir = Path(claims_dir)
+    for f in ("force_decomposition.csv", "savings.csv"):
+        if not (claims_dir / f).exists():
+            raise UserError(f"fig_claims: {claims_dir / f} does not exist (run `rich-ocp claims`)")
+    dec = pd.read_csv(claims_dir / "force_decomposition.csv")
+    sav = pd.read_csv(claims_dir / "savings.csv")
+    much = float(cfg.claims.much_smaller_pct)
+    rows: list[tuple] = []
+    fig, (ax, cx, bx) = plt.subplots(1, 3, figsize=(17, 5.6), gridspec_kw={"width_ratios": [1.1, 0.9, 1.5]})
+
+    # (a) the default runs: magnitudes
+    d0 = dec[dec.setting == "default"]
+    runs = list(dict.fromkeys(zip(d0.path, d0["mode"])))
+    x = np.arange(len(runs))
+    w = 0.2
+    for j, v in enumerate(("rich", "norich")):
+        sub = d0[d0.variant == v].set_index(["path", "mode"]).reindex(runs)
+        man, inn, tot = (sub[c].to_numpy(float) for c in ("mean_manipulation_N", "mean_internal_N",
+                                                           "mean_total_force_N"))
+        ax.bar(x + (j - 1.5) * w, man, w, color=COLOURS[v], label=f"manipulation part ‖G_f^# w̃‖, {LABELS[v]}")
+        ax.bar(x + (j + 0.5) * w, inn, w, color=COLOURS[v], alpha=0.35, hatch="..",
+               label=f"internal part ‖N_f λ‖, {LABELS[v]}")
+        ax.scatter(x + (j - 0.5) * 2 * w, tot, marker="D", color=COLOURS[v], edgecolors="k", zorder=3, s=30,
+                   label=f"total Σ‖f_i‖, {LABELS[v]}")
+        for (p, m), a, b, c in zip(runs, man, inn, tot):
+            for q, val in (("manipulation_N", a), ("internal_N", b), ("total_N", c)):
+                rows.append(("a", f"{p} {m}", v, "margin", q, val))
+    ax.set_xticks(x)
+    ax.set_xticklabels([f"{p}\n{m}" for p, m in runs])
+    ax.set_ylabel("mean over RICH-active steps [N]")
+    ax.set_ylim(0, 1.45 * float(np.nanmax(d0.mean_total_force_N))) if len(d0) else None
+    ax.set_title("(a) the LP's fingertip forces, split: ‖f‖² = ‖f_m‖² + ‖f_i‖²", fontsize=10)
+    ax.legend(fontsize=6.5, loc="upper center", ncol=2)
+    ax.grid(axis="y", alpha=0.3)
+
+    # (b) the default runs: RICH's effect in per cent
+    quants = [("w_tilde_vs_w_d_pct", "‖w̃‖ vs ‖w_d‖\n(−: ‖w̃‖ larger)", -1.0), ("saving_manipulation_pct",
+              "manipulation\npart", 1.0), ("saving_internal_pct", "internal\npart", 1.0),
+              ("saving_total_pct", "total\nΣ‖f_i‖", 1.0)]
+    s0 = sav[(sav.setting == "default")]
+    wq = 0.8 / max(len(runs), 1)
+    for k, (p, m) in enumerate(runs):
+        r = s0[(s0.path == p) & (s0["mode"] == m)]
+        if r.empty:
+            continue
+        r = r.iloc[0]
+        vals = [sign * float(r[q]) for q, _, sign in quants]
+        cx.bar(np.arange(len(quants)) + (k - (len(runs) - 1) / 2) * wq, vals, wq, color=OBJ_COLOURS[k % 5],
+               label=f"{p} {m}")
+        for (q, _, sign), val in zip(quants, vals):
+            rows.append(("b", f"{p} {m}", "saving", "margin", q, val))
+    cx.axhline(much, color="k", ls="--", lw=1)
+    cx.axhline(0, color="k", lw=0.6)
+    cx.set_xticks(np.arange(len(quants)))
+    cx.set_xticklabels([lab for _, lab, _ in quants], fontsize=8)
+    cx.set_ylabel("RICH's saving [%]  (1 − with / without)")
+    cx.set_title("(b) RICH's effect, default runs (dashed: \"much smaller\")", fontsize=10)
+    cx.legend(fontsize=7)
+    cx.grid(axis="y", alpha=0.3)
+
+    # (c) the sensitivity runs
+    ss = sav[sav.setting.astype(str).str.startswith("sensitivity: ")].copy()
+    out: dict[str, Any] = {"runs": len(runs), "settings": 0}
+    if len(ss):
+        ss["name"] = ss.setting.str.replace("sensitivity: ", "", regex=False)
+        names = list(dict.fromkeys(ss.name))
+        objs = list(dict.fromkeys(ss.objective))
+        xb = np.arange(len(names))
+        wb = 0.8 / len(objs)
+        for j, o in enumerate(objs):
+            s = ss[ss.objective == o].set_index("name").reindex(names)
+            vals = s.saving_total_pct.to_numpy(float)
+            bx.bar(xb + (j - (len(objs) - 1) / 2) * wb, np.nan_to_num(vals), wb, color=OBJ_COLOURS[j % 5],
+                   label=f"total force, LP objective {o}")
+            for n, val in zip(names, vals):
+                rows.append(("c", n, "saving", o, "saving_total_pct", val))
+        man = ss.groupby("name", sort=False).saving_manipulation_pct.first().reindex(names).to_numpy(float)
+        bx.scatter(xb, man, marker="_", s=500, color="k", zorder=3, label="manipulation part (any objective)")
+        for n, val in zip(names, man):
+            rows.append(("c", n, "saving", "any", "saving_manipulation_pct", val))
+        act = ss.groupby("name", sort=False).active_fraction.first().reindex(names).to_numpy(float)
+        for xi_, a in zip(xb, act):
+            if a == 0:
+                bx.text(xi_, 2, "RICH\ninactive", ha="center", va="bottom", fontsize=7)
+        bx.axhline(much, color="k", ls="--", lw=1)
+        bx.text(len(names) - 0.5, much + 1, f"\"much smaller\" ≥ {much:g} %", ha="right", fontsize=8)
+        bx.set_xticks(xb)
+        bx.set_xticklabels([_short(n) for n in names], fontsize=7)
+        bx.set_ylabel("RICH's saving [%]  (1 − with / without)")
+        path = str(ss.path.iloc[0])
+        bx.set_title(f"(c) sensitivity: {path}, {', '.join(dict.fromkeys(ss['mode']))} mode, one change at a time",
+                     fontsize=10)
+        bx.legend(fontsize=7, loc="upper left")
+        bx.grid(axis="y", alpha=0.3)
+        out["settings"] = len(names)
+    else:
+        bx.text(0.5, 0.5, "no sensitivity runs given", ha="center", transform=bx.transAxes)
+        bx.set_axis_off()
+    fig.suptitle("RICH's force saving: manipulation and internal parts of the fingertip forces", fontsize=11)
+    fig.tight_layout()
+    df = pd.DataFrame(rows, columns=["panel", "run", "variant", "objective", "quantity", "value"])
+    with atomic_outputs(out_dir) as tmp:
+        fig.savefig(tmp / "fig_claims.png", dpi=110)
+        fig.savefig(tmp / "fig_claims.pdf")
+        df.to_csv(tmp / "fig_claims.csv", index=False, float_format="%.6g")
+    plt.close(fig)
+    return out
