@@ -607,9 +607,11 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
         "verdicts": {r["claim"]: r["verdict"] for r in claims},
         "counts": {v: sum(r["verdict"] == v for r in claims) for v in VERDICTS},
         "force_reading": _force_reading(ctx, much),
+        "disturbance_reading": _disturbance_reading(ctx),
     }
     write_json(out_dir / "summary.json", summary)
-    (out_dir / "report.rst").write_text(report_rst(claims, headline(ctx), summary["force_reading"]))
+    (out_dir / "report.rst").write_text(report_rst(claims, headline(ctx), summary["force_reading"],
+                                                   summary["disturbance_reading"]))
     for r in claims:
         log.info("%-16s %s: %s", r["verdict"], r["claim"], r["reproduced"])
     return summary
@@ -640,7 +642,8 @@ def _num_text(v: Any) -> str:
     return "n/a" if not math.isfinite(x) else f"{x:.4g}"
 
 
-def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, Any]], reading: str) -> str:
+def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, Any]], reading: str,
+               disturbance: str = "") -> str:
     """The Snakemake report's first page (included by workflow/report/workflow.rst): the claims
     table, the reading of "much smaller", the headline numbers."""
     parts = [
@@ -650,11 +653,31 @@ def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, 
         _rst_table(CLAIMS_COLUMNS, [[c[k] for k in CLAIMS_COLUMNS] for c in claims], (18, 22, 42, 8, 10)),
         "\nWhy the force saving is small\n-----------------------------\n",
         _rst_escape(reading) + "\n",
+        *(["\nWhy the disturbance limits hardly differ\n----------------------------------------\n",
+            _rst_escape(disturbance) + "\n"] if disturbance else []),
         "\nHeadline numbers\n----------------\n",
         _rst_table(("quantity", "value", "unit", "source"),
                    [[h["quantity"], _num_text(h["value"]), h["unit"], h["source"]] for h in head], (45, 12, 10, 33)),
     ]
     return "\n".join(parts)
+
+
+def _disturbance_reading(ctx: Mapping[str, Any]) -> str:
+    """One paragraph: how much RICH changes the disturbance limits, and why."""
+    dist = ctx.get("disturbance")
+    if dist is None or not len(dist):
+        return ""
+    piv = dist.pivot_table(index=["mode", "direction"], columns="variant", values="max_pulse_N")
+    if not {"rich", "norich"} <= set(piv.columns):
+        return ""
+    diff = (piv["rich"] - piv["norich"]).abs()
+    xi = [s.get("xi_pred_mean_N") for (p, m, v), s in (ctx.get("sim_summaries") or {}).items()
+          if v == "rich" and s.get("xi_pred_mean_N") is not None]
+    pre = f"a pre-load xi* of {np.nanmean(xi) * 1e3:.0f} mN on average" if xi else "its pre-load xi*"
+    return (f"The palm contact is physically there in both variants; RICH only changes whether the controller "
+            f"counts on it ({pre}, against pulses of newtons), so the largest survivable pulse changes by at most "
+            f"{diff.max():.2f} N (median {diff.median():.2f} N) over the {len(diff)} mode-direction pairs. The "
+            f"paper's Fig. 2 argument is about the palm's reaction, which both variants have.")
 
 
 def _force_reading(ctx: Mapping[str, Any], much: float) -> str:

@@ -16,7 +16,12 @@ for _fig, _path in FIG_PATHS.items():
             runs=expand(f"{RESULTS}/sim/{_path}/{{mode}}_{{variant}}.csv", mode=FIG_MODES, variant=SIM_VARIANTS),
             registration=rules.workspace.output.registration,
         output:
-            png=f"{RESULTS}/figures/{_fig}.png",
+            png=report(
+                f"{RESULTS}/figures/{_fig}.png",
+                caption=f"../report/{_fig}.rst",
+                category="Figures",
+                labels={"figure": _fig},
+            ),
             pdf=f"{RESULTS}/figures/{_fig}.pdf",
             csv=f"{RESULTS}/figures/{_fig}.csv",
         params:
@@ -42,7 +47,12 @@ rule fig6:
         logo=f"{RESULTS}/sim/logo/hand_rich.csv",
         registration=rules.workspace.output.registration,
     output:
-        png=f"{RESULTS}/figures/fig6.png",
+        png=report(
+            f"{RESULTS}/figures/fig6.png",
+            caption="../report/fig6.rst",
+            category="Figures",
+            labels={"figure": "fig6"},
+        ),
         pdf=f"{RESULTS}/figures/fig6.pdf",
         csv=f"{RESULTS}/figures/fig6.csv",
     params:

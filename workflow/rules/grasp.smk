@@ -31,7 +31,12 @@ rule fig5:
         candidates=rules.grasp.output.candidates,
         summary=rules.grasp.output.summary,
     output:
-        png=f"{RESULTS}/figures/fig5.png",
+        png=report(
+            f"{RESULTS}/figures/fig5.png",
+            caption="../report/fig5.rst",
+            category="Figures",
+            labels={"figure": "fig5"},
+        ),
         pdf=f"{RESULTS}/figures/fig5.pdf",
         csv=f"{RESULTS}/figures/fig5.csv",
         optimum=f"{RESULTS}/figures/fig5_optimum.csv",

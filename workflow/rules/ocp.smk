@@ -36,7 +36,12 @@ rule fig_ocp:
         lp_rich=f"{RESULTS}/sim/triangle/hand_rich.csv",
         lp_norich=f"{RESULTS}/sim/triangle/hand_norich.csv",
     output:
-        png=f"{RESULTS}/figures/fig_ocp.png",
+        png=report(
+            f"{RESULTS}/figures/fig_ocp.png",
+            caption="../report/fig_ocp.rst",
+            category="Figures",
+            labels={"figure": "ocp"},
+        ),
         pdf=f"{RESULTS}/figures/fig_ocp.pdf",
         csv=f"{RESULTS}/figures/fig_ocp.csv",
     params:

@@ -25,7 +25,12 @@ rule fig4:
     input:
         rules.workspace.output,
     output:
-        png=f"{RESULTS}/figures/fig4.png",
+        png=report(
+            f"{RESULTS}/figures/fig4.png",
+            caption="../report/fig4.rst",
+            category="Figures",
+            labels={"figure": "fig4"},
+        ),
         pdf=f"{RESULTS}/figures/fig4.pdf",
         csv=f"{RESULTS}/figures/fig4.csv",
     params:

@@ -1,0 +1,288 @@
+"""The paper's claims as tests (issue 10), on quick-sized runs, each with its measured margin
+beside it; a claim that does not hold here is an ``xfail(strict=True)`` carrying its measured
+number (it turns into a failure the day it starts to hold, so the verdict is revisited).
+
+Also: the force decomposition of rich_ocp/claims.py against physics (``G_f f_m = w̃``,
+``G_f f_i = 0``, ``‖f‖² = ‖f_m‖² + ‖f_i‖²``, ``f_m`` against numpy's pseudo-inverse), the
+sensitivity stage, and the claims stage's outputs and errors.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rich_ocp import claims
+from rich_ocp import config as C
+from rich_ocp import rich
+from rich_ocp.sim import stage
+from tests.conftest import QUICK
+
+MUCH = 25.0  # claims.much_smaller_pct's default: "much smaller" = a saving of at least 25 %
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return C.load_config(QUICK)
+
+
+@pytest.fixture(scope="module")
+def runs(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """Quick triangle runs: object and hand mode, with and without RICH, through the stage."""
+    d = tmp_path_factory.mktemp("claims") / "sim" / "triangle"
+    d.mkdir(parents=True)
+    for mode in ("object", "hand"):
+        for v in ("rich", "norich"):
+            s = stage.run(cfg, d, path="triangle", mode=mode, variant=v, registration=quick_reg_file,
+                          grasp=quick_grasp_file)
+            assert s["status"] == "ok", s
+    return d
+
+
+@pytest.fixture(scope="module")
+def table(runs):
+    rows = []
+    for mode in ("object", "hand"):
+        for v in ("rich", "norich"):
+            df = pd.read_csv(runs / f"{mode}_{v}.csv")
+            rows.append(claims.decomposition_row(df, path="triangle", mode=mode, variant=v, setting="default",
+                                                 objective="margin", status="ok"))
+    return claims.savings(pd.DataFrame(rows)).set_index("mode")
+
+
+# --------------------------------------------------------------------------------------
+# The decomposition is physics
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("mode,variant", [("object", "rich"), ("object", "norich"), ("hand", "rich")])
+def test_decomposition_parts_are_the_range_and_null_space_of_G_f(runs, mode, variant):
+    df = pd.read_csv(runs / f"{mode}_{variant}.csv").iloc[::7]
+    d = claims.decompose(df)
+    P = df[[f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy().reshape(-1, 3, 3)
+    com = df[["com_x", "com_y", "com_z"]].to_numpy()
+    wd = df[[f"wd{k}" for k in range(6)]].to_numpy()
+    wt = wd - rich.reaction_wrench(df["xi_pred"].to_numpy(), com, df[["pr_x", "pr_y", "pr_z"]].to_numpy(),
+                                   df[["xo_x", "xo_y", "xo_z"]].to_numpy())
+    f = df[[f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy()
+    worst = {"Gfm": 0.0, "Gfi": 0.0, "pinv": 0.0, "pyth": 0.0}
+    for k in range(len(df)):
+        G = rich.grasp_matrix(P[k], com[k])
+        worst["Gfm"] = max(worst["Gfm"], np.abs(G @ d["f_m"][k] - wt[k]).max())      # f_m produces w~
+        worst["Gfi"] = max(worst["Gfi"], np.abs(G @ d["f_i"][k]).max())               # f_i is internal
+        worst["pinv"] = max(worst["pinv"], np.abs(np.linalg.pinv(G) @ wt[k] - d["f_m"][k]).max())  # numpy's G^#
+        worst["pyth"] = max(worst["pyth"], abs(f[k] @ f[k] - d["f_m"][k] @ d["f_m"][k] - d["f_i"][k] @ d["f_i"][k]))
+    assert worst["Gfm"] <= 1e-9 and worst["Gfi"] <= 1e-9, worst
+    assert worst["pinv"] <= 1e-9, worst
+    assert worst["pyth"] <= 1e-9, worst
+    np.testing.assert_allclose(d["total"], df[["f1", "f2", "f3"]].to_numpy().sum(axis=1), atol=1e-12)
+
+
+def test_decomposition_detects_a_wrong_reaction(runs):
+    """Mutation check: the same rows with xi_pred doubled no longer split consistently
+    (f - G^# w~ leaves the null space), so the test above can fail."""
+    df = pd.read_csv(runs / "object_rich.csv").iloc[::50].copy()
+    df["xi_pred"] *= 2.0
+    d = claims.decompose(df)
+    P = df[[f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy().reshape(-1, 3, 3)
+    com = df[["com_x", "com_y", "com_z"]].to_numpy()
+    res = max(np.abs(rich.grasp_matrix(P[k], com[k]) @ d["f_i"][k]).max() for k in range(len(df)))
+    assert res > 1e-4
+
+
+# --------------------------------------------------------------------------------------
+# The claims
+# --------------------------------------------------------------------------------------
+def test_rich_raises_grasp_quality(quick_grasp):
+    """Fig. 5: Q_g with RICH above Q_g without. Quick grid measured: 4 samples non-degenerate
+    both ways, all higher, mean 0.032 -> 0.200 (x6); margins: >= 90 % of them higher, mean
+    x1.5 (the default grid: 72 samples, 0.030 -> 0.159)."""
+    cmp = quick_grasp["comparison"]
+    assert cmp["n_both"] >= 3, cmp
+    assert cmp["fraction_rich_higher"] >= 0.9, cmp
+    assert cmp["mean_q_g_both"] > 1.5 * cmp["mean_q_g_norich_both"], cmp
+    assert cmp["n_nondegenerate"] >= cmp["n_nondegenerate_norich"], cmp
+
+
+@pytest.mark.parametrize("mode", ["object", "hand"])
+def test_rich_lowers_the_total_force_where_active(table, mode):
+    """Figs. 7-8, read literally: RICH lowers the total fingertip force on the RICH-active
+    steps. Measured on the quick triangle: object 3.2 %, hand 3.5 % (default triangle: 4.3 %,
+    4.7 %); margin: > 1 %."""
+    r = table.loc[mode]
+    assert r.active_fraction > 0.5, r
+    assert r.saving_total_pct > 1.0, r
+
+
+@pytest.mark.parametrize("mode", ["object", "hand"])
+def test_rich_makes_the_manipulation_part_much_smaller(table, mode):
+    """The reading of "much smaller" that reproduces: the manipulation part G_f^# w~ falls by
+    36 % (object) and 35 % (hand) on the quick triangle (default triangle: 36 %); margin: >= 25 %,
+    the claims stage's threshold."""
+    assert table.loc[mode].saving_manipulation_pct >= MUCH, table.loc[mode]
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: with the paper's margin LP RICH saves 3.2 % (object) and "
+                   "3.5 % (hand) of the total force on the quick triangle (default: 4.3 %, 4.7 %), < 25 %: the "
+                   "LP's internal force (~70 % of the force norm) hardly depends on RICH")
+@pytest.mark.parametrize("mode", ["object", "hand"])
+def test_rich_makes_the_total_force_much_smaller(table, mode):
+    s = table.loc[mode].saving_total_pct
+    assert s >= MUCH, f"total-force saving {s:.1f} % < {MUCH} %"
+
+
+def test_measured_reaction_follows_xi_star_in_object_mode(runs):
+    """Figs. 7-8 (d): the palm's measured force follows eq. (6)'s xi*. Measured corr 0.99 and
+    RMS difference 2.6 mN on a ~60 mN force (quick triangle; corr 0.998); margins: corr >= 0.95,
+    RMS <= 10 mN."""
+    s = json.loads((runs / "object_rich_summary.json").read_text())
+    assert s["xi_corr"] >= 0.95, s
+    assert s["xi_rms_diff_N"] <= 0.01, s
+
+
+@pytest.mark.xfail(strict=True, reason="partly reproduced: in hand mode corr(xi_meas, xi*) is 0.53 on the quick "
+                   "triangle (default triangle 0.80, logo 0.48), below 0.9: the fingers' contact dynamics add "
+                   "to the palm force")
+def test_measured_reaction_follows_xi_star_in_hand_mode(runs):
+    s = json.loads((runs / "hand_rich_summary.json").read_text())
+    assert s["xi_corr"] >= 0.9, f"hand-mode corr {s['xi_corr']:.2f}"
+
+
+@pytest.fixture(scope="module")
+def disturbance_table(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
+    from rich_ocp import disturbance
+
+    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"disturbance": {
+        "modes": ["object"], "directions": ["into_palm", "off_palm", "lateral_pos"], "t_pulse_s": 0.2,
+        "window_s": 0.3, "resolution_N": 0.1}}))
+    out = tmp_path_factory.mktemp("dist")
+    disturbance.run(c, out, registration=quick_reg_file, grasp=quick_grasp_file)
+    return pd.read_csv(out / "table.csv")
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: the largest survivable pulse is the same with and without "
+                   "RICH (quick triangle, object mode: into_palm 1.41 N, off_palm 0.78 N, lateral 0.55 N both "
+                   "ways): xi* ~ 0.06 N of pre-load changes nothing measurable")
+def test_reaction_resists_disturbances(disturbance_table):
+    t = disturbance_table.pivot(index="direction", columns="variant", values="max_pulse_N")
+    better = (t["rich"] > t["norich"] + 0.2).sum()
+    assert better >= len(t) / 2, f"RICH survives a larger pulse in {better}/{len(t)} directions:\n{t}"
+
+
+def test_disturbance_limits_are_finite_and_ordered(disturbance_table):
+    """The experiment itself: every trial found a limit inside (0, max_N], and pushing the pen
+    into the palm is survived at least as well as pulling it off (the palm takes the push)."""
+    t = disturbance_table.pivot(index="direction", columns="variant", values="max_pulse_N")
+    assert ((t > 0) & (t <= 10.0)).all().all(), t
+    assert (t.loc["into_palm"] >= t.loc["off_palm"]).all(), t
+
+
+# --------------------------------------------------------------------------------------
+# The stages
+# --------------------------------------------------------------------------------------
+def test_sensitivity_lower_c_max_raises_the_saving(cfg, quick_reg_file, quick_grasp_file, tmp_path):
+    """With c_max 10 -> 2 N the margin LP's internal force shrinks (normal forces ~ c_max/2),
+    so the same manipulation saving is a larger share: measured 4 % -> 24 % (default triangle);
+    margin: at least 3x. The manipulation part's saving does not depend on c_max or on the LP
+    objective (it is a function of w~ and the contacts): equal to 1e-6 relative."""
+    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": {
+        "sensitivity": {"friction.c_max": [2.0, 10.0]}, "min_force_eps": [0.5], "max_plan_s": 0.4}}))
+    summ = claims.run_sensitivity(c, tmp_path, registration=quick_reg_file, grasp=quick_grasp_file)
+    assert summ["failed_runs"] == 0, summ
+    t = pd.read_csv(tmp_path / "sensitivity.csv")
+    assert list(t.columns[:len(claims.DECOMPOSITION_COLUMNS)]) == list(claims.DECOMPOSITION_COLUMNS)
+    assert len(t) == 3 * 2 * 2            # default, c_max=2, c_max=10 x 2 objectives x 2 variants
+    sv = claims.savings(t).set_index(["setting", "objective"])
+    base, low = sv.loc[("default", "margin")], sv.loc[("friction.c_max=2", "margin")]
+    assert low.saving_total_pct >= 3 * base.saving_total_pct > 0, (low, base)
+    man = sv.saving_manipulation_pct.to_numpy()
+    assert np.allclose(man, man[0], rtol=1e-6), sv.saving_manipulation_pct
+    # a value equal to the configured one is the default run itself (not simulated again)
+    same = t[t.setting == "friction.c_max=10"].drop(columns="setting").reset_index(drop=True)
+    dflt = t[t.setting == "default"].drop(columns="setting").reset_index(drop=True)
+    pd.testing.assert_frame_equal(same, dflt)
+    # the second LP with a loose eps needs less total force than the margin LP
+    assert sv.loc[("default", "min_force eps=0.5")].total_rich_N < base.total_rich_N
+
+
+@pytest.mark.parametrize("sens,words", [
+    ({"grasp.n_theta": [4]}, ["claims.sensitivity", "grasp.n_theta", "allowed", "friction.c_max"]),
+    ({"friction.c_max": [-1.0]}, ["friction.c_max", "-1.0", "(0, 1000]"]),
+    ({"pen.mass": [2.0]}, ["pen.mass", "(0, 1]"]),
+])
+def test_sensitivity_rejects_bad_settings(sens, words):
+    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": {"sensitivity": sens}}))
+    with pytest.raises(C.ConfigError) as e:
+        claims.settings(c)
+    msg = str(e.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_claims_stage_writes_the_tables(cfg, runs, quick_grasp_file, tmp_path):
+    out = tmp_path / "claims"
+    out.mkdir()
+    summ = claims.run(cfg, out, sim_dirs=[runs], grasp_dir=quick_grasp_file.parent)
+    t = pd.read_csv(out / "claims.csv")
+    assert list(t.columns) == list(claims.CLAIMS_COLUMNS)
+    assert set(t.verdict) <= set(claims.VERDICTS)
+    v = dict(zip(t.claim, t.verdict))
+    assert v["RICH raises the grasp quality Q_g"] == "reproduced"
+    assert v["finger force much smaller with RICH: total force (the paper's LP)"] == "not reproduced"
+    assert v["finger force much smaller with RICH: manipulation part G_f^# w~"] == "reproduced"
+    dec = pd.read_csv(out / "force_decomposition.csv")
+    assert {"path", "mode", "variant", "setting", "mean_total_force_N", "mean_manipulation_N", "mean_internal_N",
+            "mean_w_tilde", "mean_w_d"} <= set(dec.columns)
+    assert len(dec) == 4 and set(dec.setting) == {"default"}
+    # the decomposition's total equals the simulate stage's own summary number
+    s = json.loads((runs / "object_rich_summary.json").read_text())
+    got = dec[(dec["mode"] == "object") & (dec.variant == "rich")].mean_total_force_N.iloc[0]
+    assert abs(got - s["mean_total_force_rich_active_N"]) <= 1e-5 * got
+    head = pd.read_csv(out / "headline.csv")
+    assert {"quantity", "value", "unit", "source"} == set(head.columns) and len(head) > 8
+    rst = (out / "report.rst").read_text()
+    assert rst.startswith("Claims\n======") and "list-table" in rst and "Why the force saving" in rst
+    assert summ["counts"]["reproduced"] >= 2
+
+
+def test_report_rst_is_valid_restructured_text(cfg, runs, quick_grasp_file, tmp_path):
+    """The report's first page parses without docutils warnings (text with |, *, _ escaped)."""
+    from docutils.core import publish_parts
+
+    claims.run(cfg, tmp_path, sim_dirs=[runs], grasp_dir=quick_grasp_file.parent)
+    import io
+
+    err = io.StringIO()
+    html = publish_parts((tmp_path / "report.rst").read_text(), writer="html",
+                         settings_overrides={"warning_stream": err, "report_level": 2})["html_body"]
+    assert err.getvalue() == "", err.getvalue()
+    assert "||w~||" in html and "G_f^# w~" in html
+
+
+def test_claims_cli_errors(runs, tmp_path, capsys):
+    from rich_ocp.cli import main
+
+    rc = main(["claims", "--sim", str(tmp_path / "nowhere"), "--modes", "object", "--out", str(tmp_path / "o"),
+               "--config", str(QUICK[0]), "--config", str(QUICK[1])])
+    err = capsys.readouterr().err
+    assert rc != 0 and "does not exist" in err and "object_rich" in err
+    assert not (tmp_path / "o" / "claims.csv").exists()
+    rc = main(["claims", "--sim", str(runs), "--modes", "object,bogus", "--out", str(tmp_path / "o2"),
+               "--config", str(QUICK[0]), "--config", str(QUICK[1])])
+    err = capsys.readouterr().err
+    assert rc != 0 and "bogus" in err and "object, hand" in err
+
+
+def test_pen_mass_setting_uses_the_registration(cfg, quick_reg, quick_reg_file, quick_grasp_file, tmp_path):
+    """pen.mass varies the registered pen (the simulations read the mass from the registration):
+    a 5x heavier pen pulls away from the palm (x_o F_d < 0) on more steps."""
+    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": {
+        "sensitivity": {"pen.mass": [float(quick_reg.pen_mass) * 5]}, "min_force_eps": [], "max_plan_s": 0.3}}))
+    claims.run_sensitivity(c, tmp_path, registration=quick_reg_file, grasp=quick_grasp_file)
+    t = pd.read_csv(tmp_path / "sensitivity.csv")
+    assert set(t.setting) == {"default", f"pen.mass={float(quick_reg.pen_mass) * 5:g}"}
+    heavy = t[t.setting != "default"]
+    dflt = t[t.setting == "default"]
+    # measured: a 0.1 kg pen's weight outweighs the paper force along x_o, so RICH is never active
+    assert (heavy.active_steps.to_numpy() < dflt.active_steps.to_numpy()).all(), t
