@@ -159,6 +159,18 @@ disturbance:            # external force pulses on the writing pen (rich_ocp/dis
   resolution_N: 0.05    # N: bisection resolution
   recovery_mm: 0.3      # mm: tip error counted as recovered
 
+claims:                 # the paper's claims one by one (rich_ocp/claims.py): the force saving's sensitivity
+  path: triangle        # the paths: entry of the sensitivity runs
+  modes: [object]       # object | hand: modes of the sensitivity runs
+  sensitivity:          # one change at a time, each with and without RICH (keys of friction, paper, wrench, writing, sim; pen.mass)
+    friction.c_max: [2.0, 5.0, 10.0]
+    paper.normal_force: [0.5, 2.0]
+    pen.mass: [0.02, 0.1]
+    writing.max_speed_mm_s: [20.0, 60.0]
+  min_force_eps: [0.05, 0.5]   # every setting also with sim.force_objective margin_then_min_force at these eps
+  much_smaller_pct: 25.0       # %: a saving at least this large counts as "much smaller"
+  max_plan_s: null      # s: cut the sensitivity runs' plan here (null: the whole path)
+
 paths:                  # writing paths; add your own (kinds: triangle, logo, text, svg)
   - name: triangle
     kind: triangle

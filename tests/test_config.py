@@ -250,8 +250,12 @@ def test_schema_rejects_error_cases(case):
     assert not _schema_accepts(data)
 
 
+# NaN is left out: it is not a JSON value, and JSON Schema's range keywords cannot reject it
+# (every comparison with NaN is false, so `exclusiveMinimum: 0` lets it through); the
+# dataclasses reject it, which test_nan_is_rejected_with_one_line checks. The Snakefile
+# builds the dataclasses before it validates against the schema, so NaN never gets past.
 _values = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True, width=32),
+    st.floats(allow_nan=False, allow_infinity=True, width=32),
     st.integers(-3, 1200),
     st.booleans(),
     st.sampled_from(["pyramid", "cone", "thumb", "ring", "abc", "0.5", "1e-3", "", "-1"]),
@@ -264,6 +268,15 @@ _keys = st.sampled_from([
     ("hand", "internal_finger"), ("hand", "internal_normal_hint"), ("hand", "description"),
     ("pen", "colour"), ("bogus",),
 ])
+
+
+@pytest.mark.parametrize("key", ["friction.mu", "friction.c_max", "pen.radius", "paper.c0", "workspace.step_deg"])
+def test_nan_is_rejected_with_one_line(key):
+    top, sub_ = key.split(".")
+    with pytest.raises(ConfigError) as e:
+        from_dict({top: {sub_: float("nan")}})
+    msg = str(e.value)
+    assert key in msg and "\n" not in msg, msg
 
 
 @settings(max_examples=300, deadline=None)
