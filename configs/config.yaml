@@ -162,7 +162,7 @@ disturbance:            # external force pulses on the writing pen (rich_ocp/dis
 claims:                 # the paper's claims one by one (rich_ocp/claims.py): the force saving's sensitivity
   path: triangle        # the paths: entry of the sensitivity runs
   modes: [object]       # object | hand: modes of the sensitivity runs
-  sensitivity:          # one change at a time, each with and without RICH (keys of friction, paper, wrench, writing, sim; pen.mass)
+  sensitivity:          # one change at a time, each with and without RICH (keys of friction, paper, wrench, writing, sim; pen.mass); [] drops a key
     friction.c_max: [2.0, 5.0, 10.0]
     paper.normal_force: [0.5, 2.0]
     pen.mass: [0.02, 0.1]

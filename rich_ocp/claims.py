@@ -174,6 +174,8 @@ def settings(cfg) -> list[Setting]:
     allowed = _allowed_keys()
     out = [Setting("default", {})]
     for key, vals in cfg.claims.sensitivity.items():
+        if not vals:            # an empty list drops a key (config files merge into this map)
+            continue
         if key not in allowed:
             raise ConfigError(f"claims.sensitivity: key '{key}' cannot be varied; allowed: {', '.join(allowed)}")
         for v in vals:

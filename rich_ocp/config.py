@@ -555,7 +555,8 @@ def _path_blocks():
         t = t.replace("typing.", "").replace(" ", "")
         table = {"float": float, "str": str, "int": int, "bool": bool,
                  "Optional[float]": float | None, "Optional[str]": str | None,
-                 "float|None": float | None, "str|None": str | None}
+                 "float|None": float | None, "str|None": str | None,
+                 "Optional[bool]": bool | None, "bool|None": bool | None}
         if t.startswith("tuple[float"):
             return tuple[float, ...]
         if name == "kind":
@@ -693,7 +694,7 @@ class ClaimsConfig:
                    "writing.max_speed_mm_s": (20.0, 60.0)}),
         "one-at-a-time sensitivity: dotted key -> values, each run with and without RICH (the other keys at "
         "their configured values); keys of friction, paper, wrench, writing, sim, and pen.mass (the registered "
-        "pen's mass)", distinct=True)
+        "pen's mass); a config file merges into this map: an empty list drops a key", distinct=True)
     min_force_eps: tuple[float, ...] = param(
         (0.05, 0.5), "every setting is also run with sim.force_objective margin_then_min_force at each of these "
         "sim.min_force_eps (the second LP); empty: only the configured objective", distinct=True)
@@ -751,7 +752,8 @@ class Config:
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,
         "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "
-        "text (text, font, height_mm), svg (file, width_mm); all take duration_s or speed_mm_s",
+        "text (text, font, height_mm), svg (file, width_mm); all take duration_s or speed_mm_s, and fit "
+        "(true: scale down into the writing area)",
         min_length=1,
     )
     sweep: SweepConfig = sub(SweepConfig)

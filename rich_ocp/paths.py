@@ -74,6 +74,8 @@ Field metadata: every dataclass field carries ``metadata={"doc", "unit", "range"
 
 from __future__ import annotations
 
+import logging
+
 import math
 import re
 from dataclasses import dataclass, field
@@ -120,7 +122,8 @@ class PathError(UserError, ValueError):
 
 
 KINDS = ("triangle", "logo", "text", "svg")
-_COMMON_KEYS = ("name", "kind", "duration_s", "speed_mm_s")
+log = logging.getLogger(__name__)
+_COMMON_KEYS = ("name", "kind", "duration_s", "speed_mm_s", "fit")
 _KIND_KEYS = {
     "triangle": ("side_mm",),
     "logo": ("height_mm", "font"),
@@ -196,6 +199,11 @@ class PathSpec:
         metadata=_meta("writing speed cap, at most writing.max_speed_mm_s (not with "
                        "duration_s)", "mm/s", "(0, 1000]"),
     )
+    fit: Optional[bool] = field(
+        default=None,
+        metadata=_meta("scale the path down uniformly (about the paper origin) until it fits the writing "
+                       "area writing.area_mm, and log the factor; false or omitted: a path that does not fit is an error"),
+    )
 
     def __post_init__(self) -> None:
         name = self.name
@@ -249,6 +257,8 @@ class PathSpec:
                 )
         if self.file is not None and (not isinstance(self.file, str) or not self.file):
             raise PathError(f"path {name!r}: file must be a non-empty string")
+        if self.fit is not None and not isinstance(self.fit, bool):
+            raise PathError(f"path {name!r}: fit must be true or false, got {self.fit!r}")
 
 
 def parse_path_spec(d: dict, base_dir: str | Path | None = None) -> PathSpec:
@@ -852,6 +862,23 @@ def _resolve_base(base_dir):
     return Path(base_dir) if base_dir is not None else Path(".")
 
 
+def _curves_and_extent(strokes, corner_deg: float):
+    """The smooth curves between stop points of each stroke, and the largest ``|x|, |y|`` of
+    the curves and the strokes' points [mm]."""
+    curves_per_stroke = []
+    for s in strokes:
+        stops = _stop_indices(s, corner_deg)
+        curves_per_stroke.append([_Curve(s[i:j + 1]) for i, j in zip(stops[:-1], stops[1:])])
+    ext = np.zeros(2)
+    for curves in curves_per_stroke:
+        for c in curves:
+            q = c.spline(np.linspace(0.0, c.L, max(8, int(math.ceil(c.L / 0.05))) + 1))
+            ext = np.maximum(ext, np.max(np.abs(q), axis=0))
+    for s in strokes:
+        ext = np.maximum(ext, np.max(np.abs(s), axis=0))
+    return curves_per_stroke, ext
+
+
 def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
          base_dir: str | Path | None = None) -> PathPlan:
     """Time-parametrise `spec` on `paper` with the limits of `writing`, sampled every `dt` [s]."""
@@ -870,24 +897,23 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
         v_cap = spec.speed_mm_s
 
     # smooth curves between stop points, and the writing-area check on them
-    curves_per_stroke = []
-    for s in strokes:
-        stops = _stop_indices(s, writing.corner_deg)
-        curves_per_stroke.append([_Curve(s[i:j + 1]) for i, j in zip(stops[:-1], stops[1:])])
-    ext = np.zeros(2)
-    for curves in curves_per_stroke:
-        for c in curves:
-            q = c.spline(np.linspace(0.0, c.L, max(8, int(math.ceil(c.L / 0.05))) + 1))
-            ext = np.maximum(ext, np.max(np.abs(q), axis=0))
-    for s in strokes:
-        ext = np.maximum(ext, np.max(np.abs(s), axis=0))
+    curves_per_stroke, ext = _curves_and_extent(strokes, writing.corner_deg)
     area = np.asarray(writing.area_mm)
     over = ext - area
+    if spec.fit and np.any(over > 1e-9):
+        # uniform scaling about the origin scales the smoothed curves' extent by the same factor
+        factor = float(np.min(area / ext)) * (1.0 - 1e-9)
+        strokes = [s * factor for s in strokes]
+        curves_per_stroke, ext = _curves_and_extent(strokes, writing.corner_deg)
+        over = ext - area
+        log.info("path %r: scaled by %.4g to fit the writing area (|x| <= %g, |y| <= %g mm); extent now "
+                 "|x| <= %.3g, |y| <= %.3g mm", spec.name, factor, area[0], area[1], ext[0], ext[1])
     if np.any(over > 1e-9):
         axis = "x" if over[0] >= over[1] else "y"
         raise PathError(
             f"path {spec.name!r}: leaves the writing area (|x| <= {area[0]:g}, |y| <= {area[1]:g} mm) "
-            f"by {max(over):.3g} mm in {axis} (extent |x| <= {ext[0]:.3g}, |y| <= {ext[1]:.3g} mm)"
+            f"by {max(over):.3g} mm in {axis} (extent |x| <= {ext[0]:.3g}, |y| <= {ext[1]:.3g} mm); "
+            f"make it smaller, or give the path fit: true to scale it into the area"
         )
 
     pieces = []

@@ -25,6 +25,15 @@ from tests.conftest import QUICK
 MUCH = 25.0  # claims.much_smaller_pct's default: "much smaller" = a saving of at least 25 %
 
 
+def _with_claims(**claims_block):
+    """The quick config with a claims block; a `sensitivity` given replaces the default map
+    (config files merge into it: the default keys are dropped with empty lists)."""
+    block = dict(claims_block)
+    if "sensitivity" in block:
+        block["sensitivity"] = {**{k: [] for k in C.Config().claims.sensitivity}, **block["sensitivity"]}
+    return C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": block}))
+
+
 @pytest.fixture(scope="module")
 def cfg():
     return C.load_config(QUICK)
@@ -187,8 +196,7 @@ def test_sensitivity_lower_c_max_raises_the_saving(cfg, quick_reg_file, quick_gr
     so the same manipulation saving is a larger share: measured 4 % -> 24 % (default triangle);
     margin: at least 3x. The manipulation part's saving does not depend on c_max or on the LP
     objective (it is a function of w~ and the contacts): equal to 1e-6 relative."""
-    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": {
-        "sensitivity": {"friction.c_max": [2.0, 10.0]}, "min_force_eps": [0.5], "max_plan_s": 0.4}}))
+    c = _with_claims(sensitivity={"friction.c_max": [2.0, 10.0]}, min_force_eps=[0.5], max_plan_s=0.4)
     summ = claims.run_sensitivity(c, tmp_path, registration=quick_reg_file, grasp=quick_grasp_file)
     assert summ["failed_runs"] == 0, summ
     t = pd.read_csv(tmp_path / "sensitivity.csv")
@@ -213,7 +221,7 @@ def test_sensitivity_lower_c_max_raises_the_saving(cfg, quick_reg_file, quick_gr
     ({"pen.mass": [2.0]}, ["pen.mass", "(0, 1]"]),
 ])
 def test_sensitivity_rejects_bad_settings(sens, words):
-    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": {"sensitivity": sens}}))
+    c = _with_claims(sensitivity=sens)
     with pytest.raises(C.ConfigError) as e:
         claims.settings(c)
     msg = str(e.value)
@@ -277,8 +285,7 @@ def test_claims_cli_errors(runs, tmp_path, capsys):
 def test_pen_mass_setting_uses_the_registration(cfg, quick_reg, quick_reg_file, quick_grasp_file, tmp_path):
     """pen.mass varies the registered pen (the simulations read the mass from the registration):
     a 5x heavier pen pulls away from the palm (x_o F_d < 0) on more steps."""
-    c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"claims": {
-        "sensitivity": {"pen.mass": [float(quick_reg.pen_mass) * 5]}, "min_force_eps": [], "max_plan_s": 0.3}}))
+    c = _with_claims(sensitivity={"pen.mass": [float(quick_reg.pen_mass) * 5]}, min_force_eps=[], max_plan_s=0.3)
     claims.run_sensitivity(c, tmp_path, registration=quick_reg_file, grasp=quick_grasp_file)
     t = pd.read_csv(tmp_path / "sensitivity.csv")
     assert set(t.setting) == {"default", f"pen.mass={float(quick_reg.pen_mass) * 5:g}"}

@@ -470,3 +470,50 @@ def test_plot_plan_and_pngs(tmp_path):
         fig.savefig(out, dpi=60)
         plt.close(fig)
         assert out.stat().st_size > 1000
+
+
+# --------------------------------------------------------------------------------------
+# fit: true (issue 11)
+# --------------------------------------------------------------------------------------
+GRAM = dict(name="gram", kind="text", text="gram", font="cursive", height_mm=12.0)
+
+
+def test_too_wide_text_is_rejected_and_names_fit():
+    with pytest.raises(PathError) as e:
+        plan(parse_path_spec(GRAM), W, PAPER, DT)
+    one_line_error(e, "'gram'", "leaves the writing area", "4.78 mm in x", "fit: true")
+
+
+def test_fit_scales_uniformly_into_the_area(caplog):
+    """fit: true gives the same plan as the text written at the scaled height (the scaling is
+    uniform about the paper origin), fits the area, and logs the factor."""
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="rich_ocp.paths"):
+        fitted = plan(parse_path_spec({**GRAM, "fit": True}), W, PAPER, DT)
+    msgs = [r.getMessage() for r in caplog.records if "to fit the writing area" in r.getMessage()]
+    assert len(msgs) == 1 and "'gram'" in msgs[0], msgs
+    factor = float(msgs[0].split("scaled by ")[1].split()[0])
+    # the unfitted extent is 15 + 4.78 mm in x: the factor brings it to the 15 mm half-width
+    assert factor == pytest.approx(15.0 / 19.78, rel=2e-3)
+    pen = fitted.pen_down
+    assert np.abs(fitted.paper_xy[pen, 0]).max() <= W.area_mm[0] + 1e-3
+    by_height = plan(parse_path_spec({**GRAM, "height_mm": 12.0 * factor}), W, PAPER, DT)
+    assert len(by_height.t) == len(fitted.t)
+    np.testing.assert_allclose(fitted.paper_xy, by_height.paper_xy, atol=2e-3)   # mm; factor printed to 4 digits
+
+
+def test_fit_leaves_a_fitting_path_alone(caplog):
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="rich_ocp.paths"):
+        a = plan(parse_path_spec({"name": "tri", "kind": "triangle", "fit": True}), W, PAPER, DT)
+    b = plan(parse_path_spec({"name": "tri", "kind": "triangle"}), W, PAPER, DT)
+    assert not [r for r in caplog.records if "to fit" in r.getMessage()]
+    np.testing.assert_array_equal(a.pos, b.pos)
+
+
+def test_fit_must_be_a_boolean():
+    with pytest.raises(PathError) as e:
+        parse_path_spec({**GRAM, "fit": "yes"})
+    one_line_error(e, "'gram'", "fit must be true or false")

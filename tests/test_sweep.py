@@ -119,9 +119,9 @@ BAD_GRIDS = [
     ({"friction.muu": [1.0]}, "sweep.grid: unknown key 'friction.muu'; sweepable keys in 'friction': "
                               "friction.mu, friction.c_max, friction.model"),
     ({"frction.mu": [1.0]}, "sweep.grid: unknown key 'frction.mu'; the first part must be one of the sweepable "
-                            "blocks: seed, hand, pen, paper, workspace, friction, grasp"),
+                            "blocks: seed, hand, pen, paper, workspace, friction, wrench, grasp"),
     ({"ocp.max_iter": [10]}, "sweep.grid: key 'ocp.max_iter' is in 'ocp', which no swept stage (workspace, grasp) "
-                             "reads; sweepable blocks: seed, hand, pen, paper, workspace, friction, grasp"),
+                             "reads; sweepable blocks: seed, hand, pen, paper, workspace, friction, wrench, grasp"),
     ({"sim.control_hz": [500.0]}, "key 'sim.control_hz' is in 'sim', which no swept stage (workspace, grasp) reads"),
     ({"grasp.W_w": [1.0]}, "sweep.grid: 'grasp.W_w' is not a single number, string or boolean; sweepable keys in "
                            "'grasp': grasp.n_theta"),
