@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import math
 import os
 import shutil
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,12 +31,16 @@ def atomic_outputs(out_dir: str | Path) -> Iterator[Path]:
     replacing an existing entry of the same name; other entries of `out_dir` are left alone.
     On any exception the temporary directory is removed, `out_dir` is unchanged and the
     exception propagates. Moves are renames within one file system (the temp dir is a
-    sibling of `out_dir`), so each file appears complete or not at all.
+    sibling of `out_dir`), so each file appears complete or not at all. A process killed
+    outright (SIGKILL) leaves its temporary directory behind, never a file in `out_dir`; the
+    next run for the same `out_dir` on the same host removes the temporary directories of
+    processes that no longer exist (their names carry host and process id).
     """
     out_dir = Path(out_dir)
     parent = out_dir.parent
     parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=parent))
+    _remove_stale_temps(parent, out_dir.name)
+    tmp = Path(tempfile.mkdtemp(prefix=f"{_temp_prefix(out_dir.name)}{os.getpid()}-", dir=parent))
     try:
         yield tmp
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -45,6 +51,30 @@ def atomic_outputs(out_dir: str | Path) -> Iterator[Path]:
             os.replace(entry, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _temp_prefix(name: str) -> str:
+    host = "".join(c if c.isalnum() else "_" for c in socket.gethostname())[:40] or "host"
+    return f".{name}.tmp-{host}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def _remove_stale_temps(parent: Path, name: str) -> None:
+    """Remove ``.<name>.tmp-<host>-<pid>-*`` directories of this host whose process is gone."""
+    prefix = _temp_prefix(name)
+    for p in parent.glob(f"{glob.escape(prefix)}*"):
+        pid_text = p.name[len(prefix):].split("-", 1)[0]
+        if p.is_dir() and pid_text.isdigit() and int(pid_text) != os.getpid() and not _pid_alive(int(pid_text)):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def to_jsonable(obj: Any) -> Any:
