@@ -458,11 +458,27 @@ def _common_options() -> argparse.ArgumentParser:
     return p
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the provenance record (rich_ocp/provenance.py), computed only when asked."""
+
+    def __call__(self, parser, namespace, values, option_string=None):  # noqa: D102
+        from rich_ocp import provenance
+
+        rec = provenance.record()
+        dirty = {True: " (dirty)", False: "", None: " (dirty: unknown)"}[rec["dirty"]]
+        lines = [f"rich-ocp {rec['version']}", f"commit {rec['commit']}{dirty}", f"uv.lock sha256 {rec['uv_lock_sha256']}"]
+        lines += [f"{k} {v}" for k, v in rec["libraries"].items()]
+        print("\n".join(lines))
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rich-ocp",
         description="RICH robotic handwriting: run one pipeline stage (Snakemake chains them).",
     )
+    parser.add_argument("--version", action=_VersionAction, nargs=0,
+                        help="print the package version, git commit, uv.lock hash and library versions, and exit")
     subs = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     sp = subs.add_parser("schema", help="print or write the JSON schema of the configuration")
@@ -559,6 +575,7 @@ def _run_stage(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with atomic_outputs(out_dir) as tmp:
         summary = _published_paths(st.fn(args, cfg, tmp), tmp, out_dir)
+        _stamp_outputs(tmp, st, cfg)
     log.info("%s: done in %.1f s", st.name, time.perf_counter() - t0)
     if summary is not None and not args.quiet:
         from rich_ocp.io import to_jsonable
@@ -570,6 +587,26 @@ def _run_stage(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 3
     return 0
+
+
+def _stamp_outputs(tmp: Path, st: Stage, cfg: C.Config) -> None:
+    """Provenance in the outputs (rich_ocp/provenance.py): every JSON object gets the ``run``
+    key (provenance, and the timing fields moved there); a figure's CSVs get the comment line."""
+    from rich_ocp import provenance
+    from rich_ocp.io import write_json
+
+    prov = provenance.record(st.name, C.select_blocks(cfg, st.blocks))
+    for p in sorted(tmp.rglob("*.json")):
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            continue
+        if isinstance(data, dict):
+            write_json(p, provenance.finalize_json(data, prov))
+    if st.group == "figure":
+        header = provenance.csv_header(prov)
+        for p in sorted(tmp.rglob("*.csv")):
+            p.write_text(header + p.read_text(encoding="utf-8"), encoding="utf-8")
 
 
 def _published_paths(obj: Any, tmp: Path, out_dir: Path) -> Any:

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_outputs", "write_json", "read_json", "to_jsonable"]
+__all__ = ["atomic_outputs", "write_json", "read_json", "to_jsonable", "strip_run"]
 
 
 @contextlib.contextmanager
@@ -114,3 +114,9 @@ def write_json(path: str | Path, data: Any) -> None:
 def read_json(path: str | Path) -> Any:
     """Read a JSON file."""
     return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+def strip_run(data: Any) -> Any:
+    """A stage's JSON object without its ``run`` key (provenance and timing,
+    rich_ocp/provenance.py): what two runs of the same config and seed must agree on."""
+    return {k: v for k, v in data.items() if k != "run"} if isinstance(data, dict) else data

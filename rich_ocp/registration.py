@@ -151,7 +151,9 @@ class Registration:
         kw["joint_names"] = tuple(tuple(str(n) for n in r) for r in jn)
         kw["n_samples"] = dict(data.get("n_samples", {}))
         kw["hand"] = str(data.get("hand", ""))
-        kw["timing_s"] = dict(data.get("timing_s", {}))
+        run = data.get("run") if isinstance(data.get("run"), dict) else {}
+        timing = run.get("timing", {}) if isinstance(run.get("timing"), dict) else {}
+        kw["timing_s"] = dict(data.get("timing_s", timing.get("timing_s", {})))  # the CLI moves it under run
         return cls(**kw, source=source)
 
     # ------------------------------------------------------------------ writing

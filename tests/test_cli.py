@@ -157,7 +157,15 @@ def test_stage_sees_only_declared_blocks(tmp_path, monkeypatch, capsys):
     assert seen["pen"] == 0.004
     # paths inside the temporary directory are reported at their published place
     assert json.loads(capsys.readouterr().out) == {"ok": True, "files": [str(tmp_path / "f" / "x.json")]}
-    assert json.loads((tmp_path / "f" / "x.json").read_text()) == {"pen": C.Config().to_dict()["pen"] | {"radius": 0.004}}
+    written = json.loads((tmp_path / "f" / "x.json").read_text())
+    pen = C.Config().to_dict()["pen"] | {"radius": 0.004}
+    assert {k: v for k, v in written.items() if k != "run"} == {"pen": pen}
+    # the CLI stamps the stage's provenance under one key, with the hash of the blocks it read
+    from rich_ocp import provenance
+
+    prov = written["run"]["provenance"]
+    assert prov["stage"] == "fig4" and prov["config_hash"] == provenance.config_hash({"pen": pen})
+    assert prov["version"] and prov["commit"] and prov["uv_lock_sha256"] and prov["libraries"]["mujoco"]
 
     def greedy(args, cfg, out_dir):
         return {"mu": cfg.friction.mu}

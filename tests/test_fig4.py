@@ -27,7 +27,7 @@ def make_fig4_data(out: Path) -> pd.DataFrame:
     fig4.make(out / "workspace", out / "figures", cfg)
     assert (out / "figures" / "fig4.png").stat().st_size > 10_000
     assert (out / "figures" / "fig4.pdf").exists()
-    return pd.read_csv(out / "figures" / "fig4.csv", keep_default_na=False)
+    return pd.read_csv(out / "figures" / "fig4.csv", comment="#", keep_default_na=False)
 
 
 def test_fig4_matches_reference(tmp_path):

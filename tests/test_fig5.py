@@ -60,7 +60,7 @@ def test_fig5_files(fig5_out):
 
 
 def test_fig5_matches_reference(fig5_out):
-    got = pd.read_csv(fig5_out / "fig5.csv", keep_default_na=False, na_values=["nan"])
+    got = pd.read_csv(fig5_out / "fig5.csv", comment="#", keep_default_na=False, na_values=["nan"])
     ref = _compare_or_bootstrap(got, "fig5.csv")
     for c in EXACT:
         np.testing.assert_array_equal(got[c].to_numpy(), ref[c].to_numpy(), err_msg=c)
@@ -72,7 +72,7 @@ def test_fig5_matches_reference(fig5_out):
 
 
 def test_fig5_optimum_matches_reference(fig5_out):
-    got = pd.read_csv(fig5_out / "fig5_optimum.csv", keep_default_na=False, na_values=["nan"])
+    got = pd.read_csv(fig5_out / "fig5_optimum.csv", comment="#", keep_default_na=False, na_values=["nan"])
     ref = _compare_or_bootstrap(got, "fig5_optimum.csv")
     for c in ("kind", "label"):
         assert (got[c].astype(str) == ref[c].astype(str)).all(), c

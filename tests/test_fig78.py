@@ -110,7 +110,7 @@ def test_figure_files_and_invariants(setup, tmp_path, fig, path):
     res = mod.make(dirs[path], root, tmp_path, cfg, ("object",))
     for ext in ("png", "pdf", "csv"):
         assert (tmp_path / f"{fig}.{ext}").stat().st_size > 1000
-    data = pd.read_csv(tmp_path / f"{fig}.csv")
+    data = pd.read_csv(tmp_path / f"{fig}.csv", comment="#")
     st = res["stats"]["object"]
     # the drawn path is the ink: only where the pen is down, and it follows the desired path
     ink = np.isfinite(data["drawn_x_mm"].to_numpy())

@@ -295,7 +295,7 @@ def test_fig_ocp_data_matches_reference(solved, replayed, cfg, quick_reg_file, t
     assert out["series"] == ["desired", "ocp", "ocp_replay"], out
     for ext in ("png", "pdf"):
         assert (tmp_path / f"fig_ocp.{ext}").stat().st_size > 1000
-    got = pd.read_csv(tmp_path / "fig_ocp.csv", dtype={"finger": str}, keep_default_na=False,
+    got = pd.read_csv(tmp_path / "fig_ocp.csv", comment="#", dtype={"finger": str}, keep_default_na=False,
                       na_values=[""])
     ref_p = REF / "fig_ocp.csv"
     if UPDATE:
