@@ -41,7 +41,7 @@ grasp:
   n_axial: 5            # int, [1, 64]: axial contact positions per finger, centred on the nominal one
   span_deg: 105.0       # deg, [0, 360): total angular span of each finger's angles (first to last)
   span_axial_mm: 20.0   # mm, [0, 200]: total axial span of each finger's positions (first to last)
-  W_w:                  # 6x6 symmetric PSD wrench weight of R_j (eq. 13), list of rows
+  W_w:                  # 6x6 symmetric PSD wrench weight of R_j (eq. 10), list of rows
     - [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     - [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
     - [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
@@ -63,7 +63,7 @@ grasp:
 wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedback (rich_ocp/wrench.py)
   model: exact          # exact (derivatives of the pose map) | paper15 (eq. 15 lever approximation of a_obj)
   gravity: true         # include the pen's weight in w_obj
-  pivot: point          # point (axis through axis_point_r, NOTES) | sphere (tangent to the internal-link sphere)
+  pivot: point          # point (axis through axis_point_r, docs/conventions.md) | sphere (tangent to the internal-link sphere)
   pos_hz: 15.0          # Hz, [0, 200]: natural frequency of the tip-position feedback (0: off)
   pos_zeta: 1.0         # [0, 10]: its damping ratio
   rot_hz: 15.0          # Hz, [0, 200]: natural frequency of the pen-orientation feedback (0: off)
@@ -76,7 +76,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
   variants: [rich, norich]   # controller variants of the default targets
   lp: simplex            # simplex (compiled, default) | direct (DAQP) | cvxpy (reference)
   force_objective: margin  # margin (the paper's LP) | margin_then_min_force (then least total normal force)
-  min_force_eps: 0.05   # [0, 1): margin_then_min_force keeps d >= (1 - eps) d*
+  min_force_eps: 0.05   # [0, 1): margin_then_min_force keeps d >= d* - eps |d*|
   paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
   paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
   palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)
@@ -88,7 +88,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
   palm_loss_s: 0.2      # s: palm contact lost this long counts as a drop
   object_hand: false    # object mode: keep the non-colliding hand in the model (for renders); false is faster
   object_torques: ik    # ik (J^T f at an IK posture following the pen) | zero
-  hand:                 # hand mode (rich_ocp/sim_hand.py): the hand holds the pen through real contacts
+  hand:                 # hand mode (rich_ocp/sim/hand_mode.py): the hand holds the pen through real contacts
     impratio: 100.0     # [1, 1000]: friction/normal impedance ratio; MuJoCo's soft-friction creep ~ 1/impratio
     cone: elliptic      # elliptic | pyramidal
     contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of fingertip/palm/paper contacts (>= 2 physics_dt)

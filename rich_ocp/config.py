@@ -410,8 +410,8 @@ class WrenchConfig:
     gravity: bool = param(True, "include the pen's weight in w_obj (the paper omits it)")
     pivot: Literal["point", "sphere"] = param(
         "point",
-        "pose map: the pen axis passes through the fixed point axis_point_r (point, NOTES), or is tangent to "
-        "the internal-link sphere grown by the pen radius (sphere: the MuJoCo contact geometry)",
+        "pose map: the pen axis passes through the fixed point axis_point_r (point, docs/conventions.md), "
+        "or is tangent to the internal-link sphere grown by the pen radius (sphere: the MuJoCo contact geometry)",
     )
     pos_hz: float = param(15.0, "natural frequency of the tip-position feedback (0: off)", unit="Hz", range="[0, 200]")
     pos_zeta: float = param(1.0, "damping ratio of the tip-position feedback", range="[0, 10]")
@@ -491,7 +491,7 @@ class SimConfig:
         "mirror without a C compiler), direct (DAQP, stepping in Python), cvxpy (HiGHS through cvxpy, a reference)")
     force_objective: Literal["margin", "margin_then_min_force"] = param(
         "margin", "per-step LP: margin = the paper's LP (22), maximise the margin d; margin_then_min_force = then, "
-        "among the forces that keep d >= (1 - min_force_eps) d*, the least total normal force (a second LP)")
+        "among the forces that keep d >= d* - min_force_eps |d*|, the least total normal force (a second LP)")
     min_force_eps: float = param(0.05, "margin_then_min_force: the fraction of the optimal margin d* the second "
                                  "LP may give up", range="[0, 1)")
     paper_x_hint: tuple[float, ...] = param(

@@ -37,8 +37,9 @@ Per step
    predicted ``ξ*`` is still reported as ``xi_rich`` for comparison).
 4. LP (eqs. 18–22) by :class:`rich_ocp.rich.ForceLP` (DAQP, ``lp="direct"``) or the cvxpy
    reference :class:`rich_ocp.rich.ForceLPReference` (``lp="cvxpy"``). Status, never an
-   exception: ``optimal`` (d ≥ 0), ``relaxed`` (LP (22) infeasible: NOTES' least-violating
-   solution with ``d < 0``), ``fallback`` (even that infeasible: all rows weighted),
+   exception: ``optimal`` (d ≥ 0), ``relaxed`` (LP (22) infeasible: the least-violating
+   solution of ``docs/conventions.md``, "Statuses", with ``d < 0``), ``fallback`` (even that
+   infeasible: all rows weighted),
    ``failed`` (solver error: ``f = G_f^# w̃``, ``d = NaN``). ``G_f f = w̃`` holds in every case.
 5. ``τ_i = J_iᵀ f_i`` (the finger pushes the pen with ``f_i``) when Jacobians are given.
 

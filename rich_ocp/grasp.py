@@ -1,6 +1,6 @@
 """Grasp-quality search (paper Sec. III-B, Fig. 5): samples, IK, collision filter, Q_g, optimum.
 
-Steps (world = palm frame, SI units; conventions of ``../shared/paper/NOTES.md``):
+Steps (world = palm frame, SI units; conventions of ``docs/conventions.md``):
 
 1. **Candidates per finger.** Around finger i's nominal contact ``(θ_i, s_i)`` of the
    registration (angle about ``z_o`` from ``x_o`` towards ``y_o``; axial offset from the

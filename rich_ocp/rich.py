@@ -1,9 +1,10 @@
 """Pure-numpy core of the Reactional Internal Contact Hypothesis (RICH); no I/O.
 
-Equation numbers are those of the paper (``../shared/paper/000_68dec45c4521e65d.txt``);
-conventions follow ``../shared/paper/NOTES.md``. Every force is the force applied **to the
-pen**. All geometry functions accept leading batch axes (``(..., 3)`` points etc.) and are
-vectorised with numpy broadcasting (no Python loop over the batch).
+Equation numbers are those of the paper ("Robotic Handwriting: Multi-contact Manipulation
+based on Reactional Internal Contact Hypothesis"); conventions follow ``docs/conventions.md``.
+Every force is the force applied **to the pen**. All geometry functions accept leading batch
+axes (``(..., 3)`` points etc.) and are vectorised with numpy broadcasting (no Python loop
+over the batch).
 
 Frames
 ------
@@ -528,7 +529,7 @@ def min_norm_forces(contacts, p_axis, z_o, w_tilde, mu: float, c_max: float, W_f
 def grasp_quality_batch(contacts, p_o, p_e, p_r, z_o, x_o, mu: float, c_max: float,
                         W_w=None, W_f=None, rich: bool = True, model: str = "pyramid",
                         path: str = "fast", processes: int | None = None) -> dict:
-    """Grasp quality of N three-finger grasps (eqs. 9–14, NOTES "Grasp quality").
+    """Grasp quality of N three-finger grasps (eqs. 9–14; docs/conventions.md "Grasp quality").
 
     contacts (N,3,3); p_o, p_e, p_r, z_o, x_o (3,) or (N,3). For each of the six basis
     wrenches ``ŵ_j`` (:func:`basis_wrenches`, order +x, −x, +y, −y, +z, −z) the wrench is

@@ -8,9 +8,10 @@ Steps (all in the world = palm frame, SI units):
 2. **Voxel tessellation**: cubic cells of edge ``workspace.cell_mm`` aligned with the world
    origin; the *common workspace* is the set of cells that hold at least one sample of every
    writing finger; its *centre* is the centroid of those cells' centres.
-3. **Pen registration** (NOTES.md): the internal link is a sphere (radius ``R``) on the palm,
-   centred at the internal finger's base joint ``k``. The pen axis passes through the
-   workspace centre ``c`` and touches that sphere tangentially, i.e. it passes through
+3. **Pen registration** (``docs/conventions.md``, "Pen registration"): the internal link is
+   a sphere (radius ``R``) on the palm, centred at the internal finger's base joint ``k``.
+   The pen axis passes through the workspace centre ``c`` and touches that sphere
+   tangentially, i.e. it passes through
    ``p_r + r n_r`` where ``p_r = k + R n_r`` lies on the sphere and ``n_r`` (its outward
    normal) is perpendicular to the axis; so ``p_r`` lies exactly on the pen surface. Of the
    circle of such tangent lines, the one whose ``n_r`` is closest to

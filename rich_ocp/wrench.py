@@ -1,6 +1,6 @@
 """Pen kinematics from the pose map and the desired wrench (eqs. 2, 15–17); no I/O.
 
-Conventions follow ``../shared/paper/NOTES.md`` ("Desired wrench for writing"): world frame
+Conventions follow ``docs/conventions.md`` ("Desired wrench (eqs. 2, 15–17)"): world frame
 = palm frame, every force is the force applied **to the pen**, wrenches are
 ``[force; moment about the pen's centre of mass p_o]``.
 
@@ -10,8 +10,9 @@ The pen (a rigid cylinder, COM on its axis at ``l_c`` from the tip ``p_e`` towar
 pivots about the fixed palm contact and slides along its axis through it. Its pose is a
 function of the tip position ``p_e`` only:
 
-* **pivot** ``point`` (default, NOTES): the axis passes through the fixed point
-  ``a = axis_point_r = p_r + r n_r``, so ``z(p_e) = (a − p_e)/‖a − p_e‖``.
+* **pivot** ``point`` (default; ``docs/conventions.md``, "Pen registration"): the axis
+  passes through the fixed point ``a = axis_point_r = p_r + r n_r``, so
+  ``z(p_e) = (a − p_e)/‖a − p_e‖``.
 * **pivot** ``sphere``: the axis is tangent to a sphere of radius ``ρ`` about ``c`` (the
   internal-link sphere grown by the pen radius, ``ρ = R_link + r``), i.e. the pen surface
   touches the internal-link geom exactly as the MuJoCo contact does. With

@@ -145,8 +145,9 @@ def test_short_run_holds_pen_and_reports_forces(setup):
 
 def test_creep_falls_with_impratio(setup):
     """MuJoCo's soft friction lets a squeezed pen creep along the fingertips at a rate that
-    falls with impratio (NOTES, "Practical notes"); the default keeps a 1 s hold's sliding far
-    below the slip threshold. Measured: net sliding of the worst fingertip over the last 0.6 s."""
+    falls with impratio (``rich_ocp/sim/hand_mode.py``'s docstring, ``benchmarks/hand_creep.py``);
+    the default keeps a 1 s hold's sliding far below the slip threshold. Measured: net
+    sliding of the worst fingertip over the last 0.6 s."""
     cfg, inp = setup
     hold = dataclasses.replace(inp, plan=_hold(inp.plan, 1.0))
     rates = {}

@@ -1,4 +1,5 @@
-"""Common workspace search and pen registration: geometric invariants (Sec. III-A, NOTES.md)."""
+"""Common workspace search and pen registration: geometric invariants (Sec. III-A;
+docs/conventions.md, "Pen registration")."""
 
 import numpy as np
 import pytest

@@ -7,7 +7,7 @@ expressed as CasADi functions with fixed signatures, plus its data:
   force LP's rows ``M`` (n x 3, row-major) and ``b`` (optional: modes without a force LP);
 * the LP ``max d s.t. M λ − W d ≥ b`` (:mod:`rich_ocp.sim.lp`), with the fallback weights when
   it is infeasible (and, with ``sim.force_objective: margin_then_min_force``, its second stage:
-  the least total normal force that keeps ``d ≥ (1 − ε) d*``);
+  the least total normal force that keeps ``d ≥ d* − ε |d*|``);
 * ``cmd2(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp, code) -> (ctrl, xfrc,
   state', row)``: the controls (``ctrl`` of the actuators ``act``, ``xfrc_applied`` of the pen),
   the next internal state and the log row;

@@ -1,8 +1,9 @@
 """The environment of the writing hand, shared by every mode: the pen's pose at the start,
 the paper's friction on the tip (eq. 17), the palm, the curled ring finger.
 
-The paper model (NOTES.md, eq. 17): the paper pushes the tip with its normal force (MuJoCo's
-frictionless contact, ``sim.paper_friction: model``) and rubs it with
+The paper model (eq. 17 of the paper; ``docs/conventions.md``, "Simulation modes"): the
+paper pushes the tip with its normal force (MuJoCo's frictionless contact,
+``sim.paper_friction: model``) and rubs it with
 ``−(c_0/sqrt(‖v_t‖² + ε²) + c_v) v_t`` (``v_t`` the tangential tip velocity), applied at the
 tip while it touches the paper — the same law the desired wrench ``w_d`` assumes. The palm's
 internal link is a frictionless contact (RICH's reaction is a pure normal force). The ring
