@@ -147,6 +147,15 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp.py)
   replay_kd: 0.02       # N m s/rad: replay joint PD damping
   print_level: 0        # int, [0, 12]: IPOPT print_level
 
+render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/render.py)
+  fps: 20.0             # 1/s, [1, 120]: video frame rate
+  width: 640            # px: video width
+  height: 480           # px: video height
+  shadows: false        # videos: shadows (about 3x the frame time in software rendering)
+  reflections: false    # videos: reflections
+  geom_slices: 12       # [4, 64]: tessellation of round geoms (MuJoCo's default 28 costs about 2x)
+  figure_shadows: true  # Fig. 6's stills: shadows and reflections
+
 disturbance:            # external force pulses on the writing pen (rich_ocp/disturbance.py, Fig. 2's claim)
   path: triangle        # the paths: entry written while the pulses are applied
   modes: [object, hand]

@@ -386,7 +386,7 @@ def _render_args(p: argparse.ArgumentParser, fig6: bool = False) -> None:
 
 
 @stage("fig6", group="figure", help="Fig. 6: offscreen MuJoCo renders of the hand writing the triangle and the logo",
-       blocks=("hand", "paper", "friction", "sim"), default_out="results/figures",
+       blocks=("hand", "paper", "friction", "sim", "render"), default_out="results/figures",
        arguments=lambda p: _render_args(p, fig6=True))
 def _fig6(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp.figures import fig6
@@ -395,8 +395,8 @@ def _fig6(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
                      args.mode, args.variant)
 
 
-@stage("render", help="mp4 video (30 fps, 640x480) of a simulation run from its recorded poses, with the ink",
-       blocks=("hand", "paper", "friction", "sim"), default_out="results/video", arguments=_render_args)
+@stage("render", help="mp4 video of a simulation run from its recorded poses, with the ink (frame rate, size, "
+       "quality: the render block)", blocks=("hand", "paper", "friction", "sim", "render"), default_out="results/video", arguments=_render_args)
 def _render(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp.figures import fig6
 

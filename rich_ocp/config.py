@@ -660,6 +660,21 @@ class OcpConfig:
 
 
 @block
+class RenderConfig:
+    """Offscreen MuJoCo renders (rich_ocp/render.py): the videos and Fig. 6's panels."""
+
+    fps: float = param(20.0, "video frame rate", unit="1/s", range="[1, 120]")
+    width: int = param(640, "video width (a multiple of 16 keeps H.264 happy)", unit="px", range="[64, 3840]")
+    height: int = param(480, "video height", unit="px", range="[64, 2160]")
+    shadows: bool = param(False, "shadows in the videos (slow in software rendering: about 3x the frame time)")
+    reflections: bool = param(False, "reflections in the videos (slow in software rendering)")
+    geom_slices: int = param(12, "slices of round geoms (capsules, spheres: the ink and the fingers); MuJoCo's "
+                             "default 28 costs about 2x", range="[4, 64]")
+    figure_shadows: bool = param(True, "shadows and reflections in Fig. 6's still panels (few frames: quality "
+                                 "over speed)")
+
+
+@block
 class DisturbanceConfig:
     """The hypothesis under disturbance (rich_ocp/disturbance.py): external force pulses on the writing pen."""
 
@@ -747,6 +762,7 @@ class Config:
     sim: SimConfig = sub(SimConfig)
     writing: WritingBlock = sub(WritingBlock)  # type: ignore[valid-type]
     ocp: OcpConfig = sub(OcpConfig)
+    render: RenderConfig = sub(RenderConfig)
     disturbance: DisturbanceConfig = sub(DisturbanceConfig)
     claims: ClaimsConfig = sub(ClaimsConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]

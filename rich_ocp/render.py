@@ -188,16 +188,25 @@ class Renderer:
     """Offscreen renderer of one scene with the ink overlay (a context manager)."""
 
     def __init__(self, model, width: int = 640, height: int = 480, ink_radius: float = 0.0004,
-                 max_geom: int = 20000):
+                 max_geom: int = 20000, *, shadows: bool = True, reflections: bool = True,
+                 geom_slices: int | None = None):
+        """``shadows``/``reflections`` off and fewer ``geom_slices`` (tessellation of round
+        geoms) make software (EGL/llvmpipe) rendering several times faster: the config's
+        ``render`` block sets them for the videos."""
         import mujoco
 
         self.mj = mujoco
         self.model = model
+        if geom_slices is not None:
+            model.vis.quality.numslices = int(geom_slices)
+            model.vis.quality.numstacks = max(2, int(geom_slices) // 2)
         model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
         model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
         self.width, self.height = width, height
         self.data = mujoco.MjData(model)
         self.r = mujoco.Renderer(model, height, width, max_geom=max_geom)
+        self.r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)
+        self.r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = bool(reflections)
         self.ink_radius = ink_radius
         self.opt = mujoco.MjvOption()
 

@@ -85,7 +85,8 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
         pp, n = R.paper_plane(model)
         ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
                           touch_plane=reg.paper_origin)
-        with R.Renderer(model, *PANEL) as r:
+        with R.Renderer(model, *PANEL, shadows=cfg.render.figure_shadows,
+                        reflections=cfg.render.figure_shadows) as r:
             img_o = r.render(fq[-1], overview_camera(reg), ink)
             translucent(model)
             img_c = r.render(fq[-1], closeup_camera(reg), ink)
@@ -114,9 +115,11 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     return {"figure": "fig6", "mode": mode, "variant": variant, "paths": info}
 
 
-def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, variant: str,
-          fps: float = 30.0, size=(640, 480)) -> dict[str, Any]:
-    """``<mode>_<variant>.mp4`` of one run (``rich-ocp render``): the overview camera."""
+def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, variant: str) -> dict[str, Any]:
+    """``<mode>_<variant>.mp4`` of one run (``rich-ocp render``): the overview camera, at the
+    config's ``render`` frame rate, size and quality."""
+    rc = cfg.render
+    fps, size = float(rc.fps), (int(rc.width), int(rc.height))
     from rich_ocp import render as R
     from rich_ocp.hand import load_hand_description
     from rich_ocp.registration import Registration
@@ -129,6 +132,6 @@ def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, var
     ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
                       touch_plane=reg.paper_origin)
     out = Path(out_dir) / f"{mode}_{variant}.mp4"
-    with R.Renderer(model, *size) as r:
+    with R.Renderer(model, *size, shadows=rc.shadows, reflections=rc.reflections, geom_slices=rc.geom_slices) as r:
         nf = R.write_video(out, r, ft, fq, overview_camera(reg), ink, fps=fps)
     return {"video": str(out), "frames": nf, "fps": fps, "size": list(size), "ink_points": int(len(ink.t))}
