@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from rich_ocp import grasp as G  # noqa: E402
 from rich_ocp import rich  # noqa: E402
 from rich_ocp.config import load_config  # noqa: E402
-from rich_ocp.hand import load_hand_description  # noqa: E402
+from rich_ocp.hand import hand_description  # noqa: E402
 
 
 def registration(cfg, path: Path | None) -> dict:
@@ -42,7 +42,7 @@ def registration(cfg, path: Path | None) -> dict:
 
     if path is not None:
         return read_json(path)
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     pen = workspace.PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
     res = workspace.compute(desc, tuple(cfg.hand.writing_fingers), np.deg2rad(cfg.workspace.step_deg),
                             cfg.workspace.cell_mm / 1000.0, pen, cfg.hand.internal_normal_hint)
@@ -63,7 +63,7 @@ def main() -> int:
     ap.add_argument("--no-full", action="store_true", help="skip the 64,000-sample run")
     a = ap.parse_args()
     cfg = load_config(a.config or [ROOT / "configs" / "config.yaml"], [f"grasp.processes={a.processes}"])
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     reg = registration(cfg, a.registration)
     s = G.settings(cfg)
     print(f"grasp-quality benchmark: {s.n_theta}x{s.n_axial} candidates per finger, mu={s.mu:g}, "

@@ -9,7 +9,7 @@ seed: 0                        # int >= 0: random seed of every stage
 hand:
   description: configs/hand/rich_hand.yaml   # hand description YAML, relative to the repo root or absolute
   writing_fingers: [thumb, index, middle]    # exactly 3 distinct of thumb, index, middle, ring (registration order)
-  internal_finger: index                     # thumb | index | middle | ring: its knuckle carries the palm contact
+  internal_finger: null                      # thumb | index | middle | ring: its knuckle carries the palm contact; null: the hand YAML's internal_link.finger (index)
   internal_normal_hint: [0.0, 1.0, 0.0]      # 3-vector, non-zero: approximate outward normal of the internal link
 
 pen:

@@ -251,8 +251,9 @@ class HandConfig:
         length=3,
         distinct=True,
     )
-    internal_finger: Finger = param(
-        "index", "finger whose base link (knuckle) carries the internal (palm) contact"
+    internal_finger: Finger | None = param(
+        None, "finger whose base link (knuckle) carries the internal (palm) contact; null: the hand "
+        "description's internal_link.finger"
     )
     internal_normal_hint: tuple[float, ...] = param(
         (0.0, 1.0, 0.0),
@@ -542,6 +543,9 @@ class SimConfig:
             raise ConfigError(
                 f"hand.contact_timeconst = {self.hand.contact_timeconst} must be at least 2 physics_dt"
             )
+        if self.force_objective != "margin" and self.lp != "simplex":
+            raise ConfigError(f"sim.force_objective = {self.force_objective} needs sim.lp = simplex (the second LP "
+                              f"is implemented in the compiled simplex only); got sim.lp = {self.lp}")
 
 
 def _path_blocks():

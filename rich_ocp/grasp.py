@@ -59,7 +59,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rich_ocp.errors import UserError
-from rich_ocp.hand import HandDescription, chain_frames_np, load_hand_description
+from rich_ocp.hand import HandDescription, chain_frames_np, hand_description
 from rich_ocp.registration import Registration
 
 log = logging.getLogger(__name__)
@@ -812,7 +812,7 @@ def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> 
 
     reg_path = Path(workspace_dir) / "registration.json"
     reg = Registration.load(reg_path)
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     fingers = list(reg.fingers)
     if fingers != list(cfg.hand.writing_fingers):
         raise GraspError(

@@ -29,6 +29,8 @@ is the force the fingertip applies to the pen.
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -264,6 +266,16 @@ def parse_hand_description(data: dict, source: str = "") -> HandDescription:
         fingers=tuple(fingers),
         source=source,
     )
+
+
+def hand_description(cfg) -> HandDescription:
+    """The hand description of the config: ``hand.description``'s YAML, with its internal
+    finger replaced by ``hand.internal_finger`` when that is set."""
+    desc = load_hand_description(cfg.hand.description)
+    finger = getattr(cfg.hand, "internal_finger", None)
+    if finger is not None and finger != desc.internal_finger:
+        desc = dataclasses.replace(desc, internal_finger=str(finger))
+    return desc
 
 
 def load_hand_description(path: str | Path) -> HandDescription:
@@ -785,7 +797,7 @@ def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict
     from rich_ocp.io import atomic_outputs
     from rich_ocp.registration import Registration
 
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     out = {}
     with atomic_outputs(out_dir) as tmp:
         spec = build_spec(desc)

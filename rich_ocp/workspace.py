@@ -48,7 +48,7 @@ from rich_ocp.hand import (
     HandDescription,
     fk_tip_batch,
     ik_tip,
-    load_hand_description,
+    hand_description,
 )
 from rich_ocp.io import to_jsonable
 from rich_ocp.registration import Registration
@@ -353,7 +353,7 @@ def run(cfg, out_dir: Path) -> dict:
 
     from rich_ocp.io import atomic_outputs
 
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
     t0 = time.perf_counter()
     res = compute(

@@ -54,8 +54,8 @@ def quick_grasp(quick_grasp_file) -> dict:
 
 def quick_inputs(cfg, reg, grasp_summary=None, path="triangle", plan=None):
     """StageInputs of the quick registration (and the grasp stage's optimum if given)."""
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
     from rich_ocp.sim.inputs import StageInputs, initial_grasp, make_plan
 
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     return StageInputs(desc, reg, initial_grasp(reg, grasp_summary), plan or make_plan(cfg, reg, path))

@@ -391,3 +391,13 @@ def test_progress_tty_bar_and_disabled():
     with Progress(4, "x", stream=s, enabled=False) as p:
         p.update(4)
     assert s.getvalue() == ""
+
+
+def test_second_lp_needs_the_simplex():
+    from rich_ocp.config import load_config
+
+    with pytest.raises(ConfigError) as e:
+        load_config(overrides=["sim.force_objective=margin_then_min_force", "sim.lp=direct"])
+    msg = str(e.value)
+    assert "sim.force_objective" in msg and "sim.lp = simplex" in msg and "direct" in msg and "\n" not in msg
+    assert load_config(overrides=["sim.force_objective=margin_then_min_force"]).sim.lp == "simplex"

@@ -127,10 +127,10 @@ def test_infeasible_demand_is_recorded_not_raised(reg):
 
 
 def test_torques_are_jacobian_transpose_forces(reg):
-    from rich_ocp.hand import jac_tip_np, load_hand_description
+    from rich_ocp.hand import hand_description, jac_tip_np
 
     cfg = C.from_dict(TILTED)
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     ctrl = Controller.from_registration(reg, reg.nominal_contacts, cfg)
     q = np.array(reg.nominal_q, float)
     J = np.stack([jac_tip_np(desc, f, q[i]) for i, f in enumerate(reg.fingers)])

@@ -131,11 +131,11 @@ def test_render_shows_ink_at_projected_tips(setup, tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
     from rich_ocp import render as R
     from rich_ocp.figures import fig6
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
 
     cfg, root, dirs = setup
     reg = Registration.load(root / "registration.json")
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     ft, fq, df = fig6.load_frames(dirs["triangle"], "object", "rich")
     model = R.scene_model("object", desc, reg, cfg)
     pp, n = R.paper_plane(model)

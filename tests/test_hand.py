@@ -199,3 +199,16 @@ def test_bad_descriptions_rejected():
         parse_hand_description(bad)
     with pytest.raises(HandDescriptionError, match="file not found"):
         load_hand_description("configs/hand/nope.yaml")
+
+
+def test_config_internal_finger_overrides_the_description():
+    """hand.internal_finger (null: the YAML's internal_link.finger) moves the internal link."""
+    from rich_ocp import config as C
+    from rich_ocp.hand import hand_description
+
+    base = hand_description(C.Config())
+    assert base.internal_finger == load_hand_description(HAND).internal_finger == "index"
+    mid = hand_description(C.from_dict({"hand": {"internal_finger": "middle"}}))
+    assert mid.internal_finger == "middle"
+    np.testing.assert_allclose(mid.internal_center, mid.finger("middle").base_pos)
+    assert np.linalg.norm(mid.internal_center - base.internal_center) > 1e-3

@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial import Delaunay
 
 from rich_ocp.config import load_config
-from rich_ocp.hand import fk_tip_batch, load_hand_description
+from rich_ocp.hand import fk_tip_batch, hand_description, load_hand_description
 from rich_ocp.workspace import PenGeometry, common_workspace, compute, joint_grid
 
 
@@ -14,7 +14,7 @@ from rich_ocp.workspace import PenGeometry, common_workspace, compute, joint_gri
 def result(request):
     files = ["configs/config.yaml"] + (["configs/quick.yaml"] if request.param == "quick" else [])
     cfg = load_config(files)
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
     res = compute(desc, cfg.hand.writing_fingers, np.deg2rad(cfg.workspace.step_deg),
                   cfg.workspace.cell_mm / 1000, pen, cfg.hand.internal_normal_hint, cfg.paper.normal)
@@ -74,7 +74,7 @@ def test_pen_registration_geometry(result):
     # p_r on the internal link's surface, at the internal finger's base joint
     k = desc.internal_center
     np.testing.assert_allclose(np.linalg.norm(pr - k), desc.internal_radius, atol=1e-12)
-    np.testing.assert_allclose(k, desc.finger(cfg.hand.internal_finger).base_pos)
+    np.testing.assert_allclose(k, desc.finger(desc.internal_finger).base_pos)
     # the tip is on the far side of the centre (and of the fingertips) from p_r
     s_c, s_r = (c - tip) @ z, (pr - tip) @ z
     assert 0 < s_c < s_r

@@ -51,7 +51,7 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     import mujoco
     import pandas as pd
 
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
     from rich_ocp.io import atomic_outputs
     from rich_ocp.registration import Registration
 
@@ -59,7 +59,7 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     reg = Registration.load(workspace_dir / "registration.json")
     samples = pd.read_csv(workspace_dir / "samples.csv")
     cells = pd.read_csv(workspace_dir / "common_cells.csv")
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     fingers = reg.fingers
     spec, model = scene_model(desc, reg)
     data = mujoco.MjData(model)

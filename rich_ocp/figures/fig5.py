@@ -82,7 +82,7 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
 
     from rich_ocp.errors import UserError
     from rich_ocp.grasp import finger_primitives
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
     from rich_ocp.io import atomic_outputs, read_json
     from rich_ocp.registration import Registration
 
@@ -93,7 +93,7 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
             raise UserError(f"{p} not found; run the workspace and grasp stages first")
     samples = pd.read_csv(grasp_dir / "samples.csv")
     summary = read_json(grasp_dir / "summary.json")
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     data_df = figure_data(samples, summary)
     opt = summary["optimal"]
     cmp_ = summary["comparison"]

@@ -69,12 +69,12 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     import pandas as pd
 
     from rich_ocp import render as R
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
     from rich_ocp.registration import Registration
     from rich_ocp.sim.inputs import paper_frame
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")
-    desc = load_hand_description(Path(cfg.hand.description))
+    desc = hand_description(cfg)
     frame = paper_frame(reg, cfg)
     names: Sequence[str] = list(sim_dirs)
     fig, axes = plt.subplots(2, len(names), figsize=(6.2 * len(names), 9.6), squeeze=False)
@@ -121,11 +121,11 @@ def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, var
     rc = cfg.render
     fps, size = float(rc.fps), (int(rc.width), int(rc.height))
     from rich_ocp import render as R
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
     from rich_ocp.registration import Registration
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")
-    desc = load_hand_description(Path(cfg.hand.description))
+    desc = hand_description(cfg)
     ft, fq, df = load_frames(sim_dir, mode, variant)
     model = R.scene_model(mode, desc, reg, cfg)
     pp, n = R.paper_plane(model)

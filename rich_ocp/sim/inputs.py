@@ -70,14 +70,14 @@ def load_inputs(cfg, registration: str | Path, grasp: str | Path | None, path: s
     """Registration, grasp (``grasp`` = the grasp stage's ``summary.json`` or None), hand
     description and the plan of path ``path``; bad input raises a one-line ``UserError``
     before anything is simulated."""
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
 
     reg = Registration.load(registration)
     g = initial_grasp(reg, load_grasp_summary(grasp) if grasp is not None else None)
     desc_path = Path(cfg.hand.description)
     if not desc_path.exists():
         raise UserError(f"hand.description = {desc_path} does not exist")
-    desc = load_hand_description(desc_path)
+    desc = hand_description(cfg)
     return StageInputs(desc, reg, g, make_plan(cfg, reg, path, base_dir))
 
 
