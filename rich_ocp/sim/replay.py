@@ -7,8 +7,12 @@ steps as ``rich-ocp simulate --mode hand``. The trajectory comes as plain arrays
 from the OCP): joint angles and velocities and the feed-forward torques on a time grid, the
 fingertip forces the optimum expects (logged as the commanded forces).
 
-Law (``law="pd"``): the feed-forward torques plus a joint PD (``kp``, ``kd``) towards the
-trajectory's joints, clipped to the actuator range; the ring finger is curled by hand mode's
+Laws: ``law="pd"``: the feed-forward torques plus a joint PD (``kp``, ``kd``) towards the
+trajectory's joints, clipped to the actuator range. ``law="object_fb"``: in addition, the LP
+controller's object-level PD wrench (``wrench.pos_hz``, ``rot_hz``) on the pen's pose error
+from the pose map at the plan's tip, as least-norm fingertip forces ``G_f^# w_fb`` at the sensed
+contacts through the contact Jacobians (``J_cᵀ``), plus an optional internal ``squeeze`` [N]
+(inward contact normals projected onto the null space of ``G_f``). Both: the ring finger is curled by hand mode's
 PD; eq. (17)'s tangential friction at the tip while it touches the paper (hand mode's
 frictionless paper). No object-level feedback and no force controller: the pen is driven only
 by what the torques do through the contacts. Initial state: the trajectory's first joint state,
@@ -77,39 +81,65 @@ def reference(traj: Trajectory, plan, n_settle: int, dt: float) -> np.ndarray:
     return ref
 
 
-def build(scene, inputs, cfg, pm, *, kp: float, kd: float) -> tuple[Actuation, int]:
+LAWS = ("object_fb", "pd")
+
+
+def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
+          squeeze: float = 0.0) -> tuple[Actuation, int]:
+    """The replay's :class:`Actuation` (see the module docstring for the laws)."""
     import casadi as ca
 
+    from rich_ocp.controller import fused_graph
+    from rich_ocp.hand import HandKinematics
+    from rich_ocp.sim.hand_mode import _contact_jacobian, _joint_frames, sensing
+
+    if law not in LAWS:
+        raise ValueError(f"replay law {law!r} is not one of: {', '.join(LAWS)}")
     m = scene.model
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
+    pm = dw.pm
     l_c = pm.pen.l_c
     n_paper = scene.paper_normal
-    S = Symbols(m, n_state=1, n_ref=N_REF, n_par=1)
-    ref, sens = S.ref, S.sens
-
-    def sv(name, off, n):
-        a, _ = scene.sensor(name)
-        return sens[a + off:a + off + n]
-
-    x = sv("pen_pos", 0, 3)
-    R = env.quat_to_mat(ca, sv("pen_quat", 0, 4))
+    S = Symbols(m, n_state=9, n_ref=N_REF, n_par=1)
+    ref, st = S.ref, S.state
+    last_pen = ca.reshape(st[0:9], 3, 3).T
+    sn = sensing(ca, scene, S.sens, last_pen)
+    x, R, v_s, om_s = sn["x"], sn["R"], sn["v"], sn["omega"]
+    have, pts, fm = sn["have"], sn["pts"], sn["fm"]
     tip = x - l_c * R[:, 2]
-    pts, fm, have = [], [], []
-    for i in range(3):
-        found = sv(f"tip{i}", 0, 1) > 0
-        have.append(found)
-        F = sv(f"tip{i}", 1, 3)
-        p_touch = ca.if_else(ca.dot(F, F) > 1e-18, sv(f"tip{i}", 7, 3), sv(f"slip{i}", 1, 3))
-        pts.append(ca.if_else(found, p_touch, ca.DM(np.full(3, np.nan))))
-        fm.append(ca.if_else(found, sv(f"tip{i}", 1, 3), ca.SX.zeros(3)))
-    link_n = ca.SX(0)
-    for name in scene.link_sensors:
-        link_n = ca.fmax(link_n, ca.if_else(sv(name, 0, 1) > 0, sv(name, 1, 1), 0))
     q = S.qpos[scene.qadr.tolist()]
     dq = S.qvel[scene.dadr.tolist()]
     tau_ff = ref[36:48]
     tau_fb = kp * (ref[12:24] - q) + kd * (ref[24:36] - dq)
+    if law == "object_fb":
+        # the object-level PD wrench of the LP controller (wrench.pos_hz, rot_hz) on the pen's
+        # error from the pose map at the plan's tip, as least-norm fingertip forces G_f^# w_fb at
+        # the sensed contacts, through the contact Jacobians; fingers off the pen take no part
+        c_local = ca.vertcat(*[c.T for c in sn["c_local"]])
+        g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, False, ref[0:3], ref[3:6], ref[6:9],
+                        ref[9], x, R, v_s, om_s)
+        w_fb = g["w_fb"]
+        G = ca.vertcat(ca.horzcat(*[ca.DM.eye(3)] * 3), ca.horzcat(*[ca.skew(p - x) for p in pts]))
+        f_fb = G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), w_fb)
+        if squeeze > 0:
+            # an internal squeeze: inward normals (towards the pen axis) projected onto the null space of G_f
+            zax = R[:, 2]
+            nin = []
+            for p in pts:
+                r = p - x
+                r = r - ca.dot(r, zax) * zax
+                nin.append(-squeeze * r / ca.sqrt(ca.dot(r, r) + 1e-12))
+            v = ca.vertcat(*nin)
+            f_fb = f_fb + v - G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), G @ v)
+        kin = HandKinematics(desc, -cfg.paper.gravity * n_paper)
+        parts = []
+        for i, fg in enumerate(scene.fingers):
+            axes, origins = _joint_frames(ca, kin, desc.finger(fg), q[4 * i:4 * i + 4])
+            Jc = _contact_jacobian(ca, axes, origins, pts[i])
+            parts.append(have[i] * (Jc.T @ f_fb[3 * i:3 * i + 3]))
+        tau_obj = ca.vertcat(*parts) * ref[11]          # while the trajectory runs (not while settling)
+        tau_fb = tau_fb + tau_obj
     tau = tau_ff + tau_fb
     lim = float(scene.tau_limit)
     tau_c = ca.fmin(ca.fmax(tau, -lim), lim)
@@ -117,43 +147,48 @@ def build(scene, inputs, cfg, pm, *, kp: float, kd: float) -> tuple[Actuation, i
                          S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
     ring = ca.fmin(ca.fmax(ring, -lim), lim)
     pv = scene.pen_dadr
-    paper_fn = ca.dot(sv("paper", 0, 3), ca.DM(n_paper))
+    paper_fn = sn["paper_fn"]
     if s.paper_friction == "model":
         xfrc = env.paper_friction_wrench(ca, x, S.qvel[pv:pv + 3], R @ S.qvel[pv + 3:pv + 6], tip, n_paper,
                                          cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v, paper_fn > 0)
     else:
         xfrc = ca.SX.zeros(6)
     f = ref[48:57]
+    state_new = ca.vertcat(*sn["c_local"])
     row = row_vector("replay", {
-        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9], "p1x": ca.vertcat(*pts),
+        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9],
+        "p1x": ca.vertcat(*[ca.if_else(have[i], pts[i], ca.DM(np.full(3, np.nan))) for i in range(3)]),
         "com_x": x, "f1x": f, "f1": ca.vertcat(*[ca.norm_2(f[3 * i:3 * i + 3]) for i in range(3)]),
         "fm1x": ca.vertcat(*fm), "fm1": ca.vertcat(*[ca.norm_2(v) for v in fm]), "tau0": tau_c,
-        "n_contacts": ca.sum1(ca.vertcat(*have)), "link_force": link_n, "tau_ff_norm": ca.norm_2(tau_ff),
+        "n_contacts": ca.sum1(ca.vertcat(*have)), "link_force": sn["link_n"], "tau_ff_norm": ca.norm_2(tau_ff),
         "tau_fb_norm": ca.norm_2(tau_fb), "writing": ref[11], "rich_active": ca.SX(0),
         "clipped": ca.mmax(ca.fabs(tau_c - tau)) > 0, "flags": ca.SX(0), "lp_status": ca.SX(0),
     })
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.vertcat(tau_c, ring), xfrc, S.state, row])
-    act = Actuation(name="replay", mode="replay", cmd2=cmd2, state0=np.zeros(1), par=np.zeros(1),
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.vertcat(tau_c, ring), xfrc, state_new, row])
+    act = Actuation(name=f"replay_{law}", mode="replay", cmd2=cmd2, state0=np.zeros(9), par=np.zeros(1),
                     ref=np.zeros((0, N_REF)), k0=0, act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32),
                     pen_body=scene.pen_body)
     return act, int(round(dt / s.physics_dt))
 
 
-def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float) -> dict:
+def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
+           law: str = "pd", squeeze: float = 0.0) -> dict:
     """Replay ``traj`` in hand mode (see the module docstring). Returns a summary dict; its
     ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
     import mujoco
 
     from rich_ocp.sim import loop, scene as S
     from rich_ocp.sim.schema import to_frame
-    from rich_ocp.wrench import PenModel, Pivot, PoseMap
 
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
     sc = S.build_scene(desc, reg, cfg, "hand")
     m = sc.model
     d = mujoco.MjData(m)
-    pm = PoseMap(PenModel.from_registration(reg), Pivot.from_registration(reg, cfg.wrench.pivot), cfg.wrench.model)
+    from rich_ocp.controller import desired_wrench
+
+    dw = desired_wrench(reg, cfg)
+    pm = dw.pm
     d.qpos[sc.qadr] = traj.q[0]
     d.qvel[sc.dadr] = traj.dq[0]
     d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
@@ -161,7 +196,10 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
     d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
     mujoco.mj_forward(m, d)
-    act, n_sub = build(sc, None, cfg, pm, kp=kp, kd=kd)
+    act, n_sub = build(sc, desc, cfg, dw, kp=kp, kd=kd, law=law, squeeze=squeeze)
+    c0 = np.array([d.sensordata[sc.sensor(f"tip{i}")[0] + 7:sc.sensor(f"tip{i}")[0] + 10] for i in range(3)])
+    R0 = d.xmat[sc.pen_body].reshape(3, 3)
+    act.state0 = ((c0 - d.xpos[sc.pen_body]) @ R0).ravel()   # the contact points in the pen frame
     n_settle = int(round(settle_s / dt))
     act.ref = reference(traj, plan, n_settle, dt)
     act.k0 = -n_settle
@@ -185,7 +223,7 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
         "max_tip_error_mm": float(e[dn].max()) if dn.any() else float("nan"),
         "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
         "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
-        "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)), "kp": float(kp), "kd": float(kd),
+        "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)), "kp": float(kp), "kd": float(kd), "law": law,
         "settle_s": n_settle * dt, "wall_time_s": res.wall_s, "stepper": "native" if stepper.native else "python",
         "_trace": {"t": df["t"].to_numpy(), "tip": tip, "tip_des": des, "n_touch": df["n_contacts"].to_numpy()},
         "_rows": df,
