@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rich_ocp.figures import save
+
 from rich_ocp.figures.draw3d import MM, draw_geoms, set_equal
 
 FINGER_COLOURS = {"thumb": "tab:red", "index": "tab:green", "middle": "tab:blue", "ring": "tab:gray"}
@@ -52,7 +54,6 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     import pandas as pd
 
     from rich_ocp.hand import hand_description
-    from rich_ocp.io import atomic_outputs
     from rich_ocp.registration import Registration
 
     workspace_dir = Path(workspace_dir)
@@ -147,9 +148,5 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     fig.suptitle(f"Fig. 4 — common workspace search ({desc.name})", fontsize=13)
     fig.tight_layout()
     df = pd.DataFrame(rows, columns=["panel", "kind", "finger", "x_mm", "y_mm", "z_mm"])
-    with atomic_outputs(out_dir) as tmp:
-        fig.savefig(tmp / "fig4.png", dpi=130)
-        fig.savefig(tmp / "fig4.pdf")
-        df.to_csv(tmp / "fig4.csv", index=False, float_format="%.10g")
-    plt.close(fig)
+    save(fig, df, out_dir, "fig4", dpi=130, float_format="%.10g")
     return {"figure": str(Path(out_dir) / "fig4.png"), "points": len(df)}

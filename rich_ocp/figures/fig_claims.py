@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.figures import require, save
 
 COLOURS = {"rich": "tab:red", "norich": "tab:blue"}
 LABELS = {"rich": "with RICH", "norich": "without RICH"}
@@ -54,12 +54,8 @@ def make(claims_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp.io import atomic_outputs
 
-    claims_dir = Path(claims_dir)
-    for f in ("force_decomposition.csv", "savings.csv"):
-        if not (claims_dir / f).exists():
-            raise UserError(f"fig_claims: {claims_dir / f} does not exist (run `rich-ocp claims`)")
+    claims_dir = require(claims_dir, ("force_decomposition.csv", "savings.csv"), "fig_claims", "claims")
     dec = pd.read_csv(claims_dir / "force_decomposition.csv")
     sav = pd.read_csv(claims_dir / "savings.csv")
     much = float(cfg.claims.much_smaller_pct)
@@ -157,9 +153,5 @@ def make(claims_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     fig.suptitle("RICH's force saving: manipulation and internal parts of the fingertip forces", fontsize=11)
     fig.tight_layout()
     df = pd.DataFrame(rows, columns=["panel", "run", "variant", "objective", "quantity", "value"])
-    with atomic_outputs(out_dir) as tmp:
-        fig.savefig(tmp / "fig_claims.png", dpi=110)
-        fig.savefig(tmp / "fig_claims.pdf")
-        df.to_csv(tmp / "fig_claims.csv", index=False, float_format="%.6g")
-    plt.close(fig)
+    save(fig, df, out_dir, "fig_claims", dpi=110, float_format="%.6g")
     return out

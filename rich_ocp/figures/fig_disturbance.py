@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.figures import require, save
 
 COLOURS = {"rich": "tab:red", "norich": "tab:blue"}
 LABELS = {"rich": "with RICH", "norich": "without RICH"}
@@ -31,12 +31,8 @@ def make(dist_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp.io import atomic_outputs
 
-    dist_dir = Path(dist_dir)
-    for f in ("table.csv", "trials.csv"):
-        if not (dist_dir / f).exists():
-            raise UserError(f"fig_disturbance: {dist_dir / f} does not exist (run `rich-ocp disturbance`)")
+    dist_dir = require(dist_dir, ("table.csv", "trials.csv"), "fig_disturbance", "disturbance")
     table = pd.read_csv(dist_dir / "table.csv")
     trials = pd.read_csv(dist_dir / "trials.csv")
     modes = list(dict.fromkeys(table["mode"]))
@@ -89,9 +85,5 @@ def make(dist_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     fig.tight_layout()
     df = pd.DataFrame(rows, columns=["panel", "mode", "variant", "direction", "magnitude_N", "value", "survived",
                                      "at_cap"])
-    with atomic_outputs(out_dir) as tmp:
-        fig.savefig(tmp / "fig_disturbance.png", dpi=110)
-        fig.savefig(tmp / "fig_disturbance.pdf")
-        df.to_csv(tmp / "fig_disturbance.csv", index=False, float_format="%.6g")
-    plt.close(fig)
+    save(fig, df, out_dir, "fig_disturbance", dpi=110, float_format="%.6g")
     return out
