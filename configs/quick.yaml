@@ -25,3 +25,9 @@ writing:
 ocp:
   n_intervals: 10       # small OCP for tests
   rk4_steps: 4          # fewer substeps for tests
+disturbance:            # a coarser search (the default triangle's table needs the defaults)
+  resolution_N: 0.2
+  window_s: 0.3
+claims:                 # shorter sensitivity runs, one eps of the second LP
+  min_force_eps: [0.5]
+  max_plan_s: 1.5
