@@ -517,3 +517,22 @@ def test_fit_must_be_a_boolean():
     with pytest.raises(PathError) as e:
         parse_path_spec({**GRAM, "fit": "yes"})
     one_line_error(e, "'gram'", "fit must be true or false")
+
+
+def test_example_house_svg_in_the_repository():
+    """examples/house.svg (in the repository, unlike the shared icons): size, aspect and
+    orientation. Its drawing spans x 20..80 and y 6..90 user units; 20 mm wide -> 1/3 mm per
+    unit, centred; the window <circle cx=50 cy=45 r=7/> lands at (0, +1) mm (a mirrored
+    reading would put it at (0, -1)) with radius 7/3 mm."""
+    root = Path(__file__).resolve().parent.parent
+    strokes = strokes_for(parse_path_spec({"name": "house", "kind": "svg", "file": "examples/house.svg",
+                                           "width_mm": 20}), root)
+    assert len(strokes) == 4
+    pts = np.vstack(strokes)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    assert hi[0] - lo[0] == pytest.approx(20.0, abs=1e-9)
+    assert hi[1] - lo[1] == pytest.approx(84.0 / 3.0, abs=0.02)
+    circle = min((s for s in strokes if np.allclose(s[0], s[-1], atol=1e-6) and len(s) > 20),
+                 key=lambda s: np.ptp(s[:, 0]))
+    np.testing.assert_allclose(circle.mean(axis=0), [0.0, 1.0], atol=0.03)
+    np.testing.assert_allclose(np.linalg.norm(circle - [0.0, 1.0], axis=1), 7.0 / 3.0, atol=0.02)
