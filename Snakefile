@@ -13,6 +13,9 @@ from rich_ocp.config import ConfigError, coerce_scalars, from_dict
 configfile: "configs/config.yaml"
 
 
+report: "workflow/report/workflow.rst"  # `snakemake --report results/report.html`
+
+
 # Snakemake passes nested --config values as strings: parse numbers/booleans first.
 _coerced = coerce_scalars(dict(config))
 config.clear()
@@ -25,12 +28,18 @@ validate(config, "configs/schema.json", set_default=True)  # also fills in the d
 
 
 include: "workflow/rules/common.smk"
+include: "workflow/rules/resources.smk"
 include: "workflow/rules/workspace.smk"
 include: "workflow/rules/grasp.smk"
 include: "workflow/rules/sim_helpers.smk"
 include: "workflow/rules/sim.smk"
 include: "workflow/rules/ocp.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/claims_helpers.smk"
+include: "workflow/rules/disturbance.smk"
+include: "workflow/rules/claims.smk"
+include: "workflow/rules/sweep_helpers.smk"
+include: "workflow/rules/sweep.smk"
 
 
 rule all:
@@ -44,3 +53,4 @@ rule all:
         SIM_TARGETS,
         FIG_TARGETS,
         OCP_TARGETS,
+        CLAIMS_TARGETS,

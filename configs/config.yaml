@@ -9,7 +9,7 @@ seed: 0                        # int >= 0: random seed of every stage
 hand:
   description: configs/hand/rich_hand.yaml   # hand description YAML, relative to the repo root or absolute
   writing_fingers: [thumb, index, middle]    # exactly 3 distinct of thumb, index, middle, ring (registration order)
-  internal_finger: index                     # thumb | index | middle | ring: its knuckle carries the palm contact
+  internal_finger: null                      # thumb | index | middle | ring: its knuckle carries the palm contact; null: the hand YAML's internal_link.finger (index)
   internal_normal_hint: [0.0, 1.0, 0.0]      # 3-vector, non-zero: approximate outward normal of the internal link
 
 pen:
@@ -41,7 +41,7 @@ grasp:
   n_axial: 5            # int, [1, 64]: axial contact positions per finger, centred on the nominal one
   span_deg: 105.0       # deg, [0, 360): total angular span of each finger's angles (first to last)
   span_axial_mm: 20.0   # mm, [0, 200]: total axial span of each finger's positions (first to last)
-  W_w:                  # 6x6 symmetric PSD wrench weight of R_j (eq. 13), list of rows
+  W_w:                  # 6x6 symmetric PSD wrench weight of R_j (eq. 10), list of rows
     - [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     - [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
     - [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
@@ -57,23 +57,26 @@ grasp:
   processes: 2          # int, [1, 64]: worker processes for the QPs
   collision_margin_mm: 1.0   # mm, [0, 20]: minimum link-pen and finger-finger clearance
   ik_starts: 16         # int, [1, 256]: IK starts per candidate (nominal posture first, then seeded random)
+  min_hold_margin_N: 2.0  # N, [0, 100]: holdability filter: the LP margin d holding the pen still on the paper
   solver: auto          # auto | fast | cvxpy | daqp (auto: fast for pyramid, cvxpy for cone)
 
 wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedback (rich_ocp/wrench.py)
   model: exact          # exact (derivatives of the pose map) | paper15 (eq. 15 lever approximation of a_obj)
   gravity: true         # include the pen's weight in w_obj
-  pivot: point          # point (axis through axis_point_r, NOTES) | sphere (tangent to the internal-link sphere)
+  pivot: point          # point (axis through axis_point_r, docs/conventions.md) | sphere (tangent to the internal-link sphere)
   pos_hz: 15.0          # Hz, [0, 200]: natural frequency of the tip-position feedback (0: off)
   pos_zeta: 1.0         # [0, 10]: its damping ratio
   rot_hz: 15.0          # Hz, [0, 200]: natural frequency of the pen-orientation feedback (0: off)
   rot_zeta: 1.0         # [0, 10]: its damping ratio
 
-sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
+sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
   control_hz: 1000.0    # Hz, [50, 20000]: control rate of the per-step LP
   physics_dt: 0.0005    # s, (0, 0.01]: MuJoCo step; must divide 1/control_hz
   modes: [object]       # object | hand: modes of the default targets (rule all)
   variants: [rich, norich]   # controller variants of the default targets
-  lp: direct            # direct (DAQP) | cvxpy (reference)
+  lp: simplex            # simplex (compiled, default) | direct (DAQP) | cvxpy (reference)
+  force_objective: margin  # margin (the paper's LP) | margin_then_min_force (then least total normal force)
+  min_force_eps: 0.05   # [0, 1): margin_then_min_force keeps d >= d* - eps |d*|
   paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
   paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
   palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)
@@ -85,7 +88,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim.py)
   palm_loss_s: 0.2      # s: palm contact lost this long counts as a drop
   object_hand: false    # object mode: keep the non-colliding hand in the model (for renders); false is faster
   object_torques: ik    # ik (J^T f at an IK posture following the pen) | zero
-  hand:                 # hand mode (rich_ocp/sim_hand.py): the hand holds the pen through real contacts
+  hand:                 # hand mode (rich_ocp/sim/hand_mode.py): the hand holds the pen through real contacts
     impratio: 100.0     # [1, 1000]: friction/normal impedance ratio; MuJoCo's soft-friction creep ~ 1/impratio
     cone: elliptic      # elliptic | pyramidal
     contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of fingertip/palm/paper contacts (>= 2 physics_dt)
@@ -148,9 +151,49 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   print_level: 0        # int, [0, 12]: solver print level (progress is logged at INFO either way)
 
+render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/render.py)
+  fps: 20.0             # 1/s, [1, 120]: video frame rate
+  width: 640            # px: video width
+  height: 480           # px: video height
+  shadows: false        # videos: shadows (about 3x the frame time in software rendering)
+  reflections: false    # videos: reflections
+  geom_slices: 12       # [4, 64]: tessellation of round geoms (MuJoCo's default 28 costs about 2x)
+  figure_shadows: true  # Fig. 6's stills: shadows and reflections
+
+disturbance:            # external force pulses on the writing pen (rich_ocp/disturbance.py, Fig. 2's claim)
+  path: triangle        # the paths: entry written while the pulses are applied
+  modes: [object, hand]
+  directions: [into_palm, off_palm, lateral_pos, lateral_neg, into_paper, off_paper]   # object frame at the registered pose
+  t_pulse_s: 0.5        # s: plan time of the pulse
+  duration_s: 0.02      # s
+  point: tip            # tip | com: where the pulse acts
+  window_s: 0.5         # s simulated after the pulse
+  max_N: 10.0           # N: the search's upper end
+  resolution_N: 0.05    # N: bisection resolution
+  recovery_mm: 0.3      # mm: tip error counted as recovered
+
+claims:                 # the paper's claims one by one (rich_ocp/claims.py): the force saving's sensitivity
+  path: triangle        # the paths: entry of the sensitivity runs
+  modes: [object]       # object | hand: modes of the sensitivity runs
+  sensitivity:          # one change at a time, each with and without RICH (keys of friction, paper, wrench, writing, sim; pen.mass); [] drops a key
+    friction.c_max: [2.0, 5.0, 10.0]
+    paper.normal_force: [0.5, 2.0]
+    pen.mass: [0.02, 0.1]
+    writing.max_speed_mm_s: [20.0, 60.0]
+  min_force_eps: [0.05, 0.5]   # every setting also with sim.force_objective margin_then_min_force at these eps
+  much_smaller_pct: 25.0       # %: a saving at least this large counts as "much smaller"
+  max_plan_s: null      # s: cut the sensitivity runs' plan here (null: the whole path)
+
 paths:                  # writing paths; add your own (kinds: triangle, logo, text, svg)
   - name: triangle
     kind: triangle
     side_mm: 20.0
   - name: logo          # the letters "RI" in a Hershey font (height_mm 15, font futural by default)
     kind: logo
+
+sweep:                  # parameter sweep: `snakemake sweep` (docs/sweep.md); not part of the default run
+  grid: {}              # dotted key -> list of values, e.g. {friction.mu: [0.5, 1.0], pen.radius: [0.004, 0.005]}; {}: no sweep
+  simulate: false       # also one writing simulation of `path` in `mode` per point and variant (rich, norich)
+  path: triangle        # the entry of paths: the sweep's simulations write
+  mode: object          # object | hand
+  max_points: 1000      # int, [1, 100000]: largest grid accepted

@@ -148,7 +148,7 @@ def _hand(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
 @stage(
     "grasp",
     help="grasp-quality search: contact samples, collision filter, Q_g with and without RICH (Sec. III-B)",
-    blocks=("seed", "hand", "pen", "friction", "grasp"),
+    blocks=("seed", "hand", "pen", "paper", "friction", "wrench", "grasp"),
     default_out="results/grasp",
     arguments=_workspace_dir_arg,
 )
@@ -204,10 +204,10 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
     arguments=_simulate_args,
 )
 def _simulate(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import sim
+    from rich_ocp.sim import stage
 
-    return sim.run(cfg, out_dir, path=args.path, mode=args.mode, variant=args.variant,
-                   registration=args.registration, grasp=args.grasp)
+    return stage.run(cfg, out_dir, path=args.path, mode=args.mode, variant=args.variant,
+                     registration=args.registration, grasp=args.grasp)
 
 
 def _ocp_args(p: argparse.ArgumentParser) -> None:
@@ -254,6 +254,97 @@ def _fig_ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str
     return fig_ocp.make(args.ocp, args.sim, args.workspace, out_dir, cfg)
 
 
+def _stage_inputs_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+
+
+@stage(
+    "disturbance",
+    help="the hypothesis under disturbance (Fig. 2): the largest force pulse the writing pen survives, with and "
+    "without RICH",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "disturbance"),
+    default_out="results/disturbance",
+    arguments=_stage_inputs_args,
+)
+def _disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import disturbance
+
+    return disturbance.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
+
+
+def _fig_disturbance_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--disturbance", type=Path, required=True, metavar="DIR",
+                   help="the disturbance stage's directory (table.csv, trials.csv)")
+
+
+@stage("fig_disturbance", group="figure", help="the largest survivable disturbance pulse, with and without RICH",
+       blocks=("disturbance",), default_out="results/figures", arguments=_fig_disturbance_args)
+def _fig_disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_disturbance
+
+    return fig_disturbance.make(args.disturbance, out_dir, cfg)
+
+
+@stage(
+    "claims-sensitivity",
+    help="the force saving of RICH under changed c_max, paper force, pen mass, speed and LP objective "
+    "(quick object-mode runs)",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "claims"),
+    default_out="results/claims/sensitivity",
+    arguments=_stage_inputs_args,
+)
+def _claims_sensitivity(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import claims
+
+    return claims.run_sensitivity(cfg, out_dir, registration=args.registration, grasp=args.grasp)
+
+
+def _claims_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sim", type=Path, action="append", required=True, metavar="DIR",
+                   help="a path's simulation directory (results/sim/<path>); repeat for several paths")
+    p.add_argument("--modes", default="object,hand", metavar="LIST",
+                   help="comma-separated modes whose rich and norich runs each --sim holds (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="DIR",
+                   help="the grasp stage's directory (summary.json); default: no grasp claims")
+    p.add_argument("--disturbance", type=Path, default=None, metavar="DIR",
+                   help="the disturbance stage's directory (table.csv); default: no disturbance claim")
+    p.add_argument("--ocp", type=Path, default=None, metavar="DIR",
+                   help="a path's OCP directory (summary.json, comparison.csv); default: no OCP claim")
+    p.add_argument("--sensitivity", type=Path, default=None, metavar="DIR",
+                   help="the claims-sensitivity stage's directory (sensitivity.csv); default: none")
+
+
+@stage(
+    "claims",
+    help="the paper's claims one by one: force decomposition, verdicts, headline numbers",
+    blocks=("sim", "claims"),
+    default_out="results/claims",
+    arguments=_claims_args,
+)
+def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import claims
+
+    return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
+                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity)
+
+
+def _fig_claims_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--claims", type=Path, required=True, metavar="DIR",
+                   help="the claims stage's directory (savings.csv, force_decomposition.csv)")
+
+
+@stage("fig_claims", group="figure", help="RICH's force saving: total, manipulation and internal parts, and its "
+       "sensitivity", blocks=("claims",), default_out="results/figures", arguments=_fig_claims_args)
+def _fig_claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_claims
+
+    return fig_claims.make(args.claims, out_dir, cfg)
+
+
 def _writing_fig_args(p: argparse.ArgumentParser) -> None:
     _workspace_dir_arg(p)
     p.add_argument("--sim", type=Path, required=True, metavar="DIR",
@@ -295,7 +386,7 @@ def _render_args(p: argparse.ArgumentParser, fig6: bool = False) -> None:
 
 
 @stage("fig6", group="figure", help="Fig. 6: offscreen MuJoCo renders of the hand writing the triangle and the logo",
-       blocks=("hand", "paper", "friction", "sim"), default_out="results/figures",
+       blocks=("hand", "paper", "friction", "sim", "render"), default_out="results/figures",
        arguments=lambda p: _render_args(p, fig6=True))
 def _fig6(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp.figures import fig6
@@ -304,12 +395,31 @@ def _fig6(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
                      args.mode, args.variant)
 
 
-@stage("render", help="mp4 video (30 fps, 640x480) of a simulation run from its recorded poses, with the ink",
-       blocks=("hand", "paper", "friction", "sim"), default_out="results/video", arguments=_render_args)
+@stage("render", help="mp4 video of a simulation run from its recorded poses, with the ink (frame rate, size, "
+       "quality: the render block)", blocks=("hand", "paper", "friction", "sim", "render"), default_out="results/video", arguments=_render_args)
 def _render(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
     from rich_ocp.figures import fig6
 
     return fig6.video(args.sim, args.workspace, out_dir, cfg, args.mode, args.variant)
+
+
+def _sweep_summary_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--points", type=Path, required=True, metavar="DIR",
+                   help="the sweep's points directory (results/sweep/<hash>/points) with <id>/grasp/summary.json")
+    p.add_argument("--hash", default=None, metavar="HASH",
+                   help="fail unless the config's sweep has this hash (the <hash> of its results directory)")
+
+
+@stage("sweep-summary", help="summary table (summary.csv) and figure of a parameter sweep (the sweep: block)",
+       # the blocks of every stage a sweep may run (rich_ocp.sweep.ALL_SWEPT_STAGES), and the sweep
+       blocks=tuple(dict.fromkeys(b for st in ("workspace", "grasp", "simulate") for b in STAGES[st].blocks))
+       + ("sweep",),
+       default_out="results/sweep", arguments=_sweep_summary_args)
+def _sweep_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import sweep
+
+    blocks = {st: stage_blocks(st) for st in sweep.ALL_SWEPT_STAGES}
+    return sweep.run_summary(cfg, out_dir, args.points, blocks, expect_hash=args.hash)
 
 
 # --------------------------------------------------------------------------------------
@@ -348,11 +458,27 @@ def _common_options() -> argparse.ArgumentParser:
     return p
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the provenance record (rich_ocp/provenance.py), computed only when asked."""
+
+    def __call__(self, parser, namespace, values, option_string=None):  # noqa: D102
+        from rich_ocp import provenance
+
+        rec = provenance.record()
+        dirty = {True: " (dirty)", False: "", None: " (dirty: unknown)"}[rec["dirty"]]
+        lines = [f"rich-ocp {rec['version']}", f"commit {rec['commit']}{dirty}", f"uv.lock sha256 {rec['uv_lock_sha256']}"]
+        lines += [f"{k} {v}" for k, v in rec["libraries"].items()]
+        print("\n".join(lines))
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rich-ocp",
         description="RICH robotic handwriting: run one pipeline stage (Snakemake chains them).",
     )
+    parser.add_argument("--version", action=_VersionAction, nargs=0,
+                        help="print the package version, git commit, uv.lock hash and library versions, and exit")
     subs = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     sp = subs.add_parser("schema", help="print or write the JSON schema of the configuration")
@@ -449,6 +575,7 @@ def _run_stage(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with atomic_outputs(out_dir) as tmp:
         summary = _published_paths(st.fn(args, cfg, tmp), tmp, out_dir)
+        _stamp_outputs(tmp, st, cfg)
     log.info("%s: done in %.1f s", st.name, time.perf_counter() - t0)
     if summary is not None and not args.quiet:
         from rich_ocp.io import to_jsonable
@@ -460,6 +587,26 @@ def _run_stage(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 3
     return 0
+
+
+def _stamp_outputs(tmp: Path, st: Stage, cfg: C.Config) -> None:
+    """Provenance in the outputs (rich_ocp/provenance.py): every JSON object gets the ``run``
+    key (provenance, and the timing fields moved there); a figure's CSVs get the comment line."""
+    from rich_ocp import provenance
+    from rich_ocp.io import write_json
+
+    prov = provenance.record(st.name, C.select_blocks(cfg, st.blocks))
+    for p in sorted(tmp.rglob("*.json")):
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            continue
+        if isinstance(data, dict):
+            write_json(p, provenance.finalize_json(data, prov))
+    if st.group == "figure":
+        header = provenance.csv_header(prov)
+        for p in sorted(tmp.rglob("*.csv")):
+            p.write_text(header + p.read_text(encoding="utf-8"), encoding="utf-8")
 
 
 def _published_paths(obj: Any, tmp: Path, out_dir: Path) -> Any:

@@ -12,8 +12,10 @@ vector length, ...) in the field metadata. From these declarations alone this mo
 
 Adding a block: write a `@block` dataclass and add one field to `Config`, e.g.
 ``grasp: GraspConfig = sub(GraspConfig)``. Supported field types: `bool`, `int`, `float`,
-`str`, `pathlib.Path`, `typing.Literal[...]`, `X | None`, a nested block, and
-`tuple[T, ...]` of any of these (vectors, lists of strings, lists of sub-blocks).
+`str`, `pathlib.Path`, `typing.Literal[...]`, `X | None`, a nested block,
+`tuple[T, ...]` of any of these (vectors, lists of strings, lists of sub-blocks), and
+`dict[str, T]` (a mapping of names to values, held as a `FrozenMap`; `Scalar` as `T` or
+its element is any one number, string or boolean, e.g. the values of `sweep.grid`).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from rich_ocp.errors import ConfigError
 __all__ = [
     "ConfigError",
     "Range",
+    "Scalar",
+    "FrozenMap",
     "param",
     "sub",
     "block",
@@ -199,6 +203,36 @@ def block(cls: type) -> type:
     return dataclass(frozen=True, kw_only=True)(cls)
 
 
+class Scalar:
+    """Field element type: any one number, string or boolean (what it must be is checked
+    elsewhere, e.g. the values of a `sweep.grid` axis against the key they set)."""
+
+
+class FrozenMap(Mapping):
+    """An immutable, hashable mapping that keeps its order: the value of a `dict[str, T]` field."""
+
+    def __init__(self, items: Mapping[str, Any] | Sequence[tuple[str, Any]] = ()):
+        self._items = tuple(dict(items).items())
+
+    def __getitem__(self, key: str) -> Any:
+        for k, v in self._items:
+            if k == key:
+                return v
+        raise KeyError(key)
+
+    def __iter__(self):
+        return (k for k, _ in self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(self._items)
+
+    def __repr__(self) -> str:
+        return f"FrozenMap({dict(self._items)!r})"
+
+
 # --------------------------------------------------------------------------------------
 # The blocks
 # --------------------------------------------------------------------------------------
@@ -217,8 +251,9 @@ class HandConfig:
         length=3,
         distinct=True,
     )
-    internal_finger: Finger = param(
-        "index", "finger whose base link (knuckle) carries the internal (palm) contact"
+    internal_finger: Finger | None = param(
+        None, "finger whose base link (knuckle) carries the internal (palm) contact; null: the hand "
+        "description's internal_link.finger"
     )
     internal_normal_hint: tuple[float, ...] = param(
         (0.0, 1.0, 0.0),
@@ -331,6 +366,12 @@ class GraspConfig:
     ik_starts: int = param(
         16, "IK starts per candidate (the nominal posture, then seeded random ones)", range="[1, 256]"
     )
+    min_hold_margin_N: float = param(
+        2.0, "holdability filter: the writing controller's per-step LP (eq. 22), holding the pen still on the "
+        "paper at its registered pose, must keep this margin d; hand mode realises the commanded fingertip "
+        "forces only to within ~1.4 N while the grip settles (the 10 best grasps), and a grasp with less "
+        "margin is pushed out of its friction pyramids and drops or chatters; 0 keeps every non-degenerate "
+        "sample", unit="N", range="[0, 100]")
     solver: Literal["auto", "fast", "cvxpy", "daqp"] = param(
         "auto",
         "QP path: auto (fast for pyramid, cvxpy for cone), fast (batched active set, pyramid only), "
@@ -370,8 +411,8 @@ class WrenchConfig:
     gravity: bool = param(True, "include the pen's weight in w_obj (the paper omits it)")
     pivot: Literal["point", "sphere"] = param(
         "point",
-        "pose map: the pen axis passes through the fixed point axis_point_r (point, NOTES), or is tangent to "
-        "the internal-link sphere grown by the pen radius (sphere: the MuJoCo contact geometry)",
+        "pose map: the pen axis passes through the fixed point axis_point_r (point, docs/conventions.md), "
+        "or is tangent to the internal-link sphere grown by the pen radius (sphere: the MuJoCo contact geometry)",
     )
     pos_hz: float = param(15.0, "natural frequency of the tip-position feedback (0: off)", unit="Hz", range="[0, 200]")
     pos_zeta: float = param(1.0, "damping ratio of the tip-position feedback", range="[0, 10]")
@@ -381,7 +422,7 @@ class WrenchConfig:
 
 @block
 class SimHandConfig:
-    """Hand mode of the writing simulation (rich_ocp/sim_hand.py): contact model, finger joints, posture
+    """Hand mode of the writing simulation (rich_ocp/sim/hand_mode.py): contact model, finger joints, posture
     control, failure detection."""
 
     impratio: float = param(
@@ -435,7 +476,7 @@ class SimHandConfig:
 
 @block
 class SimConfig:
-    """Writing simulation in MuJoCo (object mode; rich_ocp/sim.py)."""
+    """Writing simulation in MuJoCo (rich_ocp/sim/: object and hand mode)."""
 
     control_hz: float = param(1000.0, "control rate of the per-step LP", unit="Hz", range="[50, 20000]")
     physics_dt: float = param(0.0005, "MuJoCo physics step; 1/control_hz must be a multiple of it", unit="s",
@@ -446,7 +487,14 @@ class SimConfig:
     variants: tuple[Literal["rich", "norich"], ...] = param(
         ("rich", "norich"), "controller variants of the default workflow targets", min_length=1, distinct=True
     )
-    lp: Literal["direct", "cvxpy"] = param("direct", "per-step LP path: direct DAQP, or the cvxpy reference")
+    lp: Literal["simplex", "direct", "cvxpy"] = param(
+        "simplex", "per-step LP solver: simplex (the exact simplex method of the compiled control step; its Python "
+        "mirror without a C compiler), direct (DAQP, stepping in Python), cvxpy (HiGHS through cvxpy, a reference)")
+    force_objective: Literal["margin", "margin_then_min_force"] = param(
+        "margin", "per-step LP: margin = the paper's LP (22), maximise the margin d; margin_then_min_force = then, "
+        "among the forces that keep d >= d* - min_force_eps |d*|, the least total normal force (a second LP)")
+    min_force_eps: float = param(0.05, "margin_then_min_force: the fraction of the optimal margin d* the second "
+                                 "LP may give up", range="[0, 1)")
     paper_x_hint: tuple[float, ...] = param(
         (0.0, 0.0, 1.0),
         "direction of the paper's x axis (projected onto the paper; must not be parallel to paper.normal); "
@@ -495,6 +543,9 @@ class SimConfig:
             raise ConfigError(
                 f"hand.contact_timeconst = {self.hand.contact_timeconst} must be at least 2 physics_dt"
             )
+        if self.force_objective != "margin" and self.lp != "simplex":
+            raise ConfigError(f"sim.force_objective = {self.force_objective} needs sim.lp = simplex (the second LP "
+                              f"is implemented in the compiled simplex only); got sim.lp = {self.lp}")
 
 
 def _path_blocks():
@@ -508,7 +559,8 @@ def _path_blocks():
         t = t.replace("typing.", "").replace(" ", "")
         table = {"float": float, "str": str, "int": int, "bool": bool,
                  "Optional[float]": float | None, "Optional[str]": str | None,
-                 "float|None": float | None, "str|None": str | None}
+                 "float|None": float | None, "str|None": str | None,
+                 "Optional[bool]": bool | None, "bool|None": bool | None}
         if t.startswith("tuple[float"):
             return tuple[float, ...]
         if name == "kind":
@@ -626,11 +678,92 @@ class OcpConfig:
                              "logged at INFO either way", range="[0, 12]")
 
 
+@block
+class RenderConfig:
+    """Offscreen MuJoCo renders (rich_ocp/render.py): the videos and Fig. 6's panels."""
+
+    fps: float = param(20.0, "video frame rate", unit="1/s", range="[1, 120]")
+    width: int = param(640, "video width (a multiple of 16 keeps H.264 happy)", unit="px", range="[64, 3840]")
+    height: int = param(480, "video height", unit="px", range="[64, 2160]")
+    shadows: bool = param(False, "shadows in the videos (slow in software rendering: about 3x the frame time)")
+    reflections: bool = param(False, "reflections in the videos (slow in software rendering)")
+    geom_slices: int = param(12, "slices of round geoms (capsules, spheres: the ink and the fingers); MuJoCo's "
+                             "default 28 costs about 2x", range="[4, 64]")
+    figure_shadows: bool = param(True, "shadows and reflections in Fig. 6's still panels (few frames: quality "
+                                 "over speed)")
+
+
+@block
+class DisturbanceConfig:
+    """The hypothesis under disturbance (rich_ocp/disturbance.py): external force pulses on the writing pen."""
+
+    path: str = param("triangle", "name of the paths: entry written while the pulses are applied")
+    modes: tuple[Literal["object", "hand"], ...] = param(("object", "hand"), "simulation modes", min_length=1,
+                                                         distinct=True)
+    directions: tuple[Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"],
+                      ...] = param(
+        ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"),
+        "pulse directions in the object frame at the registered pose: +-x_o (towards/away from the palm contact), "
+        "+-y_o, -+ the paper normal", min_length=1, distinct=True)
+    t_pulse_s: float = param(0.5, "plan time at which the pulse starts", unit="s", range="[0, 600]")
+    duration_s: float = param(0.02, "duration of the pulse", unit="s", range="(0, 10]")
+    point: Literal["tip", "com"] = param("tip", "where the pulse acts on the pen")
+    window_s: float = param(0.5, "simulated time after the pulse (recovery)", unit="s", range="(0, 60]")
+    max_N: float = param(10.0, "largest pulse tried (the search's upper end)", unit="N", range="(0, 1000]")
+    resolution_N: float = param(0.05, "bisection resolution of the largest survivable pulse", unit="N",
+                                range="(0, 100]")
+    recovery_mm: float = param(0.3, "tip error within which the pen counts as recovered", unit="mm",
+                               range="(0, 100]")
+
+
+@block
+class ClaimsConfig:
+    """The paper's claims tested one by one (rich_ocp/claims.py): the force decomposition and its sensitivity."""
+
+    path: str = param("triangle", "name of the paths: entry of the sensitivity runs")
+    modes: tuple[Literal["object", "hand"], ...] = param(("object",), "simulation modes of the sensitivity runs",
+                                                         min_length=1, distinct=True)
+    sensitivity: dict[str, tuple[Scalar, ...]] = param(
+        FrozenMap({"friction.c_max": (2.0, 5.0, 10.0), "paper.normal_force": (0.5, 2.0), "pen.mass": (0.02, 0.1),
+                   "writing.max_speed_mm_s": (20.0, 60.0)}),
+        "one-at-a-time sensitivity: dotted key -> values, each run with and without RICH (the other keys at "
+        "their configured values); keys of friction, paper, wrench, writing, sim, and pen.mass (the registered "
+        "pen's mass); a config file merges into this map: an empty list drops a key", distinct=True)
+    min_force_eps: tuple[float, ...] = param(
+        (0.05, 0.5), "every setting is also run with sim.force_objective margin_then_min_force at each of these "
+        "sim.min_force_eps (the second LP); empty: only the configured objective", distinct=True)
+    much_smaller_pct: float = param(25.0, "a force saving of at least this much counts as \"much smaller\"",
+                                    unit="%", range="(0, 100]")
+    max_plan_s: float | None = param(None, "cut the sensitivity runs' plan at this time (null: the whole path)",
+                                     unit="s", range="(0, 600]")
+
+
 WritingBlock, PathEntry = _path_blocks()
 DEFAULT_PATHS = (
     PathEntry(name="triangle", kind="triangle", side_mm=20.0),
     PathEntry(name="logo", kind="logo"),
 )
+
+
+@block
+class SweepConfig:
+    """Parameter sweep (rich_ocp/sweep.py, `snakemake sweep`): one grasp-quality job per grid point."""
+
+    grid: dict[str, tuple[Scalar, ...]] = param(
+        FrozenMap(),
+        "the sweep's axes: dotted config key -> list of values; the points are every combination "
+        "(the first key varies slowest), e.g. {friction.mu: [0.5, 1.0], pen.radius: [0.004, 0.005]}; "
+        "keys of the blocks that the workspace and grasp stages read (with simulate, also the simulate "
+        "stage's, paths excepted); empty: no sweep",
+        min_length=1,
+        distinct=True,
+    )
+    simulate: bool = param(
+        False, "also run one writing simulation of `path` in `mode` per point and controller variant (rich, norich)"
+    )
+    path: str = param("triangle", "the entry of paths: that the sweep's simulations write")
+    mode: Literal["object", "hand"] = param("object", "simulation mode of the sweep's simulations")
+    max_points: int = param(1000, "largest number of grid points accepted", range="[1, 100000]")
 
 
 @block
@@ -648,18 +781,25 @@ class Config:
     sim: SimConfig = sub(SimConfig)
     writing: WritingBlock = sub(WritingBlock)  # type: ignore[valid-type]
     ocp: OcpConfig = sub(OcpConfig)
+    render: RenderConfig = sub(RenderConfig)
+    disturbance: DisturbanceConfig = sub(DisturbanceConfig)
+    claims: ClaimsConfig = sub(ClaimsConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,
         "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "
-        "text (text, font, height_mm), svg (file, width_mm); all take duration_s or speed_mm_s",
+        "text (text, font, height_mm), svg (file, width_mm); all take duration_s or speed_mm_s, and fit "
+        "(true: scale down into the writing area)",
         min_length=1,
     )
+    sweep: SweepConfig = sub(SweepConfig)
 
     def check(self) -> None:
         names = [p.name for p in self.paths]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ConfigError(f"paths: duplicate path name(s) {', '.join(dup)}; names must be distinct")
+        # sweep.grid's keys and values are checked against the other blocks by
+        # rich_ocp.sweep.plan (the Snakefile and `rich-ocp sweep-summary` call it)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""
@@ -703,6 +843,16 @@ def _tuple_elem(tp: Any) -> Any | None:
     return None
 
 
+def _mapping_elem(tp: Any) -> Any | None:
+    """The value type `T` of a `dict[str, T]` field (None for other types)."""
+    if typing.get_origin(tp) is dict:
+        key, value = typing.get_args(tp)
+        if key is not str:
+            raise TypeError(f"config mappings must be dict[str, T], got {tp!r}")
+        return value
+    return None
+
+
 def _fields(cls: type) -> list[tuple[dataclasses.Field, Any, FieldInfo]]:
     hints = _hints(cls)
     return [(f, hints[f.name], _info(f)) for f in dataclasses.fields(cls)]
@@ -733,6 +883,8 @@ def _describe(tp: Any, info: FieldInfo) -> str:
         return "one of: " + ", ".join(str(c) for c in typing.get_args(tp))
     if info.choices is not None:
         return "one of: " + ", ".join(str(c) for c in info.choices)
+    if tp is Scalar:
+        return "a number, string or boolean"
     name = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", Path: "a path string"}.get(
         tp, str(tp)
     )
@@ -770,6 +922,10 @@ def _scalar(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
         if not isinstance(value, str) and not (tp is Path and isinstance(value, Path)):
             raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
         out = Path(value) if tp is Path else value
+    elif tp is Scalar:
+        if not isinstance(value, (bool, int, float, str)):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be {want}")
+        out = value
     else:
         raise TypeError(f"unsupported config type {tp!r} at {key}")
     if info.choices is not None and out not in info.choices:
@@ -785,6 +941,15 @@ def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
         raise ConfigError(f"{key} must not be empty (null); must be {_describe(tp, info)}")
     if _is_block(tp):
         return _build(tp, value, key)
+    if (velem := _mapping_elem(tp)) is not None:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type; must be a mapping of names to values")
+        out_map = {}
+        for k, v in value.items():
+            if not isinstance(k, str) or not k.strip():
+                raise ConfigError(f"{key}: key {_show(k)} must be a non-empty string")
+            out_map[k] = _value(velem, info, v, f"{key}[{k}]")
+        return FrozenMap(out_map)
     elem = _tuple_elem(tp)
     if elem is None:
         return _scalar(tp, info, value, key)
@@ -858,6 +1023,8 @@ def to_dict(obj: Any) -> Any:
             for f in dataclasses.fields(obj)
             if not isinstance(getattr(obj, f.name), _Undeclared)
         }
+    if isinstance(obj, Mapping):
+        return {k: to_dict(v) for k, v in obj.items()}
     if isinstance(obj, (tuple, list)):
         # items of lists of blocks (e.g. `paths`) leave out their unset optional keys
         return [
@@ -883,9 +1050,16 @@ def coerce_scalars(data: Any, cls: type = Config) -> Any:
         if _is_block(tp) and isinstance(value, Mapping):
             hints = _hints(tp)
             return {k: walk(hints[k], v) if k in hints else v for k, v in value.items()}
+        velem = _mapping_elem(tp)
+        if velem is not None and isinstance(value, Mapping):
+            return {k: walk(velem, v) for k, v in value.items()}
         elem = _tuple_elem(tp)
         if elem is not None and isinstance(value, list):
             return [walk(elem, v) for v in value]
+        if tp is Scalar and isinstance(value, str):
+            parsed = _number_from_str(value)
+            if isinstance(parsed, (int, float)) and not isinstance(parsed, bool):
+                return parsed
         if tp in (int, float, bool) and isinstance(value, str):
             parsed = _number_from_str(value)
             if isinstance(parsed, (int, float, bool)):
@@ -1043,6 +1217,8 @@ def restrict(cfg: Config, names: Sequence[str], stage: str) -> Config:
 # JSON schema
 # --------------------------------------------------------------------------------------
 def _scalar_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
+    if tp is Scalar:
+        return {"type": ["number", "string", "boolean"]}
     if typing.get_origin(tp) is Literal:
         s: dict[str, Any] = {"enum": list(typing.get_args(tp))}
         if info.choices is not None:
@@ -1065,6 +1241,8 @@ def _type_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
     tp, optional = _strip_optional(tp)
     if _is_block(tp):
         s = _block_schema(tp)
+    elif (velem := _mapping_elem(tp)) is not None:
+        s = {"type": "object", "additionalProperties": _type_schema(velem, info)}
     elif (elem := _tuple_elem(tp)) is not None:
         elem_info = dataclasses.replace(info, length=None, min_length=None, max_length=None, distinct=False, nonzero=False)
         s = {"type": "array", "items": _type_schema(elem, elem_info)}

@@ -1,6 +1,6 @@
 """Grasp-quality search (paper Sec. III-B, Fig. 5): samples, IK, collision filter, Q_g, optimum.
 
-Steps (world = palm frame, SI units; conventions of ``../shared/paper/NOTES.md``):
+Steps (world = palm frame, SI units; conventions of ``docs/conventions.md``):
 
 1. **Candidates per finger.** Around finger i's nominal contact ``(θ_i, s_i)`` of the
    registration (angle about ``z_o`` from ``x_o`` towards ``y_o``; axial offset from the
@@ -46,6 +46,7 @@ clearances, verdicts) and ``summary.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -58,7 +59,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from rich_ocp.errors import UserError
-from rich_ocp.hand import HandDescription, chain_frames_np, load_hand_description
+from rich_ocp.hand import HandDescription, chain_frames_np, hand_description
+from rich_ocp.registration import Registration
 
 log = logging.getLogger(__name__)
 
@@ -176,6 +178,8 @@ class GraspSettings:
     ik_starts: int = 16
     seed: int = 0
     block: int = 2048                        # samples per QP task (fixed: results do not depend on processes)
+    min_hold_margin: float = 0.0             # N, the per-step LP's margin needed at the start of writing
+    hold_wrench: tuple | None = None         # (6,) w_d of the pen held still on the paper (registered pose)
 
     def qp_path(self) -> str:
         if self.solver == "auto":
@@ -241,6 +245,7 @@ def settings(cfg) -> GraspSettings:
         solver=g.solver,
         ik_starts=g.ik_starts,
         seed=cfg.seed,
+        min_hold_margin=g.min_hold_margin_N,
     )
 
 
@@ -251,22 +256,16 @@ def centred_grid(centre: float, span: float, n: int) -> np.ndarray:
     return centre + span * (np.arange(n) / (n - 1) - 0.5)
 
 
-def _vec(reg: dict, key: str) -> np.ndarray:
-    if key not in reg:
-        raise GraspError(f"registration.json has no key '{key}'; rerun the workspace stage")
-    return np.asarray(reg[key], dtype=float)
-
-
-def candidates(reg: dict, s: GraspSettings) -> dict[str, np.ndarray]:
+def candidates(reg: Registration, s: GraspSettings) -> dict[str, np.ndarray]:
     """Per-finger candidate angles, axial offsets, contact points and fingertip centres.
 
     Returns ``theta`` (3, K), ``axial`` (3, K), ``i_theta``/``i_axial`` (K,), ``contacts``
     (3, K, 3) on the pen surface and ``centres`` (3, K, 3) of the fingertip spheres."""
-    c = _vec(reg, "workspace_center")
-    x, y, z = _vec(reg, "x_o"), _vec(reg, "y_o"), _vec(reg, "z_o")
-    r = float(reg["pen_radius"])
-    r_tip = float(reg["tip_radius"])
-    th0, s0 = _vec(reg, "nominal_theta"), _vec(reg, "nominal_axial")
+    c = reg.workspace_center
+    x, y, z = reg.x_o, reg.y_o, reg.z_o
+    r = float(reg.pen_radius)
+    r_tip = float(reg.tip_radius)
+    th0, s0 = reg.nominal_theta, reg.nominal_axial
     i_t, i_a = np.meshgrid(np.arange(s.n_theta), np.arange(s.n_axial), indexing="ij")
     i_t, i_a = i_t.ravel(), i_a.ravel()
     theta = np.stack([centred_grid(th0[i], s.span_theta, s.n_theta)[i_t] for i in range(3)])
@@ -343,7 +342,7 @@ def ik_starts(desc: HandDescription, finger: str, q_nominal: np.ndarray, M: int,
     return np.broadcast_to(s, (M, n_starts, 4)).copy()
 
 
-def solve_ik(desc: HandDescription, reg: dict, fingers: Sequence[str], centres: np.ndarray,
+def solve_ik(desc: HandDescription, reg: Registration, fingers: Sequence[str], centres: np.ndarray,
              q_nominal: np.ndarray, n_starts: int = 16, seed: int = 0) -> dict[str, np.ndarray]:
     """IK of every candidate fingertip centre, resolving the redundancy against the pen.
 
@@ -357,7 +356,7 @@ def solve_ik(desc: HandDescription, reg: dict, fingers: Sequence[str], centres: 
     Returns ``q`` (3, K, 4), ``residual`` (3, K) [m], ``start`` (3, K) index of the start used.
     """
     tip, back = pen_segment(reg)
-    r_pen = float(reg["pen_radius"])
+    r_pen = float(reg.pen_radius)
     n_f, K, _ = centres.shape
     Qout = np.empty((n_f, K, 4))
     res = np.empty((n_f, K))
@@ -381,17 +380,15 @@ def solve_ik(desc: HandDescription, reg: dict, fingers: Sequence[str], centres: 
 # --------------------------------------------------------------------------------------
 # Filter
 # --------------------------------------------------------------------------------------
-def pen_segment(reg: dict) -> tuple[np.ndarray, np.ndarray]:
-    tip = _vec(reg, "pen_tip")
-    back = _vec(reg, "pen_back") if "pen_back" in reg else tip + float(reg["pen_length"]) * _vec(reg, "z_o")
-    return tip, back
+def pen_segment(reg: Registration) -> tuple[np.ndarray, np.ndarray]:
+    return reg.pen_tip, reg.pen_back
 
 
-def filter_candidates(desc: HandDescription, reg: dict, fingers: Sequence[str], Q: np.ndarray,
+def filter_candidates(desc: HandDescription, reg: Registration, fingers: Sequence[str], Q: np.ndarray,
                       residual: np.ndarray, margin: float) -> dict[str, Any]:
     """Per-candidate reachability and link–pen clearance, per-pair finger clearances."""
     tip, back = pen_segment(reg)
-    r = float(reg["pen_radius"])
+    r = float(reg.pen_radius)
     prims = [finger_primitives(desc, f, Q[i]) for i, f in enumerate(fingers)]
     link_clear = np.stack([link_pen_clearance(p, tip, back, r) for p in prims])  # (3,K,4)
     reachable = residual < IK_TOL
@@ -473,17 +470,49 @@ def grasp_quality(contacts: np.ndarray, geo: dict[str, np.ndarray], s: GraspSett
     return _merge(parts)
 
 
-def pen_geometry(reg: dict) -> dict[str, np.ndarray]:
+def pen_geometry(reg: Registration) -> dict[str, np.ndarray]:
     return {
-        "p_o": _vec(reg, "pen_com"),
-        "p_e": _vec(reg, "pen_tip"),
-        "p_r": _vec(reg, "p_r"),
-        "z_o": _vec(reg, "z_o"),
-        "x_o": _vec(reg, "x_o"),
+        "p_o": reg.pen_com,
+        "p_e": reg.pen_tip,
+        "p_r": reg.p_r,
+        "z_o": reg.z_o,
+        "x_o": reg.x_o,
     }
 
 
-def _best(q_g: np.ndarray) -> int | None:
+def hold_wrench(reg: Registration, cfg) -> np.ndarray:
+    """``w_d`` (6,) of the pen held still on the paper at its registered pose: gravity and the
+    paper's normal force (eq. 17 at rest), the desired wrench the writing simulation's
+    controller starts from (:func:`rich_ocp.controller.desired_wrench`)."""
+    from rich_ocp.controller import desired_wrench
+
+    dw = desired_wrench(reg, cfg)
+    R, p_o = dw.pm.pose(reg.pen_tip)
+    z3 = np.zeros(3)
+    return np.asarray(dw(reg.pen_tip, z3, z3, True, p_o, R, z3, z3).w_d, float)
+
+
+def hold_margins(contacts: np.ndarray, geo: dict[str, np.ndarray], w_d: np.ndarray, mu: float, c_max: float,
+                 rich_on: bool) -> np.ndarray:
+    """The per-step LP's margin ``d`` (eq. 22) of each sample (N, 3, 3) for the holding wrench
+    ``w_d`` (reduced by RICH if ``rich_on``): how far inside the friction pyramids and force limits
+    the forces that hold the pen still can stay (NaN where the LP fails)."""
+    from rich_ocp.rich import ForceLP, reduced_wrench
+
+    lp = ForceLP(mu, c_max)
+    out = np.full(len(contacts), np.nan)
+    for i, C in enumerate(contacts):
+        w_t, _ = reduced_wrench(w_d, C, geo["p_o"], geo["p_e"], geo["p_r"], geo["x_o"], rich=rich_on)
+        try:
+            out[i] = lp.solve(C, geo["p_o"], geo["p_o"], geo["z_o"], w_t).d
+        except ValueError:
+            pass
+    return out
+
+
+def _best(q_g: np.ndarray, ok: np.ndarray | None = None) -> int | None:
+    if ok is not None:
+        q_g = np.where(ok, q_g, np.nan)
     if q_g.size == 0 or not np.any(np.isfinite(q_g)):
         return None
     return int(np.nanargmax(q_g))  # first maximum: lowest sample_id among ties
@@ -492,21 +521,21 @@ def _best(q_g: np.ndarray) -> int | None:
 # --------------------------------------------------------------------------------------
 # The stage as data
 # --------------------------------------------------------------------------------------
-def compute(desc: HandDescription, reg: dict, s: GraspSettings, progress_factory=None) -> dict[str, Any]:
+def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress_factory=None) -> dict[str, Any]:
     """The whole stage without I/O. Returns candidates, filter data, counts, the evaluated
     samples' table data, both quality results and the optima.
 
     ``progress_factory(total, desc)`` -> a progress object with ``update(n)``/``close()``
     (e.g. :class:`rich_ocp.progress.Progress`), or None."""
     s.validate()
-    fingers = list(reg["fingers"])
+    fingers = list(reg.fingers)
     if len(fingers) != 3:
         raise GraspError(f"registration.json lists {len(fingers)} fingers; the grasp stage needs 3")
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     cand = candidates(reg, s)
     K = cand["contacts"].shape[1]
-    q_nom = _vec(reg, "nominal_q")
+    q_nom = reg.nominal_q
     timing["candidates"] = time.perf_counter() - t0
 
     t = time.perf_counter()
@@ -549,6 +578,21 @@ def compute(desc: HandDescription, reg: dict, s: GraspSettings, progress_factory
         counts[f"degenerate{suffix}"] = int(np.count_nonzero(res["n_achievable"] < N_WRENCH))
         counts[f"solver_failures{suffix}"] = int(np.count_nonzero(res["status"] == 2))
         counts[f"infeasible_wrenches{suffix}"] = int(np.count_nonzero(res["status"] == 1))
+    # holdability: the margin the writing controller's LP keeps when it holds the pen still,
+    # for the non-degenerate samples (those the optimum can be chosen from)
+    t = time.perf_counter()
+    holdable = {}
+    for name, res in results.items():
+        suffix = "" if name == "rich" else "_norich"
+        m = np.full(ids.size, np.nan)
+        nd = np.isfinite(res["q_g"])
+        if s.hold_wrench is not None and nd.any():
+            m[nd] = hold_margins(contacts[nd], geo, np.asarray(s.hold_wrench, float), s.mu, s.c_max, name == "rich")
+        res["hold_margin"] = m
+        holdable[name] = nd & (m >= s.min_hold_margin) if s.hold_wrench is not None else nd
+        counts[f"low_margin{suffix}"] = int(np.count_nonzero(nd & ~holdable[name]))
+        counts[f"holdable{suffix}"] = int(np.count_nonzero(holdable[name]))
+    timing["hold_margin"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t0
     return {
         "fingers": fingers,
@@ -563,7 +607,8 @@ def compute(desc: HandDescription, reg: dict, s: GraspSettings, progress_factory
         "index": idx,
         "contacts": contacts,
         "results": results,
-        "best": {name: _best(res["q_g"]) for name, res in results.items()},
+        "best": {name: _best(res["q_g"], holdable[name]) for name, res in results.items()},
+        "holdable": holdable,
         "geometry": geo,
         "timing": timing,
         "settings": s,
@@ -610,6 +655,7 @@ def optimum_record(res: dict[str, Any], name: str) -> dict[str, Any] | None:
         "passes_filter": bool(res["classes"][res["sample_id"][row]] == 3),
         "fingers": fingers,
         "q_g": float(q["q_g"][row]),
+        "hold_margin": float(q["hold_margin"][row]),
         "mean_force": float(q["mean_force"][row]),
         "n_achievable": int(q["n_achievable"][row]),
         "R": _nan_to_none(q["R"][row]),
@@ -645,6 +691,8 @@ def samples_table(res: dict[str, Any]):
         cols[f"mean_force{suffix}"] = q["mean_force"]
         cols[f"n_achievable{suffix}"] = q["n_achievable"].astype(np.int64)
         cols[f"q_g{suffix}"] = q["q_g"]
+        cols[f"hold_margin{suffix}"] = q["hold_margin"]
+        cols[f"holdable{suffix}"] = res["holdable"][name].astype(np.int8)
     return pd.DataFrame(cols)
 
 
@@ -743,6 +791,8 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
             "ik_tol": IK_TOL,
             "qp_path": s.qp_path(),
             "processes": s.processes,
+            "min_hold_margin_N": s.min_hold_margin,
+            "hold_wrench": list(s.hold_wrench) if s.hold_wrench is not None else None,
         },
         "fingers": names,
         "optimal": opt,
@@ -756,23 +806,22 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
 def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> dict[str, Any]:
     """Run the grasp stage for a validated config; write ``samples.csv`` and ``summary.json``
     into ``out_dir`` (the CLI passes a temporary directory that it publishes atomically)."""
-    from rich_ocp.io import read_json, write_json
+    from rich_ocp.io import write_json
     from rich_ocp.progress import Progress
+    from rich_ocp.registration import Registration
 
     reg_path = Path(workspace_dir) / "registration.json"
-    if not reg_path.exists():
-        raise GraspError(f"{reg_path} not found; run the workspace stage first (rich-ocp workspace --out {workspace_dir})")
-    reg = read_json(reg_path)
-    desc = load_hand_description(cfg.hand.description)
-    fingers = list(reg.get("fingers", []))
+    reg = Registration.load(reg_path)
+    desc = hand_description(cfg)
+    fingers = list(reg.fingers)
     if fingers != list(cfg.hand.writing_fingers):
         raise GraspError(
             f"hand.writing_fingers = {list(cfg.hand.writing_fingers)} differs from the registration's "
             f"fingers {fingers} in {reg_path}; rerun the workspace stage with the same config"
         )
-    if abs(float(reg["pen_radius"]) - cfg.pen.radius) > 1e-12:
-        raise GraspError(f"pen.radius = {cfg.pen.radius} differs from {reg_path} ({reg['pen_radius']}); rerun the workspace stage")
-    s = settings(cfg)
+    if abs(float(reg.pen_radius) - cfg.pen.radius) > 1e-12:
+        raise GraspError(f"pen.radius = {cfg.pen.radius} differs from {reg_path} ({reg.pen_radius}); rerun the workspace stage")
+    s = dataclasses.replace(settings(cfg), hold_wrench=tuple(float(v) for v in hold_wrench(reg, cfg)))
     res = compute(desc, reg, s, progress_factory=lambda n, d: Progress(n, d))
     t = time.perf_counter()
     out_dir = Path(out_dir)

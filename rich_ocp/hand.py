@@ -29,6 +29,8 @@ is the force the fingertip applies to the pen.
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -264,6 +266,16 @@ def parse_hand_description(data: dict, source: str = "") -> HandDescription:
         fingers=tuple(fingers),
         source=source,
     )
+
+
+def hand_description(cfg) -> HandDescription:
+    """The hand description of the config: ``hand.description``'s YAML, with its internal
+    finger replaced by ``hand.internal_finger`` when that is set."""
+    desc = load_hand_description(cfg.hand.description)
+    finger = getattr(cfg.hand, "internal_finger", None)
+    if finger is not None and finger != desc.internal_finger:
+        desc = dataclasses.replace(desc, internal_finger=str(finger))
+    return desc
 
 
 def load_hand_description(path: str | Path) -> HandDescription:
@@ -760,19 +772,19 @@ def paper_surface_origin(tip, axis, normal, tip_sphere_radius: float = PenPlacem
     return np.asarray(tip, float) - tip_sphere_radius * (1.0 - float(z @ n)) * n
 
 
-def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) -> SceneOptions:
+def scene_options_from_registration(reg, gravity_mag: float = 9.81, **kw) -> SceneOptions:
     """Scene with the pen at its registered pose (tip on the paper) and the paper through the
     registered tip; gravity points along -paper_normal. Extra keywords go to SceneOptions."""
-    n = np.asarray(reg.get("paper_normal", -np.asarray(reg["pen_axis"])), float)
+    n = np.asarray(reg.paper_normal, float)
     n = n / np.linalg.norm(n)
     return SceneOptions(
         gravity=tuple(-gravity_mag * n),
         pen=PenPlacement(
-            tip=tuple(reg["pen_tip"]), axis=tuple(reg["pen_axis"]), radius=float(reg["pen_radius"]),
-            length=float(reg["pen_length"]), mass=float(reg["pen_mass"]),
+            tip=tuple(reg.pen_tip), axis=tuple(reg.pen_axis), radius=float(reg.pen_radius),
+            length=float(reg.pen_length), mass=float(reg.pen_mass),
         ),
         paper=PaperPlacement(
-            origin=tuple(paper_surface_origin(reg.get("paper_origin", reg["pen_tip"]), reg["pen_axis"], n)),
+            origin=tuple(paper_surface_origin(reg.paper_origin, reg.pen_axis, n)),
             normal=tuple(n),
         ),
         **kw,
@@ -782,9 +794,10 @@ def scene_options_from_registration(reg: dict, gravity_mag: float = 9.81, **kw) 
 def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict:
     """Write ``hand.xml`` (the hand alone) and, given the workspace stage's registration,
     ``scene.xml`` (hand + registered pen + paper), both built with MjSpec."""
-    from rich_ocp.io import atomic_outputs, read_json
+    from rich_ocp.io import atomic_outputs
+    from rich_ocp.registration import Registration
 
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     out = {}
     with atomic_outputs(out_dir) as tmp:
         spec = build_spec(desc)
@@ -792,7 +805,7 @@ def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict
         (tmp / "hand.xml").write_text(spec.to_xml())
         out["hand_xml"] = str(Path(out_dir) / "hand.xml")
         if workspace_dir is not None:
-            reg = read_json(Path(workspace_dir) / "registration.json")
+            reg = Registration.load(Path(workspace_dir) / "registration.json")
             sspec = build_spec(desc, scene_options_from_registration(reg, cfg.paper.gravity))
             sspec.compile()
             (tmp / "scene.xml").write_text(sspec.to_xml())

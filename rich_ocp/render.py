@@ -1,14 +1,13 @@
 """Offscreen MuJoCo renders of a writing run: Fig. 6 stills and one mp4 per run (``MUJOCO_GL=egl``).
 
 Input: a run's recorded poses ``<mode>_<variant>_frames.npz`` (``t`` [s] plan time, ``qpos``
-(K, nq) at ~50 Hz, written by ``rich_ocp.sim.run`` beside the CSV) and its per-step CSV (the
+(K, nq) at ~50 Hz, written by ``rich-ocp simulate`` beside the CSV) and its per-step CSV (the
 actual tip ``tip_x..z`` at the control rate, for the ink).
 
-* **Model**: the run's own scene, so that ``qpos`` fits it: object mode
-  :func:`rich_ocp.sim.build_object_scene`, hand mode :class:`rich_ocp.sim_hand.HandScene`.
-  Object mode frames hold the fingers at the IK posture that follows the pen
-  (``sim.object_torques: ik``, the sim's own tracker), so the fingers are drawn posed by IK;
-  they do not touch anything in that mode.
+* **Model**: the run's own scene (:func:`rich_ocp.sim.scene.build_scene`), so that ``qpos``
+  fits it. With ``sim.object_hand: true`` object mode frames hold the fingers at the IK
+  posture that follows the pen (the sim's own tracker), so the fingers are drawn posed by IK;
+  they do not touch anything in that mode (by default object mode's scene has no fingers).
 * **Ink** (:func:`ink_trace`): the pen-tip positions of the CSV rows whose tip is within
   ``touch_mm`` of the paper plane (the top face of the ``paper`` box geom, i.e. where the tip
   actually touches), projected onto that plane, lifted ``lift_mm`` above it and thinned to
@@ -23,6 +22,11 @@ actual tip ``tip_x..z`` at the control rate, for the ink).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich_ocp.registration import Registration
 
 import math
 from dataclasses import dataclass
@@ -72,21 +76,21 @@ class Camera:
         return cam
 
 
-def writing_camera(reg: dict, *, normal_w: float = 1.0, lateral_w: float = 0.9, up_w: float = 0.35,
+def writing_camera(reg: Registration, *, normal_w: float = 1.0, lateral_w: float = 0.9, up_w: float = 0.35,
                    distance: float = 0.25, lookat=None) -> Camera:
     """Camera on the pen's side of the paper (see the module docstring).
 
     The lateral axis ``l`` is the pen axis projected onto the paper plane, turned by 90° about
     ``n`` (so the pen is seen from its side, not end-on); ``up`` is world ``z``."""
-    n = np.asarray(reg["paper_normal"], float)
+    n = np.asarray(reg.paper_normal, float)
     n = n / np.linalg.norm(n)
-    z = np.asarray(reg["pen_axis"], float)
+    z = np.asarray(reg.pen_axis, float)
     zp = z - (z @ n) * n
     lat = np.cross(n, zp / np.linalg.norm(zp))
     up = np.array([0.0, 0.0, 1.0])
     horiz = normal_w * n + lateral_w * lat
     d = horiz / np.linalg.norm(horiz) + up_w * up
-    target = np.asarray(reg["pen_tip"], float) if lookat is None else np.asarray(lookat, float)
+    target = np.asarray(reg.pen_tip, float) if lookat is None else np.asarray(lookat, float)
     return Camera.looking_from(target, d, distance)
 
 
@@ -154,19 +158,13 @@ def ink_trace(t, tips, plane_point, normal, *, touch_mm: float = 0.3, lift_mm: f
     return InkTrace(np.array(ts), np.array(ps), np.array(ss))
 
 
-def scene_model(mode: str, desc, reg: dict, cfg):
+def scene_model(mode: str, desc, reg: Registration, cfg):
     """The MuJoCo model of the run's scene (object or hand mode), whose qpos the frames hold."""
-    if mode == "object":
-        from rich_ocp.sim import build_object_scene
+    if mode not in ("object", "hand"):
+        raise ValueError(f"render: mode {mode!r} is not one of ['object', 'hand']")
+    from rich_ocp.sim.scene import build_scene
 
-        return build_object_scene(desc, reg, cfg).model
-    if mode == "hand":
-        from rich_ocp import sim_hand
-
-        n = np.asarray(reg["paper_normal"], float)
-        g = -float(cfg.paper.gravity) * n / np.linalg.norm(n)
-        return sim_hand.HandScene(desc, reg, g, float(cfg.friction.mu), sim_hand.config_from(cfg)).model
-    raise ValueError(f"render: mode {mode!r} is not one of ['object', 'hand']")
+    return build_scene(desc, reg, cfg, mode).model
 
 
 def project(model, data, camera: Camera, points, width: int, height: int) -> np.ndarray:
@@ -190,16 +188,25 @@ class Renderer:
     """Offscreen renderer of one scene with the ink overlay (a context manager)."""
 
     def __init__(self, model, width: int = 640, height: int = 480, ink_radius: float = 0.0004,
-                 max_geom: int = 20000):
+                 max_geom: int = 20000, *, shadows: bool = True, reflections: bool = True,
+                 geom_slices: int | None = None):
+        """``shadows``/``reflections`` off and fewer ``geom_slices`` (tessellation of round
+        geoms) make software (EGL/llvmpipe) rendering several times faster: the config's
+        ``render`` block sets them for the videos."""
         import mujoco
 
         self.mj = mujoco
         self.model = model
+        if geom_slices is not None:
+            model.vis.quality.numslices = int(geom_slices)
+            model.vis.quality.numstacks = max(2, int(geom_slices) // 2)
         model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
         model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
         self.width, self.height = width, height
         self.data = mujoco.MjData(model)
         self.r = mujoco.Renderer(model, height, width, max_geom=max_geom)
+        self.r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)
+        self.r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = bool(reflections)
         self.ink_radius = ink_radius
         self.opt = mujoco.MjvOption()
 

@@ -8,9 +8,10 @@ Steps (all in the world = palm frame, SI units):
 2. **Voxel tessellation**: cubic cells of edge ``workspace.cell_mm`` aligned with the world
    origin; the *common workspace* is the set of cells that hold at least one sample of every
    writing finger; its *centre* is the centroid of those cells' centres.
-3. **Pen registration** (NOTES.md): the internal link is a sphere (radius ``R``) on the palm,
-   centred at the internal finger's base joint ``k``. The pen axis passes through the
-   workspace centre ``c`` and touches that sphere tangentially, i.e. it passes through
+3. **Pen registration** (``docs/conventions.md``, "Pen registration"): the internal link is
+   a sphere (radius ``R``) on the palm, centred at the internal finger's base joint ``k``.
+   The pen axis passes through the workspace centre ``c`` and touches that sphere
+   tangentially, i.e. it passes through
    ``p_r + r n_r`` where ``p_r = k + R n_r`` lies on the sphere and ``n_r`` (its outward
    normal) is perpendicular to the axis; so ``p_r`` lies exactly on the pen surface. Of the
    circle of such tangent lines, the one whose ``n_r`` is closest to
@@ -32,6 +33,7 @@ centres, and per-finger sample counts), ``registration.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 import time
@@ -46,8 +48,10 @@ from rich_ocp.hand import (
     HandDescription,
     fk_tip_batch,
     ik_tip,
-    load_hand_description,
+    hand_description,
 )
+from rich_ocp.io import to_jsonable
+from rich_ocp.registration import Registration
 
 log = logging.getLogger(__name__)
 
@@ -326,8 +330,9 @@ def compute(
     reg["paper_normal"] = paper_plane_normal(reg, paper_normal, paper_tilt)
     reg["paper_origin"] = reg["pen_tip"]
     reg["paper_tilt_deg"] = float(np.rad2deg(np.arccos(np.clip(reg["paper_normal"] @ reg["z_o"], -1, 1))))
-    timing = {"sampling_s": t1 - t1 + (t1 - t0), "voxels_s": t2 - t1, "registration_s": t3 - t2}
-    return {"samples": samples, "cells": centres, "cell_counts": counts, "registration": reg, "timing": timing}
+    reg["timing_s"] = {"sampling_s": t1 - t0, "voxels_s": t2 - t1, "registration_s": t3 - t2}
+    return {"samples": samples, "cells": centres, "cell_counts": counts,
+            "registration": Registration.from_dict(to_jsonable(reg)), "timing": reg["timing_s"]}
 
 
 def samples_frame(samples: dict[str, tuple[np.ndarray, np.ndarray]]):
@@ -346,9 +351,9 @@ def run(cfg, out_dir: Path) -> dict:
     """Run the workspace stage for a validated :class:`rich_ocp.config.Config`; write outputs."""
     import pandas as pd
 
-    from rich_ocp.io import atomic_outputs, write_json
+    from rich_ocp.io import atomic_outputs
 
-    desc = load_hand_description(cfg.hand.description)
+    desc = hand_description(cfg)
     pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
     t0 = time.perf_counter()
     res = compute(
@@ -361,17 +366,16 @@ def run(cfg, out_dir: Path) -> dict:
         paper_normal=cfg.paper.normal,
         paper_tilt=np.deg2rad(cfg.paper.tilt_deg),
     )
-    reg = res["registration"]
-    reg["timing_s"] = dict(res["timing"], total_s=time.perf_counter() - t0)
+    reg = dataclasses.replace(res["registration"], timing_s=dict(res["timing"], total_s=time.perf_counter() - t0))
     cells = pd.DataFrame(res["cells"], columns=["x", "y", "z"])
-    for i, f in enumerate(reg["fingers"]):
+    for i, f in enumerate(reg.fingers):
         cells[f"n_{f}"] = res["cell_counts"][:, i]
     with atomic_outputs(out_dir) as tmp:
         samples_frame(res["samples"]).to_csv(tmp / "samples.csv", index=False, float_format="%.9g")
         cells.to_csv(tmp / "common_cells.csv", index=False, float_format="%.9g")
-        write_json(tmp / "registration.json", reg)
+        reg.write(tmp / "registration.json")
     log.info(
         "workspace: %d samples, %d common cells, centre %s mm, %.2f s",
-        reg["n_samples_total"], reg["n_common_cells"], np.round(reg["workspace_center"] * 1000, 1), reg["timing_s"]["total_s"],
+        reg.n_samples_total, reg.n_common_cells, np.round(reg.workspace_center * 1000, 1), reg.timing_s["total_s"],
     )
-    return reg
+    return reg.to_dict()

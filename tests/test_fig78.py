@@ -18,8 +18,10 @@ import pandas as pd
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import sim
+from rich_ocp.sim import stage
+from rich_ocp.sim.inputs import paper_frame
 from rich_ocp.figures import writing
+from rich_ocp.registration import Registration
 
 REF = Path(__file__).parent / "reference"
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
@@ -43,6 +45,8 @@ TOL = {
     "f1_rich": 5e-3, "f2_rich": 5e-3, "f3_rich": 5e-3,
     "xi_pred": 2e-3,                # xi* ~ 0.01-0.1 N: 2 mN
     "xi_meas": 2e-2,                # the measured contact force is noisy (solver, 0.5 ms steps): 20 mN
+    # ||G_f^# w~|| ~ 2-3 N, a function of the row's geometry and w_d (feedback of ~um errors): 5 mN
+    "manip_norich": 5e-3, "manip_rich": 5e-3,
 }
 FLAG_MISMATCH = 0.01   # rich_active may differ on <= 1 % of steps: where x_o.F_d crosses zero
 
@@ -60,7 +64,7 @@ def setup(tmp_path_factory):
         d = root / "sim" / path
         d.mkdir(parents=True)
         for v in ("rich", "norich"):
-            s = sim.run(cfg, d, path=path, mode="object", variant=v, registration=reg_p)
+            s = stage.run(cfg, d, path=path, mode="object", variant=v, registration=reg_p)
             assert s["status"] == "ok", s
         dirs[path] = d
     return cfg, root, dirs
@@ -82,7 +86,8 @@ def _compare(got: pd.DataFrame, name: str):
             assert (a != b).mean() <= FLAG_MISMATCH, f"{name}.rich_active differs on {(a != b).mean():.1%}"
             continue
         err = np.abs(a[ok] - b[ok])
-        if c in ("f1_rich", "f2_rich", "f3_rich", "f1_norich", "f2_norich", "f3_norich", "xi_pred", "xi_meas"):
+        if c in ("f1_rich", "f2_rich", "f3_rich", "f1_norich", "f2_norich", "f3_norich", "xi_pred", "xi_meas",
+                 "manip_rich"):
             # the LP may switch vertex at a RICH on/off edge: allow those few steps
             bad = err > tol
             assert bad.mean() <= FLAG_MISMATCH, f"{name}.{c}: {bad.sum()} steps beyond {tol} (max {err.max():.3g})"
@@ -93,8 +98,8 @@ def _compare(got: pd.DataFrame, name: str):
 @pytest.mark.parametrize("fig,path", [("fig7", "triangle"), ("fig8", "logo")])
 def test_figure_data_matches_reference(setup, fig, path):
     cfg, root, dirs = setup
-    reg = pd.read_json(root / "registration.json", typ="series").to_dict()
-    data = writing.figure_data(dirs[path], sim.paper_frame(reg, cfg), ("object",))
+    reg = Registration.load(root / "registration.json")
+    data = writing.figure_data(dirs[path], paper_frame(reg, cfg), ("object",))
     _compare(data, fig)
 
 
@@ -105,7 +110,7 @@ def test_figure_files_and_invariants(setup, tmp_path, fig, path):
     res = mod.make(dirs[path], root, tmp_path, cfg, ("object",))
     for ext in ("png", "pdf", "csv"):
         assert (tmp_path / f"{fig}.{ext}").stat().st_size > 1000
-    data = pd.read_csv(tmp_path / f"{fig}.csv")
+    data = pd.read_csv(tmp_path / f"{fig}.csv", comment="#")
     st = res["stats"]["object"]
     # the drawn path is the ink: only where the pen is down, and it follows the desired path
     ink = np.isfinite(data["drawn_x_mm"].to_numpy())
@@ -126,16 +131,16 @@ def test_render_shows_ink_at_projected_tips(setup, tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
     from rich_ocp import render as R
     from rich_ocp.figures import fig6
-    from rich_ocp.hand import load_hand_description
+    from rich_ocp.hand import hand_description
 
     cfg, root, dirs = setup
-    reg = pd.read_json(root / "registration.json", typ="series").to_dict()
-    desc = load_hand_description(cfg.hand.description)
+    reg = Registration.load(root / "registration.json")
+    desc = hand_description(cfg)
     ft, fq, df = fig6.load_frames(dirs["triangle"], "object", "rich")
     model = R.scene_model("object", desc, reg, cfg)
     pp, n = R.paper_plane(model)
     ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                      touch_plane=reg["paper_origin"])
+                      touch_plane=reg.paper_origin)
     assert len(ink.t) > 20
     # the ink lies just above the paper's top face
     assert np.allclose((ink.xyz - pp) @ n, 0.15e-3, atol=1e-9)

@@ -29,11 +29,12 @@ def cfg():
 
 @pytest.fixture(scope="module")
 def solved(cfg, quick_reg):
-    from rich_ocp import ocp, sim
+    from rich_ocp import ocp
+    from rich_ocp.sim.inputs import initial_grasp, make_plan
 
-    plan = sim.make_plan(cfg, quick_reg, "triangle")
-    contacts, q0 = sim.initial_contacts(quick_reg, None)
-    pb = ocp.build_problem(cfg, quick_reg, plan, contacts, q0)
+    plan = make_plan(cfg, quick_reg, "triangle")
+    g = initial_grasp(quick_reg, None)
+    pb = ocp.build_problem(cfg, quick_reg, plan, g.contacts, g.q)
     nlp = ocp.transcribe(pb)
     res = ocp.solve(nlp)
     return res, ocp.verify(res)
@@ -63,10 +64,10 @@ def test_pen_newton_euler_at_knots(solved, cfg, quick_reg):
     res, _ = solved
     pb = res.nlp.pb
     pm = W.PoseMap(W.PenModel.from_registration(quick_reg), W.Pivot.from_registration(quick_reg, "point"))
-    n = np.asarray(quick_reg["paper_normal"], float)
+    n = np.array(quick_reg.paper_normal, float)
     n /= np.linalg.norm(n)
     g = -cfg.paper.gravity * n
-    p_r = np.asarray(quick_reg["p_r"], float)
+    p_r = np.array(quick_reg.p_r, float)
     Ib = np.asarray(pm.pen.inertia)
     worst = 0.0
     for k in range(res.nlp.N):
@@ -130,7 +131,7 @@ def test_rnea_bias_and_contact_jacobian_match_hand_kinematics(solved, quick_reg)
     res, _ = solved
     pb = res.nlp.pb
     rng = np.random.default_rng(0)
-    p = np.asarray(quick_reg["pen_tip"], float)
+    p = np.array(quick_reg.pen_tip, float)
     _, _, C, *_ = pb.f_geom(p, np.zeros(3), np.zeros(3), 0.0, 0.0)
     C = np.asarray(C)
     for _ in range(3):
@@ -294,7 +295,7 @@ def test_fig_ocp_data_matches_reference(solved, replayed, cfg, quick_reg_file, t
     assert out["series"] == ["desired", "ocp", "ocp_replay"], out
     for ext in ("png", "pdf"):
         assert (tmp_path / f"fig_ocp.{ext}").stat().st_size > 1000
-    got = pd.read_csv(tmp_path / "fig_ocp.csv", dtype={"finger": str}, keep_default_na=False,
+    got = pd.read_csv(tmp_path / "fig_ocp.csv", comment="#", dtype={"finger": str}, keep_default_na=False,
                       na_values=[""])
     ref_p = REF / "fig_ocp.csv"
     if UPDATE:

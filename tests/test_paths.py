@@ -470,3 +470,69 @@ def test_plot_plan_and_pngs(tmp_path):
         fig.savefig(out, dpi=60)
         plt.close(fig)
         assert out.stat().st_size > 1000
+
+
+# --------------------------------------------------------------------------------------
+# fit: true (issue 11)
+# --------------------------------------------------------------------------------------
+GRAM = dict(name="gram", kind="text", text="gram", font="cursive", height_mm=12.0)
+
+
+def test_too_wide_text_is_rejected_and_names_fit():
+    with pytest.raises(PathError) as e:
+        plan(parse_path_spec(GRAM), W, PAPER, DT)
+    one_line_error(e, "'gram'", "leaves the writing area", "4.78 mm in x", "fit: true")
+
+
+def test_fit_scales_uniformly_into_the_area(caplog):
+    """fit: true gives the same plan as the text written at the scaled height (the scaling is
+    uniform about the paper origin), fits the area, and logs the factor."""
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="rich_ocp.paths"):
+        fitted = plan(parse_path_spec({**GRAM, "fit": True}), W, PAPER, DT)
+    msgs = [r.getMessage() for r in caplog.records if "to fit the writing area" in r.getMessage()]
+    assert len(msgs) == 1 and "'gram'" in msgs[0], msgs
+    factor = float(msgs[0].split("scaled by ")[1].split()[0])
+    # the unfitted extent is 15 + 4.78 mm in x: the factor brings it to the 15 mm half-width
+    assert factor == pytest.approx(15.0 / 19.78, rel=2e-3)
+    pen = fitted.pen_down
+    assert np.abs(fitted.paper_xy[pen, 0]).max() <= W.area_mm[0] + 1e-3
+    by_height = plan(parse_path_spec({**GRAM, "height_mm": 12.0 * factor}), W, PAPER, DT)
+    assert len(by_height.t) == len(fitted.t)
+    np.testing.assert_allclose(fitted.paper_xy, by_height.paper_xy, atol=2e-3)   # mm; factor printed to 4 digits
+
+
+def test_fit_leaves_a_fitting_path_alone(caplog):
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="rich_ocp.paths"):
+        a = plan(parse_path_spec({"name": "tri", "kind": "triangle", "fit": True}), W, PAPER, DT)
+    b = plan(parse_path_spec({"name": "tri", "kind": "triangle"}), W, PAPER, DT)
+    assert not [r for r in caplog.records if "to fit" in r.getMessage()]
+    np.testing.assert_array_equal(a.pos, b.pos)
+
+
+def test_fit_must_be_a_boolean():
+    with pytest.raises(PathError) as e:
+        parse_path_spec({**GRAM, "fit": "yes"})
+    one_line_error(e, "'gram'", "fit must be true or false")
+
+
+def test_example_house_svg_in_the_repository():
+    """examples/house.svg (in the repository, unlike the shared icons): size, aspect and
+    orientation. Its drawing spans x 20..80 and y 6..90 user units; 20 mm wide -> 1/3 mm per
+    unit, centred; the window <circle cx=50 cy=45 r=7/> lands at (0, +1) mm (a mirrored
+    reading would put it at (0, -1)) with radius 7/3 mm."""
+    root = Path(__file__).resolve().parent.parent
+    strokes = strokes_for(parse_path_spec({"name": "house", "kind": "svg", "file": "examples/house.svg",
+                                           "width_mm": 20}), root)
+    assert len(strokes) == 4
+    pts = np.vstack(strokes)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    assert hi[0] - lo[0] == pytest.approx(20.0, abs=1e-9)
+    assert hi[1] - lo[1] == pytest.approx(84.0 / 3.0, abs=0.02)
+    circle = min((s for s in strokes if np.allclose(s[0], s[-1], atol=1e-6) and len(s) > 20),
+                 key=lambda s: np.ptp(s[:, 0]))
+    np.testing.assert_allclose(circle.mean(axis=0), [0.0, 1.0], atol=0.03)
+    np.testing.assert_allclose(np.linalg.norm(circle - [0.0, 1.0], axis=1), 7.0 / 3.0, atol=0.02)

@@ -26,7 +26,7 @@ LABELS = {"triangle": "(a) Drawing a simple triangle", "logo": "(b) Drawing the 
 def overview_camera(reg):
     from rich_ocp.render import writing_camera
 
-    mid = 0.5 * (np.asarray(reg["pen_tip"], float) + np.asarray(reg["p_r"], float))
+    mid = 0.5 * (np.asarray(reg.pen_tip, float) + np.asarray(reg.p_r, float))
     return writing_camera(reg, lookat=mid, **OVERVIEW)
 
 
@@ -69,15 +69,12 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     import pandas as pd
 
     from rich_ocp import render as R
-    from rich_ocp.hand import load_hand_description
-    from rich_ocp.io import read_json
-    from rich_ocp.sim import paper_frame
+    from rich_ocp.hand import hand_description
+    from rich_ocp.registration import Registration
+    from rich_ocp.sim.inputs import paper_frame
 
-    reg_p = Path(workspace_dir) / "registration.json"
-    if not reg_p.exists():
-        raise UserError(f"{reg_p} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(reg_p)
-    desc = load_hand_description(Path(cfg.hand.description))
+    reg = Registration.load(Path(workspace_dir) / "registration.json")
+    desc = hand_description(cfg)
     frame = paper_frame(reg, cfg)
     names: Sequence[str] = list(sim_dirs)
     fig, axes = plt.subplots(2, len(names), figsize=(6.2 * len(names), 9.6), squeeze=False)
@@ -87,8 +84,9 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
         model = R.scene_model(mode, desc, reg, cfg)
         pp, n = R.paper_plane(model)
         ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                          touch_plane=reg["paper_origin"])
-        with R.Renderer(model, *PANEL) as r:
+                          touch_plane=reg.paper_origin)
+        with R.Renderer(model, *PANEL, shadows=cfg.render.figure_shadows,
+                        reflections=cfg.render.figure_shadows) as r:
             img_o = r.render(fq[-1], overview_camera(reg), ink)
             translucent(model)
             img_c = r.render(fq[-1], closeup_camera(reg), ink)
@@ -117,24 +115,23 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     return {"figure": "fig6", "mode": mode, "variant": variant, "paths": info}
 
 
-def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, variant: str,
-          fps: float = 30.0, size=(640, 480)) -> dict[str, Any]:
-    """``<mode>_<variant>.mp4`` of one run (``rich-ocp render``): the overview camera."""
+def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, variant: str) -> dict[str, Any]:
+    """``<mode>_<variant>.mp4`` of one run (``rich-ocp render``): the overview camera, at the
+    config's ``render`` frame rate, size and quality."""
+    rc = cfg.render
+    fps, size = float(rc.fps), (int(rc.width), int(rc.height))
     from rich_ocp import render as R
-    from rich_ocp.hand import load_hand_description
-    from rich_ocp.io import read_json
+    from rich_ocp.hand import hand_description
+    from rich_ocp.registration import Registration
 
-    reg_p = Path(workspace_dir) / "registration.json"
-    if not reg_p.exists():
-        raise UserError(f"{reg_p} does not exist (run `rich-ocp workspace`)")
-    reg = read_json(reg_p)
-    desc = load_hand_description(Path(cfg.hand.description))
+    reg = Registration.load(Path(workspace_dir) / "registration.json")
+    desc = hand_description(cfg)
     ft, fq, df = load_frames(sim_dir, mode, variant)
     model = R.scene_model(mode, desc, reg, cfg)
     pp, n = R.paper_plane(model)
     ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                      touch_plane=reg["paper_origin"])
+                      touch_plane=reg.paper_origin)
     out = Path(out_dir) / f"{mode}_{variant}.mp4"
-    with R.Renderer(model, *size) as r:
+    with R.Renderer(model, *size, shadows=rc.shadows, reflections=rc.reflections, geom_slices=rc.geom_slices) as r:
         nf = R.write_video(out, r, ft, fq, overview_camera(reg), ink, fps=fps)
     return {"video": str(out), "frames": nf, "fps": fps, "size": list(size), "ink_points": int(len(ink.t))}

@@ -11,6 +11,8 @@ rule workspace:
     params:
         cfg=stage_config("workspace"),
         out=lambda wildcards, output: os.path.dirname(output.samples),
+    resources:
+        **bench_resources("workspace"),  # for cluster executors (profiles/slurm)
     log:
         logfile("workspace"),
     benchmark:
@@ -23,7 +25,12 @@ rule fig4:
     input:
         rules.workspace.output,
     output:
-        png=f"{RESULTS}/figures/fig4.png",
+        png=report(
+            f"{RESULTS}/figures/fig4.png",
+            caption="../report/fig4.rst",
+            category="Figures",
+            labels={"figure": "fig4"},
+        ),
         pdf=f"{RESULTS}/figures/fig4.pdf",
         csv=f"{RESULTS}/figures/fig4.csv",
     params:
