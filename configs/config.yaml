@@ -124,12 +124,12 @@ writing:                # timing and limits of all paths (rich_ocp/paths.py Writ
   smooth_s: 0.025       # s: half-width of the time kernel that smooths the speed profile
 
 ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
-  transcription: collocation   # collocation (inverse dynamics, sticking at every node) | multiple_shooting (RK4)
+  transcription: collocation   # collocation (minimal coordinates, inverse dynamics) | multiple_shooting (RK4, small N)
   collocation: legendre # legendre | radau: node family per interval
   degree: 3             # int, [1, 9]: nodes per interval (collocation degree)
   n_intervals: 200      # int, [2, 4000]: knot intervals over the path
-  rk4_steps: 4          # int, [1, 50]: multiple shooting: RK4 substeps per interval (sticking at each end)
-  solver: fatrop        # fatrop (structure-exploiting) | ipopt (the reference)
+  rk4_steps: 4          # int, [1, 50]: multiple shooting: RK4 substeps per interval
+  solver: ipopt         # ipopt (the reference, default) | fatrop (structure-exploiting Riccati)
   w_tau: 1.0            # 1/(N m)^2 s: weight of the integrated squared joint torques
   w_force: 0.01         # 1/N^2 s: weight of the integrated squared fingertip forces
   w_dq: 0.0001          # s/rad^2: regularisation of joint velocities

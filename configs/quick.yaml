@@ -24,7 +24,7 @@ writing:
   dwell_s: 0.05
 ocp:
   n_intervals: 10       # small OCP for tests
-  rk4_steps: 4          # fewer substeps for tests
+  rk4_steps: 3          # multiple shooting: fewer substeps (its symbolic Hessian grows with them)
 disturbance:            # a coarser search (the default triangle's table needs the defaults)
   resolution_N: 0.2
   window_s: 0.3

@@ -624,17 +624,19 @@ class OcpConfig:
     """CasADi trajectory optimisation with finger and pen dynamics (rich_ocp/ocp/)."""
 
     transcription: Literal["collocation", "multiple_shooting"] = param(
-        "collocation", "transcription: direct collocation of the inverse dynamics (sticking at every node) or "
-        "multiple shooting of the forward dynamics with RK4 (sticking at every substep end)")
+        "collocation", "transcription: direct collocation in minimal coordinates (inverse dynamics, sticking "
+        "exact at every node and along the dense trajectory) or multiple shooting of the forward dynamics by RK4 "
+        "(full coordinates, sticking kept at the acceleration level with Baumgarte stabilisation; its symbolic "
+        "Hessians are large: meant for small problems)")
     collocation: Literal["legendre", "radau"] = param(
         "legendre", "node family per interval (collocation nodes; shooting's control nodes)")
     degree: int = param(3, "nodes per interval: collocation degree; shooting's control polynomials have "
                         "degree - 1", range="[1, 9]")
     n_intervals: int = param(200, "knot intervals over the path (uniform)", range="[2, 4000]")
-    rk4_steps: int = param(4, "multiple shooting: RK4 substeps per interval (sticking holds at each substep "
-                           "end; at most 17 * degree / 9)", range="[1, 50]")
-    solver: Literal["fatrop", "ipopt"] = param(
-        "fatrop", "NLP solver: fatrop (structure-exploiting, Riccati) or ipopt (MUMPS; the reference)")
+    rk4_steps: int = param(4, "multiple shooting: RK4 substeps per interval", range="[1, 50]")
+    solver: Literal["ipopt", "fatrop"] = param(
+        "ipopt", "NLP solver: ipopt (MUMPS; the reference, the default: fewer iterations here) or fatrop "
+        "(structure-exploiting Riccati; see rich_ocp/ocp/solver.py for its measured behaviour)")
     w_tau: float = param(1.0, "weight of the integrated squared joint torques", unit="1/(N m)^2 s",
                          range="[0, inf)")
     w_force: float = param(0.01, "weight of the integrated squared fingertip forces", unit="1/N^2 s",

@@ -163,20 +163,20 @@ class Problem:
     """The model: hand, pen, contacts, start posture, and CasADi SX functions of the finger
     dynamics and the contact geometry. ``oc`` is the config's ``ocp`` block."""
 
-    def __init__(self, cfg, desc, reg: dict, plan, contacts, q_grasp):
+    def __init__(self, cfg, desc, reg, plan, contacts, q_grasp):
         from rich_ocp import rich as R_
         from rich_ocp import wrench as W
         from rich_ocp.hand import HandKinematics
 
         self.cfg, self.oc = cfg, cfg.ocp
         self.desc, self.reg, self.plan = desc, reg, plan
-        self.fingers = tuple(reg["fingers"])
+        self.fingers = tuple(reg.fingers)
         self.joint_names = [n for f in self.fingers for n in desc.finger(f).joint_names]
         self.mu, self.c_max = float(cfg.friction.mu), float(cfg.friction.c_max)
         self.mu_d = self.mu * float(self.oc.mu_scale)
         self.c_r_min = float(self.oc.c_r_min)
         self.friction_model = cfg.friction.model
-        n = np.asarray(reg["paper_normal"], float)
+        n = np.array(reg.paper_normal, float)
         self.n = n / np.linalg.norm(n)
         self.g_vec = -float(cfg.paper.gravity) * self.n
         self.c0, self.cv, self.eps_v = float(cfg.paper.c0), float(cfg.paper.cv), float(cfg.paper.eps_v)
@@ -189,12 +189,12 @@ class Problem:
         self.kin = HandKinematics(desc, self.g_vec)
         self.pen = W.PenModel.from_registration(reg)
         self.pm = W.PoseMap(self.pen, W.Pivot.from_registration(reg, "point"), "exact")
-        self.p_r = np.asarray(reg["p_r"], float)
+        self.p_r = np.array(reg.p_r, float)
         self.q_grasp = np.asarray(q_grasp, float).reshape(3, 4)
         lim = np.vstack([desc.finger(f).limits for f in self.fingers])
         self.q_lo, self.q_hi = lim[:, 0], lim[:, 1]
         R0 = np.asarray(self.pen.R0, float)
-        com = np.asarray(reg["pen_com"], float)
+        com = np.array(reg.pen_com, float)
         contacts = np.asarray(contacts, float).reshape(3, 3)
         e_r, _, _ = R_.contact_frames(contacts, com, R0[:, 2])
         self.c_body = (contacts - com) @ R0           # contacts in the pen (body) frame
@@ -639,13 +639,16 @@ def redundant_joints(pb: Problem, Q) -> tuple[np.ndarray, np.ndarray]:
     return red, smin
 
 
-def build_problem(cfg, reg: dict, plan, contacts, q_grasp) -> Problem:
+def build_problem(cfg, reg, plan, contacts, q_grasp, desc=None) -> Problem:
     """:class:`Problem` from a :class:`rich_ocp.config.Config` (blocks ``hand``, ``paper``,
-    ``friction``, ``sim``, ``ocp``)."""
-    from rich_ocp.hand import load_hand_description
+    ``friction``, ``sim``, ``ocp``), a :class:`rich_ocp.registration.Registration`, the
+    path's plan and the grasp's contacts (3, 3) and posture (3, 4); ``desc`` default the
+    config's hand description (:func:`rich_ocp.hand.hand_description`)."""
+    from rich_ocp.hand import hand_description
 
-    desc_path = Path(cfg.hand.description)
-    if not desc_path.exists():
-        raise OCPError(f"hand.description = {desc_path} does not exist")
-    desc = load_hand_description(desc_path)
+    if desc is None:
+        desc_path = Path(cfg.hand.description)
+        if not desc_path.exists():
+            raise OCPError(f"hand.description = {desc_path} does not exist")
+        desc = hand_description(cfg)
     return Problem(cfg, desc, reg, plan, contacts, q_grasp)

@@ -32,27 +32,16 @@ __all__ = ["SimAdapter", "replay_hook", "run", "solution_columns", "solution_tab
 # The one place that touches the simulation package
 # --------------------------------------------------------------------------------------
 class SimAdapter:
-    """Stage inputs from the simulation package: registration and grasp summary, the
-    initial contacts and posture, the path's plan."""
+    """Stage inputs from the simulation package (:func:`rich_ocp.sim.inputs.load_inputs`): hand
+    description, registration, the grasp's contacts and posture, the path's plan."""
 
     @staticmethod
-    def read_inputs(registration: Path, grasp: Path | None):
-        from rich_ocp import sim
-        from rich_ocp.ocp.problem import OCPError
+    def load(cfg, registration: Path, grasp: Path | None, path: str, base_dir: Path):
+        """``(desc, reg, contacts (3, 3), q (3, 4), contacts_source, plan)``."""
+        from rich_ocp.sim.inputs import load_inputs
 
-        return sim.read_stage_inputs(registration, grasp, error=OCPError)
-
-    @staticmethod
-    def contacts(reg, grasp) -> tuple[np.ndarray, np.ndarray]:
-        from rich_ocp import sim
-
-        return sim.initial_contacts(reg, grasp)
-
-    @staticmethod
-    def plan(cfg, reg, path: str, base_dir: Path):
-        from rich_ocp import sim
-
-        return sim.make_plan(cfg, reg, path, base_dir)
+        inp = load_inputs(cfg, registration, grasp, path, base_dir)
+        return inp.desc, inp.reg, inp.grasp.contacts, inp.grasp.q, inp.grasp.source, inp.plan
 
 
 def replay_hook(traj, pb, cfg) -> dict:
@@ -61,11 +50,15 @@ def replay_hook(traj, pb, cfg) -> dict:
     problem ``pb`` in the MuJoCo hand mode. Returns a JSON-able dict with at least
     ``status``, ``held``, ``rms_tip_error_mm``, ``max_tip_error_mm``,
     ``min_fingertips_in_contact``, ``torque_clipped_steps``, and a ``_trace`` entry (``t``,
-    ``tip``, ``tip_des``, ``n_touch`` arrays) for ``replay.csv``. Today: the open-loop
-    feedforward + joint PD of :func:`rich_ocp.ocp_replay.replay`."""
-    from rich_ocp import ocp_replay
+    ``tip``, ``tip_des``, ``n_touch`` arrays) for ``replay.csv``. Today: the simulation
+    package's replay (:func:`rich_ocp.sim.replay.replay`, law ``pd``: the dense torques as
+    feedforward, a joint PD ``ocp.replay_kp``, ``replay_kd`` towards the dense joints)."""
+    from rich_ocp.sim.replay import Trajectory, replay
 
-    return ocp_replay.replay(traj, pb, cfg)
+    out = replay(Trajectory(traj.t, traj.q, traj.dq, traj.tau, traj.f), pb.desc, pb.reg, pb.plan, cfg,
+                 kp=float(cfg.ocp.replay_kp), kd=float(cfg.ocp.replay_kd), settle_s=float(cfg.ocp.replay_settle_s))
+    out.pop("_rows", None)
+    return out
 
 
 # --------------------------------------------------------------------------------------
@@ -108,13 +101,18 @@ def trajectory_table(traj):
     return df
 
 
-def replay_table(trace: dict):
-    """``replay.csv`` from a replay's ``_trace``: ``t``, ``tip_des_x..z``, ``tip_x..z``, ``n_fingertips``."""
+def replay_table(trace: dict, traj=None):
+    """``replay.csv`` from a replay's ``_trace``: ``t``, ``tip_des_x..z``, ``tip_x..z``,
+    ``n_fingertips`` and (with the dense trajectory ``traj`` it replayed) ``pen_down``."""
     import pandas as pd
 
-    return pd.DataFrame({"t": trace["t"], **{f"tip_des_{a}": trace["tip_des"][:, i] for i, a in enumerate("xyz")},
-                         **{f"tip_{a}": trace["tip"][:, i] for i, a in enumerate("xyz")},
-                         "n_fingertips": trace["n_touch"]})
+    df = pd.DataFrame({"t": trace["t"], **{f"tip_des_{a}": trace["tip_des"][:, i] for i, a in enumerate("xyz")},
+                       **{f"tip_{a}": trace["tip"][:, i] for i, a in enumerate("xyz")},
+                       "n_fingertips": trace["n_touch"]})
+    if traj is not None and len(df):
+        k = np.clip(np.searchsorted(traj.t, np.asarray(trace["t"], float) - 1e-9), 0, len(traj.t) - 1)
+        df["pen_down"] = traj.pen_down[k].astype(int)
+    return df
 
 
 # --------------------------------------------------------------------------------------
@@ -128,11 +126,9 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     from rich_ocp.ocp import compare, dense, guess, problem, solver, transcription, verify
 
     t_start = time.perf_counter()
-    reg, g = SimAdapter.read_inputs(registration, grasp)
-    contacts, q_grasp = SimAdapter.contacts(reg, g)
-    plan = SimAdapter.plan(cfg, reg, path, base_dir)
+    desc, reg, contacts, q_grasp, contacts_source, plan = SimAdapter.load(cfg, registration, grasp, path, base_dir)
     oc = cfg.ocp
-    pb = problem.build_problem(cfg, reg, plan, contacts, q_grasp)
+    pb = problem.build_problem(cfg, reg, plan, contacts, q_grasp, desc=desc)
     t0 = time.perf_counter()
     tr = transcription.make_transcription(pb)
     lp_run, why = None, ""
@@ -161,7 +157,7 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     dt_ctrl = 1.0 / cfg.sim.control_hz
     traj = dense.dense_trajectory(tr, res.sol, dt=dt_ctrl)
     checks = verify.dense_checks(tr, traj)
-    rest = verify.rest_conditions(tr, traj)
+    rest = verify.rest_conditions(tr, res.sol)
     reint = verify.reintegrate(tr, res.sol)
     knots = dense.dense_trajectory(tr, res.sol, t=tr.t)
     t_verify = time.perf_counter() - t0
@@ -172,11 +168,11 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         "solver": res.solver, "transcription": tr.kind, "collocation": oc.collocation, "degree": tr.d,
         "objective": res.objective, "iterations": res.iterations, "solve_time_s": res.solve_time_s,
         "N": tr.N, "n_intervals": tr.N, "h_s": tr.h, "n_variables": int(nlp.nw), "n_constraints": int(nlp.ngt),
-        "guess_time_s": t_guess, "transcribe_time_s": t_guess, "build_time_s": nlp.build_time_s,
-        "compile_time_s": nlp.compile_time_s, "nlpsol_build_time_s": nlp.build_time_s + nlp.compile_time_s,
-        "compiled": nlp.compiled, "verify_time_s": t_verify, "guess": ginfo, "solver_timing": res.stats,
+        "transcribe_time_s": t_guess, "build_time_s": nlp.build_time_s, "compile_time_s": nlp.compile_time_s,
+        "nlpsol_build_time_s": nlp.build_time_s + nlp.compile_time_s, "compiled": nlp.compiled,
+        "timing_s": {"guess": t_guess, "verify": t_verify}, "guess": ginfo, "solver_timing": res.stats,
         "redundant_joints": ([pb.joint_names[j] for j in tr.jr] if hasattr(tr, "jr") else []),
-        "contacts_source": "grasp optimum" if g is not None else "registration nominal",
+        "contacts_source": contacts_source,
         "armature": pb.armature, "damping": pb.damping, "friction_model": pb.friction_model,
         "design_mu": pb.mu_d,
         "torque_effort_Nm2s": float(np.trapezoid(np.sum(traj.tau ** 2, axis=1), traj.t)),
@@ -196,7 +192,7 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         rp = replay_hook(traj, pb, cfg)
         tr_ = rp.pop("_trace")
         summary["replay"] = rp
-        replay_table(tr_).to_csv(out_dir / "replay.csv", index=False, float_format="%.9g")
+        replay_table(tr_, traj).to_csv(out_dir / "replay.csv", index=False, float_format="%.9g")
         log.info("ocp %s: replay %s, RMS tip error %.2f mm, max %.2f mm, min fingertips %d (%.1f s)", path,
                  rp.get("status"), rp.get("rms_tip_error_mm", np.nan), rp.get("max_tip_error_mm", np.nan),
                  rp.get("min_fingertips_in_contact", -1), time.perf_counter() - t0)
@@ -205,6 +201,6 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     if sim_dir is not None:
         cmp = compare.comparison(summary, traj, Path(sim_dir), pb.mu)
         cmp.to_csv(out_dir / "comparison.csv", index=False, float_format="%.6g")
-    summary["stage_time_s"] = time.perf_counter() - t_start
+    summary["timing_s"]["stage"] = time.perf_counter() - t_start
     write_json(out_dir / "summary.json", summary)
     return summary

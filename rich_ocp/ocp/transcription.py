@@ -220,7 +220,10 @@ class Transcription:
         Qt = Qt.reshape(-1, NQ)
         self.Q_knots = np.concatenate([Qt[:-1].reshape(self.N, self.d + 1, NQ)[:, 0], Qt[-1:]])
         self.Q_nodes = Qt[:-1].reshape(self.N, self.d + 1, NQ)[:, 1:]
-        self.t_track, self.Q_track = np.append(tt, self.t[-1]), Qt
+        # the guess's spline through them (Radau's last node is the next knot: once)
+        t_all = np.append(tt, self.t[-1])
+        keep = np.concatenate([np.diff(t_all) > 1e-12 * max(T, 1.0), [True]])
+        self.t_track, self.Q_track = t_all[keep], Qt[keep]
 
     # ---- parameters
     def _node_params(self, st: PenStates, sl=slice(None), qref=None) -> np.ndarray:

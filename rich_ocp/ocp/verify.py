@@ -148,9 +148,11 @@ def dense_checks(tr: Transcription, dt: DenseTrajectory) -> dict:
     }
 
 
-def rest_conditions(tr: Transcription, dt: DenseTrajectory) -> dict:
-    """The rest conditions at both ends (see the module docstring)."""
+def rest_conditions(tr: Transcription, sol) -> dict:
+    """The rest conditions at both ends, ``t = 0`` and ``t = T`` exactly (see the module
+    docstring)."""
     pb = tr.pb
+    dt = dense_trajectory(tr, sol, t=np.array([tr.t[0], tr.t[-1]]))
     return {
         "dq_start_rad_s": float(np.abs(dt.dq[0]).max()), "dq_end_rad_s": float(np.abs(dt.dq[-1]).max()),
         "ddq_start_rad_s2": float(np.abs(dt.ddq[0]).max()), "ddq_end_rad_s2": float(np.abs(dt.ddq[-1]).max()),

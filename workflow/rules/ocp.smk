@@ -1,16 +1,14 @@
-# Trajectory optimisation (issue 5): one job per path, `snakemake results/ocp/<path>/summary.json`.
-# Helpers (ocp_config, OCP_TARGETS) are in sim_helpers.smk.
+# Trajectory optimisation (issue 9): one job per path of `paths:`, e.g.
+# `snakemake results/ocp/hello/summary.json` after adding a path named `hello`.
+# Helpers (ocp_inputs, ocp_config, OCP_TARGETS) are in sim_helpers.smk.
 
 
 rule ocp:
     input:
-        hand=config["hand"]["description"],
-        registration=rules.workspace.output.registration,
-        grasp=rules.grasp.output.summary,
-        lp_rich=f"{RESULTS}/sim/{{path}}/object_rich.csv",  # comparison.csv and ocp.guess: lp_run
-        lp_norich=f"{RESULTS}/sim/{{path}}/object_norich.csv",
+        unpack(ocp_inputs),
     output:
         solution=f"{RESULTS}/ocp/{{path}}/solution.csv",
+        trajectory=f"{RESULTS}/ocp/{{path}}/trajectory.csv",
         summary=f"{RESULTS}/ocp/{{path}}/summary.json",
         comparison=f"{RESULTS}/ocp/{{path}}/comparison.csv",
     wildcard_constraints:
@@ -32,18 +30,21 @@ rule ocp:
 rule fig_ocp:
     input:
         registration=rules.workspace.output.registration,
-        summary=f"{RESULTS}/ocp/triangle/summary.json",
-        lp_rich=f"{RESULTS}/sim/triangle/hand_rich.csv",
-        lp_norich=f"{RESULTS}/sim/triangle/hand_norich.csv",
+        summary=f"{RESULTS}/ocp/{{path}}/summary.json",
+        trajectory=f"{RESULTS}/ocp/{{path}}/trajectory.csv",
+        lp_rich=f"{RESULTS}/sim/{{path}}/hand_rich.csv",
+        lp_norich=f"{RESULTS}/sim/{{path}}/hand_norich.csv",
     output:
         png=report(
-            f"{RESULTS}/figures/fig_ocp.png",
+            f"{RESULTS}/figures/fig_ocp_{{path}}.png",
             caption="../report/fig_ocp.rst",
             category="Figures",
-            labels={"figure": "ocp"},
+            labels={"figure": "ocp", "path": "{path}"},
         ),
-        pdf=f"{RESULTS}/figures/fig_ocp.pdf",
-        csv=f"{RESULTS}/figures/fig_ocp.csv",
+        pdf=f"{RESULTS}/figures/fig_ocp_{{path}}.pdf",
+        csv=f"{RESULTS}/figures/fig_ocp_{{path}}.csv",
+    wildcard_constraints:
+        path="|".join(SIM_PATHS) if SIM_PATHS else "NO_PATHS",
     params:
         cfg=stage_config("fig_ocp"),
         workspace=lambda wildcards, input: os.path.dirname(input.registration),
@@ -51,9 +52,9 @@ rule fig_ocp:
         sim=lambda wildcards, input: os.path.dirname(input.lp_rich),
         out=lambda wildcards, output: os.path.dirname(output.png),
     log:
-        logfile("fig_ocp"),
+        f"{RESULTS}/logs/fig_ocp/{{path}}.log",
     benchmark:
-        benchfile("fig_ocp")
+        f"{RESULTS}/benchmarks/fig_ocp/{{path}}.tsv"
     shell:
         "rich-ocp figure fig_ocp --ocp {params.ocp} --sim {params.sim} --workspace {params.workspace}"
         " --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"

@@ -43,6 +43,15 @@ def ocp_config(wildcards):
     return json.dumps(data, sort_keys=True)
 
 
-OCP_TARGETS = (
-    [f"{RESULTS}/ocp/triangle/summary.json", f"{RESULTS}/figures/fig_ocp.png"] if "triangle" in SIM_PATHS else []
-)
+def ocp_inputs(wildcards):
+    """The ocp rule's inputs: the stage inputs of the path (its SVG file, if any) and the path's
+    LP runs (the initial guess, and comparison.csv's rows in object and hand mode)."""
+    inputs = sim_inputs(wildcards)
+    for mode in ("object", "hand"):
+        for variant in ("rich", "norich"):
+            inputs[f"{'lp' if mode == 'object' else 'hand'}_{variant}"] = f"{RESULTS}/sim/{wildcards.path}/{mode}_{variant}.csv"
+    return inputs
+
+
+# every configured path: its OCP and its figure
+OCP_TARGETS = [f for p in SIM_PATHS for f in (f"{RESULTS}/ocp/{p}/summary.json", f"{RESULTS}/figures/fig_ocp_{p}.png")]
