@@ -671,6 +671,14 @@ class OcpConfig:
         "(falls back to ik_lp, logged and recorded in summary.json guess.source, when that CSV is missing or does "
         "not cover the path); ik_lp = IK along the path and the RICH force LP per node")
     replay: bool = param(True, "replay the optimum in the MuJoCo hand mode")
+    replay_law: Literal["object_fb", "pd"] = param(
+        "object_fb", "replay feedback around the optimum's torques: object_fb = joint PD towards the optimal joints "
+        "plus the LP controller's object-level PD wrench (wrench.pos_hz, rot_hz) on the pen's pose error as "
+        "least-norm fingertip forces through the contact Jacobians; pd = the joint PD only (open loop in the pen)")
+    replay_squeeze_N: float = param(
+        0.5, "replay (object_fb): internal squeeze added along the inward contact normals, projected onto the null "
+        "space of G_f (it moves no wrench): keeps every fingertip pressed where the optimum's normal force is near zero",
+        unit="N", range="[0, 10]")
     replay_kp: float = param(0.5, "replay: joint PD stiffness towards the optimal joint trajectory",
                              unit="N m/rad", range="[0, 1000]")
     replay_kd: float = param(0.02, "replay: joint PD damping", unit="N m s/rad", range="[0, 100]")

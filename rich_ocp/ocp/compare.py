@@ -1,8 +1,10 @@
 """The OCP against the per-step LP with and without RICH on the same path and grasp:
 ``results/ocp/<path>/comparison.csv``.
 
-One row per method: the OCP (``mode`` ``ocp``: its dense trajectory at the control period;
-tracking error from its MuJoCo replay) and every LP run found in the path's simulation
+One row per method: the OCP (``mode`` ``ocp``: its dense trajectory at the control period, as
+planned; tracking error from its MuJoCo replay), its replay (``ocp_replay``, ``mode`` ``hand``:
+the torques applied in MuJoCo after the replay's feedback, the measured fingertip and palm
+forces) and every LP run found in the path's simulation
 directory (``<mode>_<variant>.csv`` + ``_summary.json`` of ``rich-ocp simulate``; ``rich_lp`` =
 RICH-LP, ``norich_lp`` = the LP without RICH; ``mode`` ``object`` or ``hand``). Columns:
 
@@ -71,8 +73,36 @@ def _lp_row(csv: Path, summ: dict, method: str, mode: str, mu: float) -> dict:
     }
 
 
-def comparison(summary: dict, traj, sim_dir: Path, mu: float):
-    """The table as a DataFrame; ``traj`` the OCP's dense trajectory at the control period."""
+def _replay_row(df, rp: dict, mu: float) -> dict:
+    """The OCP's replay in MuJoCo (hand mode's scene) as applied: the torques after the
+    feedback (``tau0..11``), the measured fingertip forces (``fm*``) at the sensed contacts and
+    the measured palm force (``xi_meas``)."""
+    ok = np.isfinite(df[[f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy()).all(axis=1)
+    dt = float(rp.get("control_dt_s", np.nan))
+    F = df[[f"fm{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy().reshape(-1, 3, 3)
+    C = df[[f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]].to_numpy().reshape(-1, 3, 3)
+    tau = df[[f"tau{i}" for i in range(12)]].to_numpy()
+    tot = np.linalg.norm(F, axis=2).sum(axis=1)
+    xm = df["xi_meas"].to_numpy()
+    return {
+        "method": "ocp_replay", "mode": "hand",
+        "torque_effort_Nm2s": float((tau ** 2).sum() * dt),
+        "mean_total_force_N": float(tot.mean()), "peak_total_force_N": float(tot.max()),
+        # the measured forces on their sensed contacts (rows where all three touch)
+        "min_friction_margin_N": (friction_margin(F[ok], C[ok], df[["com_x", "com_y", "com_z"]].to_numpy()[ok],
+                                                  df[["tip_x", "tip_y", "tip_z"]].to_numpy()[ok], mu)
+                                  if ok.any() else np.nan),
+        "tip_rms_error_mm": float(rp.get("rms_tip_error_mm", np.nan)),
+        "tip_max_error_mm": float(rp.get("max_tip_error_mm", np.nan)),
+        "mean_palm_reaction_N": np.nan, "peak_palm_reaction_N": np.nan,
+        "mean_palm_reaction_measured_N": float(np.nanmean(xm)) if np.isfinite(xm).any() else np.nan,
+        "solve_time_s": np.nan, "iterations": np.nan, "status": rp.get("status", ""),
+    }
+
+
+def comparison(summary: dict, traj, sim_dir: Path, mu: float, replay_rows=None):
+    """The table as a DataFrame; ``traj`` the OCP's dense trajectory at the control period,
+    ``replay_rows`` the replay's log (adds the ``ocp_replay`` row)."""
     import pandas as pd
 
     from rich_ocp.io import read_json
@@ -93,6 +123,8 @@ def comparison(summary: dict, traj, sim_dir: Path, mu: float):
         "solve_time_s": float(summary["solve_time_s"]), "iterations": summary["iterations"],
         "status": summary["status"],
     }]
+    if replay_rows is not None and len(replay_rows):
+        rows.append(_replay_row(replay_rows, rp, mu))
     for mode in ("object", "hand"):
         for variant, name in (("rich", "rich_lp"), ("norich", "norich_lp")):
             csv = Path(sim_dir) / f"{mode}_{variant}.csv"

@@ -51,14 +51,17 @@ def replay_hook(traj, pb, cfg) -> dict:
     ``status``, ``held``, ``rms_tip_error_mm``, ``max_tip_error_mm``,
     ``min_fingertips_in_contact``, ``torque_clipped_steps``, and a ``_trace`` entry (``t``,
     ``tip``, ``tip_des``, ``n_touch`` arrays) for ``replay.csv``. Today: the simulation
-    package's replay (:func:`rich_ocp.sim.replay.replay`, law ``pd``: the dense torques as
-    feedforward, a joint PD ``ocp.replay_kp``, ``replay_kd`` towards the dense joints)."""
+    package's replay (:func:`rich_ocp.sim.replay.replay`): the dense torques as feedforward, a
+    joint PD ``ocp.replay_kp``, ``replay_kd`` towards the dense joints, and with
+    ``ocp.replay_law: object_fb`` the object-level feedback and ``ocp.replay_squeeze_N``). The
+    ``_rows`` entry (the replay's log, :mod:`rich_ocp.sim.schema` layout ``replay``) feeds the
+    comparison's ``ocp_replay`` row."""
     from rich_ocp.sim.replay import Trajectory, replay
 
-    out = replay(Trajectory(traj.t, traj.q, traj.dq, traj.tau, traj.f), pb.desc, pb.reg, pb.plan, cfg,
-                 kp=float(cfg.ocp.replay_kp), kd=float(cfg.ocp.replay_kd), settle_s=float(cfg.ocp.replay_settle_s))
-    out.pop("_rows", None)
-    return out
+    oc = cfg.ocp
+    return replay(Trajectory(traj.t, traj.q, traj.dq, traj.tau, traj.f), pb.desc, pb.reg, pb.plan, cfg,
+                  kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
+                  law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0)
 
 
 # --------------------------------------------------------------------------------------
@@ -101,9 +104,16 @@ def trajectory_table(traj):
     return df
 
 
-def replay_table(trace: dict, traj=None):
+REPLAY_EXTRA = ("fm1", "fm2", "fm3", "xi_meas", "tau_ff_norm", "tau_fb_norm")
+"""``replay.csv``'s columns taken from the replay's log (when given)."""
+
+
+def replay_table(trace: dict, traj=None, rows=None):
     """``replay.csv`` from a replay's ``_trace``: ``t``, ``tip_des_x..z``, ``tip_x..z``,
-    ``n_fingertips`` and (with the dense trajectory ``traj`` it replayed) ``pen_down``."""
+    ``n_fingertips``, (with the dense trajectory ``traj`` it replayed) ``pen_down``, and (with
+    the replay's log ``rows``) the measured fingertip-force magnitudes ``fm1..3`` [N], the
+    palm's measured normal force ``xi_meas`` [N], the feedforward and feedback torque norms
+    ``tau_ff_norm``, ``tau_fb_norm`` [N m]."""
     import pandas as pd
 
     df = pd.DataFrame({"t": trace["t"], **{f"tip_des_{a}": trace["tip_des"][:, i] for i, a in enumerate("xyz")},
@@ -112,6 +122,9 @@ def replay_table(trace: dict, traj=None):
     if traj is not None and len(df):
         k = np.clip(np.searchsorted(traj.t, np.asarray(trace["t"], float) - 1e-9), 0, len(traj.t) - 1)
         df["pen_down"] = traj.pen_down[k].astype(int)
+    if rows is not None and len(rows) == len(df):
+        for c in REPLAY_EXTRA:
+            df[c] = rows[c].to_numpy()
     return df
 
 
@@ -187,19 +200,21 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
              "rest: |dq| %.1e / %.1e rad/s at start / end", path, summary["between_knot_contact_deviation_m"],
              reint["mujoco"]["max_contact_dev_m"], reint["lagrangian"]["max_contact_dev_m"],
              rest["dq_start_rad_s"], rest["dq_end_rad_s"])
+    replay_rows = None
     if oc.replay:
         t0 = time.perf_counter()
         rp = replay_hook(traj, pb, cfg)
         tr_ = rp.pop("_trace")
+        replay_rows = rp.pop("_rows", None)
         summary["replay"] = rp
-        replay_table(tr_, traj).to_csv(out_dir / "replay.csv", index=False, float_format="%.9g")
+        replay_table(tr_, traj, replay_rows).to_csv(out_dir / "replay.csv", index=False, float_format="%.9g")
         log.info("ocp %s: replay %s, RMS tip error %.2f mm, max %.2f mm, min fingertips %d (%.1f s)", path,
                  rp.get("status"), rp.get("rms_tip_error_mm", np.nan), rp.get("max_tip_error_mm", np.nan),
                  rp.get("min_fingertips_in_contact", -1), time.perf_counter() - t0)
     solution_table(knots).to_csv(out_dir / "solution.csv", index=False, float_format="%.10g")
     trajectory_table(traj).to_csv(out_dir / "trajectory.csv", index=False, float_format="%.10g")
     if sim_dir is not None:
-        cmp = compare.comparison(summary, traj, Path(sim_dir), pb.mu)
+        cmp = compare.comparison(summary, traj, Path(sim_dir), pb.mu, replay_rows=replay_rows)
         cmp.to_csv(out_dir / "comparison.csv", index=False, float_format="%.6g")
     summary["timing_s"]["stage"] = time.perf_counter() - t_start
     write_json(out_dir / "summary.json", summary)

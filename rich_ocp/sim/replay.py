@@ -112,14 +112,15 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     dq = S.qvel[scene.dadr.tolist()]
     tau_ff = ref[36:48]
     tau_fb = kp * (ref[12:24] - q) + kd * (ref[24:36] - dq)
+    # the palm's measured normal force (hand mode's xi_meas: along the internal link's normal)
+    g0 = fused_graph(dw, ca.vertcat(*[c.T for c in sn["c_local"]]), cfg.friction.mu, cfg.friction.c_max, False,
+                     ref[0:3], ref[3:6], ref[6:9], ref[9], x, R, v_s, om_s)
+    xi_meas = -ca.dot(g0["x_o"], sn["palm"])
     if law == "object_fb":
         # the object-level PD wrench of the LP controller (wrench.pos_hz, rot_hz) on the pen's
         # error from the pose map at the plan's tip, as least-norm fingertip forces G_f^# w_fb at
         # the sensed contacts, through the contact Jacobians; fingers off the pen take no part
-        c_local = ca.vertcat(*[c.T for c in sn["c_local"]])
-        g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, False, ref[0:3], ref[3:6], ref[6:9],
-                        ref[9], x, R, v_s, om_s)
-        w_fb = g["w_fb"]
+        w_fb = g0["w_fb"]
         G = ca.vertcat(ca.horzcat(*[ca.DM.eye(3)] * 3), ca.horzcat(*[ca.skew(p - x) for p in pts]))
         f_fb = G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), w_fb)
         if squeeze > 0:
@@ -158,7 +159,7 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     row = row_vector("replay", {
         "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9],
         "p1x": ca.vertcat(*[ca.if_else(have[i], pts[i], ca.DM(np.full(3, np.nan))) for i in range(3)]),
-        "com_x": x, "f1x": f, "f1": ca.vertcat(*[ca.norm_2(f[3 * i:3 * i + 3]) for i in range(3)]),
+        "com_x": x, "xi_meas": xi_meas, "f1x": f, "f1": ca.vertcat(*[ca.norm_2(f[3 * i:3 * i + 3]) for i in range(3)]),
         "fm1x": ca.vertcat(*fm), "fm1": ca.vertcat(*[ca.norm_2(v) for v in fm]), "tau0": tau_c,
         "n_contacts": ca.sum1(ca.vertcat(*have)), "link_force": sn["link_n"], "tau_ff_norm": ca.norm_2(tau_ff),
         "tau_fb_norm": ca.norm_2(tau_fb), "writing": ref[11], "rich_active": ca.SX(0),
@@ -224,6 +225,7 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
         "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
         "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
         "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)), "kp": float(kp), "kd": float(kd), "law": law,
+        "squeeze_N": float(squeeze),
         "settle_s": n_settle * dt, "wall_time_s": res.wall_s, "stepper": "native" if stepper.native else "python",
         "_trace": {"t": df["t"].to_numpy(), "tip": tip, "tip_des": des, "n_touch": df["n_contacts"].to_numpy()},
         "_rows": df,
