@@ -1,56 +1,144 @@
-"""Trajectory optimisation: solve time and IPOPT iterations for N = 50, 100, 200 (one run).
+"""Trajectory optimisation: build, compile and solve times of IPOPT and FATROP (one run).
 
-`uv run python benchmarks/ocp.py [--path triangle] [--n 50 100 200] [--config ...]`.
-Reads results/workspace/registration.json and results/grasp/summary.json (run the workflow
-first). Prints one line per N: build, solve time, iterations, status, time per iteration and
-the ratio of solve time to the N of the first row (the baseline measured in this run), plus the
-default N of the config. One process, single-threaded IPOPT (MUMPS), on a shared 2-core machine.
+`uv run python benchmarks/ocp.py [--paths triangle logo] [--n 50 200 400] [--json FILE]`
+
+Reads results/workspace/registration.json, results/grasp/summary.json and (for the initial
+guess, as the stage does with ``ocp.guess: lp_run``) results/sim/<path>/object_rich.csv: run
+`uv run snakemake` first. For every path and N (the config's OCP otherwise): the transcription
+and guess, the NLP built and compiled on a **cold** cache (an empty ``RICH_OCP_CACHE`` in a
+temporary directory) and again from that cache, then IPOPT (the reference) and FATROP from
+the same guess on the same compiled NLP. Prints one line per solve and writes the JSON:
+
+``{"machine": ..., "config": ..., "targets": ..., "runs": [{"path", "N", "h_ms", "n_variables",
+"n_constraints", "transcribe_s", "build_cold_s", "compile_cold_s", "build_cached_s",
+"compile_cached_s", "solvers": {"ipopt": {"status", "success", "iterations", "solve_s",
+"s_per_iteration", "objective"}, "fatrop": {...}}, "objective_rel_diff"}], "checks": {...}}``
+
+``checks`` compares with issue 9's targets on this 2-core machine: triangle N = 200 solve
+≤ 10 s, logo N = 400 ≤ 30 s, building and compiling ≤ 60 s cold and ≤ 2 s cached. Times are
+wall-clock on a shared machine; ``ratio_to_first`` is each solve's time over the first row's
+IPOPT solve (the baseline measured in this run). Single-threaded solvers (MUMPS / FATROP's
+Riccati), one process.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import platform
+import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
+
+TARGETS = {"triangle_N200_solve_s": 10.0, "logo_N400_solve_s": 30.0, "build_cold_s": 60.0, "build_cached_s": 2.0}
+
+
+def one(cfg, reg, grasp_summary, path: str, N: int, solvers, root: Path) -> dict:
+    from rich_ocp.ocp import guess as G
+    from rich_ocp.ocp.problem import build_problem
+    from rich_ocp.ocp.solver import solve
+    from rich_ocp.ocp.transcription import make_transcription
+    from rich_ocp.sim.inputs import initial_grasp, make_plan
+
+    plan = make_plan(cfg, reg, path)
+    gr = initial_grasp(reg, grasp_summary)
+    t0 = time.perf_counter()
+    pb = build_problem(cfg, reg, plan, gr.contacts, gr.q)
+    tr = make_transcription(pb, N)
+    lp, why = G.load_lp_run(root / "sim" / path / "object_rich.csv")
+    Zn, ginfo = G.z_guess(pb, tr.nodes, lp, why)
+    sol0 = tr.guess(Zn)
+    t_tr = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="rich_ocp_bench_cache-") as cache:
+        old = os.environ.get("RICH_OCP_CACHE")
+        os.environ["RICH_OCP_CACHE"] = cache
+        try:
+            cold = tr.build(compile=True)
+            warm = tr.build(compile=True)
+        finally:
+            if old is None:
+                os.environ.pop("RICH_OCP_CACHE", None)
+            else:
+                os.environ["RICH_OCP_CACHE"] = old
+        row = {"path": path, "N": N, "h_ms": tr.h * 1e3, "plan_s": float(plan.duration),
+               "transcription": tr.kind, "n_variables": int(warm.nw), "n_constraints": int(warm.ngt),
+               "guess": ginfo["source"], "transcribe_s": t_tr,
+               "build_cold_s": cold.build_time_s, "compile_cold_s": cold.compile_time_s,
+               "build_cached_s": warm.build_time_s, "compile_cached_s": warm.compile_time_s,
+               "compiled": bool(warm.compiled), "solvers": {}}
+        for s in solvers:
+            r = solve(tr, warm, sol0, solver=s)
+            row["solvers"][s] = {"status": r.status, "success": bool(r.success), "iterations": int(r.iterations),
+                                 "solve_s": r.solve_time_s,
+                                 "s_per_iteration": r.solve_time_s / max(1, r.iterations),
+                                 "objective": float(r.objective)}
+    if len(row["solvers"]) == 2:
+        a, b = (row["solvers"][s]["objective"] for s in solvers)
+        row["objective_rel_diff"] = abs(a - b) / abs(a)
+    return row
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--path", default="triangle")
-    ap.add_argument("--n", type=int, nargs="+", default=[50, 100, 200])
+    ap.add_argument("--paths", nargs="+", default=["triangle", "logo"])
+    ap.add_argument("--n", type=int, nargs="+", default=[50, 200, 400])
+    ap.add_argument("--solvers", nargs="+", default=["ipopt", "fatrop"], choices=["ipopt", "fatrop"])
     ap.add_argument("--config", type=Path, action="append", default=None)
-    ap.add_argument("--no-default", action="store_true", help="skip the config's default N")
+    ap.add_argument("--results", type=Path, default=Path("results"))
+    ap.add_argument("--json", type=Path, default=None, help="write the runs and checks to FILE")
     args = ap.parse_args()
-    from rich_ocp.registration import Registration
     from rich_ocp import config as C
-    from rich_ocp import ocp
-    from rich_ocp.sim.inputs import initial_grasp, make_plan
     from rich_ocp.io import read_json
+    from rich_ocp.registration import Registration
 
     cfg = C.load_config(args.config or [Path("configs/config.yaml")])
-    reg = Registration.load("results/workspace/registration.json")
-    g = read_json("results/grasp/summary.json")
-    plan = make_plan(cfg, reg, args.path)
-    gr = initial_grasp(reg, g)
-    contacts, q0 = gr.contacts, gr.q
-    base = ocp.OCPSettings.from_config(cfg.ocp)
-    Ns = ([] if args.no_default else [base.n_intervals]) + list(args.n)
-    print(f"path {args.path}: {plan.duration:.2f} s, rk4_steps {base.rk4_steps}, hessian {base.hessian}")
-    print(f"{'N':>5} {'h_ms':>7} {'build_s':>8} {'solve_s':>8} {'iter':>5} {'s/iter':>7} {'ratio':>6} "
-          f"{'gap_dq':>9} status")
-    t_ref = None
-    for N in Ns:
-        pb = ocp.build_problem(cfg, reg, plan, contacts, q0, replace(base, n_intervals=N))
-        t0 = time.perf_counter()
-        nlp = ocp.transcribe(pb)
-        res = ocp.solve(nlp)
-        build = time.perf_counter() - t0 - res.solve_time_s
-        ri = ocp.reintegrate(res, refine=4)
-        t_ref = t_ref or res.solve_time_s
-        print(f"{N:>5} {nlp.h * 1e3:7.1f} {build:8.1f} {res.solve_time_s:8.1f} {res.iterations:5d} "
-              f"{res.solve_time_s / max(1, res.iterations):7.2f} {res.solve_time_s / t_ref:6.2f} "
-              f"{ri['gap_dq_rad_s']:9.2e} {res.status}", flush=True)
+    reg_p, gr_p = args.results / "workspace" / "registration.json", args.results / "grasp" / "summary.json"
+    for p in (reg_p, gr_p):
+        if not p.exists():
+            raise SystemExit(f"error: {p} does not exist: run `uv run snakemake` first")
+    reg, grasp = Registration.load(reg_p), read_json(gr_p)
+    runs, base = [], None
+    print(f"{'path':>9} {'N':>4} {'h_ms':>6} {'nw':>6} {'cold_s':>7} {'cached_s':>8} {'solver':>7} {'solve_s':>8} "
+          f"{'iter':>5} {'s/iter':>7} {'ratio':>6} {'objective':>12} status")
+    for path in args.paths:
+        for N in args.n:
+            r = one(cfg, reg, grasp, path, N, args.solvers, args.results)
+            runs.append(r)
+            for s, v in r["solvers"].items():
+                base = base or v["solve_s"]
+                v["ratio_to_first"] = v["solve_s"] / base
+                print(f"{path:>9} {N:>4} {r['h_ms']:6.1f} {r['n_variables']:>6} "
+                      f"{r['build_cold_s'] + r['compile_cold_s']:7.1f} {r['build_cached_s'] + r['compile_cached_s']:8.2f} "
+                      f"{s:>7} {v['solve_s']:8.2f} {v['iterations']:5d} {v['s_per_iteration']:7.3f} "
+                      f"{v['ratio_to_first']:6.2f} {v['objective']:12.8g} {v['status']}", flush=True)
+            if "objective_rel_diff" in r:
+                print(f"{'':>9} objective IPOPT vs FATROP: {r['objective_rel_diff']:.2e} relative", flush=True)
+
+    def find(path, N):
+        return next((r for r in runs if r["path"] == path and r["N"] == N), None)
+
+    checks = {}
+    for key, (path, N) in (("triangle_N200_solve_s", ("triangle", 200)), ("logo_N400_solve_s", ("logo", 400))):
+        r = find(path, N)
+        if r:
+            for s, v in r["solvers"].items():
+                checks[f"{key}_{s}"] = {"value": v["solve_s"], "target": TARGETS[key], "success": v["success"],
+                                        "met": bool(v["success"] and v["solve_s"] <= TARGETS[key])}
+    cold = max(r["build_cold_s"] + r["compile_cold_s"] for r in runs)
+    cached = max(r["build_cached_s"] + r["compile_cached_s"] for r in runs)
+    checks["build_cold_s"] = {"value": cold, "target": TARGETS["build_cold_s"], "met": cold <= TARGETS["build_cold_s"]}
+    checks["build_cached_s"] = {"value": cached, "target": TARGETS["build_cached_s"],
+                                "met": cached <= TARGETS["build_cached_s"]}
+    for k, v in checks.items():
+        print(f"check {k}: {v['value']:.2f} s (target <= {v['target']:g} s): {'met' if v['met'] else 'NOT met'}")
+    if args.json:
+        out = {"machine": {"node": platform.node(), "processor": platform.processor(), "cpus": os.cpu_count()},
+               "config": {"transcription": cfg.ocp.transcription, "collocation": cfg.ocp.collocation,
+                          "degree": cfg.ocp.degree, "tol": cfg.ocp.tol, "hessian": cfg.ocp.hessian},
+               "targets": TARGETS, "runs": runs, "checks": checks}
+        args.json.write_text(json.dumps(out, indent=1))
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":

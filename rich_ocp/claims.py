@@ -439,12 +439,17 @@ def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
         eo, el = ocp.get("torque_effort_ocp"), ocp.get("torque_effort_lp")
         fo, fl = ocp.get("force_ocp"), ocp.get("force_lp")
         if eo is not None and el is not None:
-            # reproduced: the OCP's integrated squared torque is below the LP controller's
+            # reproduced: the OCP's integrated squared torque is below the LP controller's (planned,
+            # and as applied in the MuJoCo replay when the comparison has that row)
+            er = ocp.get("torque_effort_replay")
+            less = bool(eo < el) and (er is None or bool(er < el))
+            replay_txt = ("" if er is None else f"; applied in the MuJoCo replay {er:.4g} N^2 m^2 s, "
+                          f"{_fmt(ocp.get('force_replay'), 2)} N")
             add("(future work) trajectory optimisation with finger dynamics needs less effort than the per-step LP",
                 "Sec. V: optimise the whole trajectory with the finger and object dynamics",
                 f"{ocp.get('path', '')}: torque effort {eo:.4g} vs {el:.4g} N^2 m^2 s; mean total force "
-                f"{_fmt(fo, 2)} vs {_fmt(fl, 2)} N; OCP status {ocp.get('status', '')}",
-                _verdict(bool(eo < el) and bool(ocp.get("success", True)), bool(eo < el)), "fig_ocp")
+                f"{_fmt(fo, 2)} vs {_fmt(fl, 2)} N{replay_txt}; OCP status {ocp.get('status', '')}",
+                _verdict(less and bool(ocp.get("success", True)), less), f"fig_ocp_{ocp.get('path', '')}")
     return rows
 
 
@@ -495,6 +500,11 @@ def _ocp_record(ocp_dir: Path) -> dict | None:
             if "tip_rms_error_mm" in comp.columns:
                 rec.update(tip_rms_ocp_mm=float(o.tip_rms_error_mm.iloc[0]),
                            tip_rms_lp_mm=float(lp.tip_rms_error_mm.iloc[0]))
+            rp = comp[comp.method == "ocp_replay"]
+            if len(rp):
+                # what the hand applied in MuJoCo when replaying the optimum (feedforward + feedback)
+                rec.update(torque_effort_replay=float(rp.torque_effort_Nm2s.iloc[0]),
+                           force_replay=float(rp.mean_total_force_N.iloc[0]))
     return rec
 
 
@@ -540,6 +550,8 @@ def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
         add(f"LP ({ocp['lp_mode']} mode) torque effort", ocp["torque_effort_lp"], "N^2 m^2 s", src)
         add("OCP mean total force", ocp["force_ocp"], "N", src)
         add(f"LP ({ocp['lp_mode']} mode) mean total force", ocp["force_lp"], "N", src)
+        if "torque_effort_replay" in ocp:
+            add("OCP replay torque effort (applied in MuJoCo)", ocp["torque_effort_replay"], "N^2 m^2 s", src)
         if "tip_rms_ocp_mm" in ocp:
             add("OCP replay RMS tip error", ocp["tip_rms_ocp_mm"], "mm", src)
     return out

@@ -293,3 +293,29 @@ def test_pen_mass_setting_uses_the_registration(cfg, quick_reg, quick_reg_file, 
     dflt = t[t.setting == "default"]
     # measured: a 0.1 kg pen's weight outweighs the paper force along x_o, so RICH is never active
     assert (heavy.active_steps.to_numpy() < dflt.active_steps.to_numpy()).all(), t
+
+
+def test_the_ocp_uses_less_torque_than_the_lp(cfg, runs, quick_reg_file, quick_grasp_file, tmp_path):
+    """Sec. V's future work at quick size (triangle, N = 10): the OCP's planned torque effort
+    ``∫‖τ‖² dt`` and the effort the hand applies when replaying it in MuJoCo (feedforward plus
+    the replay's feedback) are both far below the hand-mode RICH-LP's, and the claims table
+    reads "reproduced". Measured: planned 0.036, applied 0.061 vs LP 2.07 N² m² s at the
+    default size (57x, 34x); at quick size see the assertion's message."""
+    from rich_ocp.ocp import stage as ocp_stage
+
+    out = tmp_path / "ocp"
+    out.mkdir()
+    s = ocp_stage.run(cfg, out, path="triangle", registration=quick_reg_file, grasp=quick_grasp_file, sim_dir=runs)
+    assert s["success"], s["status"]
+    rec = claims._ocp_record(out)
+    eo, er, el = rec["torque_effort_ocp"], rec["torque_effort_replay"], rec["torque_effort_lp"]
+    msg = f"OCP {eo:.4g}, replay {er:.4g}, LP ({rec['lp_mode']}) {el:.4g} N^2 m^2 s"
+    assert rec["lp_mode"] == "hand", msg
+    assert eo <= 0.1 * el and er <= 0.1 * el, msg
+    cl = tmp_path / "claims"
+    cl.mkdir()
+    claims.run(cfg, cl, sim_dirs=[runs], grasp_dir=quick_grasp_file.parent, ocp_dir=out)
+    t = pd.read_csv(cl / "claims.csv")
+    row = t[t.claim.str.startswith("(future work) trajectory optimisation")]
+    assert len(row) == 1 and row.verdict.iloc[0] == "reproduced", row.to_dict("records")
+    assert "applied in the MuJoCo replay" in row.reproduced.iloc[0]

@@ -421,6 +421,12 @@ FIG_OCP_REL = {("a", "ocp"): 1e-6, ("b", "ocp"): 1e-6, ("c", "ocp"): 1e-6}
 # steps to ~1e-6 m (as in tests/test_fig78.py's drawn path); 5 um is well above that and well
 # below the replay's tracking error, so any change of the replay or the torques shows.
 FIG_OCP_ABS_MM = {"desired": 1e-6, "ocp_replay": 5e-3}
+# absolute, per panel, for the replay's MuJoCo series: (e) the tip error [mm], as the replayed
+# ink above (5 um); (f) the replay's measured contact forces [N]: a soft contact's force is its
+# penetration times a stiffness of ~5e3 N/m here (0.5 N at ~0.1 mm), so the ~1e-6 m build-to-build
+# drift of the contact states is ~5e-3 N; 0.02 N is above that and far below the 0.5 N squeeze or
+# any change of the replay law, gains or torques (those move the forces by tenths of a newton).
+FIG_OCP_ABS_VALUE = {"e": 5e-3, "f": 2e-2}
 FIG_OCP_T = 1e-9        # time grids (the control period thinned to 10 ms): exact
 
 
@@ -442,15 +448,15 @@ def test_fig_ocp_data_matches_reference(setup, solved, traj, cfg, quick_reg_file
         d.mkdir()
     shutil.copy(quick_reg_file, d_ws / "registration.json")
     rp = stage.replay_hook(traj, pb, cfg)
-    trace = rp.pop("_trace")
+    trace, rows = rp.pop("_trace"), rp.pop("_rows")
     stage.trajectory_table(traj).to_csv(d_ocp / "trajectory.csv", index=False, float_format="%.10g")
-    stage.replay_table(trace, traj).to_csv(d_ocp / "replay.csv", index=False, float_format="%.9g")
+    stage.replay_table(trace, traj, rows).to_csv(d_ocp / "replay.csv", index=False, float_format="%.9g")
     (d_ocp / "summary.json").write_text(json.dumps(
         {"path": "triangle", "status": solved.status, "transcription": "collocation", "n_intervals": setup[1].N,
          "iterations": solved.iterations, "solve_time_s": solved.solve_time_s,
          "torque_effort_Nm2s": float(np.trapezoid(np.sum(traj.tau ** 2, axis=1), traj.t)), "replay": rp}))
     out = fig_ocp.make(d_ocp, d_sim, d_ws, tmp_path, cfg)
-    assert out["series"] == ["desired", "ocp", "ocp_replay"], out
+    assert out["series"] == ["desired", "ocp", "ocp_replay", "ocp_replay_palm"], out
     for ext in ("png", "pdf"):
         assert (tmp_path / f"fig_ocp_triangle.{ext}").stat().st_size > 1000
     got = pd.read_csv(tmp_path / "fig_ocp_triangle.csv", comment="#", dtype={"finger": str},
@@ -468,7 +474,11 @@ def test_fig_ocp_data_matches_reference(setup, solved, traj, cfg, quick_reg_file
         assert len(h) == len(g), f"fig_ocp {key}: {len(h)} rows, reference {len(g)}"
         assert np.abs(h["t"].to_numpy() - g["t"].to_numpy()).max() <= FIG_OCP_T, key
         panel, series = key[0], key[1]
-        if panel == "d":
+        if panel in FIG_OCP_ABS_VALUE:
+            tol = FIG_OCP_ABS_VALUE[panel]
+            err = np.abs(h["value"].to_numpy() - g["value"].to_numpy()).max()
+            assert err <= tol, f"fig_ocp {key}.value: max deviation {err:.3g} > {tol}"
+        elif panel == "d":
             tol = FIG_OCP_ABS_MM[series]
             for c in ("x_mm", "y_mm"):
                 err = np.abs(h[c].to_numpy() - g[c].to_numpy()).max()

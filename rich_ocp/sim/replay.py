@@ -14,8 +14,11 @@ from the pose map at the plan's tip, as least-norm fingertip forces ``G_f^# w_fb
 contacts through the contact Jacobians (``J_cᵀ``), plus an optional internal ``squeeze`` [N]
 (inward contact normals projected onto the null space of ``G_f``). Both: the ring finger is curled by hand mode's
 PD; eq. (17)'s tangential friction at the tip while it touches the paper (hand mode's
-frictionless paper). No object-level feedback and no force controller: the pen is driven only
-by what the torques do through the contacts. Initial state: the trajectory's first joint state,
+frictionless paper). No force controller: the pen is driven only by what the torques do
+through the contacts (with ``pd`` there is no feedback on the pen at all). Measured on the
+default triangle and logo (N = 200): ``pd`` 2.7 mm RMS with fingertips lost; ``object_fb``
+0.13 and 0.06 mm RMS, all three fingertips in contact with a squeeze of 0.5 N (0.25 N lost
+one on the logo for 4 ms). Initial state: the trajectory's first joint state,
 the pen on the pose map at the plan's first point; for ``settle_s`` the first sample's torques
 and the PD towards its posture hold the pen while the contacts establish (rows with ``t < 0``),
 then the trajectory runs.
