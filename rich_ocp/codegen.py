@@ -155,13 +155,33 @@ def casadi_source(functions: Sequence, name: str) -> str:
         return (Path(tmp) / f"{name}.c").read_text()
 
 
-def casadi_library(functions: Sequence, name: str, flags: Sequence[str] = DEFAULT_FLAGS) -> Path:
+def casadi_library(functions: Sequence, name: str, flags: Sequence[str] = DEFAULT_FLAGS,
+                   input_key: str | None = None) -> Path:
     """Generate and compile CasADi ``functions`` into one cached library; return its path.
-    The CasADi version is part of the key (through the generated text and explicitly)."""
+    The CasADi version is part of the key (through the generated text and explicitly).
+
+    ``input_key``: a hash of everything the functions are made from (the caller's
+    responsibility, e.g. the serialised stage functions and the assembling code). A library
+    built before under the same input key is returned without generating its C text (for large
+    assembled graphs the generation itself takes seconds); the alias
+    ``<name>-in-<key>.ref`` in the cache names the library it was built as."""
     import casadi as ca
 
+    alias = None
+    if input_key is not None:
+        alias = cache_dir() / f"{name}-in-{_digest([input_key, compiler() or '', *flags, ca.__version__])}.ref"
+        if alias.exists():
+            lib = cache_dir() / alias.read_text().strip()
+            if lib.exists():
+                return lib
     src = casadi_source(functions, name)
-    return build_shared(name, {f"{name}.c": f"/* casadi {ca.__version__} */\n" + src}, flags=flags)
+    out = build_shared(name, {f"{name}.c": f"/* casadi {ca.__version__} */\n" + src}, flags=flags)
+    if alias is not None:
+        fd, tmp = tempfile.mkstemp(prefix=alias.name + ".", dir=alias.parent)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(out.name + "\n")
+        os.replace(tmp, alias)
+    return out
 
 
 def compiled_functions(functions: Sequence, name: str, flags: Sequence[str] = DEFAULT_FLAGS) -> dict:

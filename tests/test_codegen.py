@@ -60,3 +60,22 @@ def test_disabled_compiler_falls_back(cache, monkeypatch):
 def test_compile_error_is_reported(cache):
     with pytest.raises(codegen.CompileError, match="broken"):
         codegen.build_shared("broken", {"broken.c": "int f( { return 0; }"})
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_input_key_finds_the_library_without_generating_c(cache, monkeypatch):
+    """casadi_library(input_key=...): the second call with the same key returns the library
+    built by the first without generating C (casadi_source is not called); another key
+    generates, and lands on the same content-hashed library when the graphs are the same."""
+    fns = _fns()
+    lib = codegen.casadi_library(fns, "cg_key", input_key="k1")
+    assert len(list(cache.glob("cg_key-in-*.ref"))) == 1
+    calls = []
+    real = codegen.casadi_source
+    monkeypatch.setattr(codegen, "casadi_source", lambda *a, **k: calls.append(1) or real(*a, **k))
+    assert codegen.casadi_library(fns, "cg_key", input_key="k1") == lib and calls == []
+    assert codegen.casadi_library(fns, "cg_key", input_key="k2") == lib and calls == [1]
+    assert len(list(cache.glob("cg_key-in-*.ref"))) == 2 and len(list(cache.glob("cg_key-*.so"))) == 1
+    # a removed library is rebuilt, not returned from a stale alias
+    lib.unlink()
+    assert codegen.casadi_library(fns, "cg_key", input_key="k1").exists() and calls == [1, 1]

@@ -29,9 +29,11 @@ options; FATROP through CasADi's AD of the MX oracle), slower, same numbers.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -40,6 +42,11 @@ log = logging.getLogger(__name__)
 __all__ = ["StageGroup", "StagedNLP", "OCP_CFLAGS"]
 
 OCP_CFLAGS = ("-O0", "-fPIC", "-shared")
+_ASSEMBLY_SOURCE = hashlib.sha256(b"".join(
+    (Path(__file__).parent.parent / f).read_bytes()
+    for f in ("ocp/nlp.py", "ocp/transcription.py", "ocp/problem.py", "codegen.py"))).hexdigest()
+"""The hash of the code that makes the stage functions' derivatives and assembles them (part of
+the compiled library's input key)."""
 """Compiler flags of the OCP library. The stage Hessians are straight-line functions of tens
 of thousands of instructions: gcc's register allocation makes -O1 take ~100 s for them
 (measured here), -O0 ~8 s, with ~2.6x slower evaluation (20 vs 54 us per atom Hessian)."""
@@ -135,6 +142,9 @@ class StagedNLP:
         poff = np.concatenate([[0], np.cumsum(npk)]).astype(int)
         roff = np.concatenate([[0], np.cumsum(np.add(nF, ng))]).astype(int)
         parts = {k: [] for k in ("f", "g", "gradf", "jac", "hess_full", "hess_triu", "gradL", "gradp")}
+        # the compiled library's input key: this assembly's code, the stage layout and every
+        # stage function (serialised), so that a cached library is found without generating C
+        key = [name, _ASSEMBLY_SOURCE, repr([(g.name, g.count) for g in groups])]
         trip_J_r, trip_J_c = [], []
         trip_H_r, trip_H_c = [], []
         trip_T_r, trip_T_c = [], []
@@ -144,6 +154,10 @@ class StagedNLP:
             has_prev = k0 > 0
             fx = (g.derivs(has_prev, f"{name}_{g.name}") if g.derivs is not None
                   else _stage_functions(ca, g, has_prev, f"{name}_{g.name}"))
+            if compile:
+                # the stage's values and first derivatives (serialising the Hessians too would
+                # cost ~0.2 s a group; they follow from these by the code hashed in the key)
+                key += [f"{gi}:{has_prev}"] + [k + "=" + fx[k].serialize() for k in ("eval", "jac")]
             Zs = ca.reshape(w[zoff[k0]:zoff[k0 + n]], g.nx + g.nu, n)
             Ps = ca.reshape(p[poff[k0]:poff[k0 + n]], g.np, n) if g.np else ca.MX(0, n)
             Ls = ca.reshape(lam_g[roff[k0]:roff[k0 + n]], g.nF + g.nc, n)
@@ -226,6 +240,7 @@ class StagedNLP:
         out = cls(groups, nx, nu, ng, nw, ngt, np_total, fns)
         out.build_time_s = time.perf_counter() - t0
         if compile:
+            out._input_key = hashlib.sha256("\0".join(key).encode()).hexdigest()
             out._compile(name)
         return out
 
@@ -238,7 +253,8 @@ class StagedNLP:
             return
         t0 = time.perf_counter()
         try:
-            path = codegen.casadi_library(list(self.functions.values()), name, flags=OCP_CFLAGS)
+            path = codegen.casadi_library(list(self.functions.values()), name, flags=OCP_CFLAGS,
+                                          input_key=getattr(self, "_input_key", None))
         except codegen.CompileError as exc:
             log.warning("%s: %s; running interpreted", name, exc)
             return

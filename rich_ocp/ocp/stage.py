@@ -211,6 +211,10 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         log.info("ocp %s: replay %s, RMS tip error %.2f mm, max %.2f mm, min fingertips %d (%.1f s)", path,
                  rp.get("status"), rp.get("rms_tip_error_mm", np.nan), rp.get("max_tip_error_mm", np.nan),
                  rp.get("min_fingertips_in_contact", -1), time.perf_counter() - t0)
+    else:
+        # ocp.replay: false: the header only (the workflow's output list stays the same)
+        empty = {"t": np.zeros(0), "tip_des": np.zeros((0, 3)), "tip": np.zeros((0, 3)), "n_touch": np.zeros(0)}
+        replay_table(empty).to_csv(out_dir / "replay.csv", index=False)
     solution_table(knots).to_csv(out_dir / "solution.csv", index=False, float_format="%.10g")
     trajectory_table(traj).to_csv(out_dir / "trajectory.csv", index=False, float_format="%.10g")
     if sim_dir is not None:

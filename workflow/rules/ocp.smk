@@ -11,6 +11,7 @@ rule ocp:
         trajectory=f"{RESULTS}/ocp/{{path}}/trajectory.csv",
         summary=f"{RESULTS}/ocp/{{path}}/summary.json",
         comparison=f"{RESULTS}/ocp/{{path}}/comparison.csv",
+        replay=f"{RESULTS}/ocp/{{path}}/replay.csv",
     wildcard_constraints:
         path="|".join(SIM_PATHS) if SIM_PATHS else "NO_PATHS",
     params:
@@ -32,6 +33,7 @@ rule fig_ocp:
         registration=rules.workspace.output.registration,
         summary=f"{RESULTS}/ocp/{{path}}/summary.json",
         trajectory=f"{RESULTS}/ocp/{{path}}/trajectory.csv",
+        replay=f"{RESULTS}/ocp/{{path}}/replay.csv",
         lp_rich=f"{RESULTS}/sim/{{path}}/hand_rich.csv",
         lp_norich=f"{RESULTS}/sim/{{path}}/hand_norich.csv",
     output:
