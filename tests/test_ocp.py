@@ -160,6 +160,41 @@ def test_between_knot_contact_deviation(setup, solved, traj):
     assert dense_checks(tr, traj)["max_contact_dev_m"] <= 1e-9
 
 
+def test_dense_forces_follow_the_contact_phase_across_a_switch(setup, solved):
+    """Collocation.dense_z: in an interval with a lift-off inside it, each sample takes ``z``
+    of the nearest node of its own contact phase (the paper's force switches off there);
+    intervals whose nodes share the sample's phase keep the Lagrange polynomial. The quick
+    triangle never lifts, so the switch is made up: the pen lifts between the 2nd and 3rd
+    nodes of interval 4."""
+    from dataclasses import replace
+
+    tr, sol = setup[1], solved.sol
+    nodes = tr.nodes
+    assert nodes.down.all()
+    k0 = 4
+    t_sw = 0.5 * (tr.t_nodes[k0, 1] + tr.t_nodes[k0, 2])
+    try:
+        tr.nodes = replace(nodes, down=(tr.t_nodes < t_sw).reshape(-1))
+        t = np.linspace(tr.t[k0], tr.t[k0 + 2], 101)[:-1]
+        k, s_ = tr.path.interval(t)
+        L = tr.sch.basis(s_)
+        z = tr.dense_z(sol, t, k, L, t < t_sw)
+    finally:
+        tr.nodes = nodes
+    poly = np.einsum("nm,nmj->nj", L, sol.Z[k])
+    Zf, tn = sol.Z.reshape(-1, sol.Z.shape[-1]), tr.t_nodes.reshape(-1)
+    up_nodes = np.flatnonzero(tn >= t_sw)
+    down_nodes = np.flatnonzero(tn < t_sw)
+    for n in range(len(t)):
+        if k[n] == k0:
+            pool = down_nodes if t[n] < t_sw else up_nodes
+            j = pool[np.argmin(np.abs(tn[pool] - t[n]))]
+            assert np.array_equal(z[n], Zf[j]), (t[n], j)
+        else:
+            assert np.array_equal(z[n], poly[n])
+    assert (k == k0).sum() > 10 and (k == k0 + 1).sum() > 10
+
+
 def test_rest_conditions(setup, solved, traj):
     """Starts and ends at rest in the grasp's posture carried to the start pose: q(0) is the
     start posture (its fingertip spheres on the pen at the plan's first pose, reached from the

@@ -24,7 +24,9 @@ Start posture
     The fingertip-sphere centres on the pen at the plan's first pose, the redundancy of each
     finger (4 joints, 3 task coordinates) resolved by minimum-norm Newton steps from the
     grasp stage's optimal posture (or the registration's nominal one), so the start is the
-    grasp optimum's posture carried to the start pose.
+    grasp optimum's posture carried to the start pose. A joint that the steps carry past its
+    limit is held at the limit and the other three solve the three equations (the quick
+    config's logo starts 7 mrad past the thumb's third joint's limit otherwise).
 
 Pen Newton–Euler (eqs. 1–4), at any time ``t``
     ``G_f f + G_r (−ξ x_o) + G_e f_e = w_obj``, ``w_obj = [M (a_o − g); I α + ω × I ω]``,
@@ -265,15 +267,24 @@ class Problem:
         R = out[:9].reshape(3, 3, order="F")
         S = out[9:12] + self.s_body @ R.T
         q = self.q_grasp.copy()
+        lo, hi = self.q_lo.reshape(3, 4), self.q_hi.reshape(3, 4)
         worst = 0.0
         for i, f in enumerate(self.fingers):
             qi = q[i].copy()
-            for _ in range(50):
+            free = np.ones(4, bool)
+            for _ in range(100):
                 e = S[i] - fk_tip_batch(self.desc, f, qi[None])[0]
                 if np.linalg.norm(e) < 1e-13:
                     break
-                J = jac_tip_np(self.desc, f, qi)
-                qi = qi + J.T @ np.linalg.solve(J @ J.T, e)      # minimum-norm Newton step
+                J = jac_tip_np(self.desc, f, qi)[:, free]
+                dq = np.zeros(4)
+                dq[free] = J.T @ np.linalg.solve(J @ J.T, e)     # minimum-norm Newton step
+                qi = qi + dq
+                # a joint past its limit stays at the limit; the others (3 for 3 equations) carry on
+                out = (qi < lo[i]) | (qi > hi[i])
+                if out.any() and free.sum() - out.sum() >= 3:
+                    qi = np.clip(qi, lo[i], hi[i])
+                    free &= ~out
             worst = max(worst, float(np.linalg.norm(S[i] - fk_tip_batch(self.desc, f, qi[None])[0])))
             q[i] = qi
         q = q.reshape(-1)

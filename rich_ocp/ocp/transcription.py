@@ -5,7 +5,9 @@ Both transcriptions share the knots ``t_k = k T/N`` (uniform over the plan), ``d
 and, at every node, the internal-force coordinates ``z = (λ_1..3, ξ, f_n)`` of
 :meth:`rich_ocp.ocp.problem.Problem.pen_states`: the pen's Newton–Euler equations hold for
 any ``z``. Control functions inside an interval are the Lagrange polynomials (degree
-``d − 1``) through their node values, extrapolated to the interval's ends.
+``d − 1``) through their node values, extrapolated to the interval's ends (collocation's
+dense trajectory: in an interval with a touch-down or lift-off inside it, ``z`` is that of the
+nearest node of the sample's contact phase, :meth:`Collocation.dense_z`).
 
 Sticking removes three of each finger's four degrees of freedom, so the finger motion has
 one free coordinate per finger. Imposing the three sticking equations on all four joints at
@@ -677,11 +679,36 @@ class Collocation(Transcription):
         return Solution(X, U, np.asarray(Zn, float).reshape(N, d, NZ), Qa)
 
     # ---- dense trajectory
+    def dense_z(self, sol: Solution, t, k, L, down) -> np.ndarray:
+        """The internal-force coordinates ``z`` at the times ``t`` (intervals ``k``, Lagrange
+        basis ``L``, pen-down flags ``down``): the Lagrange polynomial through the interval's
+        nodes where those nodes share the sample's contact phase (pen on / off the paper), else
+        (an interval with a touch-down or lift-off inside it) the value at the nearest node of
+        the sample's phase. The paper's force switches on and off at such a time, so the
+        fingertip forces jump there; a polynomial through nodes of both phases would swing
+        across the cones between the nodes (measured on the logo: pyramid margins down to
+        −0.87 N with the physical μ). Any ``z`` satisfies the pen's Newton–Euler equations and
+        the torques follow from it by inverse dynamics, so the dense trajectory stays exact."""
+        z = np.einsum("nm,nmj->nj", L, sol.Z[k])
+        nd = self.nodes.down.reshape(self.N, self.d)
+        mixed = ~np.all(nd[k] == down[:, None], axis=1)
+        if mixed.any():
+            tn = self.t_nodes.reshape(-1)
+            Zf = sol.Z.reshape(-1, sol.Z.shape[-1])
+            dn = nd.reshape(-1)
+            for ph in (False, True):
+                sel = np.flatnonzero(mixed & (down == ph))
+                cand = np.flatnonzero(dn == ph)
+                if len(sel) and len(cand):
+                    j = cand[np.argmin(np.abs(tn[cand][None, :] - t[sel][:, None]), axis=1)]
+                    z[sel] = Zf[j]
+        return z
+
     def dense(self, sol: Solution, t) -> Dense:
         """The optimum at the times ``t``: ``q_r`` from its polynomial, ``q_a`` by solving the
         sticking equations (Newton from the node values' Lagrange interpolation), velocities
-        and accelerations from sticking, torques by inverse dynamics, forces from ``z``'s
-        polynomial and the pen's Newton–Euler solution at ``t``."""
+        and accelerations from sticking, torques by inverse dynamics, forces from ``z``
+        (:meth:`dense_z`) and the pen's Newton–Euler solution at ``t``."""
         from rich_ocp.hand import chain_frames_np
 
         pb, sch, h = self.pb, self.sch, self.h
@@ -695,8 +722,8 @@ class Collocation(Transcription):
         dqr = Xk[:, 3:] + h * np.einsum("nm,nmj->nj", a, Ak)
         qr = Xk[:, :3] + h * s[:, None] * Xk[:, 3:] + h * h * np.einsum("nm,nmj->nj", al, Ak)
         qa = np.einsum("nm,nmj->nj", L, sol.Qa[k])
-        z = np.einsum("nm,nmj->nj", L, sol.Z[k])
         st = pb.pen_states(t, self.path)
+        z = self.dense_z(sol, t, k, L, st.down)
         q = np.zeros((n, NQ))
         q[:, self.jr], q[:, self.ja] = qr, qa
         dq = np.zeros((n, NQ))
