@@ -1,6 +1,7 @@
 """Trajectory optimisation: build, compile and solve times of IPOPT and FATROP (one run).
 
-`uv run python benchmarks/ocp.py [--paths triangle logo] [--n 50 200 400] [--json FILE]`
+`uv run python benchmarks/ocp.py [--paths triangle logo] [--n 50 200 400] [--json FILE] [--plot PNG]`
+(``--from-json FILE --plot PNG`` re-plots an earlier run.)
 
 Reads results/workspace/registration.json, results/grasp/summary.json and (for the initial
 guess, as the stage does with ``ocp.guess: lp_run``) results/sim/<path>/object_rich.csv: run
@@ -29,12 +30,13 @@ import os
 import platform
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 TARGETS = {"triangle_N200_solve_s": 10.0, "logo_N400_solve_s": 30.0, "build_cold_s": 60.0, "build_cached_s": 2.0}
 
 
-def one(cfg, reg, grasp_summary, path: str, N: int, solvers, root: Path) -> dict:
+def one(cfg, reg, grasp_summary, path: str, N: int, solvers, root: Path, fatrop_tol: float | None = None) -> dict:
     from rich_ocp.ocp import guess as G
     from rich_ocp.ocp.problem import build_problem
     from rich_ocp.ocp.solver import solve
@@ -68,7 +70,10 @@ def one(cfg, reg, grasp_summary, path: str, N: int, solvers, root: Path) -> dict
                "build_cached_s": warm.build_time_s, "compile_cached_s": warm.compile_time_s,
                "compiled": bool(warm.compiled), "solvers": {}}
         for s in solvers:
+            if s == "fatrop" and fatrop_tol is not None:
+                pb.oc = replace(pb.oc, tol=fatrop_tol)
             r = solve(tr, warm, sol0, solver=s)
+            pb.oc = cfg.ocp
             row["solvers"][s] = {"status": r.status, "success": bool(r.success), "iterations": int(r.iterations),
                                  "solve_s": r.solve_time_s,
                                  "s_per_iteration": r.solve_time_s / max(1, r.iterations),
@@ -79,6 +84,44 @@ def one(cfg, reg, grasp_summary, path: str, N: int, solvers, root: Path) -> dict
     return row
 
 
+def plot(data: dict, png: Path) -> None:
+    """Solve time against N per path and solver (the targets marked), and the build time on a
+    cold and a cached compile."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = data["runs"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    for path, mk in (("triangle", "o"), ("logo", "s")):
+        rs = sorted((r for r in runs if r["path"] == path), key=lambda r: r["N"])
+        if not rs:
+            continue
+        N = [r["N"] for r in rs]
+        for s, ls in (("ipopt", "-"), ("fatrop", "--")):
+            if all(s in r["solvers"] for r in rs):
+                ax[0].plot(N, [r["solvers"][s]["solve_s"] for r in rs], ls, marker=mk, label=f"{path}, {s.upper()}")
+        ax[1].plot(N, [r["build_cold_s"] + r["compile_cold_s"] for r in rs], "-", marker=mk, label=f"{path}, cold cache")
+        ax[1].plot(N, [r["build_cached_s"] + r["compile_cached_s"] for r in rs], ":", marker=mk,
+                   label=f"{path}, from the cache")
+    t = data["targets"]
+    ax[0].plot([200], [t["triangle_N200_solve_s"]], "rv", ms=9, label="target: triangle N = 200")
+    ax[0].plot([400], [t["logo_N400_solve_s"]], "r^", ms=9, label="target: logo N = 400")
+    ax[1].axhline(t["build_cold_s"], color="r", lw=0.8, label="targets: 60 s cold, 2 s cached")
+    ax[1].axhline(t["build_cached_s"], color="r", lw=0.8)
+    ax[0].set(title="solve time (single-threaded, 2-core machine)", xlabel="N (intervals)", ylabel="s",
+              xscale="log", yscale="log")
+    ax[1].set(title="NLP build and compile", xlabel="N (intervals)", ylabel="s", xscale="log", yscale="log")
+    for a in ax:
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    print(f"wrote {png}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--paths", nargs="+", default=["triangle", "logo"])
@@ -87,7 +130,15 @@ def main() -> None:
     ap.add_argument("--config", type=Path, action="append", default=None)
     ap.add_argument("--results", type=Path, default=Path("results"))
     ap.add_argument("--json", type=Path, default=None, help="write the runs and checks to FILE")
+    ap.add_argument("--fatrop-tol", type=float, default=None,
+                    help="FATROP's tolerance (default: ocp.tol, as IPOPT's); tests/test_ocp.py uses 3e-9 to meet "
+                         "IPOPT's objective to 1e-6")
+    ap.add_argument("--plot", type=Path, default=None, help="write the figure of speed to PNG")
+    ap.add_argument("--from-json", type=Path, default=None, help="only plot an earlier --json FILE")
     args = ap.parse_args()
+    if args.from_json:
+        plot(json.loads(args.from_json.read_text()), args.plot or args.from_json.with_suffix(".png"))
+        return
     from rich_ocp import config as C
     from rich_ocp.io import read_json
     from rich_ocp.registration import Registration
@@ -103,7 +154,7 @@ def main() -> None:
           f"{'iter':>5} {'s/iter':>7} {'ratio':>6} {'objective':>12} status")
     for path in args.paths:
         for N in args.n:
-            r = one(cfg, reg, grasp, path, N, args.solvers, args.results)
+            r = one(cfg, reg, grasp, path, N, args.solvers, args.results, args.fatrop_tol)
             runs.append(r)
             for s, v in r["solvers"].items():
                 base = base or v["solve_s"]
@@ -135,10 +186,15 @@ def main() -> None:
     if args.json:
         out = {"machine": {"node": platform.node(), "processor": platform.processor(), "cpus": os.cpu_count()},
                "config": {"transcription": cfg.ocp.transcription, "collocation": cfg.ocp.collocation,
-                          "degree": cfg.ocp.degree, "tol": cfg.ocp.tol, "hessian": cfg.ocp.hessian},
+                          "degree": cfg.ocp.degree, "tol": cfg.ocp.tol, "hessian": cfg.ocp.hessian,
+                          "fatrop_tol": args.fatrop_tol if args.fatrop_tol is not None else cfg.ocp.tol},
                "targets": TARGETS, "runs": runs, "checks": checks}
         args.json.write_text(json.dumps(out, indent=1))
         print(f"wrote {args.json}")
+        if args.plot:
+            plot(out, args.plot)
+    elif args.plot:
+        plot({"runs": runs, "targets": TARGETS}, args.plot)
 
 
 if __name__ == "__main__":
