@@ -366,22 +366,8 @@ class Problem:
         joints' velocities and accelerations (``J_a q̇_a = Ċ − J_r q̇_r``, ``J_a q̈_a = C̈ − J̇q̇
         − J_r q̈_r``), the inverse-dynamics torque ``τ`` (RNEA, armature, damping, ``+ Jᵀ f``)
         and the fingertip-sphere centre. Returns a dict of SX."""
-        from rich_ocp.hand import link_inertia, quat_to_mat
-
-        fd = self.desc.finger(self.fingers[i])
         a_idx = [m for m in range(4) if m != r]
-        R = ca.SX(quat_to_mat(fd.base_quat))
-        o = ca.SX(np.asarray(fd.base_pos, float))
-        Rs, us, os_ = [], [], []
-        for k, j in enumerate(fd.joints):
-            if k > 0:
-                o = o + R[:, 2] * fd.joints[k - 1].length
-            ax = np.asarray(j.axis, float)
-            us.append(R @ ca.SX(ax))
-            K = ca.SX(np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]))
-            R = R @ (ca.SX.eye(3) + ca.sin(q[k]) * K + (1 - ca.cos(q[k])) * (K @ K))
-            Rs.append(R)
-            os_.append(o)
+        fd, Rs, us, os_ = self._chain(ca, i, q)
         c = os_[3] + Rs[3] @ ca.DM(self.p_local[i])
         tip = os_[3] + Rs[3][:, 2] * fd.joints[3].length
         J = ca.horzcat(*[ca.cross(us[k], c - os_[k]) for k in range(4)])
@@ -392,52 +378,26 @@ class Problem:
         for m, jj in enumerate(a_idx):
             dq[jj] = dqa[m]
 
-        def forward(ddq_, a_base):
-            """Angular velocity/acceleration and origin accelerations of the four links."""
-            w = ca.SX.zeros(3)
-            al = ca.SX.zeros(3)
-            ao = a_base
-            ws, als, aos = [], [], []
-            for k in range(4):
-                if k > 0:
-                    rr = os_[k] - os_[k - 1]
-                    ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
-                al = al + ca.cross(w, us[k] * dq[k]) + (us[k] * ddq_[k] if ddq_ is not None else 0)
-                w = w + us[k] * dq[k]
-                ws.append(w)
-                als.append(al)
-                aos.append(ao)
-            return ws, als, aos
-
-        ws, als, aos = forward(None, ca.SX.zeros(3))
+        # J̇ q̇: the velocity-product acceleration of the contact point (no joint accelerations)
+        w = ca.SX.zeros(3)
+        al = ca.SX.zeros(3)
+        ao = ca.SX.zeros(3)
+        for k in range(4):
+            if k > 0:
+                rr = os_[k] - os_[k - 1]
+                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
+            al = al + ca.cross(w, us[k] * dq[k])
+            w = w + us[k] * dq[k]
         rc = c - os_[3]
-        a0 = aos[3] + ca.cross(als[3], rc) + ca.cross(ws[3], ca.cross(ws[3], rc))      # J̇ q̇
+        a0 = ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
         ddqa = ca.solve(Ja, Cdd - a0 - Jr * ddqr)
         ddq = [None] * 4
         ddq[r] = ddqr
         for m, jj in enumerate(a_idx):
             ddq[jj] = ddqa[m]
-        ws, als, aos = forward(ddq, ca.SX(-self.g_vec))
-        F, Nm, coms = [], [], []
-        for k, j in enumerate(fd.joints):
-            rcm = Rs[k][:, 2] * (j.length / 2.0)
-            ac = aos[k] + ca.cross(als[k], rcm) + ca.cross(ws[k], ca.cross(ws[k], rcm))
-            Iw = Rs[k] @ ca.diag(ca.SX(link_inertia(j.mass, j.length, self.desc.link_radius))) @ Rs[k].T
-            F.append(j.mass * ac)
-            Nm.append(Iw @ als[k] + ca.cross(ws[k], Iw @ ws[k]))
-            coms.append(os_[k] + rcm)
-        tau = [None] * 4
-        f_next = ca.SX.zeros(3)
-        n_next = ca.SX.zeros(3)
-        for k in range(3, -1, -1):
-            f_k = F[k] + f_next
-            n_k = Nm[k] + n_next + ca.cross(coms[k] - os_[k], F[k])
-            if k < 3:
-                n_k = n_k + ca.cross(os_[k + 1] - os_[k], f_next)
-            tau[k] = ca.dot(us[k], n_k)
-            f_next, n_next = f_k, n_k
+        rnea = self._rnea_pass(ca, fd, Rs, us, os_, dq, ddq, ca.SX(-self.g_vec))
         dq, ddq = ca.vertcat(*dq), ca.vertcat(*ddq)
-        tau = ca.vertcat(*tau) + self.armature * ddq + self.damping * dq + J.T @ f
+        tau = rnea + self.armature * ddq + self.damping * dq + J.T @ f
         return {"c": c, "J": J, "dq": dq, "ddq": ddq, "tau": tau, "tip": tip}
 
     def _chain(self, ca, i: int, q):

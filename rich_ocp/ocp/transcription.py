@@ -272,6 +272,10 @@ class Transcription:
         gs.append(StageGroup("term", self.terminal_fun(), 1))
         return gs
 
+    def terminal_layout(self) -> list:
+        """The terminal stage's rows: the free coordinates' velocities at rest."""
+        return [("rest_dq_end", 3, 0.0, 0.0)]
+
     def stage_group(self, name: str, first: bool, last: bool, count: int) -> StageGroup:
         return StageGroup(name, self.stage_fun(first=first, last=last), count)
 
@@ -629,9 +633,6 @@ class Collocation(Transcription):
             lay.append(("rest_ddq_end", 3, 0.0, 0.0))
         return lay
 
-    def terminal_layout(self) -> list:
-        return [("rest_dq_end", 3, 0.0, 0.0)]
-
     def _x_bounds(self):
         pb = self.pb
         return (np.concatenate([pb.q_lo[self.jr], np.full(3, -np.inf)]),
@@ -940,9 +941,6 @@ class Shooting(Transcription):
         if last:
             lay.append(("rest_ddq_end", 3, 0.0, 0.0))
         return lay
-
-    def terminal_layout(self) -> list:
-        return [("rest_dq_end", 3, 0.0, 0.0)]
 
     def _x_bounds(self):
         pb = self.pb
