@@ -378,18 +378,7 @@ class Problem:
         for m, jj in enumerate(a_idx):
             dq[jj] = dqa[m]
 
-        # J̇ q̇: the velocity-product acceleration of the contact point (no joint accelerations)
-        w = ca.SX.zeros(3)
-        al = ca.SX.zeros(3)
-        ao = ca.SX.zeros(3)
-        for k in range(4):
-            if k > 0:
-                rr = os_[k] - os_[k - 1]
-                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
-            al = al + ca.cross(w, us[k] * dq[k])
-            w = w + us[k] * dq[k]
-        rc = c - os_[3]
-        a0 = ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
+        a0 = self._jdot_qdot(ca, us, os_, dq, c)
         ddqa = ca.solve(Ja, Cdd - a0 - Jr * ddqr)
         ddq = [None] * 4
         ddq[r] = ddqr
@@ -418,6 +407,22 @@ class Problem:
             Rs.append(R)
             os_.append(o)
         return fd, Rs, us, os_
+
+    @staticmethod
+    def _jdot_qdot(ca, us, os_, dq, c):
+        """``J̇ q̇``: the acceleration of the point ``c`` of the distal link with ``q̈ = 0`` and no
+        gravity (world joint axes ``us``, joint origins ``os_``, joint velocities ``dq``)."""
+        w = ca.SX.zeros(3)
+        al = ca.SX.zeros(3)
+        ao = ca.SX.zeros(3)
+        for k in range(4):
+            if k > 0:
+                rr = os_[k] - os_[k - 1]
+                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
+            al = al + ca.cross(w, us[k] * dq[k])
+            w = w + us[k] * dq[k]
+        rc = c - os_[3]
+        return ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
 
     def _rnea_pass(self, ca, fd, Rs, us, os_, dq, ddq, a_base):
         """Recursive Newton–Euler on given kinematics: joint torques of the links' inertia for
@@ -464,18 +469,7 @@ class Problem:
         fd, Rs, us, os_ = self._chain(ca, i, q)
         c = os_[3] + Rs[3] @ ca.DM(self.p_local[i])
         J = ca.horzcat(*[ca.cross(us[k], c - os_[k]) for k in range(4)])
-        # J̇ q̇: the contact point's acceleration with q̈ = 0, no gravity
-        w = ca.SX.zeros(3)
-        al = ca.SX.zeros(3)
-        ao = ca.SX.zeros(3)
-        for k in range(4):
-            if k > 0:
-                rr = os_[k] - os_[k - 1]
-                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
-            al = al + ca.cross(w, us[k] * dq[k])
-            w = w + us[k] * dq[k]
-        rc = c - os_[3]
-        a0 = ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
+        a0 = self._jdot_qdot(ca, us, os_, dq, c)
         a_des = Cdd - 2 * beta * (J @ dq - Cd) - beta ** 2 * (c - C)
         qp = J.T @ ca.solve(J @ J.T, a_des - a0)
         mins = []
