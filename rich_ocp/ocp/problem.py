@@ -318,45 +318,9 @@ class Problem:
         SX; gravity as a base acceleration ``−g``), and the joint axes, joint origins and the
         distal link's frame ``(R_4, o_4)`` in the world frame. ``M`` here is the links' own
         (no armature)."""
-        from rich_ocp.hand import link_inertia, quat_to_mat
-
-        fd = self.desc.finger(finger)
-        R = ca.SX(quat_to_mat(fd.base_quat))
-        o = ca.SX(np.asarray(fd.base_pos, float))
-        w = ca.SX.zeros(3)
-        al = ca.SX.zeros(3)
-        ao = ca.SX(-self.g_vec)
-        axes, origins, coms, F, Nm = [], [], [], [], []
-        for k, j in enumerate(fd.joints):
-            if k > 0:
-                r = R[:, 2] * fd.joints[k - 1].length
-                ao = ao + ca.cross(al, r) + ca.cross(w, ca.cross(w, r))
-                o = o + r
-            a = np.asarray(j.axis, float)
-            u = R @ ca.SX(a)
-            K = ca.SX(np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]))
-            R = R @ (ca.SX.eye(3) + ca.sin(q[k]) * K + (1 - ca.cos(q[k])) * (K @ K))
-            al = al + ca.cross(w, u * dq[k]) + u * ddq[k]
-            w = w + u * dq[k]
-            rc = R[:, 2] * (j.length / 2.0)
-            ac = ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
-            Iw = R @ ca.diag(ca.SX(link_inertia(j.mass, j.length, self.desc.link_radius))) @ R.T
-            F.append(j.mass * ac)
-            Nm.append(Iw @ al + ca.cross(w, Iw @ w))
-            axes.append(u)
-            origins.append(o)
-            coms.append(o + rc)
-        tau = [None] * 4
-        f_next = ca.SX.zeros(3)
-        n_next = ca.SX.zeros(3)
-        for k in range(3, -1, -1):
-            f_k = F[k] + f_next
-            n_k = Nm[k] + n_next + ca.cross(coms[k] - origins[k], F[k])
-            if k < 3:
-                n_k = n_k + ca.cross(origins[k + 1] - origins[k], f_next)
-            tau[k] = ca.dot(axes[k], n_k)
-            f_next, n_next = f_k, n_k
-        return ca.vertcat(*tau), axes, origins, (R, origins[3])
+        fd, Rs, us, os_ = self._chain(ca, self.fingers.index(finger), q)
+        tau = self._rnea_pass(ca, fd, Rs, us, os_, dq, ddq, ca.SX(-self.g_vec))
+        return tau, us, os_, (Rs[3], os_[3])
 
     def finger_node(self, ca, i: int, r: int, q, dqr, ddqr, f, Cd, Cdd):
         """Finger ``i`` at one node with sticking resolved through its redundant joint ``r``:
