@@ -35,6 +35,8 @@ include: "workflow/rules/sim_helpers.smk"
 include: "workflow/rules/sim.smk"
 include: "workflow/rules/ocp.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/grasp_task_helpers.smk"
+include: "workflow/rules/grasp_task.smk"
 include: "workflow/rules/claims_helpers.smk"
 include: "workflow/rules/disturbance.smk"
 include: "workflow/rules/claims.smk"
@@ -53,4 +55,5 @@ rule all:
         SIM_TARGETS,
         FIG_TARGETS,
         OCP_TARGETS,
+        GRASP_TASK_TARGETS,
         CLAIMS_TARGETS,

@@ -186,6 +186,17 @@ claims:                 # the paper's claims one by one (rich_ocp/claims.py): th
   much_smaller_pct: 25.0       # %: a saving at least this large counts as "much smaller"
   max_plan_s: null      # s: cut the sensitivity runs' plan here (null: the whole path)
 
+grasp_task:             # the grasp chosen for the writing task (rich_ocp/grasp_task.py, docs/sweep.md): one job per grasp
+  k_top: 3              # int, [1, 1000]: holdable grasps with the largest Q_g (the first is the grasp stage's optimum)
+  k_random: 3           # int, [0, 1000]: random holdable grasps among the others (seeded by seed)
+  paths: [triangle, logo]   # entries of paths: that every grasp writes
+  ocp:                  # overrides of the ocp block for the study's OCP (a coarser OCP, for speed)
+    n_intervals: 24
+    replay: false
+  compile: false        # compile the study's OCP to C (one library per grasp and path); interpreted is faster here
+  min_margin_N: 0.5     # N, [0, 100]: the task optimum: least OCP effort among grasps with at least this friction margin
+  margin_from: hand_lp  # hand_lp (the hand-mode RICH-LP run's smallest margin) | ocp (the OCP plan's)
+
 paths:                  # writing paths; add your own (kinds: triangle, logo, text, svg)
   - name: triangle
     kind: triangle

@@ -11,7 +11,7 @@ Two stages:
 
 ``claims`` (:func:`run`)
     Gathers the pipeline's results (grasp summary, the simulations of every path, the
-    disturbance table, the OCP comparison, the sensitivity table) into
+    disturbance table, the OCP comparison, the sensitivity table, the grasp-task study) into
     ``force_decomposition.csv``, ``claims.csv``, ``headline.csv`` and ``summary.json``.
 
 The force decomposition
@@ -450,7 +450,59 @@ def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
                 f"{ocp.get('path', '')}: torque effort {eo:.4g} vs {el:.4g} N^2 m^2 s; mean total force "
                 f"{_fmt(fo, 2)} vs {_fmt(fl, 2)} N{replay_txt}; OCP status {ocp.get('status', '')}",
                 _verdict(less and bool(ocp.get("success", True)), less), f"fig_ocp_{ocp.get('path', '')}")
+
+    gt = ctx.get("grasp_task")
+    if gt:
+        row = grasp_task_claim(gt)
+        if row is not None:
+            add(*row)
     return rows
+
+
+GRASP_TASK_RHO = -0.5
+"""Q_g "predicts" a cost when Spearman's ρ(Q_g, OCP torque effort) is at most this (a higher Q_g
+goes with a lower effort)."""
+GRASP_TASK_SAVING_PCT = 10.0
+"""... and the task optimum saves less than this over the Q_g optimum."""
+
+
+def grasp_task_claim(gt: Mapping[str, Any]) -> tuple[str, str, str, str, str] | None:
+    """The claims row of the grasp-task study (its ``summary.json``): ``reproduced`` when
+    ρ(Q_g, OCP effort) ≤ :data:`GRASP_TASK_RHO` on every path and the task optimum saves less
+    than :data:`GRASP_TASK_SAVING_PCT` % over the Q_g optimum; ``partly`` when one of the two
+    holds; ``not reproduced`` otherwise."""
+    sp = gt.get("spearman") or {}
+    paths = list(gt.get("paths") or sp)
+    if not paths:
+        return None
+    rhos = {p: (sp.get(p, {}).get("ocp_torque_effort_Nm2s") or {}) for p in paths}
+    lp = {p: (sp.get(p, {}).get("lp_torque_effort_Nm2s") or {}) for p in paths}
+    mg = {p: (sp.get(p, {}).get(("lp" if gt.get("margin_from") == "hand_lp" else "ocp") + "_min_friction_margin_N")
+              or {}) for p in paths}
+
+    def val(d):
+        v = d.get("rho")
+        return float("nan") if v is None else float(v)
+
+    predicts = all(val(rhos[p]) <= GRASP_TASK_RHO for p in paths)
+    ov = gt.get("overall") or {}
+    to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
+    sav = float("nan") if not to else float(to.get("saving_percent", float("nan")))
+    small = to is not None and math.isfinite(sav) and sav < GRASP_TASK_SAVING_PCT
+    rho_txt = "; ".join(f"{p} {_fmt(val(rhos[p]), 2)} (LP {_fmt(val(lp[p]), 2)}, margin {_fmt(val(mg[p]), 2)}; "
+                        f"n = {int(rhos[p].get('n', 0))})" for p in paths)
+    if to is None:
+        opt_txt = f"no grasp keeps a friction margin >= {gt.get('min_margin_N', float('nan')):g} N"
+    elif qo is not None and to["point"] == qo["point"]:
+        opt_txt = "the task optimum is the Q_g optimum"
+    else:
+        opt_txt = (f"task optimum sample {to['sample_id']} (Q_g rank {to['rank']}) needs {_fmt(sav)} % less OCP "
+                   f"effort than the Q_g optimum (sample {qo['sample_id'] if qo else 'n/a'})")
+    n = int((gt.get("counts") or {}).get("available", 0))
+    return ("(beyond the paper) does Q_g predict the cost of writing?",
+            "(not in the paper: the grasp is chosen by the static Q_g, Sec. III-B)",
+            f"{n} holdable grasps; Spearman rho(Q_g, OCP torque effort): {rho_txt}; {opt_txt}",
+            _verdict(predicts and small, predicts or small), "fig_grasp_task")
 
 
 # --------------------------------------------------------------------------------------
@@ -554,12 +606,22 @@ def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
             add("OCP replay torque effort (applied in MuJoCo)", ocp["torque_effort_replay"], "N^2 m^2 s", src)
         if "tip_rms_ocp_mm" in ocp:
             add("OCP replay RMS tip error", ocp["tip_rms_ocp_mm"], "mm", src)
+    gt = ctx.get("grasp_task")
+    if gt:
+        src = ctx.get("grasp_task_source", "results/grasp_task/summary.json")
+        for p, d in (gt.get("spearman") or {}).items():
+            add(f"grasp task {p}: Spearman rho(Q_g, OCP torque effort)",
+                (d.get("ocp_torque_effort_Nm2s") or {}).get("rho"), "", src)
+        to = (gt.get("overall") or {}).get("task_optimum")
+        if to:
+            add("grasp task: OCP effort saved by the task optimum over the Q_g optimum", to.get("saving_percent"),
+                "%", src)
     return out
 
 
 def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = ("object", "hand"),
         grasp_dir: Path | None = None, disturbance_dir: Path | None = None, ocp_dir: Path | None = None,
-        sensitivity_dir: Path | None = None) -> dict:
+        sensitivity_dir: Path | None = None, grasp_task_dir: Path | None = None) -> dict:
     """The ``claims`` stage. ``sim_dirs``: ``results/sim/<path>`` directories, each with
     ``<mode>_<variant>.csv`` and ``_summary.json`` for every mode of ``modes`` and both variants;
     the other inputs are optional (their claims are left out when not given). Writes
@@ -607,6 +669,9 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
             ctx["disturbance_resolution_N"] = float(_read_json(js, "disturbance summary").get("resolution_N", 0.05))
     if ocp_dir is not None:
         ctx["ocp"] = _ocp_record(Path(ocp_dir))
+    if grasp_task_dir is not None:
+        ctx["grasp_task"] = _read_json(Path(grasp_task_dir) / "summary.json", "grasp-task summary")
+        ctx["grasp_task_source"] = str(Path(grasp_task_dir) / "summary.json")
     claims = claims_table(ctx, much)
     pd.DataFrame(claims, columns=list(CLAIMS_COLUMNS)).to_csv(out_dir / "claims.csv", index=False)
     dec.to_csv(out_dir / "force_decomposition.csv", index=False, float_format="%.6g")

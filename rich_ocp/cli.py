@@ -316,6 +316,8 @@ def _claims_args(p: argparse.ArgumentParser) -> None:
                    help="a path's OCP directory (summary.json, comparison.csv); default: no OCP claim")
     p.add_argument("--sensitivity", type=Path, default=None, metavar="DIR",
                    help="the claims-sensitivity stage's directory (sensitivity.csv); default: none")
+    p.add_argument("--grasp-task", type=Path, default=None, metavar="DIR",
+                   help="the grasp-task study's directory (summary.json); default: no grasp-task claim")
 
 
 @stage(
@@ -329,7 +331,7 @@ def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str,
     from rich_ocp import claims
 
     return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
-                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity)
+                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity, grasp_task_dir=args.grasp_task)
 
 
 def _fig_claims_args(p: argparse.ArgumentParser) -> None:
@@ -401,6 +403,68 @@ def _render(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str,
     from rich_ocp.figures import fig6
 
     return fig6.video(args.sim, args.workspace, out_dir, cfg, args.mode, args.variant)
+
+
+def _grasp_task_select_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--grasp", type=Path, default=Path("results/grasp"), metavar="DIR",
+                   help="the grasp stage's directory (samples.csv, candidates.csv, summary.json) (default: %(default)s)")
+
+
+@stage("grasp-task-select", help="the grasps of the grasp-task study: the holdable grasps with the largest Q_g and "
+       "random holdable ones (selection.csv, grasps/<point>.json)", blocks=("seed", "grasp_task"),
+       default_out="results/grasp_task", arguments=_grasp_task_select_args)
+def _grasp_task_select(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import grasp_task
+
+    return grasp_task.run_select(cfg, out_dir, grasp_dir=args.grasp)
+
+
+def _grasp_task_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--point", required=True, metavar="ID", help="the study's point: top01, top02, ..., rnd01, ...")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="the point's grasp (grasp-task-select's grasps/<point>.json; default: "
+                   "results/grasp_task/grasps/<point>.json)")
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+
+
+@stage("grasp-task", help="one grasp of the grasp-task study: the hand-mode RICH LP and the OCP on every path of "
+       "grasp_task.paths (metrics.csv, point.json)",
+       blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp", "grasp_task"),
+       default_out="results/grasp_task/points/{point}", arguments=_grasp_task_args)
+def _grasp_task(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import grasp_task
+
+    grasp = args.grasp or Path("results/grasp_task/grasps") / f"{args.point}.json"
+    return grasp_task.run_point(cfg, out_dir, point=args.point, grasp=grasp, registration=args.registration)
+
+
+def _grasp_task_summary_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", type=Path, default=Path("results/grasp_task"), metavar="DIR",
+                   help="the study's directory (selection.csv, points/<point>/metrics.csv) (default: %(default)s)")
+
+
+@stage("grasp-task-summary", help="the grasp-task study's table, Spearman correlations of Q_g with the costs of "
+       "writing, and the task optimum (table.csv, spearman.csv, summary.json)", blocks=("seed", "ocp", "grasp_task"),
+       default_out="results/grasp_task", arguments=_grasp_task_summary_args)
+def _grasp_task_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import grasp_task
+
+    return grasp_task.run_summary(cfg, out_dir, study_dir=args.study)
+
+
+def _fig_grasp_task_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", type=Path, required=True, metavar="DIR",
+                   help="the grasp-task study's directory (table.csv, summary.json)")
+
+
+@stage("fig_grasp_task", group="figure", help="Q_g against the torque effort of writing, per grasp and path, with "
+       "the Q_g optimum and the task optimum", blocks=("grasp_task",), default_out="results/figures",
+       arguments=_fig_grasp_task_args)
+def _fig_grasp_task(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_grasp_task
+
+    return fig_grasp_task.make(args.study, out_dir, cfg)
 
 
 def _sweep_summary_args(p: argparse.ArgumentParser) -> None:

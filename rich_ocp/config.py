@@ -748,6 +748,39 @@ class ClaimsConfig:
                                      unit="s", range="(0, 600]")
 
 
+@block
+class GraspTaskConfig:
+    """The grasp chosen for the writing task (rich_ocp/grasp_task.py): the OCP and the hand-mode LP for the
+    holdable grasps with the largest Q_g and for random holdable ones, one job per grasp (docs/sweep.md)."""
+
+    k_top: int = param(3, "the holdable grasps with the largest Q_g (ties: lowest sample_id); the first is the "
+                       "grasp stage's optimum", range="[1, 1000]")
+    k_random: int = param(3, "random holdable grasps among the others, drawn with the config's seed (a larger "
+                          "k_random keeps the earlier draws)", range="[0, 1000]")
+    paths: tuple[str, ...] = param(("triangle", "logo"), "entries of paths: that every grasp writes", min_length=1,
+                                   distinct=True)
+    ocp: dict[str, Scalar] = param(
+        FrozenMap({"n_intervals": 24, "replay": False}),
+        "overrides of the ocp block for the study's OCP (keys of ocp): a coarser OCP than the main one, for "
+        "speed; with replay: true its MuJoCo replay gives the OCP's tip error; a config file merges into this map")
+    compile: bool = param(False, "compile the study's OCP to C (one library per grasp and path, 15-100 s each; "
+                          "interpreted is faster for the small study OCP, same numbers)")
+    min_margin_N: float = param(
+        0.5, "the task optimum is the grasp of least OCP torque effort among those whose smallest friction margin "
+        "is at least this on every path (and whose runs succeeded)", unit="N", range="[0, 100]")
+    margin_from: Literal["hand_lp", "ocp"] = param(
+        "hand_lp", "whose smallest friction margin the task optimum's constraint reads: the hand-mode RICH-LP run "
+        "(the margin the grasp keeps under the per-step LP) or the OCP's plan (near 0 by design: least force puts "
+        "the contacts near their cones)")
+
+    def check(self) -> None:
+        names = [f.name for f in dataclasses.fields(OcpConfig)]
+        for key, value in self.ocp.items():
+            if key not in names:
+                raise ConfigError(f"ocp: unknown key '{key}'; allowed: keys of the ocp block: {', '.join(names)}")
+            _build(OcpConfig, {key: value}, "ocp")  # the value, through the ocp block's own checks
+
+
 WritingBlock, PathEntry = _path_blocks()
 DEFAULT_PATHS = (
     PathEntry(name="triangle", kind="triangle", side_mm=20.0),
@@ -794,6 +827,7 @@ class Config:
     render: RenderConfig = sub(RenderConfig)
     disturbance: DisturbanceConfig = sub(DisturbanceConfig)
     claims: ClaimsConfig = sub(ClaimsConfig)
+    grasp_task: GraspTaskConfig = sub(GraspTaskConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,
         "writing paths: list of {name, kind, ...}; kinds triangle (side_mm), logo (height_mm, font), "

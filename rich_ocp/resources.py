@@ -94,6 +94,9 @@ BENCHMARK_GLOBS = {
     "grasp": ("grasp.tsv", "sweep/*/grasp_*.tsv"),
     "simulate": ("sim/*.tsv", "sweep/*/simulate_*.tsv"),
     "sweep_summary": ("sweep/*/sweep_summary.tsv",),
+    # the grasp-task study (workflow/rules/grasp_task.smk): one job per grasp, and its summary
+    "grasp_task_point": ("grasp_task/point_*.tsv",),
+    "grasp_task_summary": ("grasp_task/summary.tsv",),
 }
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["comparison", "friction_margin"]
+__all__ = ["comparison", "friction_margin", "lp_row", "ocp_row"]
 
 
 def friction_margin(F, C, com, tip, mu: float) -> float:
@@ -46,10 +46,9 @@ def friction_margin(F, C, com, tip, mu: float) -> float:
     return float(m.min())
 
 
-def _lp_row(csv: Path, summ: dict, method: str, mode: str, mu: float) -> dict:
-    import pandas as pd
-
-    df = pd.read_csv(csv)
+def lp_row(df, summ: dict, method: str, mode: str, mu: float) -> dict:
+    """The row of an LP run: its log ``df`` (``rich-ocp simulate``'s CSV table as a DataFrame)
+    and its summary ``summ``."""
     tot = df[["f1", "f2", "f3"]].sum(axis=1).to_numpy()
     tau = df[[f"tau{i}" for i in range(12)]].to_numpy()
     dt = float(np.median(np.diff(df["t"].to_numpy()))) if len(df) > 1 else float("nan")
@@ -107,11 +106,26 @@ def comparison(summary: dict, traj, sim_dir: Path, mu: float, replay_rows=None):
 
     from rich_ocp.io import read_json
 
+    rows = [ocp_row(summary, traj, mu)]
+    if replay_rows is not None and len(replay_rows):
+        rows.append(_replay_row(replay_rows, summary.get("replay", {}), mu))
+    for mode in ("object", "hand"):
+        for variant, name in (("rich", "rich_lp"), ("norich", "norich_lp")):
+            csv = Path(sim_dir) / f"{mode}_{variant}.csv"
+            js = Path(sim_dir) / f"{mode}_{variant}_summary.json"
+            if csv.exists() and js.exists():
+                rows.append(lp_row(pd.read_csv(csv), read_json(js), name, mode, mu))
+    return pd.DataFrame(rows)
+
+
+def ocp_row(summary: dict, traj, mu: float) -> dict:
+    """The OCP's row: its dense trajectory ``traj`` at the control period as planned, the tip
+    errors of its replay (``summary["replay"]``, if any), the solver's ``solve_time_s``,
+    ``iterations`` and ``status`` from ``summary``."""
     F = traj.f.reshape(-1, 3, 3)
     tot = np.linalg.norm(F, axis=2).sum(axis=1)
-
     rp = summary.get("replay", {})
-    rows = [{
+    return {
         "method": "ocp", "mode": "ocp",
         "torque_effort_Nm2s": float(np.trapezoid(np.sum(traj.tau ** 2, axis=1), traj.t)),
         "mean_total_force_N": float(tot.mean()), "peak_total_force_N": float(tot.max()),
@@ -122,13 +136,4 @@ def comparison(summary: dict, traj, sim_dir: Path, mu: float, replay_rows=None):
         "mean_palm_reaction_measured_N": np.nan,
         "solve_time_s": float(summary["solve_time_s"]), "iterations": summary["iterations"],
         "status": summary["status"],
-    }]
-    if replay_rows is not None and len(replay_rows):
-        rows.append(_replay_row(replay_rows, rp, mu))
-    for mode in ("object", "hand"):
-        for variant, name in (("rich", "rich_lp"), ("norich", "norich_lp")):
-            csv = Path(sim_dir) / f"{mode}_{variant}.csv"
-            js = Path(sim_dir) / f"{mode}_{variant}_summary.json"
-            if csv.exists() and js.exists():
-                rows.append(_lp_row(csv, read_json(js), name, mode, mu))
-    return pd.DataFrame(rows)
+    }

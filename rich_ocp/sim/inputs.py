@@ -35,7 +35,9 @@ class Grasp:
 
 def initial_grasp(reg: Registration, grasp_summary: dict | None = None) -> Grasp:
     """The grasp stage's selected configuration (``summary[summary['selected']]``, by default
-    ``optimal``) if its summary is given, else the registration's nominal contacts."""
+    ``optimal``) if its summary is given, else the registration's nominal contacts. The
+    configuration's ``source`` (default ``grasp optimum``) names where it comes from (e.g. a
+    grasp of the grasp-task study, :mod:`rich_ocp.grasp_task`)."""
     if grasp_summary is None:
         return Grasp(np.array(reg.nominal_contacts), np.array(reg.nominal_q), "registration nominal")
     key = grasp_summary.get("selected", "optimal")
@@ -45,7 +47,7 @@ def initial_grasp(reg: Registration, grasp_summary: dict | None = None) -> Grasp
                         "non-degenerate sample; see its summary's counts)")
     contacts = np.asarray(opt["contacts"], float).reshape(3, 3)
     q = np.asarray(opt.get("q", reg.nominal_q), float).reshape(3, 4)
-    return Grasp(contacts, q, "grasp optimum", opt.get("sample_id"))
+    return Grasp(contacts, q, opt.get("source", "grasp optimum"), opt.get("sample_id"))
 
 
 def load_grasp_summary(path: str | Path) -> dict:

@@ -51,6 +51,8 @@ def claims_inputs(wildcards):
         inputs["disturbance"] = rules.disturbance.output.table
     if "triangle" in SIM_PATHS:
         inputs["ocp"] = f"{RESULTS}/ocp/triangle/comparison.csv"
+    if GRASP_TASK_TARGETS:
+        inputs["grasp_task"] = rules.grasp_task_summary.output.summary
     return inputs
 
 
@@ -62,4 +64,6 @@ def claims_args(wildcards, input):
         args += f" --disturbance {os.path.dirname(input.disturbance)}"
     if "ocp" in input.keys():
         args += f" --ocp {os.path.dirname(input.ocp)}"
+    if "grasp_task" in input.keys():
+        args += f" --grasp-task {os.path.dirname(input.grasp_task)}"
     return args
