@@ -191,7 +191,7 @@ grasp_task:             # the grasp chosen for the writing task (rich_ocp/grasp_
   k_random: 3           # int, [0, 1000]: random holdable grasps among the others (seeded by seed)
   paths: [triangle, logo]   # entries of paths: that every grasp writes
   ocp:                  # overrides of the ocp block for the study's OCP (a coarser OCP, for speed)
-    n_intervals: 24
+    n_intervals: 16
     replay: false
   compile: false        # compile the study's OCP to C (one library per grasp and path); interpreted is faster here
   min_margin_N: 0.5     # N, [0, 100]: the task optimum: least OCP effort among grasps with at least this friction margin

@@ -31,3 +31,8 @@ disturbance:            # a coarser search (the default triangle's table needs t
 claims:                 # shorter sensitivity runs, one eps of the second LP
   min_force_eps: [0.5]
   max_plan_s: 1.5
+grasp_task:             # 2 + 2 grasps (the quick grasp stage holds only a few), a smaller study OCP
+  k_top: 2
+  k_random: 2
+  ocp:
+    n_intervals: 10

@@ -760,7 +760,7 @@ class GraspTaskConfig:
     paths: tuple[str, ...] = param(("triangle", "logo"), "entries of paths: that every grasp writes", min_length=1,
                                    distinct=True)
     ocp: dict[str, Scalar] = param(
-        FrozenMap({"n_intervals": 24, "replay": False}),
+        FrozenMap({"n_intervals": 16, "replay": False}),
         "overrides of the ocp block for the study's OCP (keys of ocp): a coarser OCP than the main one, for "
         "speed; with replay: true its MuJoCo replay gives the OCP's tip error; a config file merges into this map")
     compile: bool = param(False, "compile the study's OCP to C (one library per grasp and path, 15-100 s each; "

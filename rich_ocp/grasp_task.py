@@ -31,8 +31,10 @@ Stages (files at the edge, :func:`select`, :func:`grasp_record`, :func:`metrics_
     ``rich-ocp ocp --grasp`` write with that grasp.
 ``grasp-task`` (:func:`run_point`, one job per grasp)
     every path: the hand-mode RICH-LP run, then the OCP with ``grasp_task.ocp``'s overrides of
-    the ``ocp`` block (a coarser OCP than the main stage's: the default 24 knot intervals give
-    the triangle's and the logo's torque effort within 0.5 % of N = 200's), its initial guess
+    the ``ocp`` block (a coarser OCP than the main stage's: the default 16 knot intervals give
+    the optimum's torque effort on the triangle and the logo within 1 % of N = 200's; the
+    friction rows hold at the nodes only, so between them the planned margin at the design
+    friction can be slightly negative), interpreted unless ``grasp_task.compile``, its initial guess
     from the hand run's forces (``ocp.guess: lp_run``), its dense trajectory at the control
     period; no verification and, unless the overrides set ``replay: true``, no MuJoCo replay
     (the main ``ocp`` stage verifies the method; here only the solver's status counts). The
