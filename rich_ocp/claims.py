@@ -489,8 +489,10 @@ def grasp_task_claim(gt: Mapping[str, Any]) -> tuple[str, str, str, str, str] | 
     to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
     sav = float("nan") if not to else float(to.get("saving_percent", float("nan")))
     small = to is not None and math.isfinite(sav) and sav < GRASP_TASK_SAVING_PCT
-    rho_txt = "; ".join(f"{p} {_fmt(val(rhos[p]), 2)} (LP {_fmt(val(lp[p]), 2)}, margin {_fmt(val(mg[p]), 2)}; "
-                        f"n = {int(rhos[p].get('n', 0))})" for p in paths)
+    where = "LP" if gt.get("margin_from", "hand_lp") == "hand_lp" else "OCP"
+    rho_txt = "; ".join(f"{p} {_fmt(val(rhos[p]), 2)} (with the hand-mode LP's effort {_fmt(val(lp[p]), 2)}, with the "
+                        f"{where}'s smallest margin {_fmt(val(mg[p]), 2)}; n = {int(rhos[p].get('n', 0))})"
+                        for p in paths)
     if to is None:
         opt_txt = f"no grasp keeps a friction margin >= {gt.get('min_margin_N', float('nan')):g} N"
     elif qo is not None and to["point"] == qo["point"]:
