@@ -194,6 +194,7 @@ grasp_task:             # the grasp chosen for the writing task (rich_ocp/grasp_
     n_intervals: 16
     replay: false
   compile: false        # compile the study's OCP to C (one library per grasp and path); interpreted is faster here
+  dense_dt_s: 0.002     # s, (0, 0.1]: sampling period of the OCP's dense trajectory for the metrics
   min_margin_N: 0.5     # N, [0, 100]: the task optimum: least OCP effort among grasps with at least this friction margin
   margin_from: hand_lp  # hand_lp (the hand-mode RICH-LP run's smallest margin) | ocp (the OCP plan's)
 

@@ -765,6 +765,9 @@ class GraspTaskConfig:
         "speed; with replay: true its MuJoCo replay gives the OCP's tip error; a config file merges into this map")
     compile: bool = param(False, "compile the study's OCP to C (one library per grasp and path, 15-100 s each; "
                           "interpreted is faster for the small study OCP, same numbers)")
+    dense_dt_s: float = param(
+        0.002, "sampling period of the OCP's dense trajectory for the metrics (the OCP stage samples at the control "
+        "period; 2 ms changes the effort by about 1e-4 and the peak force by about 1 %)", unit="s", range="(0, 0.1]")
     min_margin_N: float = param(
         0.5, "the task optimum is the grasp of least OCP torque effort among those whose smallest friction margin "
         "is at least this on every path (and whose runs succeeded)", unit="N", range="[0, 100]")

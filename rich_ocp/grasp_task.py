@@ -33,11 +33,12 @@ Stages (files at the edge, :func:`select`, :func:`grasp_record`, :func:`metrics_
     every path: the hand-mode RICH-LP run, then the OCP with ``grasp_task.ocp``'s overrides of
     the ``ocp`` block (a coarser OCP than the main stage's: the default 16 knot intervals give
     the optimum's torque effort on the triangle and the logo within 1 % of N = 200's; the
-    friction rows hold at the nodes only, so between them the planned margin at the design
-    friction can be slightly negative), interpreted unless ``grasp_task.compile``, its initial guess
-    from the hand run's forces (``ocp.guess: lp_run``), its dense trajectory at the control
-    period; no verification and, unless the overrides set ``replay: true``, no MuJoCo replay
-    (the main ``ocp`` stage verifies the method; here only the solver's status counts). The
+    friction rows hold at the nodes only, so between them the planned margin can be slightly
+    negative), interpreted unless ``grasp_task.compile``, its initial guess from the hand
+    run's forces (``ocp.guess: lp_run``), its dense trajectory sampled every
+    ``grasp_task.dense_dt_s`` (the control period with a replay); no verification and,
+    unless the overrides set ``replay: true``, no MuJoCo replay (the main ``ocp`` stage
+    verifies the method; here only the solver's status counts). The
     metrics are those of the OCP stage's ``comparison.csv`` (:mod:`rich_ocp.ocp.compare`).
     A run that fails (OCP not solved, pen dropped) is a result, recorded with its status.
 ``grasp-task-summary`` (:func:`run_summary`)
@@ -267,7 +268,7 @@ def _check_paths(cfg) -> None:
                         f"{', '.join(names)}")
 
 
-def _solve_ocp(cfg, inputs, lp_rows, compile: bool) -> tuple[dict[str, Any], dict[str, Any] | None]:
+def _solve_ocp(cfg, inputs, lp_rows, compile: bool, dt: float) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """The OCP of ``inputs`` (its plan and grasp): ``(record, comparison row or None)``."""
     from rich_ocp.ocp import compare, dense, guess, problem, solver, transcription
     from rich_ocp.ocp.stage import replay_hook
@@ -291,7 +292,10 @@ def _solve_ocp(cfg, inputs, lp_rows, compile: bool) -> tuple[dict[str, Any], dic
     if not res.success:
         rec["failure_reason"] = f"{res.solver} returned {res.status} after {res.iterations} iterations"
         return rec, None
-    traj = dense.dense_trajectory(tr, res.sol, dt=1.0 / cfg.sim.control_hz)
+    if oc.replay:
+        dt = 1.0 / cfg.sim.control_hz      # the replay feeds the dense torques forward at the control period
+    traj = dense.dense_trajectory(tr, res.sol, dt=dt)
+    rec["dense_dt_s"] = float(dt)
     if oc.replay:
         rp = replay_hook(traj, pb, cfg)
         rp.pop("_trace", None)
@@ -366,7 +370,7 @@ def run_point(cfg, out_dir: Path, *, point: str, grasp: Path, registration: Path
                 raise UserError(f"grasp-task {point} {path}: {exc}") from None
             hs = hand.summary
             lpr = lp_row(hand.rows, hs, "rich_lp", "hand", float(cs.friction.mu))
-            ocp, ocpr = _solve_ocp(cs, inputs, hand.rows, cfg.grasp_task.compile)
+            ocp, ocpr = _solve_ocp(cs, inputs, hand.rows, cfg.grasp_task.compile, cfg.grasp_task.dense_dt_s)
             wall = time.perf_counter() - t0
             rows.append(metrics_row(point, path, ocp, ocpr, hs, lpr, wall))
             record["paths"][path] = {"hand": {k: hs.get(k) for k in (

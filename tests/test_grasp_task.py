@@ -315,6 +315,20 @@ def test_quick_k2_study_through_the_cli(quick_reg_file, quick_grasp_file, tmp_pa
     assert (tmp_path / "figures" / "fig_grasp_task.png").stat().st_size > 20_000
 
 
+def test_a_grasp_with_the_replay_gets_the_ocp_tip_error(quick_reg_file, quick_grasp_file, tmp_path):
+    """With ``replay: true`` in the study's OCP overrides, the grasp's OCP is replayed in MuJoCo
+    at the control period and its RMS tip error recorded; without, it is empty."""
+    cfg = C.load_config(QUICK, {"grasp_task": {"paths": ["triangle"], "k_random": 0, "ocp": {"replay": True}}})
+    G.run_select(cfg, tmp_path, grasp_dir=quick_grasp_file.parent)
+    G.run_point(cfg, tmp_path, point="top01", grasp=tmp_path / "grasps" / "top01.json", registration=quick_reg_file)
+    m = pd.read_csv(tmp_path / "metrics.csv")
+    rec = json.loads((tmp_path / "point.json").read_text())["paths"]["triangle"]["ocp"]
+    assert m.ocp_success.iloc[0] == 1 and rec["replay"]["status"] in ("ok", "dropped", "unstable")
+    assert rec["dense_dt_s"] == pytest.approx(1.0 / cfg.sim.control_hz)
+    assert m.ocp_tip_rms_error_mm.iloc[0] == pytest.approx(rec["replay"]["rms_tip_error_mm"])
+    assert 0 < m.ocp_tip_rms_error_mm.iloc[0] < 5.0
+
+
 def _job_counts(out: str) -> dict[str, int]:
     lines = out.split("Job stats:")[1].splitlines()[3:]
     counts = {}
