@@ -48,7 +48,14 @@ def friction_margin(F, C, com, tip, mu: float) -> float:
 
 def lp_row(df, summ: dict, method: str, mode: str, mu: float) -> dict:
     """The row of an LP run: its log ``df`` (``rich-ocp simulate``'s CSV table as a DataFrame)
-    and its summary ``summ``."""
+    and its summary ``summ``. A run with no row (stopped before the plan started, e.g. the
+    pen dropped while the grip settled) has its status and NaN quantities."""
+    if len(df) == 0:
+        nan = float("nan")
+        return {"method": method, "mode": mode, **{c: nan for c in (
+            "torque_effort_Nm2s", "mean_total_force_N", "peak_total_force_N", "min_friction_margin_N",
+            "tip_rms_error_mm", "tip_max_error_mm", "mean_palm_reaction_N", "peak_palm_reaction_N",
+            "mean_palm_reaction_measured_N", "solve_time_s", "iterations")}, "status": summ.get("status", "")}
     tot = df[["f1", "f2", "f3"]].sum(axis=1).to_numpy()
     tau = df[[f"tau{i}" for i in range(12)]].to_numpy()
     dt = float(np.median(np.diff(df["t"].to_numpy()))) if len(df) > 1 else float("nan")
