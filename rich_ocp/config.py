@@ -774,7 +774,7 @@ class GraspTaskConfig:
     margin_from: Literal["hand_lp", "ocp"] = param(
         "hand_lp", "whose smallest friction margin the task optimum's constraint reads: the hand-mode RICH-LP run "
         "(the margin the grasp keeps under the per-step LP) or the OCP's plan (near 0 by design: least force puts "
-        "the contacts near their cones)")
+        "the contacts near their cones, and negative between the collocation nodes of a coarse OCP)")
 
     def check(self) -> None:
         names = [f.name for f in dataclasses.fields(OcpConfig)]

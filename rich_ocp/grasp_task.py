@@ -33,8 +33,9 @@ Stages (files at the edge, :func:`select`, :func:`grasp_record`, :func:`metrics_
     every path: the hand-mode RICH-LP run, then the OCP with ``grasp_task.ocp``'s overrides of
     the ``ocp`` block (a coarser OCP than the main stage's: the default 16 knot intervals give
     the optimum's torque effort on the triangle and the logo within 1 % of N = 200's; the
-    friction rows hold at the nodes only, so between them the planned margin can be slightly
-    negative), interpreted unless ``grasp_task.compile``, its initial guess from the hand
+    friction rows hold at the nodes only, so between them the planned margin is negative, down
+    to about −1 N: the constraint of the task optimum reads the hand-mode LP's margin by
+    default), interpreted unless ``grasp_task.compile``, its initial guess from the hand
     run's forces (``ocp.guess: lp_run``), its dense trajectory sampled every
     ``grasp_task.dense_dt_s`` (the control period with a replay); no verification and,
     unless the overrides set ``replay: true``, no MuJoCo replay (the main ``ocp`` stage
