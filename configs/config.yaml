@@ -24,7 +24,7 @@ paper:
   c0: 0.05              # N, [0, 10]: Coulomb friction of the paper on the tip
   cv: 0.5               # N s/m, [0, 100]: viscous friction
   normal_force: 0.5     # N, [0, 50]: desired normal force on the paper
-  eps_v: 0.001          # m/s, (0, 1]: regularisation of v/|v|
+  eps_v: 0.01           # m/s, (0, 1]: regularisation of v/|v| (small values make the simulated tip chatter at rest)
   gravity: 9.81         # m/s^2, [0, 20]: gravity points along -normal
 
 friction:
@@ -77,6 +77,8 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
   lp: simplex            # simplex (compiled, default) | direct (DAQP) | cvxpy (reference)
   force_objective: margin  # margin (the paper's LP) | margin_then_min_force (then least total normal force)
   min_force_eps: 0.05   # [0, 1): margin_then_min_force keeps d >= d* - eps |d*|
+  lp_tie_break: least_norm    # least_norm | none: a unique force where the LP optimum is a face (docs/conventions.md)
+  lp_tie_break_delta_N: 1.0e-6    # N, [1e-9, 1e-3]: how far below the optimum the tie-break may go
   paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
   paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
   palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)
@@ -94,6 +96,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
     contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of fingertip/palm/paper contacts (>= 2 physics_dt)
     contact_dampratio: 1.0     # (0, 10]: solref damping ratio
     noslip_iterations: 0       # int, [0, 100]: MuJoCo noslip iterations (0: off)
+    initial_penetration_mm: 0.01   # mm, [0, 0.5]: fingertips start this far inside the pen (contacts active from the first step)
     armature: 0.001     # kg m^2, [0, 1]: finger-joint armature (reflected motor inertia)
     damping: 0.01       # N m s/rad, [0, 10]: finger-joint damping
     kp: 2.0             # N m/rad: joint PD stiffness towards the IK posture that follows the pen

@@ -300,7 +300,10 @@ class PaperConfig:
     cv: float = param(0.5, "viscous friction of the paper on the tip", unit="N s/m", range="[0, 100]")
     normal_force: float = param(0.5, "desired normal force of the tip on the paper", unit="N", range="[0, 50]")
     eps_v: float = param(
-        0.001, "regularisation of v/|v| in the friction law", unit="m/s", range="(0, 1]"
+        0.01, "regularisation of v/|v| in the friction law. The simulation applies the law once per control "
+        "period: its slope at rest, c0/eps_v + cv, must stay below about m_tip/dt (the pen's effective mass at the "
+        "tip over the control period), or the tip chatters where it comes to rest (corners) and the run depends "
+        "on rounding; 0.001 m/s did (docs/conventions.md)", unit="m/s", range="(0, 1]"
     )
     gravity: float = param(
         9.81, "gravitational acceleration; gravity points along -normal", unit="m/s^2", range="[0, 20]"
@@ -436,6 +439,11 @@ class SimHandConfig:
         range="(0, 0.1]")
     contact_dampratio: float = param(1.0, "solref damping ratio of those contacts", range="(0, 10]")
     noslip_iterations: int = param(0, "MuJoCo noslip post-solver iterations (0: off)", range="[0, 100]")
+    initial_penetration_mm: float = param(
+        0.01, "the fingertip spheres start this far inside the pen surface (hand mode and the OCP replay), so "
+        "that every fingertip contact is active from the first step; at exactly zero distance MuJoCo's contact "
+        "detection decides by rounding whether a fingertip touches, and the run depends on the CPU",
+        unit="mm", range="[0, 0.5]")
     armature: float = param(
         0.001, "finger-joint armature (reflected motor inertia); 0 lets the contacts ring and throw the pen",
         unit="kg m^2", range="[0, 1]")
@@ -495,6 +503,14 @@ class SimConfig:
         "among the forces that keep d >= d* - min_force_eps |d*|, the least total normal force (a second LP)")
     min_force_eps: float = param(0.05, "margin_then_min_force: the fraction of the optimal margin d* the second "
                                  "LP may give up", range="[0, 1)")
+    lp_tie_break: Literal["least_norm", "none"] = param(
+        "least_norm", "a unique per-step force where the LP's optimum is a face (without RICH it usually is): "
+        "least_norm = the least-norm force among those within lp_tie_break_delta_N of the optimum (of the last "
+        "stage: the margin d*, or the second LP's total normal force); none = whichever vertex of the face the "
+        "LP solver returns (depends on rounding, so on the CPU; kept for the record). docs/conventions.md")
+    lp_tie_break_delta_N: float = param(
+        1e-6, "least_norm: how far below the optimum the tie-break may go (the margin d, or the second LP's total "
+        "normal force); the paper's objective changes by at most this", unit="N", range="[1e-9, 1e-3]")
     paper_x_hint: tuple[float, ...] = param(
         (0.0, 0.0, 1.0),
         "direction of the paper's x axis (projected onto the paper; must not be parallel to paper.normal); "

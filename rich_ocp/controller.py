@@ -72,7 +72,7 @@ from rich_ocp.wrench import (
 __all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES", "fused_graph", "desired_wrench"]
 
 LP_PATHS = ("direct", "cvxpy")
-STATUSES = ("optimal", "relaxed", "fallback", "failed")
+STATUSES = ("optimal", "relaxed", "fallback", "failed", "tie_break_failed")
 
 
 @dataclass
@@ -121,7 +121,7 @@ class Controller:
     """The per-step RICH LP controller (see the module docstring)."""
 
     def __init__(self, dw: DesiredWrench, contacts_local, mu: float, c_max: float,
-                 rich_on: bool = True, lp: str = "direct", fused: bool = True):
+                 rich_on: bool = True, lp: str = "direct", fused: bool = True, tie_delta: float | None = None):
         if lp not in LP_PATHS:
             raise ValueError(f"controller lp: {lp!r} is not one of {list(LP_PATHS)}")
         self.dw = dw
@@ -129,7 +129,7 @@ class Controller:
         self.c_local = np.asarray(contacts_local, float).reshape(3, 3)
         self.rich = bool(rich_on)
         self.lp_path = lp
-        self.lp = rich.ForceLP(mu, c_max) if lp == "direct" else rich.ForceLPReference(mu, c_max)
+        self.lp = rich.ForceLP(mu, c_max, tie_delta) if lp == "direct" else rich.ForceLPReference(mu, c_max)
         self.l_c = self.pm.pen.l_c
         self.counts = {s: 0 for s in STATUSES}
         self.fused = _Fused(dw, self.c_local, mu, c_max, self.rich) if (fused and lp == "direct") else None
@@ -142,7 +142,8 @@ class Controller:
         ``paper``, ``friction``, ``wrench``). ``contacts_world`` at the registered pose."""
         dw = desired_wrench(reg, cfg, inertia)
         c_local = cls.to_pen_frame(contacts_world, dw.pen.R0, np.asarray(reg.pen_com, float))
-        return cls(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich_on, lp)
+        tie = None if cfg.sim.lp_tie_break == "none" else cfg.sim.lp_tie_break_delta_N
+        return cls(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich_on, lp, tie_delta=tie)
 
     @staticmethod
     def to_pen_frame(contacts_world, R0, p_o0) -> np.ndarray:

@@ -601,7 +601,7 @@ class ForceLP:
     least-violating solution. If that LP is infeasible, the 'fallback' weights are used.
     """
 
-    def __init__(self, mu: float, c_max: float):
+    def __init__(self, mu: float, c_max: float, tie_delta: float | None = None):
         import daqp
         if not mu > 0:
             raise ValueError(f"friction mu: must be > 0, got {mu}")
@@ -622,6 +622,14 @@ class ForceLP:
         self._model = daqp.Model()
         self._model.setup(np.zeros((4, 4)), self._c, self._Alp, self._bu,
                           np.full(18, -1e30), self._sense)
+        self._model.settings = {"eta_prox": 1e-12}     # DAQP's LP (proximal) stops 3e-6 short of d* otherwise
+        # the tie-break (sim.lp_tie_break: least_norm; None: the LP's vertex): the least-norm
+        # λ of the rows relaxed by tie_delta from the optimum, by DAQP's QP (H = I)
+        self.tie_delta = None if tie_delta is None else float(tie_delta)
+        self._qp = daqp.Model()
+        self._qp.setup(np.eye(3), np.zeros(3), np.zeros((18, 3)), np.full(18, 1e30), np.full(18, -1e30),
+                       np.zeros(18, dtype=np.int32))
+        self._qp.settings = {"primal_tol": 1e-12}      # DAQP's default 1e-6 leaves rows violated by that much
 
     def build(self, contacts, p_o, p_axis, z_o, w_tilde):
         """Return ``(M, b, X)``: ``M = A B N_f`` (18,3), ``b = P − A B G_f^# w̃`` (18,),
@@ -720,17 +728,38 @@ class ForceLP:
         x, _, flag, _ = self._model.solve()
         return np.array(x) if flag == 1 else None
 
+    def tie_break(self, M, b, Wd, d_floor: float):
+        """The least-norm ``λ`` with ``M λ ≥ b + W_d d_floor`` and its margin (``x = [λ, d]``), by
+        DAQP's QP; None when DAQP fails. The same problem as :func:`rich_ocp.sim.lp.tie_break`
+        (the simulation's own solver), solved by another method."""
+        bl = np.asarray(b, float) + np.asarray(Wd, float) * d_floor
+        self._qp.update(A=np.ascontiguousarray(M, dtype=float), blower=bl)
+        lam, _, flag, _ = self._qp.solve()
+        if flag != 1:
+            return None
+        lam = np.array(lam, float)
+        r = (np.asarray(M, float) @ lam - np.asarray(b, float))
+        w = np.asarray(Wd, float)
+        return np.concatenate([lam, [float(np.min(r[w > 0] / w[w > 0]))]])
+
     def solve_rows(self, M, b):
-        """LP (21–22) on given rows ``M λ − W_d d ≥ b`` -> ``(x = [λ, d], status)``."""
+        """LP (21–22) on given rows ``M λ − W_d d ≥ b`` -> ``(x = [λ, d], status)``; with
+        ``tie_delta`` the least-norm solution within ``tie_delta`` of the optimal margin
+        (status ``tie_break_failed`` with the LP's vertex when DAQP fails on it)."""
         x = self._lp(M, b, self._Wd)
-        status = "optimal"
+        status, W = "optimal", self._Wd
         if x is None:
             x = self._lp(M, b, self._Wd_fb)
-            status = "fallback"
+            status, W = "fallback", self._Wd_fb
             if x is None:   # bounded and always feasible: only a solver failure gets here
                 raise RuntimeError("ForceLP: DAQP failed on the always-feasible fallback LP")
         elif x[3] < 0.0:
             status = "relaxed"
+        if self.tie_delta is not None:
+            x2 = self.tie_break(M, b, W, float(x[3]) - self.tie_delta)
+            if x2 is None:
+                return x, "tie_break_failed"
+            x = x2
         return x, status
 
     def solve(self, contacts, p_o, p_axis, z_o, w_tilde) -> LPResult:

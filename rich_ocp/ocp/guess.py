@@ -90,7 +90,9 @@ def z_guess(pb: Problem, st: PenStates, lp_run=None, lp_run_reason: str = "") ->
                 reason = str(e)
         info["fallback_reason"] = reason
         log.warning("ocp.guess: lp_run not possible (%s); falling back to ik_lp", reason)
-    lp = R_.ForceLP(pb.mu, pb.c_max)
+    from rich_ocp.config import SimConfig
+
+    lp = R_.ForceLP(pb.mu, pb.c_max, SimConfig().lp_tie_break_delta_N)   # a unique force (the sim's tie-break)
     F = np.zeros((len(st.t), 9))
     xi = np.zeros(len(st.t))
     bad = 0

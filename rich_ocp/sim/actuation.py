@@ -71,6 +71,7 @@ class Actuation:
     hook: Callable[[int, Any, np.ndarray], None] | None = None
     hook_every: int = 0
     min_force_eps: float | None = None     # sim.force_objective: margin_then_min_force (its epsilon)
+    tie_delta: float | None = None         # sim.lp_tie_break: least_norm (its delta); None: the LP's vertex
 
     @property
     def n_steps(self) -> int:
@@ -140,6 +141,7 @@ class _Ctx(ctypes.Structure):
         ("W", ctypes.c_void_p), ("W_fb", ctypes.c_void_p), ("n_aux", ctypes.c_int), ("rec", ctypes.c_void_p),
         ("n_rec_rows", ctypes.c_int), ("col_ctrl_us", ctypes.c_int), ("col_cmd_us", ctypes.c_int),
         ("col_phys_us", ctypes.c_int), ("force_objective", ctypes.c_int), ("min_force_eps", ctypes.c_double),
+        ("tie_break", ctypes.c_int), ("tie_delta", ctypes.c_double),
         ("arg", ctypes.c_void_p), ("res", ctypes.c_void_p), ("iw", ctypes.c_void_p), ("w", ctypes.c_void_p),
         ("rows", ctypes.c_void_p), ("aux", ctypes.c_void_p), ("state_new", ctypes.c_void_p),
         ("ctrl", ctypes.c_void_p), ("xfrc", ctypes.c_void_p), ("row_new", ctypes.c_void_p),
@@ -227,6 +229,8 @@ class NativeStepper:
                                                        cols.index("phys_us"))
         c.force_objective = 1 if act.min_force_eps is not None else 0
         c.min_force_eps = float(act.min_force_eps or 0.0)
+        c.tie_break = 0 if act.tie_delta is None else 1
+        c.tie_delta = float(act.tie_delta or 0.0)
         if not self.lib.rich_init(ctypes.byref(c)):
             raise MemoryError("rich_init failed")
         self._c = c
@@ -286,7 +290,8 @@ class PyStepper:
             self.state = np.zeros(1)
         self.flat = log_arr.view(np.float64).reshape(len(log_arr), -1)
         self.cols = log_columns(act.mode)
-        self.lp_solver = lp_solver or (lambda M, b: LP.solve_with_fallback(M, b, act.W, act.W_fb, act.min_force_eps))
+        self.lp_solver = lp_solver or (lambda M, b: LP.solve_with_fallback(M, b, act.W, act.W_fb, act.min_force_eps,
+                                                                              act.tie_delta))
         self.rec = np.zeros((act.n_steps if record else 0, len(act.act) + 6))
         self.acc = np.zeros(len(act.acc_idx))
         self._x = np.zeros(4)
@@ -381,6 +386,11 @@ class PyStepper:
         return self._physics()
 
 
+def tie_delta(sim_cfg) -> float | None:
+    """The tie-break's delta of a ``sim`` config block (None: ``lp_tie_break: none``)."""
+    return None if sim_cfg.lp_tie_break == "none" else float(sim_cfg.lp_tie_break_delta_N)
+
+
 def make_stepper(model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, *, lp: str = "simplex",
                  record: bool = False):
     """The native stepper when the LP is the simplex and a compiler is available, else the
@@ -405,7 +415,7 @@ def _lp_solver(kind: str, act: Actuation):
     if kind == "direct":
         from rich_ocp import rich
 
-        F = rich.ForceLP(1.0 / float(act.W[1]), 1.0)      # the weights depend on mu only
+        F = rich.ForceLP(1.0 / float(act.W[1]), 1.0, act.tie_delta)   # the weights depend on mu only
 
         def solve(M, b):
             try:
@@ -421,6 +431,9 @@ def _lp_solver(kind: str, act: Actuation):
     lam, dv = cp.Variable(3), cp.Variable()
     prob = cp.Problem(cp.Maximize(dv), [Mp @ lam - cp.multiply(Wp, dv) >= bp, dv <= 1e6])
 
+    cp_, lam2 = cp.Parameter(N_ROWS), cp.Variable(3)      # the tie-break's rows M λ >= b + W d_floor
+    tie = cp.Problem(cp.Minimize(cp.sum_squares(lam2)), [Mp @ lam2 >= cp_])
+
     def solve(M, b):
         Mp.value, bp.value = M, b
         for W, ok in ((act.W, (0, 1)), (act.W_fb, (2, 2))):
@@ -428,7 +441,14 @@ def _lp_solver(kind: str, act: Actuation):
             prob.solve(solver=cp.HIGHS)
             if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
                 x = np.concatenate([lam.value, [dv.value]])
-                return x, (ok[0] if x[3] >= 0 else ok[1]) if ok[0] == 0 else 2
+                code = (ok[0] if x[3] >= 0 else ok[1]) if ok[0] == 0 else 2
+                if act.tie_delta is not None:
+                    cp_.value = b + W * (x[3] - act.tie_delta)
+                    tie.solve(solver=cp.CLARABEL)
+                    if tie.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                        return x, LP.TIE_FAILED
+                    x = np.concatenate([lam2.value, [LP.margin(M, W, b, lam2.value)]])
+                return x, code
         return None, 3
 
     return solve

@@ -66,12 +66,14 @@ def sphere_centres(contacts, p_axis, z, r_tip: float) -> np.ndarray:
     return np.asarray(contacts, float) + r_tip * v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
-def grasp_posture(desc, fingers, contacts, p_axis, z, q_guess, tol: float = 1e-5) -> tuple[np.ndarray, float]:
+def grasp_posture(desc, fingers, contacts, p_axis, z, q_guess, tol: float = 1e-5,
+                  depth: float = 0.0) -> tuple[np.ndarray, float]:
     """Joint angles (12,) whose fingertip spheres touch the pen at ``contacts`` (IK from
-    ``q_guess`` (3, 4)) and the largest IK residual [m]; ``ValueError`` above ``tol``."""
+    ``q_guess`` (3, 4)), ``depth`` [m] inside its surface, and the largest IK residual [m];
+    ``ValueError`` above ``tol``."""
     from rich_ocp.hand import ik_tip
 
-    centres = sphere_centres(contacts, p_axis, z, float(desc.tip_radius))
+    centres = sphere_centres(contacts, p_axis, z, float(desc.tip_radius) - float(depth))
     q = np.zeros(12)
     worst = 0.0
     for i, f in enumerate(fingers):

@@ -60,7 +60,7 @@ import math
 import numpy as np
 
 from rich_ocp.sim import env
-from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
+from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 
 __all__ = ["build", "monitors", "palm_push_torque", "reference", "sensing", "session", "simulate",
@@ -231,7 +231,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
     p_r, x_o, sgn = a[55:58], a[58:61], a[61]
     R_des = ca.reshape(a[62:71], 3, 3)
-    failed = S.code >= 2.5
+    failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
     f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
     f = f_lp * ref[24] * (1 - par[12])
     F = [f[3 * i:3 * i + 3] for i in range(3)]
@@ -324,7 +324,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
                     state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0]]), ref=np.zeros((0, N_REF)), k0=0,
                     act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body,
                     W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
-                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None)
+                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
+                    tie_delta=tie_delta(cfg.sim))
     return act, {"n_sub": int(round(dt / s.physics_dt))}
 
 
@@ -375,7 +376,8 @@ def initial_state(scene, data, inputs, pm, hc):
     contacts0 = com_start + (grasp.contacts - com_reg) @ (R_start @ R_reg.T).T
     tip0 = com_start - pm.pen.l_c * R_start[:, 2]
     centres0 = env.sphere_centres(contacts0, tip0, R_start[:, 2], float(inputs.desc.tip_radius))
-    q0, _ = env.grasp_posture(inputs.desc, scene.fingers, contacts0, tip0, R_start[:, 2], grasp.q)
+    q0, _ = env.grasp_posture(inputs.desc, scene.fingers, contacts0, tip0, R_start[:, 2], grasp.q,
+                              depth=hc.initial_penetration_mm * 1e-3)   # contacts active from the start
     data.qpos[scene.qadr] = q0
     data.qpos[scene.ring_qadr] = np.asarray(hc.ring_q, float)
     data.qpos[scene.pen_qadr:scene.pen_qadr + 3] = com_start

@@ -12,12 +12,15 @@ weighted), ``failed``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["OPTIMAL", "INFEASIBLE", "FAILED", "lp", "lp4", "min_force", "solve_with_fallback", "STATUS_NAMES"]
+__all__ = ["OPTIMAL", "INFEASIBLE", "FAILED", "TIE_FAILED", "lp", "lp4", "min_force", "project3", "margin", "tie_break",
+           "break_ties", "solve_with_fallback", "STATUS_NAMES"]
 
 OPTIMAL, INFEASIBLE, FAILED = 1, 0, -1
-STATUS_NAMES = ("optimal", "relaxed", "fallback", "failed")     # codes 0..3 in the logs
+STATUS_NAMES = ("optimal", "relaxed", "fallback", "failed", "tie_break_failed")     # codes 0..4 in the logs
 
 
 NR = 4
@@ -241,19 +244,188 @@ def _lp_pass(A, b, g, npass):
     return OPTIMAL, np.array(x)
 
 
-def solve_with_fallback(M, b, W, W_fallback, min_force_eps: float | None = None):
+QP_TOL = 1e-12      # a row holds when its (unit-normal) residual is >= -QP_TOL
+QP_TINY = 1e-14     # a step direction or a dual direction entry below this is zero
+QP_MAXIT = 200
+
+
+def project3(A, c):
+    """``(status, z)``: the least-norm point of ``{z ∈ R³ : A z ≥ c}`` (``A`` (m, 3)) by the dual
+    active-set method of Goldfarb and Idnani with the Hessian I (rows scaled to unit norm) — the
+    C code's ``rich_project3`` (``native/lp.h``) line by line."""
+    m = len(A)
+    n, h, skip = [], [], []
+    for k in range(m):
+        a0, a1, a2 = (float(v) for v in A[k])
+        nr = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        sk = False
+        if not nr > QP_TINY:
+            if float(c[k]) > QP_TOL:
+                return INFEASIBLE, None
+            sk, nr = True, 1.0
+        skip.append(sk)
+        n.append((a0 / nr, a1 / nr, a2 / nr))
+        h.append(float(c[k]) / nr)
+    z = [0.0, 0.0, 0.0]
+    act: list[int] = []
+    u: list[float] = []
+    for _ in range(QP_MAXIT):
+        p, sp = -1, -QP_TOL
+        for k in range(m):
+            if skip[k] or k in act:
+                continue
+            s = n[k][0] * z[0] + n[k][1] * z[1] + n[k][2] * z[2] - h[k]
+            if s < sp:
+                sp, p = s, k
+        if p < 0:
+            return OPTIMAL, np.array(z)
+        up = 0.0
+        inner = 0
+        while True:
+            if inner > QP_MAXIT:
+                return FAILED, None
+            inner += 1
+            q = len(act)
+            Q, R, w = [], [[0.0] * 3 for _ in range(3)], []
+            d = list(n[p])
+            for j in range(q):
+                v = list(n[act[j]])
+                for i in range(j):
+                    R[i][j] = Q[i][0] * v[0] + Q[i][1] * v[1] + Q[i][2] * v[2]
+                    v = [v[0] - R[i][j] * Q[i][0], v[1] - R[i][j] * Q[i][1], v[2] - R[i][j] * Q[i][2]]
+                nv = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                if not nv > QP_TINY:
+                    return FAILED, None
+                R[j][j] = nv
+                Q.append((v[0] / nv, v[1] / nv, v[2] / nv))
+                wj = Q[j][0] * n[p][0] + Q[j][1] * n[p][1] + Q[j][2] * n[p][2]
+                w.append(wj)
+                d = [d[0] - wj * Q[j][0], d[1] - wj * Q[j][1], d[2] - wj * Q[j][2]]
+            r = [0.0] * q
+            for j in range(q - 1, -1, -1):
+                s = w[j]
+                for i in range(j + 1, q):
+                    s -= R[j][i] * r[i]
+                r[j] = s / R[j][j]
+            dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            s = n[p][0] * z[0] + n[p][1] * z[1] + n[p][2] * z[2] - h[p]
+            full = dd > QP_TINY * QP_TINY
+            t2 = -s / dd if full else float("inf")
+            t1, l = float("inf"), -1
+            for j in range(q):
+                if r[j] > QP_TINY and u[j] / r[j] < t1:
+                    t1, l = u[j] / r[j], j
+            if not full and l < 0:
+                return INFEASIBLE, None
+            t = t2 if t2 <= t1 else t1
+            if full:
+                z = [z[0] + t * d[0], z[1] + t * d[1], z[2] + t * d[2]]
+            for j in range(q):
+                u[j] -= t * r[j]
+            up += t
+            if full and t2 <= t1:
+                act.append(p)
+                u.append(up)
+                break
+            del act[l]
+            del u[l]
+    return FAILED, None
+
+
+def margin(M, W, b, x) -> float:
+    """The margin of ``λ = x[:3]`` over the weighted rows: ``min_j (M_j λ − b_j) / W_j`` (``W_j > 0``)."""
+    dmin = float("inf")
+    for j in range(len(b)):
+        if not float(W[j]) > 0.0:
+            continue
+        v = (float(M[j][0]) * x[0] + float(M[j][1]) * x[1] + float(M[j][2]) * x[2] - float(b[j])) / float(W[j])
+        if v < dmin:
+            dmin = v
+    return dmin
+
+
+def tie_break(M, W, b, d_floor: float, x, extra=None):
+    """``(status, x2)``: the unique solution the simulation logs when the LP's optimum is a face —
+    the least-norm ``λ`` with margin at least ``d_floor`` (``M λ ≥ b + W d_floor``; with
+    ``extra = (g, h)`` also ``g·λ ≤ h``), and its margin as ``x2[3]``. ``f = f0 + N λ`` with ``N``
+    orthonormal and ``f0 ⊥ N``, so it is the least-norm force too (``docs/conventions.md``,
+    "The per-step LP's tie-break"). The C code's ``rich_lp_tie_break``."""
+    M = np.asarray(M, float)
+    b = np.asarray(b, float)
+    W = np.asarray(W, float)
+    A = M.tolist()
+    c = [float(b[j]) + float(W[j]) * d_floor for j in range(len(b))]
+    if extra is not None:
+        g, h = extra
+        A.append([-float(g[0]), -float(g[1]), -float(g[2])])
+        c.append(-float(h))
+    st, z = project3(A, c)
+    if st != OPTIMAL:
+        return st, None
+    cmax, viol = 1.0, 0.0
+    for j in range(len(c)):
+        cmax = max(cmax, abs(c[j]))
+        viol = max(viol, c[j] - (A[j][0] * z[0] + A[j][1] * z[1] + A[j][2] * z[2]))
+    if not viol <= 1e-9 * cmax:
+        return FAILED, None
+    zl = [float(v) for v in z]
+    return OPTIMAL, np.array(zl + [margin(M, W, b, zl)])
+
+
+TIE_FAILED = 4
+"""Status code of a step whose tie-break failed: the LP's own optimum (a vertex) is kept."""
+
+
+def normal_force_gradient(M) -> np.ndarray:
+    """``g`` with ``Σ_i c_r,i = g·λ − const``: the sum of rows 0, 6, 12 of ``M``."""
+    M = np.asarray(M, float)
+    g = [0.0, 0.0, 0.0]
+    for j in range(0, len(M), 6):
+        g = [g[0] + float(M[j][0]), g[1] + float(M[j][1]), g[2] + float(M[j][2])]
+    return np.array(g)
+
+
+def break_ties(M, b, W, x, code: int, delta: float, d_star: float | None = None,
+               min_force_eps: float | None = None, solve=None):
+    """Apply the tie-break to an LP solution ``x`` with status ``code`` (0, 1, 2; ``W`` the weights
+    it was solved with): without a second stage the rows within ``delta`` of the margin ``x[3]``;
+    after the least-force stage (``min_force_eps``, first-stage optimum ``d_star``) the rows at its
+    floor and the total normal force within ``delta`` of ``x``'s. ``solve(M, W, b, d_floor, x,
+    extra)`` defaults to :func:`tie_break`. Returns ``(x2, code)``, code :data:`TIE_FAILED` when it
+    fails (``x`` kept)."""
+    solve = solve or tie_break
+    if min_force_eps is not None and d_star is not None:
+        g = normal_force_gradient(M)
+        extra = (g, float(g @ np.asarray(x[:3], float)) + delta)
+        st, x2 = solve(M, W, b, d_star - min_force_eps * abs(d_star), x, extra)
+    else:
+        st, x2 = solve(M, W, b, float(x[3]) - delta, x, None)
+    if st != OPTIMAL:
+        return x, TIE_FAILED
+    return x2, code
+
+
+def solve_with_fallback(M, b, W, W_fallback, min_force_eps: float | None = None, tie_delta: float | None = None):
     """``(x, code)``: the LP with ``W`` (code 0 optimal if d ≥ 0, 1 relaxed; with
     ``min_force_eps`` followed by :func:`min_force`), else with ``W_fallback`` (code 2), else code
-    3 (failed, x None)."""
+    3 (failed, x None). With ``tie_delta`` (``sim.lp_tie_break: least_norm``) the solution is made
+    unique by :func:`break_ties` (code 4 when that fails)."""
     st, x = lp4(M, W, b)
     if st == OPTIMAL:
         code = 0 if x[3] >= 0.0 else 1
+        d_star = float(x[3])
+        second = False
         if min_force_eps is not None:
             st2, x2 = min_force(M, W, b, x, min_force_eps)
             if st2 == OPTIMAL:
-                x = x2
+                x, second = x2, True
+        if tie_delta is not None:
+            x, code = break_ties(M, b, W, x, code, tie_delta, d_star if second else None,
+                                 min_force_eps if second else None)
         return x, code
     st, x = lp4(M, W_fallback, b)
     if st == OPTIMAL:
+        if tie_delta is not None:
+            return break_ties(M, b, W_fallback, x, 2, tie_delta)
         return x, 2
     return None, 3

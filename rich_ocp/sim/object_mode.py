@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from rich_ocp.sim import env
-from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
+from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 
 __all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF", "reference", "session", "simulate",
@@ -156,7 +156,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     w_d, xi, tip = a[36:42], a[42], a[43:46]
     C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
     p_r, x_o, sgn, po = a[55:58], a[58:61], a[61], a[62:65]
-    failed = S.code >= 2.5
+    failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
     f = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
     dmargin = ca.if_else(failed, np.nan, S.lp[3])
     F = [f[3 * i:3 * i + 3] for i in range(3)]
@@ -237,7 +237,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
                     state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
                     pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2], np.int32),
                     W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
-                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None)
+                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
+                    tie_delta=tie_delta(cfg.sim))
     return act, {"n_sub": n_sub}
 
 

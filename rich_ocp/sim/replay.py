@@ -196,10 +196,23 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     d.qpos[sc.qadr] = traj.q[0]
     d.qvel[sc.dadr] = traj.dq[0]
     d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
-    _, com0, quat = env.start_pose(pm, plan.pos[0])
+    R_start, com0, quat = env.start_pose(pm, plan.pos[0])
     d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
     d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
     mujoco.mj_forward(m, d)
+    if hc.initial_penetration_mm > 0:
+        # the fingertips pressed sim.hand.initial_penetration_mm into the pen, so that every
+        # contact is active from the first step (at zero distance rounding decides)
+        z = R_start[:, 2]
+        tip0 = com0 - pm.pen.l_c * z
+        centres = d.site_xpos[sc.tip_site].copy()
+        v = centres - tip0
+        v = v - np.outer(v @ z, z)
+        on_pen = centres - float(desc.tip_radius) * v / np.linalg.norm(v, axis=1, keepdims=True)
+        q_in, _ = env.grasp_posture(desc, sc.fingers, on_pen, tip0, z, np.asarray(traj.q[0], float).reshape(3, 4),
+                                    depth=hc.initial_penetration_mm * 1e-3)
+        d.qpos[sc.qadr] = q_in
+        mujoco.mj_forward(m, d)
     act, n_sub = build(sc, desc, cfg, dw, kp=kp, kd=kd, law=law, squeeze=squeeze)
     c0 = np.array([d.sensordata[sc.sensor(f"tip{i}")[0] + 7:sc.sensor(f"tip{i}")[0] + 10] for i in range(3)])
     R0 = d.xmat[sc.pen_body].reshape(3, 3)

@@ -32,8 +32,9 @@ __all__ = [
 STATUS_CODES = {"ok": 0, "dropped": 2, "slip": 3, "unstable": 4}
 """Run status -> exit/status code (``summary['status_code']``; the CLI exits 3 when not 0)."""
 
-LP_STATUSES = ("optimal", "relaxed", "fallback", "failed")
-"""Per-step LP status by code 0..3 (``lp_status`` column; see :mod:`rich_ocp.sim.lp`)."""
+LP_STATUSES = ("optimal", "relaxed", "fallback", "failed", "tie_break_failed")
+"""Per-step LP status by code 0..4 (``lp_status`` column; see :mod:`rich_ocp.sim.lp`): 4 = the
+tie-break (``sim.lp_tie_break``) failed and the LP's own optimum was kept."""
 
 
 def _xyz(prefix: str, suffix: str = "") -> list[str]:

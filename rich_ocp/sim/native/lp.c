@@ -246,3 +246,124 @@ int rich_lp_min_force(int m, const double* M, const double* W, const double* b, 
   if (st == RICH_LP_OPTIMAL) for (int i = 0; i < NR; ++i) x[i] = x2[i];
   return st;
 }
+
+
+/* ------------------------------------------------------------------------------ tie-break */
+#define QP_TOL 1e-12      /* a row holds when its (unit-normal) residual is >= -QP_TOL */
+#define QP_TINY 1e-14     /* a step direction or a dual direction entry below this is zero */
+
+int rich_project3(int m, const double* A, const double* c, double* z) {
+  if (m < 1 || m > RICH_LP_MAXROWS) return RICH_LP_FAILED;
+  double n[RICH_LP_MAXROWS][3], h[RICH_LP_MAXROWS];
+  int skip[RICH_LP_MAXROWS];
+  for (int k = 0; k < m; ++k) {                  /* unit normals: residuals are distances */
+    double a0 = A[3 * k], a1 = A[3 * k + 1], a2 = A[3 * k + 2];
+    double nr = sqrt(a0 * a0 + a1 * a1 + a2 * a2);
+    skip[k] = 0;
+    if (!(nr > QP_TINY)) {                       /* 0 >= c: holds or never does */
+      if (c[k] > QP_TOL) return RICH_LP_INFEASIBLE;
+      skip[k] = 1;
+      nr = 1.0;
+    }
+    n[k][0] = a0 / nr; n[k][1] = a1 / nr; n[k][2] = a2 / nr; h[k] = c[k] / nr;
+  }
+  z[0] = z[1] = z[2] = 0.0;
+  int act[3], q = 0;
+  double u[3];
+  for (int it = 0; it < RICH_QP_MAXIT; ++it) {
+    int p = -1;                                  /* the most violated row (ties: the first) */
+    double sp = -QP_TOL;
+    for (int k = 0; k < m; ++k) {
+      if (skip[k]) continue;
+      int in = 0;
+      for (int j = 0; j < q; ++j) in |= act[j] == k;
+      if (in) continue;
+      double s = n[k][0] * z[0] + n[k][1] * z[1] + n[k][2] * z[2] - h[k];
+      if (s < sp) { sp = s; p = k; }
+    }
+    if (p < 0) return RICH_LP_OPTIMAL;
+    double up = 0.0;
+    for (int inner = 0;; ++inner) {
+      if (inner > RICH_QP_MAXIT) return RICH_LP_FAILED;
+      /* Gram-Schmidt of the active normals: n_p = sum_j r_j n_act[j] + d, d orthogonal to them */
+      double Q[3][3], R[3][3], w[3], d[3] = {n[p][0], n[p][1], n[p][2]};
+      for (int j = 0; j < q; ++j) {
+        double v[3] = {n[act[j]][0], n[act[j]][1], n[act[j]][2]};
+        for (int i = 0; i < j; ++i) {
+          R[i][j] = Q[i][0] * v[0] + Q[i][1] * v[1] + Q[i][2] * v[2];
+          v[0] -= R[i][j] * Q[i][0]; v[1] -= R[i][j] * Q[i][1]; v[2] -= R[i][j] * Q[i][2];
+        }
+        double nv = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        if (!(nv > QP_TINY)) return RICH_LP_FAILED;   /* dependent active rows: never added */
+        R[j][j] = nv;
+        Q[j][0] = v[0] / nv; Q[j][1] = v[1] / nv; Q[j][2] = v[2] / nv;
+        w[j] = Q[j][0] * n[p][0] + Q[j][1] * n[p][1] + Q[j][2] * n[p][2];
+        d[0] -= w[j] * Q[j][0]; d[1] -= w[j] * Q[j][1]; d[2] -= w[j] * Q[j][2];
+      }
+      double r[3];
+      for (int j = q - 1; j >= 0; --j) {         /* R r = w */
+        double s = w[j];
+        for (int i = j + 1; i < q; ++i) s -= R[j][i] * r[i];
+        r[j] = s / R[j][j];
+      }
+      double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+      double s = n[p][0] * z[0] + n[p][1] * z[1] + n[p][2] * z[2] - h[p];
+      int full = dd > QP_TINY * QP_TINY;
+      double t2 = full ? -s / dd : INFINITY;     /* the step that makes row p hold */
+      double t1 = INFINITY;                      /* the step at which an active multiplier hits 0 */
+      int l = -1;
+      for (int j = 0; j < q; ++j)
+        if (r[j] > QP_TINY && u[j] / r[j] < t1) { t1 = u[j] / r[j]; l = j; }
+      if (!full && l < 0) return RICH_LP_INFEASIBLE;
+      double t = t2 <= t1 ? t2 : t1;
+      if (full) { z[0] += t * d[0]; z[1] += t * d[1]; z[2] += t * d[2]; }
+      for (int j = 0; j < q; ++j) u[j] -= t * r[j];
+      up += t;
+      if (full && t2 <= t1) {                    /* row p joins the active set */
+        act[q] = p; u[q] = up; ++q;
+        break;
+      }
+      for (int j = l; j < q - 1; ++j) { act[j] = act[j + 1]; u[j] = u[j + 1]; }   /* drop row l */
+      --q;
+    }
+  }
+  return RICH_LP_FAILED;
+}
+
+double rich_lp_margin(int m, const double* M, const double* W, const double* b, const double* x) {
+  double dmin = INFINITY;
+  for (int j = 0; j < m; ++j) {
+    if (!(W[j] > 0.0)) continue;
+    double v = (M[3 * j] * x[0] + M[3 * j + 1] * x[1] + M[3 * j + 2] * x[2] - b[j]) / W[j];
+    if (v < dmin) dmin = v;
+  }
+  return dmin;
+}
+
+int rich_lp_tie_break(int m, const double* M, const double* W, const double* b, double d_floor,
+                      const double* extra_g, double extra_h, double* x) {
+  int n = m + (extra_g != 0);
+  if (n > RICH_LP_MAXROWS) return RICH_LP_FAILED;
+  double A[3 * RICH_LP_MAXROWS], c[RICH_LP_MAXROWS], z[3];
+  for (int j = 0; j < m; ++j) {
+    A[3 * j] = M[3 * j]; A[3 * j + 1] = M[3 * j + 1]; A[3 * j + 2] = M[3 * j + 2];
+    c[j] = b[j] + W[j] * d_floor;
+  }
+  if (extra_g) {                                 /* extra_g . lambda <= extra_h */
+    A[3 * m] = -extra_g[0]; A[3 * m + 1] = -extra_g[1]; A[3 * m + 2] = -extra_g[2];
+    c[m] = -extra_h;
+  }
+  int st = rich_project3(n, A, c, z);
+  if (st != RICH_LP_OPTIMAL) return st;
+  /* check: every row holds (round-off aside) */
+  double cmax = 1.0, viol = 0.0;
+  for (int j = 0; j < n; ++j) {
+    if (fabs(c[j]) > cmax) cmax = fabs(c[j]);
+    double v = c[j] - (A[3 * j] * z[0] + A[3 * j + 1] * z[1] + A[3 * j + 2] * z[2]);
+    if (v > viol) viol = v;
+  }
+  if (!(viol <= 1e-9 * cmax)) return RICH_LP_FAILED;
+  x[0] = z[0]; x[1] = z[1]; x[2] = z[2];
+  x[3] = rich_lp_margin(m, M, W, b, x);
+  return RICH_LP_OPTIMAL;
+}

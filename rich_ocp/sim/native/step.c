@@ -70,6 +70,8 @@ typedef struct {
   int col_phys_us;
   int force_objective; /* 0: the margin LP; 1: then the least total normal force (rich_lp_min_force) */
   double min_force_eps;
+  int tie_break;       /* 1: the least-norm solution among those within tie_delta of the optimum */
+  double tie_delta;
   /* owned by C (rich_init / rich_free) */
   const double** arg;
   double** res;
@@ -126,18 +128,36 @@ void rich_free(rich_ctx* c) {
 
 /* the LP with the paper's weights (and, with force_objective 1, its least-force second stage),
    else with the fallback weights; code 0 optimal (d >= 0), 1 relaxed (d < 0), 2 fallback,
-   3 failed (x = 0, d = NaN) */
+   3 failed (x = 0, d = NaN), 4 the tie-break failed (the LP's own vertex kept). With tie_break,
+   the solution is the least-norm one among those within tie_delta of the last stage's optimum
+   (lp.h, rich_lp_tie_break), and x[3] its margin. */
 static int force_lp(rich_ctx* c, const double* rows, double* x) {
   const double* M = rows;
   const double* b = rows + 3 * c->nrow;
   int st = rich_lp4(c->nrow, M, c->W, b, x);
   if (st == RICH_LP_OPTIMAL) {
     int code = x[3] >= 0.0 ? 0 : 1;
-    if (c->force_objective == 1) rich_lp_min_force(c->nrow, M, c->W, b, c->min_force_eps, x);
-    return code;
+    double d_star = x[3];
+    int tb = RICH_LP_OPTIMAL;
+    if (c->force_objective == 1 &&
+        rich_lp_min_force(c->nrow, M, c->W, b, c->min_force_eps, x) == RICH_LP_OPTIMAL) {
+      if (c->tie_break) {
+        double g[3] = {0.0, 0.0, 0.0};          /* the total normal force's gradient in lambda */
+        for (int j = 0; j < c->nrow; j += 6) { g[0] += M[3 * j]; g[1] += M[3 * j + 1]; g[2] += M[3 * j + 2]; }
+        double h = g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + c->tie_delta;
+        tb = rich_lp_tie_break(c->nrow, M, c->W, b, d_star - c->min_force_eps * fabs(d_star), g, h, x);
+      }
+    } else if (c->tie_break) {
+      tb = rich_lp_tie_break(c->nrow, M, c->W, b, d_star - c->tie_delta, 0, 0.0, x);
+    }
+    return tb == RICH_LP_OPTIMAL ? code : 4;
   }
   st = rich_lp4(c->nrow, M, c->W_fb, b, x);
-  if (st == RICH_LP_OPTIMAL) return 2;
+  if (st == RICH_LP_OPTIMAL) {
+    if (c->tie_break && rich_lp_tie_break(c->nrow, M, c->W_fb, b, x[3] - c->tie_delta, 0, 0.0, x) != RICH_LP_OPTIMAL)
+      return 4;
+    return 2;
+  }
   x[0] = x[1] = x[2] = 0.0;
   x[3] = NAN;
   return 3;
