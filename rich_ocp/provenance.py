@@ -10,6 +10,15 @@ working tree had uncommitted changes (``dirty``), the SHA-256 of ``uv.lock``, th
 of the stage's config blocks (``config_hash``: the JSON the stage read, keys sorted; the
 same hash for the same blocks, whatever else the config holds), the stage's name, and the
 versions of Python, numpy, scipy, mujoco, casadi, cvxpy, clarabel, highspy and daqp.
+``arithmetic`` (:func:`arithmetic`) names the machine's arithmetic, so that two runs'
+differences can be attributed: the CPU model (``/proc/cpuinfo`` "model name", else
+``platform.processor()``) and architecture, numpy's SIMD extensions (the compiled-in
+``baseline``, and which of the run-time ``dispatch`` targets this CPU has: ``found``,
+``not_found``; the data of ``numpy.show_runtime``) and every BLAS library loaded by numpy and
+scipy as threadpoolctl reports it (library, version, the kernel ``architecture`` OpenBLAS
+picked for this CPU, threading layer, threads). The stages' decisions and results do not
+depend on these (docs/conventions.md, "Decisions and tolerances"); the record says which
+arithmetic made the numbers.
 ``timing``: the stage's wall-clock fields (:data:`TIMING_KEYS`), moved there from the top
 level. Everything outside ``run`` is byte-identical between two runs of the same config and
 seed (tests/test_determinism.py); ``rich_ocp.io.strip_run`` removes the key for such
@@ -34,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["TIMING_KEYS", "LIBRARIES", "package_version", "git_state", "uv_lock_hash", "config_hash",
-           "library_versions", "record", "finalize_json", "csv_header"]
+           "library_versions", "arithmetic", "record", "finalize_json", "csv_header"]
 
 TIMING_KEYS = frozenset({
     "timing_s", "wall_time_s", "cpu_time_s", "real_time_factor", "real_time_factor_cpu", "control_us_median",
@@ -44,7 +53,7 @@ TIMING_KEYS = frozenset({
 """Top-level keys of a stage's JSON moved under ``run.timing`` (wall-clock measurements; the
 OCP summary's ``solve_time_s`` stays at the top level, where issue 9 fixed it)."""
 
-LIBRARIES = ("numpy", "scipy", "mujoco", "casadi", "cvxpy", "clarabel", "highspy", "daqp")
+LIBRARIES = ("numpy", "scipy", "mujoco", "casadi", "cvxpy", "clarabel", "highspy", "daqp", "threadpoolctl")
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -108,10 +117,63 @@ def library_versions() -> dict[str, str]:
     return out
 
 
+def cpu_model() -> str:
+    """The CPU model: ``/proc/cpuinfo``'s first "model name" (Linux), else ``platform.processor()``."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                key, sep, value = line.partition(":")
+                if sep and key.strip() == "model name":
+                    return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def numpy_simd() -> dict[str, list[str]]:
+    """numpy's SIMD extensions: ``baseline`` (compiled in), ``found`` / ``not_found`` (the
+    run-time dispatch targets this CPU has / lacks), as ``numpy.show_runtime`` reports them."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+    except ImportError:  # pragma: no cover - numpy < 2
+        from numpy.core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+    return {"baseline": list(__cpu_baseline__),
+            "found": [f for f in __cpu_dispatch__ if __cpu_features__.get(f)],
+            "not_found": [f for f in __cpu_dispatch__ if not __cpu_features__.get(f)]}
+
+
+def blas_libraries() -> list[dict[str, Any]]:
+    """The BLAS libraries of numpy and scipy as threadpoolctl reports them (scipy.linalg is
+    imported first so that its own copy is loaded and listed)."""
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_info
+
+    keys = ("internal_api", "prefix", "version", "architecture", "threading_layer", "num_threads")
+    out = []
+    for info in threadpool_info():
+        if info.get("user_api") != "blas":
+            continue
+        out.append({k: info.get(k) for k in keys} | {"file": Path(info.get("filepath", "")).name})
+    return sorted(out, key=lambda d: d["file"])
+
+
+@functools.lru_cache(maxsize=1)
+def arithmetic() -> dict[str, Any]:
+    """CPU model, numpy's SIMD targets and the BLAS kernels (module docstring); computed once."""
+    import platform
+
+    return {"cpu": cpu_model(), "machine": platform.machine(), "numpy_simd": numpy_simd(),
+            "blas": blas_libraries()}
+
+
 def record(stage: str | None = None, blocks: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The provenance record (see the module docstring)."""
     rec: dict[str, Any] = {"package": "rich_ocp", "version": package_version(), **git_state(),
-                           "uv_lock_sha256": uv_lock_hash(), "libraries": library_versions()}
+                           "uv_lock_sha256": uv_lock_hash(), "libraries": library_versions(),
+                           "arithmetic": arithmetic()}
     if stage is not None:
         rec["stage"] = stage
     if blocks is not None:
