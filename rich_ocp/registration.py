@@ -87,6 +87,7 @@ class Registration:
     cell_size: float = 0.0
     step: float = 0.0
     hand: str = ""
+    decisions: dict = field(default_factory=dict)
     timing_s: dict = field(default_factory=dict)
     source: str = field(default="", compare=False)
 
@@ -151,6 +152,7 @@ class Registration:
         kw["joint_names"] = tuple(tuple(str(n) for n in r) for r in jn)
         kw["n_samples"] = dict(data.get("n_samples", {}))
         kw["hand"] = str(data.get("hand", ""))
+        kw["decisions"] = dict(data.get("decisions", {})) if isinstance(data.get("decisions"), dict) else {}
         run = data.get("run") if isinstance(data.get("run"), dict) else {}
         timing = run.get("timing", {}) if isinstance(run.get("timing"), dict) else {}
         kw["timing_s"] = dict(data.get("timing_s", timing.get("timing_s", {})))  # the CLI moves it under run

@@ -6,8 +6,9 @@ Steps (all in the world = palm frame, SI units):
    Table-I range with step ``workspace.step_deg`` (both ends included), fingertip sphere
    centres by vectorised forward kinematics.
 2. **Voxel tessellation**: cubic cells of edge ``workspace.cell_mm`` aligned with the world
-   origin; the *common workspace* is the set of cells that hold at least one sample of every
-   writing finger; its *centre* is the centroid of those cells' centres.
+   origin (a fingertip within ``VOXEL_BAND`` below a boundary counts in the cell above: many
+   lie on a boundary exactly); the *common workspace* is the set of cells that hold at least
+   one sample of every writing finger; its *centre* is the centroid of those cells' centres.
 3. **Pen registration** (``docs/conventions.md``, "Pen registration"): the internal link is
    a sphere (radius ``R``) on the palm, centred at the internal finger's base joint ``k``.
    The pen axis passes through the workspace centre ``c`` and touches that sphere
@@ -23,8 +24,13 @@ Steps (all in the world = palm frame, SI units):
    angle ``theta`` about ``z_o`` (from ``x_o`` towards ``y_o``) and axial offset ``s`` from
    the workspace centre, chosen closest to the side of the pen that the finger's workspace
    faces, such that the fingertip sphere (centre ``axis + (r + r_tip) e_r``) is reachable by
-   inverse kinematics within the joint limits (residual < 1e-6 m... in practice ~1e-12) and
-   the three fingertip spheres do not overlap.
+   inverse kinematics within the joint limits (residual < ``IK_TOL`` = 1e-9 m) and the three
+   fingertip spheres do not overlap (:func:`nominal_contacts`).
+
+Every accept/reject test above (grid end, voxel, nearness, overlap, reachability, the order
+of equally cheap candidates) is decided with a stated band on the accepting side
+(:mod:`rich_ocp.decide`; ``docs/conventions.md``, "Decisions and tolerances"); the
+registration's ``decisions`` records the bands and how many values fell inside each.
 
 Outputs (``run``), schema in ``docs/data.md``:
 ``samples.csv`` (finger, q1..q4 [rad], x, y, z [m]), ``common_cells.csv`` (x, y, z [m] cell
@@ -43,6 +49,7 @@ from typing import Sequence
 
 import numpy as np
 
+from rich_ocp.decide import at_least, below, floor_div
 from rich_ocp.errors import UserError
 from rich_ocp.hand import (
     HandDescription,
@@ -56,6 +63,21 @@ from rich_ocp.registration import Registration
 log = logging.getLogger(__name__)
 
 IK_TOL = 1e-9  # m, accepted IK residual of a nominal contact (the acceptance bound is 1e-6)
+# Bands of the accept/reject tests (rich_ocp.decide; docs/conventions.md, "Decisions and
+# tolerances"). A regular joint grid puts many fingertips exactly on cell boundaries (a
+# finger whose base lies on a coordinate plane, at zero abduction) and others within 1e-13 m
+# of one; 1 nm is 10^4 times that, and 10^5 times below the smallest allowed cell (0.5 mm).
+GRID_BAND = 1e-9     # joint steps: a range within this of a whole number of steps ends exactly on its upper limit
+VOXEL_BAND = 1e-9    # m: a fingertip within this below a cell boundary belongs to the cell above
+LENGTH_BAND = 1e-9   # m: the nominal-contact distance tests (fingertip overlap, nearness) accept within this
+IK_BAND = 1e-11      # m: IK residual < IK_TOL + IK_BAND is reachable (1 % of IK_TOL; 100 times the 1e-13 m a 1e-12 relative change moves a target)
+COST_BAND = 1e-9     # m: nominal-contact candidates whose costs differ by less than this are tried in grid order
+
+
+def decision_bands() -> dict[str, float]:
+    """The bands of the stage's accept/reject tests (``registration.json`` ``decisions.bands``)."""
+    return {"grid_steps": GRID_BAND, "voxel_m": VOXEL_BAND, "length_m": LENGTH_BAND, "ik_residual_m": IK_BAND,
+            "cost_m": COST_BAND}
 
 
 class WorkspaceError(UserError):
@@ -68,11 +90,18 @@ class WorkspaceError(UserError):
 
 
 def joint_grid(limits: np.ndarray, step: float) -> np.ndarray:
-    """All grid configurations (N,4) over the joint ranges, both ends included."""
+    """All grid configurations (N,4) over the joint ranges, lower ends included.
+
+    Each axis runs from its lower limit in whole steps, ``n = floor(range/step)`` of them;
+    a range within ``GRID_BAND`` steps of a whole number of steps ends exactly on its upper
+    limit (``linspace(lo, hi, n + 1)``), so that the limit is sampled whatever the rounding
+    of ``range/step``. A range shorter than one step gets its two ends."""
     axes = []
     for lo, hi in limits:
-        n = max(1, int(np.floor((hi - lo) / step + 1e-9)))
-        axes.append(np.linspace(lo, lo + n * step, n + 1) if lo + n * step <= hi + 1e-12 else np.linspace(lo, hi, n + 1))
+        u = (hi - lo) / step
+        n = max(1, int(np.floor(u + GRID_BAND)))
+        on_limit = abs(u - n) <= GRID_BAND or u < 1.0
+        axes.append(np.linspace(lo, hi, n + 1) if on_limit else np.linspace(lo, lo + n * step, n + 1))
     return np.array(list(itertools.product(*axes)), dtype=float)
 
 
@@ -86,11 +115,18 @@ def sample_workspace(desc: HandDescription, fingers: Sequence[str], step: float)
 
 
 def voxel_keys(P: np.ndarray, cell: float) -> np.ndarray:
-    return np.floor(P / cell).astype(np.int64)
+    """Integer cell indices (N,3) of points P (N,3): ``floor(P / cell)``, a point within
+    ``VOXEL_BAND`` below a boundary counted in the cell above."""
+    return floor_div(P, cell, VOXEL_BAND)[0]
+
+
+def voxel_band(P: np.ndarray, cell: float) -> np.ndarray:
+    """(N,) True where a point lies within ``VOXEL_BAND`` of a cell boundary in any coordinate."""
+    return floor_div(P, cell, VOXEL_BAND)[1].any(axis=-1)
 
 
 def common_workspace(points: dict[str, np.ndarray], cell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cells holding samples of every finger.
+    """Cells holding samples of every finger (cells by :func:`voxel_keys`).
 
     Returns (centres (M,3), counts (M, n_fingers)) sorted by cell index (deterministic)."""
     names = list(points)
@@ -186,18 +222,52 @@ def surface_point(reg: dict, theta: float, s: float, offset: float = 0.0) -> np.
     return reg["workspace_center"] + s * reg["z_o"] + (reg["pen_radius"] + offset) * e_r
 
 
-def preferred_angle(reg: dict, P: np.ndarray, radius: float = 0.04) -> float:
+NEAR_RADIUS = 0.04   # m: the samples within this of the workspace centre set a finger's preferred side
+REACH_RADIUS = 0.02  # m: a contact farther than this from every sample of the finger is not tried
+AXIAL_STEP = 0.0025  # m: axial spacing of the nominal-contact candidates
+ANGLE_STEP_DEG = 5.0  # deg: angular spacing of the nominal-contact candidates
+MAX_IK_TRIES = 400   # IK attempts per finger before the search gives up
+
+
+def preferred_angle(reg: dict, P: np.ndarray, radius: float = NEAR_RADIUS) -> tuple[float, int]:
     """Angle about the pen axis of the side the finger's workspace faces: the mean direction,
-    perpendicular to the axis, from the axis to the finger's samples near the centre."""
+    perpendicular to the axis, from the axis to the finger's samples within ``radius`` of the
+    centre (within ``radius + LENGTH_BAND``: the band on the including side).
+
+    Returns ``(angle, n_in_band)``, the number of samples within the band of ``radius``."""
     c = reg["workspace_center"]
     z = reg["z_o"]
     rel = P - c
-    near = rel[np.linalg.norm(rel, axis=1) < radius]
+    inside, band = below(np.linalg.norm(rel, axis=1), radius, LENGTH_BAND)
+    near = rel[inside]
     if len(near) == 0:
         near = rel
     perp = near - np.outer(near @ z, z)
     v = perp.mean(axis=0)
-    return float(np.arctan2(v @ reg["y_o"], v @ reg["x_o"]))
+    return float(np.arctan2(v @ reg["y_o"], v @ reg["x_o"])), int(np.count_nonzero(band))
+
+
+def order_by_cost(cost: np.ndarray, band: float) -> tuple[np.ndarray, int]:
+    """Indices of ``cost`` in increasing order, costs that tie within ``band`` in index order.
+
+    Walking the sorted costs, each group starts at the cheapest item not yet taken and holds
+    every item whose cost is within ``band`` of it; a group is taken in index order. Returns
+    ``(order, n_tied)``: ``n_tied`` items lay in a group of more than one."""
+    cost = np.asarray(cost, dtype=float)
+    srt = np.argsort(cost, kind="stable")
+    out = []
+    n_tied = 0
+    i = 0
+    while i < srt.size:
+        j = i + 1
+        while j < srt.size and cost[srt[j]] <= cost[srt[i]] + band:
+            j += 1
+        group = np.sort(srt[i:j])
+        if group.size > 1:
+            n_tied += group.size
+        out.append(group)
+        i = j
+    return (np.concatenate(out) if out else srt), n_tied
 
 
 def nominal_contacts(
@@ -207,54 +277,87 @@ def nominal_contacts(
     fingers: Sequence[str],
     axial_span: float = 0.02,
     clearance: float = 0.001,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, int]]:
     """Choose one reachable, non-overlapping contact per finger (see module doc).
 
-    Returns (contacts (3,3) on the pen surface, q (3,4), angles (3,2) = (theta, s))."""
+    Candidates: angles every ``ANGLE_STEP_DEG`` about the axis and axial offsets every
+    ``AXIAL_STEP`` within ``±axial_span``, tried in the order of their cost (angular deviation
+    from the finger's preferred side as arc length at the fingertip radius, plus the axial
+    offset; costs within ``COST_BAND`` in grid order). A candidate is skipped when its
+    fingertip sphere overlaps one chosen earlier (centre distance below ``2 r_tip +
+    clearance − LENGTH_BAND``) or when it lies more than ``REACH_RADIUS + LENGTH_BAND``
+    from every sample; the first whose IK residual is below ``IK_TOL + IK_BAND`` is taken,
+    IK started from the nearest sample (equally near within ``LENGTH_BAND``: the lowest
+    sample index).
+
+    Returns (contacts (3,3) on the pen surface, q (3,4), angles (3,2) = (theta, s), and the
+    numbers of values that fell inside each band, ``in_band_*``)."""
     from scipy.spatial import cKDTree
 
     r_off = desc.tip_radius
-    thetas = np.deg2rad(np.arange(-180.0, 180.0, 5.0))
-    ss = np.arange(-axial_span, axial_span + 1e-12, 0.0025)
+    thetas = np.deg2rad(ANGLE_STEP_DEG * np.arange(-180.0 / ANGLE_STEP_DEG, 180.0 / ANGLE_STEP_DEG))
+    n_ax = int(round(axial_span / AXIAL_STEP))
+    ss = AXIAL_STEP * np.arange(-n_ax, n_ax + 1)          # exactly symmetric about 0
+    th_grid, s_grid = np.meshgrid(thetas, ss, indexing="ij")
+    th_grid, s_grid = th_grid.ravel(), s_grid.ravel()
+    bands = {"in_band_near_radius": 0, "in_band_cost_order": 0, "in_band_overlap": 0, "in_band_reach_radius": 0,
+             "in_band_nearest_sample": 0, "in_band_ik_residual": 0}
     chosen_centres: list[np.ndarray] = []
     contacts, qs, params = [], [], []
     for f in fingers:
         Q, P = samples[f]
         tree = cKDTree(P)
-        th0 = preferred_angle(reg, P)
-        # candidate cost: angular deviation (as arc length at the fingertip radius) + axial offset
-        cands = []
-        for th in thetas:
-            dth = np.angle(np.exp(1j * (th - th0)))
-            for s in ss:
-                cands.append((abs(dth) * (reg["pen_radius"] + r_off) + abs(s), th, s))
-        cands.sort(key=lambda c: c[0])
+        th0, nb = preferred_angle(reg, P)
+        bands["in_band_near_radius"] += nb
+        dth = np.angle(np.exp(1j * (th_grid - th0)))
+        cost = np.abs(dth) * (reg["pen_radius"] + r_off) + np.abs(s_grid)
+        order, _ = order_by_cost(cost, COST_BAND)
         found = None
         n_ik = 0
-        for _, th, s in cands:
+        tried: list[int] = []
+        for c in order:
+            th, s = float(th_grid[c]), float(s_grid[c])
+            tried.append(int(c))
             centre = surface_point(reg, th, s, r_off)
-            if any(np.linalg.norm(centre - o) < 2 * r_off + clearance for o in chosen_centres):
+            if chosen_centres:
+                gap = np.linalg.norm(np.array(chosen_centres) - centre, axis=1)
+                clear, band = at_least(gap, 2 * r_off + clearance, LENGTH_BAND)
+                bands["in_band_overlap"] += int(np.count_nonzero(band))
+                if not clear.all():
+                    continue
+            dist, idx = tree.query(centre, k=2)
+            near, band = below(dist[0], REACH_RADIUS, LENGTH_BAND)
+            bands["in_band_reach_radius"] += int(band)
+            if not near:  # far from every sample: cannot be reached
                 continue
-            dist, idx = tree.query(centre)
-            if dist > 0.02:  # far from every sample: cannot be reached
-                continue
+            if dist[1] <= dist[0] + LENGTH_BAND:          # equally near samples: the lowest index
+                bands["in_band_nearest_sample"] += 1
+                idx = min(idx[0], idx[1])
+            else:
+                idx = idx[0]
             q, res = ik_tip(desc, f, centre, q0=Q[idx], restarts=2)
             n_ik += 1
-            if res < IK_TOL:
+            ok, band = below(res, IK_TOL, IK_BAND)
+            bands["in_band_ik_residual"] += int(band)
+            if ok:
                 found = (th, s, centre, q)
                 break
-            if n_ik > 400:
+            if n_ik > MAX_IK_TRIES:
                 break
         if found is None:
             raise WorkspaceError(
                 f"registration: no reachable contact on the pen for finger {f!r} near the workspace centre"
             )
+        # the tried candidates whose cost ties another within the band (their order was set by the grid)
+        tc = cost[tried]
+        bands["in_band_cost_order"] += int(np.count_nonzero(
+            (np.abs(tc[:, None] - cost[None, :]) <= COST_BAND).sum(axis=1) > 1))
         th, s, centre, q = found
         chosen_centres.append(centre)
         contacts.append(surface_point(reg, th, s, 0.0))
         qs.append(q)
         params.append((th, s))
-    return np.array(contacts), np.array(qs), np.array(params)
+    return np.array(contacts), np.array(qs), np.array(params), bands
 
 
 def paper_plane_normal(reg: dict, normal: Sequence[float] | None, tilt: float) -> np.ndarray:
@@ -309,7 +412,8 @@ def compute(
     center = centres.mean(axis=0)
     t2 = time.perf_counter()
     reg = register_pen(desc, center, pen, normal_hint)
-    contacts, q, params = nominal_contacts(desc, reg, samples, fingers)
+    contacts, q, params, bands = nominal_contacts(desc, reg, samples, fingers)
+    bands = {"in_band_voxel": int(sum(np.count_nonzero(voxel_band(samples[f][1], cell)) for f in fingers)), **bands}
     t3 = time.perf_counter()
     reg.update(
         fingers=list(fingers),
@@ -326,6 +430,7 @@ def compute(
         cell_size=cell,
         step=step,
         hand=desc.name,
+        decisions={"bands": decision_bands(), "counts": bands},
     )
     reg["paper_normal"] = paper_plane_normal(reg, paper_normal, paper_tilt)
     reg["paper_origin"] = reg["pen_tip"]
