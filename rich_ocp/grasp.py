@@ -10,18 +10,20 @@ Steps (world = palm frame, SI units; conventions of ``docs/conventions.md``):
    itself). Candidate ``k = i_theta · n_axial + i_axial``. The contact point is
    ``c + s z_o + r e_r(θ)`` on the pen surface, the fingertip sphere centre is
    ``c + s z_o + (r + r_tip) e_r(θ)`` (the sphere touches the pen there).
-2. **IK** of each candidate's fingertip centre within the joint limits
-   (:func:`rich_ocp.hand.ik_tip`, started from the finger's nominal posture, deterministic
-   restarts); *unreachable* when the residual exceeds ``IK_TOL`` = 1e-6 m.
+2. **IK** of each candidate's fingertip centre within the joint limits (:func:`solve_ik`:
+   batched Levenberg–Marquardt from the finger's nominal posture and seeded random starts;
+   of the converged starts the posture with the largest link–pen clearance, ties within
+   ``POSTURE_BAND`` going to the earliest start); *unreachable* when the residual is not
+   below ``IK_TOL`` = 1e-6 m (+ ``IK_BAND``).
 3. **Finger–object collision** per candidate: the pen is the capsule of radius ``r``
    around the segment tip → back; finger link k (k = 1..4) is the capsule of radius
    ``link_radius`` around the segment from joint k along the body's z axis (its length).
    A candidate collides when a link's clearance to the pen is below
-   ``grasp.collision_margin_mm``. The fingertip sphere is excluded: it touches the pen by
+   ``grasp.collision_margin_mm`` (− ``CLEARANCE_BAND``). The fingertip sphere is excluded: it touches the pen by
    construction (that is the contact).
 4. **Finger–finger collision** per pair of fingers and pair of candidates: all primitives
    of finger a (4 link capsules + the fingertip sphere, a zero-length capsule) against all
-   of finger b; collision when any clearance is below the same margin.
+   of finger b; collision when any clearance is below the same margin (− ``CLEARANCE_BAND``).
 5. **Samples** are the ``(n_theta · n_axial)³`` combinations (64,000 by default),
    ``sample_id = (k_1 · K + k_2) · K + k_3``. Each sample falls in exactly one class,
    tested in this order: *unreachable* (some finger's candidate has no IK solution),
@@ -32,10 +34,20 @@ Steps (world = palm frame, SI units; conventions of ``docs/conventions.md``):
    (:func:`rich_ocp.rich.grasp_quality_batch`: six basis wrenches of a unit tip force,
    minimum-``W_f``-norm finger forces under the friction model of ``friction.model`` and
    ``c_max``; ``R_j``, number achievable, mean force, ``Q_g``; NaN when degenerate).
-   An infeasible basis wrench is *not achievable* (a verdict, not an error); a solver
-   failure (iteration cap, cvxpy error) is also not achievable and is counted separately.
-7. **Optimum**: the evaluated sample with the largest ``Q_g`` with RICH (``optimal``) and
-   the largest without (``optimal_norich``); ties go to the lowest ``sample_id``.
+   A basis wrench is achievable when its QP is feasible with every constraint relaxed by
+   ``ACHIEVE_BAND``; an infeasible one is *not achievable* (a verdict, not an error); a
+   solver failure (iteration cap, cvxpy error) is also not achievable and is counted
+   separately. *Holdable*: non-degenerate, and the per-step LP holding the pen still keeps
+   the margin ``grasp.min_hold_margin_N`` (− ``HOLD_BAND``).
+7. **Optimum**: the holdable sample with the largest ``Q_g`` with RICH (``optimal``) and
+   the largest without (``optimal_norich``); ties (within ``Q_G_BAND``, relative) go to the
+   lowest ``sample_id``.
+
+Every accept/reject test and choice above is decided with a stated band, the band on the
+accepting side (:mod:`rich_ocp.decide`; ``docs/conventions.md``, "Decisions and
+tolerances"), so that values that sit on a threshold by construction are decided the same
+way on every machine; ``summary.json``'s ``counts["in_band_*"]`` say how many values fell
+inside each band.
    ``grasp.rich`` selects which one is *the* configuration handed to later stages
    (``summary["selected"]``).
 
@@ -58,6 +70,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from rich_ocp.decide import at_least, below, first_near_max, first_near_min
 from rich_ocp.errors import UserError
 from rich_ocp.hand import HandDescription, chain_frames_np, hand_description
 from rich_ocp.registration import Registration
@@ -65,8 +78,26 @@ from rich_ocp.registration import Registration
 log = logging.getLogger(__name__)
 
 IK_TOL = 1e-6  # m: a candidate is reachable when its IK residual is below this
+# Bands of the accept/reject tests (rich_ocp.decide; docs/conventions.md, "Decisions and
+# tolerances"). Lengths: 1 nm is 10^4 times the 1e-13 m by which a 1e-12 relative change of
+# the inputs (coordinates ~0.1 m) moves a point, and 10^6 times below the 1 mm collision
+# margin, so no decision that matters geometrically is changed by the band.
+IK_BAND = 1e-9         # m: residual < IK_TOL + IK_BAND is reachable (converged residuals are ~1e-12 m)
+POSTURE_BAND = 1e-9    # m: IK starts whose pen clearance (or, unreachable, residual) ties the best within this: the earliest
+CLEARANCE_BAND = 1e-9  # m: a link-pen or finger-finger clearance >= margin - CLEARANCE_BAND is clear
+# Forces: deliverable agreement between solvers is 1e-6 N (DAQP's LP is accurate to ~1e-9 N,
+# the active-set QP to ~1e-10 N), and no force of interest is smaller than 1 mN.
+ACHIEVE_BAND = 1e-6    # N: a basis wrench is achievable when its QP is feasible with every constraint relaxed by this
+HOLD_BAND = 1e-6       # N: holdable when the hold margin d >= grasp.min_hold_margin_N - HOLD_BAND
+Q_G_BAND = 1e-9        # relative: samples whose Q_g is within this fraction of the largest tie; the lowest sample_id wins
 N_WRENCH = 6
 CLASSES = ("unreachable", "object_collision", "finger_collision", "kept")
+
+
+def decision_bands() -> dict[str, float]:
+    """The bands of the stage's accept/reject tests (``summary.json`` ``params.bands``)."""
+    return {"ik_residual_m": IK_BAND, "ik_posture_m": POSTURE_BAND, "clearance_m": CLEARANCE_BAND,
+            "achievable_N": ACHIEVE_BAND, "hold_margin_N": HOLD_BAND, "q_g_relative": Q_G_BAND}
 
 
 class GraspError(UserError):
@@ -348,12 +379,18 @@ def solve_ik(desc: HandDescription, reg: Registration, fingers: Sequence[str], c
 
     Each finger has 4 joints for a 3-D target, so a reachable target has a one-parameter
     family of postures. :func:`batch_ik` runs from ``n_starts`` starts (the nominal
-    posture first); of the starts that converge (residual < ``IK_TOL``) the posture whose
-    links keep the largest clearance to the pen is taken (ties: the earliest start). A
-    target that no start reaches is unreachable; its residual is the smallest over the
-    starts (tests check these verdicts against :func:`rich_ocp.hand.ik_tip`, scipy).
+    posture first); of the starts that converge (residual < ``IK_TOL`` + ``IK_BAND``) the
+    posture whose links keep the largest clearance to the pen is taken, every start within
+    ``POSTURE_BAND`` of the largest clearance tying and the earliest of them winning. The
+    ties are structural: the distal link ends at the fingertip sphere centre, at distance
+    ``r + r_tip`` from the axis, so for many postures the smallest clearance is exactly
+    ``r_tip − link_radius`` and a plain ``argmax`` would pick by rounding. A target that no
+    start reaches is unreachable; its residual is the smallest over the starts (the earliest
+    start within ``POSTURE_BAND`` of it; tests check these verdicts against
+    :func:`rich_ocp.hand.ik_tip`, scipy).
 
-    Returns ``q`` (3, K, 4), ``residual`` (3, K) [m], ``start`` (3, K) index of the start used.
+    Returns ``q`` (3, K, 4), ``residual`` (3, K) [m], ``start`` (3, K) index of the start
+    used, ``tied`` (3, K) whether more than one start lay within the band of the best.
     """
     tip, back = pen_segment(reg)
     r_pen = float(reg.pen_radius)
@@ -361,20 +398,23 @@ def solve_ik(desc: HandDescription, reg: Registration, fingers: Sequence[str], c
     Qout = np.empty((n_f, K, 4))
     res = np.empty((n_f, K))
     start_used = np.empty((n_f, K), dtype=np.int64)
+    ties = np.zeros((n_f, K), dtype=bool)
     for i, f in enumerate(fingers):
         starts = ik_starts(desc, f, q_nominal[i], K, n_starts, seed + i)
         Q, R = batch_ik(desc, f, centres[i], starts)
         prims = finger_primitives(desc, f, Q.reshape(K * n_starts, 4))
         clear = link_pen_clearance(prims, tip, back, r_pen).min(axis=1).reshape(K, n_starts)
-        ok = R < IK_TOL
-        score = np.where(ok, clear, -np.inf)
-        best = np.argmax(score, axis=1)                    # first maximum
+        ok, _ = below(R, IK_TOL, IK_BAND)
+        best, tied = first_near_max(np.where(ok, clear, -np.inf), POSTURE_BAND, axis=1)
         none = ~ok.any(axis=1)
-        best[none] = np.argmin(R[none], axis=1)
+        best_r, tied_r = first_near_min(R, POSTURE_BAND, axis=1)
+        best[none] = best_r[none]
+        tied[none] = tied_r[none]
         Qout[i] = Q[np.arange(K), best]
         res[i] = R[np.arange(K), best]
         start_used[i] = best
-    return {"q": Qout, "residual": res, "start": start_used}
+        ties[i] = tied
+    return {"q": Qout, "residual": res, "start": start_used, "tied": ties}
 
 
 # --------------------------------------------------------------------------------------
@@ -391,17 +431,23 @@ def filter_candidates(desc: HandDescription, reg: Registration, fingers: Sequenc
     r = float(reg.pen_radius)
     prims = [finger_primitives(desc, f, Q[i]) for i, f in enumerate(fingers)]
     link_clear = np.stack([link_pen_clearance(p, tip, back, r) for p in prims])  # (3,K,4)
-    reachable = residual < IK_TOL
-    object_ok = link_clear.min(axis=2) >= margin
+    reachable, reach_band = below(residual, IK_TOL, IK_BAND)
+    object_ok, object_band = at_least(link_clear.min(axis=2), margin, CLEARANCE_BAND)
     pairs = [(0, 1), (0, 2), (1, 2)]
     pair_clear = {pr: finger_pair_clearance(prims[pr[0]], prims[pr[1]]) for pr in pairs}
+    pair_dec = {pr: at_least(c, margin, CLEARANCE_BAND) for pr, c in pair_clear.items()}
     return {
         "primitives": prims,
         "reachable": reachable,
         "link_clearance": link_clear,
         "object_ok": object_ok,
         "pair_clearance": pair_clear,
-        "pair_ok": {pr: c >= margin for pr, c in pair_clear.items()},
+        "pair_ok": {pr: d[0] for pr, d in pair_dec.items()},
+        "in_band": {
+            "reachable": reach_band,
+            "object": object_band,
+            "pair": {pr: d[1] for pr, d in pair_dec.items()},
+        },
     }
 
 
@@ -441,12 +487,12 @@ def _quality_block(args) -> dict[str, np.ndarray]:
     return grasp_quality_batch(
         contacts, geo["p_o"], geo["p_e"], geo["p_r"], geo["z_o"], geo["x_o"], s.mu, s.c_max,
         W_w=np.array(s.W_w), W_f=np.array(s.W_f), rich=rich, model=s.friction_model,
-        path=s.qp_path(), processes=1,
+        path=s.qp_path(), processes=1, band=ACHIEVE_BAND,
     )
 
 
 def _merge(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    keys = ("forces", "feasible", "status", "xi", "R", "n_achievable", "mean_force", "q_g")
+    keys = ("forces", "feasible", "status", "xi", "R", "n_achievable", "mean_force", "q_g", "in_band")
     return {k: np.concatenate([p[k] for p in parts]) for k in keys}
 
 
@@ -510,12 +556,19 @@ def hold_margins(contacts: np.ndarray, geo: dict[str, np.ndarray], w_d: np.ndarr
     return out
 
 
-def _best(q_g: np.ndarray, ok: np.ndarray | None = None) -> int | None:
+def _best(q_g: np.ndarray, ok: np.ndarray | None = None) -> tuple[int | None, int]:
+    """Row of the largest ``Q_g`` among ``ok`` (ties within ``Q_G_BAND``, relative: the lowest
+    row, i.e. the lowest sample_id) and the number of other rows tied with it."""
     if ok is not None:
         q_g = np.where(ok, q_g, np.nan)
     if q_g.size == 0 or not np.any(np.isfinite(q_g)):
-        return None
-    return int(np.nanargmax(q_g))  # first maximum: lowest sample_id among ties
+        return None, 0
+    band = Q_G_BAND * float(np.nanmax(np.abs(q_g)))
+    row, _ = first_near_max(q_g, band)
+    top = float(np.nanmax(q_g))
+    with np.errstate(invalid="ignore"):
+        n_tied = int(np.count_nonzero(q_g >= top - band)) - 1
+    return int(row), n_tied
 
 
 # --------------------------------------------------------------------------------------
@@ -551,6 +604,11 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
     total = K ** 3
     counts = {name: int(np.count_nonzero(cls == i)) for i, name in enumerate(CLASSES)}
     counts["total"] = int(total)
+    band = filt["in_band"]
+    counts["in_band_ik_reachable"] = int(np.count_nonzero(band["reachable"]))
+    counts["in_band_ik_posture"] = int(np.count_nonzero(ik["tied"]))
+    counts["in_band_object_clearance"] = int(np.count_nonzero(band["object"]))
+    counts["in_band_pair_clearance"] = int(sum(np.count_nonzero(b) for b in band["pair"].values()))
     ids = np.flatnonzero(cls == 3) if s.filter else np.arange(total)
     counts["evaluated"] = int(ids.size)
     idx = sample_indices(ids, K)
@@ -578,6 +636,7 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
         counts[f"degenerate{suffix}"] = int(np.count_nonzero(res["n_achievable"] < N_WRENCH))
         counts[f"solver_failures{suffix}"] = int(np.count_nonzero(res["status"] == 2))
         counts[f"infeasible_wrenches{suffix}"] = int(np.count_nonzero(res["status"] == 1))
+        counts[f"in_band_achievable{suffix}"] = int(np.count_nonzero(res["in_band"]))
     # holdability: the margin the writing controller's LP keeps when it holds the pen still,
     # for the non-degenerate samples (those the optimum can be chosen from)
     t = time.perf_counter()
@@ -589,10 +648,19 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
         if s.hold_wrench is not None and nd.any():
             m[nd] = hold_margins(contacts[nd], geo, np.asarray(s.hold_wrench, float), s.mu, s.c_max, name == "rich")
         res["hold_margin"] = m
-        holdable[name] = nd & (m >= s.min_hold_margin) if s.hold_wrench is not None else nd
+        if s.hold_wrench is not None:
+            enough, hold_band = at_least(m, s.min_hold_margin, HOLD_BAND)
+            holdable[name] = nd & enough
+        else:
+            holdable[name], hold_band = nd, np.zeros(ids.size, dtype=bool)
         counts[f"low_margin{suffix}"] = int(np.count_nonzero(nd & ~holdable[name]))
         counts[f"holdable{suffix}"] = int(np.count_nonzero(holdable[name]))
+        counts[f"in_band_hold_margin{suffix}"] = int(np.count_nonzero(nd & hold_band))
     timing["hold_margin"] = time.perf_counter() - t
+    best = {}
+    for name, res in results.items():
+        suffix = "" if name == "rich" else "_norich"
+        best[name], counts[f"in_band_optimum{suffix}"] = _best(res["q_g"], holdable[name])
     timing["total"] = time.perf_counter() - t0
     return {
         "fingers": fingers,
@@ -607,7 +675,7 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
         "index": idx,
         "contacts": contacts,
         "results": results,
-        "best": {name: _best(res["q_g"], holdable[name]) for name, res in results.items()},
+        "best": best,
         "holdable": holdable,
         "geometry": geo,
         "timing": timing,
@@ -789,6 +857,7 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
             "span_axial": s.span_axial,
             "collision_margin": s.margin,
             "ik_tol": IK_TOL,
+            "bands": decision_bands(),
             "qp_path": s.qp_path(),
             "processes": s.processes,
             "min_hold_margin_N": s.min_hold_margin,
@@ -840,6 +909,9 @@ def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> 
         c["total"], c["unreachable"], c["object_collision"], c["finger_collision"], c["kept"],
         c["evaluated"], c["degenerate"], c["degenerate_norich"],
     )
+    in_band = {k[len("in_band_"):]: v for k, v in c.items() if k.startswith("in_band_") and v}
+    log.info("grasp: values inside the decision bands (docs/conventions.md): %s",
+             ", ".join(f"{k} {v}" for k, v in in_band.items()) or "none")
     if summ["optimal"] is not None:
         log.info("grasp: optimal Q_g %.5g (RICH), sample %d; best without RICH %s", summ["optimal"]["q_g"],
                  summ["optimal"]["sample_id"],

@@ -338,8 +338,15 @@ class QPBatchResult:
     status: np.ndarray
 
 
-def _fast_chunk(contacts, p_axis, z_o, w_tilde, mu, c_max, W_f):
-    """Fast pyramid path for one chunk: contacts (N,3,3), w_tilde (N,J,6)."""
+def _row_norms(mu: float) -> np.ndarray:
+    """Norms (18,) of the rows of ``A B`` (B orthonormal, so those of ``A``): a relaxation
+    ``relax`` [N] of every half-space ``(A B f)_k ≥ P_k`` is ``P_k − relax ‖(A B)_k‖``."""
+    return np.tile(np.linalg.norm(_a_block(mu), axis=1), 3)
+
+
+def _fast_chunk(contacts, p_axis, z_o, w_tilde, mu, c_max, W_f, relax=0.0):
+    """Fast pyramid path for one chunk: contacts (N,3,3), w_tilde (N,J,6); every row
+    relaxed by ``relax`` [N] (see :func:`min_norm_forces`)."""
     N, J = w_tilde.shape[:2]
     Nw = null_space(contacts, W_f)                              # (N,9,3)
     Wfull = np.kron(np.eye(3), W_f)
@@ -352,6 +359,7 @@ def _fast_chunk(contacts, p_axis, z_o, w_tilde, mu, c_max, W_f):
     M = (AB @ Nb).reshape(N, 18, 3)
     P = np.zeros(18)
     P[1::6] = -c_max
+    P = P - np.asarray(relax, float)[..., None] * _row_norms(mu)       # (18,) or (N,J,18)
     b = P - np.einsum("nfrx,nqfx->nqfr", AB, f0.reshape(N, J, 3, 3)).reshape(N, J, 18)
     Mrep = np.broadcast_to(M[:, None], (N, J, 18, 3)).reshape(N * J, 18, 3)
     lam, status, _ = _qp.solve_projection_batch(Mrep, b.reshape(N * J, 18))
@@ -410,29 +418,32 @@ class MinNormQPReference:
         else:
             self.Bs = cp.Parameter((n3, n3))            # rows: μ(−e_r), e_θ, e_z per finger
             self.cmu = cp.Parameter(nonneg=True)        # μ c_max
+            self.rel = cp.Parameter()                   # relaxation of the cone [N · μ-scaled]
             C = self.Bs @ self.f
             for i in range(n_contacts):
-                cons += [cp.SOC(C[3 * i], C[3 * i + 1:3 * i + 3]),
-                         C[3 * i] <= self.cmu]
+                cons += [cp.SOC(C[3 * i] + self.rel, C[3 * i + 1:3 * i + 3]),
+                         C[3 * i] <= self.cmu + self.rel]
         self.problem = cp.Problem(cp.Minimize(cp.sum_squares(Lfull @ self.f)), cons)
         if not self.problem.is_dpp():
             raise RuntimeError("MinNormQPReference is not DPP")   # a bug, not user input
 
-    def solve(self, contacts, p_o, p_axis, z_o, w_tilde, mu, c_max):
-        """One problem -> (f (3n,) or NaN, objective, feasible, status code)."""
+    def solve(self, contacts, p_o, p_axis, z_o, w_tilde, mu, c_max, relax: float = 0.0):
+        """One problem -> (f (3n,) or NaN, objective, feasible, status code); constraints
+        relaxed by ``relax`` [N] (see :func:`min_norm_forces`)."""
         import cvxpy as cp
         self.G.value = grasp_matrix(contacts, p_o)
         self.w.value = np.asarray(w_tilde, float)
         if self.model == "pyramid":
             A, B, P = friction_matrices(contacts, p_axis, z_o, mu, c_max)
             self.AB.value = A @ B
-            self.P.value = P
+            self.P.value = P - relax * np.linalg.norm(A, axis=1)
         else:
             _, B, _ = friction_matrices(contacts, p_axis, z_o, mu, c_max)
             B = B.copy()
             B[0::3] *= mu
             self.Bs.value = B
             self.cmu.value = mu * c_max
+            self.rel.value = mu * relax
         try:
             self.problem.solve(solver=self.solver, **_solver_opts(self.solver))
         except cp.SolverError:
@@ -467,7 +478,7 @@ def daqp_min_norm_qp(G, AB, P, w_tilde, W_f=None):
 
 def min_norm_forces(contacts, p_axis, z_o, w_tilde, mu: float, c_max: float, W_f=None,
                     model: str = "pyramid", path: str = "fast", processes: int | None = None,
-                    chunk: int = 4096) -> QPBatchResult:
+                    chunk: int = 4096, relax: float = 0.0) -> QPBatchResult:
     """Min-norm force QPs for N grasps × J wrenches.
 
     contacts (N,3,3); p_axis, z_o (3,) or (N,3) (``p_axis`` = a point of the pen axis,
@@ -476,6 +487,13 @@ def min_norm_forces(contacts, p_axis, z_o, w_tilde, mu: float, c_max: float, W_f
     dual active-set kernel, spread over ``processes`` workers (default: ``os.cpu_count()``
     when N·J > 20,000) in chunks of ``chunk`` grasps; ``'cvxpy'`` = :class:`MinNormQPReference`;
     ``'daqp'`` = :func:`daqp_min_norm_qp` per problem.
+
+    ``relax`` [N] (a number or an (N, J) array; default 0: the exact problem) moves every
+    friction and force-limit constraint outwards by that distance in force space: pyramid rows
+    ``(A B f)_k ≥ P_k − relax ‖(A B)_k‖``; cone ``‖(c_θ, c_z)‖ ≤ μ (c_r + relax)``,
+    ``c_r ≤ c_max + relax``. A negative ``relax`` tightens them. :func:`grasp_quality_batch`
+    uses it to decide achievability with a band (docs/conventions.md, "Decisions and
+    tolerances").
     """
     _check_model(model, path)
     contacts = np.asarray(contacts, dtype=float)
@@ -486,6 +504,7 @@ def min_norm_forces(contacts, p_axis, z_o, w_tilde, mu: float, c_max: float, W_f
     if w_tilde.ndim != 3 or w_tilde.shape[0] != N or w_tilde.shape[2] != 6:
         raise ValueError(f"w_tilde: expected shape ({N}, J, 6), got {w_tilde.shape}")
     J = w_tilde.shape[1]
+    relax = np.broadcast_to(np.asarray(relax, dtype=float), (N, J))
     p_axis = _as_batch(p_axis, N, "p_axis")
     z_o = _as_batch(z_o, N, "z_o")
     z_o = z_o / np.linalg.norm(z_o, axis=1, keepdims=True)
@@ -495,7 +514,7 @@ def min_norm_forces(contacts, p_axis, z_o, w_tilde, mu: float, c_max: float, W_f
             processes = (os.cpu_count() or 1) if N * J > 20000 else 1
         starts = range(0, N, chunk)
         args = [(contacts[s:s + chunk], p_axis[s:s + chunk], z_o[s:s + chunk],
-                 w_tilde[s:s + chunk], mu, c_max, W) for s in starts]
+                 w_tilde[s:s + chunk], mu, c_max, W, relax[s:s + chunk]) for s in starts]
         if processes > 1 and len(args) > 1:
             with ProcessPoolExecutor(max_workers=processes) as ex:
                 parts = list(ex.map(_fast_chunk_star, args))
@@ -514,32 +533,45 @@ def min_norm_forces(contacts, p_axis, z_o, w_tilde, mu: float, c_max: float, W_f
         for n in range(N):
             for j in range(J):
                 f[n, j], obj[n, j], _, st[n, j] = ref.solve(
-                    contacts[n], p_axis[n], p_axis[n], z_o[n], w_tilde[n, j], mu, c_max)
+                    contacts[n], p_axis[n], p_axis[n], z_o[n], w_tilde[n, j], mu, c_max, relax[n, j])
     else:  # daqp
         for n in range(N):
             G = grasp_matrix(contacts[n], p_axis[n])
             A, B, P = friction_matrices(contacts[n], p_axis[n], z_o[n], mu, c_max)
             AB = A @ B
+            rn = np.linalg.norm(A, axis=1)
             for j in range(J):
-                f[n, j], obj[n, j], ok, flag = daqp_min_norm_qp(G, AB, P, w_tilde[n, j], W)
+                f[n, j], obj[n, j], ok, flag = daqp_min_norm_qp(G, AB, P - relax[n, j] * rn, w_tilde[n, j], W)
                 st[n, j] = 0 if ok else (1 if flag == -1 else 2)
     return QPBatchResult(f, obj, st == 0, st)
 
 
 def grasp_quality_batch(contacts, p_o, p_e, p_r, z_o, x_o, mu: float, c_max: float,
                         W_w=None, W_f=None, rich: bool = True, model: str = "pyramid",
-                        path: str = "fast", processes: int | None = None) -> dict:
+                        path: str = "fast", processes: int | None = None,
+                        band: float = 0.0) -> dict:
     """Grasp quality of N three-finger grasps (eqs. 9–14; docs/conventions.md "Grasp quality").
 
     contacts (N,3,3); p_o, p_e, p_r, z_o, x_o (3,) or (N,3). For each of the six basis
     wrenches ``ŵ_j`` (:func:`basis_wrenches`, order +x, −x, +y, −y, +z, −z) the wrench is
     reduced with RICH (eq. 8) if ``rich``, then the min-norm force QP is solved.
 
+    Achievability with a band (docs/conventions.md, "Decisions and tolerances"): with
+    ``band`` > 0 [N], a basis wrench is achievable when its QP is feasible with every
+    friction and force-limit constraint relaxed by ``band`` (:func:`min_norm_forces`,
+    ``relax``), the band on the accepting side. The QP is solved exactly first; a wrench
+    infeasible exactly is solved again relaxed (its forces, if then achievable, are those
+    of the relaxed QP: no constraint violated by more than ``band``), a wrench feasible
+    exactly is solved again tightened by ``band`` to tell whether it lies in the band.
+    ``band = 0`` is the plain verdict (one solve).
+
     Returns a dict of arrays: ``forces`` (N,6,9) (NaN where not achievable), ``feasible``
     (N,6), ``status`` (N,6), ``xi`` (N,6) reaction magnitudes, ``R`` (N,6)
     ``= ŵ_jᵀW_wŵ_j / Σ f*ᵀW_f f*`` (NaN where not achievable), ``n_achievable`` (N,),
     ``mean_force`` (N,) mean of ``‖f*_j‖₂`` over achievable j (NaN if none), ``q_g`` (N,)
-    mean of the six ``R_j`` (NaN when degenerate, i.e. fewer than 6 achievable).
+    mean of the six ``R_j`` (NaN when degenerate, i.e. fewer than 6 achievable),
+    ``in_band`` (N,6) the wrenches feasible relaxed but not proven feasible tightened by
+    ``band`` (all False when ``band = 0``).
     """
     contacts = np.asarray(contacts, dtype=float)
     N = contacts.shape[0]
@@ -551,6 +583,21 @@ def grasp_quality_batch(contacts, p_o, p_e, p_r, z_o, x_o, mu: float, c_max: flo
     w_t, xi = reduced_wrench(w_hat, contacts[:, None], p_o[:, None], p_e[:, None],
                              p_r[:, None], x_o[:, None], rich=rich)
     res = min_norm_forces(contacts, p_o, z_o, w_t, mu, c_max, W_f, model, path, processes)
+    in_band = np.zeros(res.status.shape, dtype=bool)
+    if band > 0 and N:
+        # second solve: relaxed where infeasible exactly, tightened where feasible exactly
+        exact_ok = res.status == _qp.OPTIMAL
+        exact_no = res.status == _qp.INFEASIBLE
+        relax = np.where(exact_no, band, -band)
+        res2 = min_norm_forces(contacts, p_o, z_o, w_t, mu, c_max, W_f, model, path, processes, relax=relax)
+        gained = exact_no & (res2.status == _qp.OPTIMAL)
+        # tightened: not proven feasible (infeasible, or the solver gave up: Clarabel can hit
+        # its iteration cap on a problem infeasible by a hair) puts it in the band
+        in_band = gained | (exact_ok & (res2.status != _qp.OPTIMAL))
+        forces = np.where(gained[..., None], res2.forces, res.forces)
+        objective = np.where(gained, res2.objective, res.objective)
+        status = np.where(gained, res2.status, res.status).astype(res.status.dtype)
+        res = QPBatchResult(forces, objective, status == _qp.OPTIMAL, status)
     num = np.einsum("nji,ik,njk->nj", w_hat, W_w, w_hat)
     with np.errstate(divide="ignore", invalid="ignore"):
         R = np.where(res.feasible, num / res.objective, np.nan)
@@ -561,7 +608,8 @@ def grasp_quality_batch(contacts, p_o, p_e, p_r, z_o, x_o, mu: float, c_max: flo
     q_g = np.where(n_ach == 6, np.nanmean(np.where(res.feasible, R, 0.0), axis=1)
                    if N else np.zeros(0), np.nan)
     return {"forces": res.forces, "feasible": res.feasible, "status": res.status,
-            "xi": xi, "R": R, "n_achievable": n_ach, "mean_force": mean_force, "q_g": q_g}
+            "xi": xi, "R": R, "n_achievable": n_ach, "mean_force": mean_force, "q_g": q_g,
+            "in_band": in_band}
 
 
 # --------------------------------------------------------------------------- per-step LP

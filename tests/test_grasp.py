@@ -509,10 +509,12 @@ def test_holdability_filter_counts_and_optimum(quick_run, quick_ws):
     assert c["holdable"] == int(df["holdable"].sum()) > 0
     thr = summ["params"]["min_hold_margin_N"]
     assert thr == cfg.grasp.min_hold_margin_N > 0
-    np.testing.assert_array_equal(df["holdable"].to_numpy() == 1, nd.to_numpy() & (df["hold_margin"] >= thr).to_numpy())
+    # the band of the threshold lies on the accepting side (docs/conventions.md, "Decisions and tolerances")
+    enough = (df["hold_margin"] >= thr - G.HOLD_BAND).to_numpy()
+    np.testing.assert_array_equal(df["holdable"].to_numpy() == 1, nd.to_numpy() & enough)
     opt = summ["optimal"]
     best = df[df["holdable"] == 1].sort_values(["q_g", "sample_id"], ascending=[False, True]).iloc[0]
-    assert opt["sample_id"] == int(best["sample_id"]) and opt["hold_margin"] >= thr
+    assert opt["sample_id"] == int(best["sample_id"]) and opt["hold_margin"] >= thr - G.HOLD_BAND
     # independent recomputation of the optimum's margin
     w_d = np.asarray(summ["params"]["hold_wrench"], float)
     geo = G.pen_geometry(reg)
@@ -532,10 +534,10 @@ def test_holdability_threshold_moves_the_optimum(quick_ws, desc):
     q, m = r0["results"]["rich"]["q_g"], r0["results"]["rich"]["hold_margin"]
     assert np.array_equal(r0["holdable"]["rich"], np.isfinite(q))
     b0 = r0["best"]["rich"]
-    thr = float(m[b0]) + 1e-6
+    thr = float(m[b0]) + 10 * G.HOLD_BAND  # above the optimum's margin by more than the band
     r1 = G.compute(desc, reg, dataclasses.replace(s0, min_hold_margin=thr))
     b1 = r1["best"]["rich"]
     if b1 is not None:
-        assert b1 != b0 and m[b1] >= thr
-        assert q[b1] == np.nanmax(np.where(m >= thr, q, np.nan))
+        assert b1 != b0 and m[b1] >= thr - G.HOLD_BAND
+        assert q[b1] == np.nanmax(np.where(m >= thr - G.HOLD_BAND, q, np.nan))
     assert r1["counts"]["low_margin"] >= 1

@@ -79,6 +79,41 @@ def test_qp_hand_derived_axial_squeeze(path):
     assert np.isnan(res.objective[0, 1]) and np.all(np.isnan(res.forces[0, 1]))
 
 
+@pytest.mark.parametrize("path", ["fast", "cvxpy", "daqp"])
+def test_achievability_band_decides_the_exact_edge(path):
+    """The axial squeeze of a unit tip force at ``c_max = F/(3μ)`` exactly: each finger must
+    press at its force limit and use its whole friction at once (Σ c_z = F, |c_z| ≤ μ c_r ≤
+    μ c_max), a feasible set of one point, so the plain feasibility test is decided by
+    rounding. With the band (docs/conventions.md, "Decisions and tolerances") the wrench is
+    achievable and reported in the band whether ``c_max`` is that value or one part in 1e12
+    off it; ten bands below it is not achievable, ten bands above it is achievable outside
+    the band."""
+    c = _sym_contacts()
+    mu, band = 0.8, 1e-6
+    p_o, p_e, p_r = np.array([0, 0, -0.05]), np.array([0, 0, -0.12]), np.array([RADIUS, 0, 0.05])
+    c_star = 1.0 / (3 * mu)
+
+    def axial(c_max):                      # the +z and -z basis wrenches (axis = world z)
+        r = rich.grasp_quality_batch(c[None], p_o, p_e, p_r, [0, 0, 1.0], [1.0, 0, 0], mu, c_max,
+                                     rich=False, path=path, band=band)
+        return r["feasible"][0, 4:], r["in_band"][0, 4:], r["forces"][0, 4:]
+
+    for c_max in (c_star * (1 - 1e-12), c_star, c_star * (1 + 1e-12)):
+        feas, inside, forces = axial(c_max)
+        assert feas.tolist() == [True, True] and inside.tolist() == [True, True], c_max
+        for sign, f in zip((1, -1), forces):
+            f = f.reshape(3, 3)
+            np.testing.assert_allclose(f.sum(axis=0), [0, 0, sign], atol=1e-9)   # G_f f = ŵ (forces)
+            e_r = c / np.linalg.norm(c, axis=1, keepdims=True)
+            c_r = -np.einsum("ij,ij->i", e_r, f)
+            assert np.all(c_r <= c_max + band * (1 + 1e-6))                     # within the band of the limit
+            assert np.all(np.abs(f[:, 2]) <= mu * c_r + band * np.hypot(1, mu) * (1 + 1e-6))
+    feas, inside, _ = axial(c_star - 10 * band)
+    assert not feas.any() and not inside.any()
+    feas, inside, _ = axial(c_star + 10 * band)
+    assert feas.all() and not inside.any()
+
+
 def test_fast_vs_cvxpy_and_daqp_realistic():
     g, x_o, z_o = _grasps(10, 60)
     for use_rich in (True, False):
