@@ -9,7 +9,8 @@ config and seed alone::
 working tree had uncommitted changes (``dirty``), the SHA-256 of ``uv.lock``, the SHA-256
 of the stage's config blocks (``config_hash``: the JSON the stage read, keys sorted; the
 same hash for the same blocks, whatever else the config holds), the stage's name, and the
-versions of Python, numpy, scipy, mujoco, casadi, cvxpy, clarabel, highspy and daqp.
+versions of Python, numpy, scipy, mujoco, casadi, cvxpy, clarabel, highspy, daqp and
+threadpoolctl.
 ``arithmetic`` (:func:`arithmetic`) names the machine's arithmetic, so that two runs'
 differences can be attributed: the CPU model (``/proc/cpuinfo`` "model name", else
 ``platform.processor()``) and architecture, numpy's SIMD extensions (the compiled-in
