@@ -468,6 +468,11 @@ class _VersionAction(argparse.Action):
         dirty = {True: " (dirty)", False: "", None: " (dirty: unknown)"}[rec["dirty"]]
         lines = [f"rich-ocp {rec['version']}", f"commit {rec['commit']}{dirty}", f"uv.lock sha256 {rec['uv_lock_sha256']}"]
         lines += [f"{k} {v}" for k, v in rec["libraries"].items()]
+        ar = rec["arithmetic"]
+        lines += [f"cpu {ar['cpu']} ({ar['machine']})",
+                  "numpy simd baseline " + " ".join(ar["numpy_simd"]["baseline"])
+                  + "; dispatch " + " ".join(ar["numpy_simd"]["found"])]
+        lines += [f"blas {b['internal_api']} {b['version']} kernel {b['architecture']} ({b['file']})" for b in ar["blas"]]
         print("\n".join(lines))
         parser.exit(0)
 
@@ -478,7 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="RICH robotic handwriting: run one pipeline stage (Snakemake chains them).",
     )
     parser.add_argument("--version", action=_VersionAction, nargs=0,
-                        help="print the package version, git commit, uv.lock hash and library versions, and exit")
+                        help="print the package version, git commit, uv.lock hash, library versions, CPU, SIMD and BLAS kernels, and exit")
     subs = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     sp = subs.add_parser("schema", help="print or write the JSON schema of the configuration")

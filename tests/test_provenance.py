@@ -75,3 +75,15 @@ def test_stage_json_carries_the_arithmetic(tmp_path, monkeypatch):
     written = json.loads((tmp_path / "f" / "x.json").read_text())
     assert written["mu"] == 1.0
     assert written["run"]["provenance"]["arithmetic"] == json.loads(json.dumps(provenance.arithmetic()))
+
+
+def test_version_prints_the_arithmetic(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    ar = provenance.arithmetic()
+    assert f"cpu {ar['cpu']}" in out
+    assert all(f"kernel {b['architecture']} ({b['file']})" in out for b in ar["blas"])
