@@ -7,8 +7,9 @@ workspace:
   cell_mm: 10.0         # mm: coarser cells
 
 grasp:
-  n_theta: 6            # 6 angles x 4 axial = 24 candidates per finger, 13,824 samples (126 kept)
-  n_axial: 4
+  n_theta: 5            # 5 angles x 4 axial = 20 candidates per finger, 8,000 samples (69 kept, 3 holdable).
+  n_axial: 4            # Its optimum is held in hand mode with and without RICH on both quick paths, as the
+                        # default's is; 6 x 4's optimum dropped the quick triangle without RICH while settling
 
 # writing simulation: a small, fast triangle (the logo keeps its size: its letters need it)
 paths:

@@ -440,7 +440,7 @@ class SimHandConfig:
     contact_dampratio: float = param(1.0, "solref damping ratio of those contacts", range="(0, 10]")
     noslip_iterations: int = param(0, "MuJoCo noslip post-solver iterations (0: off)", range="[0, 100]")
     initial_penetration_mm: float = param(
-        0.01, "the fingertip spheres start this far inside the pen surface (hand mode and the OCP replay), so "
+        0.001, "the fingertip spheres start this far inside the pen surface (hand mode and the OCP replay), so "
         "that every fingertip contact is active from the first step; at exactly zero distance MuJoCo's contact "
         "detection decides by rounding whether a fingertip touches, and the run depends on the CPU",
         unit="mm", range="[0, 0.5]")

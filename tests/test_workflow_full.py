@@ -1,11 +1,14 @@
 """The whole workflow at quick sizes in a temporary copy of the repository: `snakemake`
-makes every default target, a second `snakemake` has nothing to do, and
-`snakemake --report` writes Snakemake's report whose first page is the claims table."""
+makes every default target, a second `snakemake` has nothing to do,
+`snakemake --report` writes Snakemake's report whose first page is the claims table, and a
+rerun from a registration changed at rounding level (1e-12 relative, which also moves every
+writing plan) gives the same outputs within stated tolerances (tests/_stability.py)."""
 
 from __future__ import annotations
 
 import importlib.util
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -68,3 +71,33 @@ def test_report_first_page_is_the_claims_table(full_run):
                 "fig_claims"):
         assert f"{fig}.png" in html, fig
     assert "Config used" in html and "c_max" in html
+
+
+@pytest.fixture(scope="module")
+def perturbed_run(full_run, tmp_path_factory):
+    """A copy of the finished quick run whose registration.json (the workspace stage's output that
+    every later stage reads, and the frame of every writing plan) is changed by 1e-12 (relative)
+    in every float; Snakemake reruns everything downstream of it."""
+    from tests._stability import perturb_registration
+
+    dst = tmp_path_factory.mktemp("perturbed") / "repo"
+    shutil.copytree(full_run, dst, symlinks=True)
+    perturb_registration(dst / "results" / "workspace" / "registration.json")
+    r = snakemake(dst, *QUICK, timeout=2400)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
+    assert "grasp" in r.stdout + r.stderr              # the stages downstream of the registration ran
+    return dst
+
+
+@pytest.mark.slow
+def test_outputs_are_stable_under_rounding_level_changes(full_run, perturbed_run, capsys):
+    """Forces agree to 1e-6 N, positions to 1e-9 m, counts and statuses exactly, in every CSV and
+    JSON file of the quick workflow (tolerance per column and its reason: tests/_stability.py)."""
+    from tests._stability import compare_results
+
+    problems, report = compare_results(full_run / "results", perturbed_run / "results")
+    with capsys.disabled():                             # the largest difference per file, for the record
+        for name, w in report.items():
+            worst = max(w.values(), default=0.0) if isinstance(w, dict) else w
+            print(f"  {name}: largest difference {worst:.3g}")
+    assert not problems, "\n".join(problems[:40])

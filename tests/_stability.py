@@ -1,0 +1,191 @@
+"""Comparing two runs of the workflow whose inputs differ at rounding level (docs/conventions.md,
+"Numerically well-posed simulations"; "Decisions and tolerances").
+
+Every column of every CSV under ``results/`` gets a tolerance from :data:`COLUMN_RULES` (the first
+rule whose pattern matches the column name), with the reason beside it; a column no rule names
+fails the comparison, so a new output cannot slip through unchecked. JSON outputs are compared
+with their ``run`` key removed: strings, booleans and integers exactly, floats by the same rules
+applied to their key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+FORCE_N = 1e-6        # N (and N m for moments, torques): the force tolerance of the rounding test
+POSITION_M = 1e-9     # m
+EXACT = 0.0
+
+# (pattern, kind, tolerance, reason); kind: "abs" absolute, "rel" relative to max(1, |value|),
+# "exact", "skip". First match wins.
+COLUMN_RULES: list[tuple[str, str, float, str]] = [
+    (r"^(ctrl_us|cmd_us|phys_us|wall_time_s|cpu_time_s|real_time_factor.*|.*_wall_s|solve_s|build_s)$",
+     "skip", 0.0, "wall-clock measurements"),
+    (r"^(t|time_s|t_s|start_s|end_s|duration_s|recovery_s|h_s)$", "abs", 1e-12,
+     "times of the plan and of events on its grid (a different step would differ by 1e-3 s)"),
+    (r"^(sample_id|rank|k|i_theta\d?|i_axial\d?|n_.*|steps.*|trials|stroke|pen_down|lp_status|status|"
+     r"reason|.*holdable.*|passes_filter|reachable|object_ok|optimal.*|at_cap|kind|label|panel|finger|path|"
+     r"mode|variant|direction|setting|objective|active_steps|lp_fallbacks|held|completed|success|series|"
+     r"source|law|solver|transcription|name|row|knot|node|phase|contact|touching|down|writing|count.*)$",
+     "exact", EXACT, "counts, indices, flags and statuses: decisions, identical or the run differs"),
+    (r"^(tip|tip_des|com|pr|xo|p[123]|c|x|y|z|p|tip_plan|contact\d?)_?[xyz]$", "abs", POSITION_M,
+     "positions [m] (xo: a unit vector, its entries bounded by positions over the 5 mm pen radius)"),
+    (r"^(p[123][xyz]|c[xyz]|tip_[xyz]|x|y|z|xx|xy|xz|axial)$", "abs", POSITION_M, "positions [m]"),
+    (r"^(vx|vy|vz|v[xyz]_?.*)$", "abs", 1e-9 / 1e-3, "velocities [m/s]: a position tolerance per control period"),
+    (r"^(ax|ay|az)$", "abs", 1e-9 / 1e-6, "accelerations [m/s²]: a position tolerance per control period²"),
+    (r".*_mm$", "abs", POSITION_M * 1e3, "lengths in mm (the position tolerance)"),
+    (r".*_mm_s$", "abs", 1e-3, "speeds in mm/s (the velocity tolerance)"),
+    (r"^(height_mm|paper_[xy]_mm)$", "abs", POSITION_M * 1e3, "lengths in mm"),
+    (r"^(f[123][xyz]?|fm[123][xyz]?|wd[0-5]|xi_.*|d|.*_N|f_?.*_N|force.*|margin.*|hold_margin.*|link_force|"
+     r"lambda\d?|mean_force.*|mean_w_.*|c_r.*)$", "abs", FORCE_N, "forces [N] and moments [N m]"),
+    (r"^(tau\d+|.*_Nm|.*torque.*|.*_Nm2s|.*effort.*)$", "abs", FORCE_N, "torques [N m] and torque efforts"),
+    (r"^(q\d+|q[1-4]|theta|dq\d+|.*_rad)$", "abs", 1e-8,
+     "joint angles [rad]: 1e-8 rad moves a 10 cm finger by 1e-9 m"),
+    (r"^(ik_residual|clearance_link\d)$", "abs", POSITION_M, "distances [m]"),
+    (r"^(q_g.*|R\d|ratio.*|gain.*|corr.*|xi_corr|share.*|frac.*|.*_fraction.*|.*_pct|.*percent.*)$", "rel", 1e-6,
+     "dimensionless: grasp quality, ratios, correlations, fractions"),
+    (r"^(slip\d|drift\d)$", "abs", POSITION_M, "sliding distances [m]"),
+    (r"^(value)$", "rel", 1e-6, "mixed-unit values of a figure's annotation table (relative)"),
+]
+
+
+def rule_for(name: str):
+    for pat, kind, tol, reason in COLUMN_RULES:
+        if re.match(pat, name):
+            return kind, tol, reason
+    return None
+
+
+def _is_integral(a: np.ndarray) -> bool:
+    return a.dtype.kind in "iub" or (a.dtype.kind == "f" and np.all(np.isnan(a) | (a == np.round(a))))
+
+
+def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[str], dict[str, float]]:
+    """Problems (list of one-line strings) and the largest difference per checked column."""
+    problems: list[str] = []
+    worst: dict[str, float] = {}
+    if list(a.columns) != list(b.columns):
+        return [f"{where}: columns differ"], worst
+    if len(a) != len(b):
+        return [f"{where}: {len(a)} rows vs {len(b)}"], worst
+    for col in a.columns:
+        r = rule_for(str(col))
+        if r is None:
+            problems.append(f"{where}: no tolerance stated for column {col!r}")
+            continue
+        kind, tol, _ = r
+        if kind == "skip":
+            continue
+        x, y = a[col].to_numpy(), b[col].to_numpy()
+        if x.dtype.kind not in "fiub" or y.dtype.kind not in "fiub":
+            if not np.array_equal(x.astype(str), y.astype(str)):
+                problems.append(f"{where}:{col}: values differ ({int((x.astype(str) != y.astype(str)).sum())} rows)")
+            continue
+        x, y = x.astype(float), y.astype(float)
+        if not np.array_equal(np.isnan(x), np.isnan(y)):
+            problems.append(f"{where}:{col}: NaN in different rows")
+            continue
+        ok = ~np.isnan(x)
+        diff = np.abs(x[ok] - y[ok])
+        m = float(diff.max()) if diff.size else 0.0
+        worst[str(col)] = m
+        if kind == "exact" or (_is_integral(x) and _is_integral(y) and kind != "rel" and tol == 0):
+            bad = m > 0
+        elif kind == "rel":
+            bad = bool(np.any(diff > tol * np.maximum(1.0, np.abs(x[ok]))))
+        else:
+            bad = m > tol
+        if bad:
+            problems.append(f"{where}:{col}: largest difference {m:.3g} beyond {tol:g} ({kind})")
+    return problems, worst
+
+
+def _json_leaves(obj, prefix=""):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _json_leaves(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _json_leaves(v, f"{prefix}[{i}]")
+    else:
+        yield prefix, obj
+
+
+def compare_json(a, b, where: str) -> tuple[list[str], float]:
+    problems: list[str] = []
+    la, lb = dict(_json_leaves(a)), dict(_json_leaves(b))
+    if la.keys() != lb.keys():
+        return [f"{where}: keys differ: {sorted(set(la) ^ set(lb))[:5]}"], 0.0
+    worst = 0.0
+    for key, va in la.items():
+        vb = lb[key]
+        leaf = re.sub(r"\[\d+\]", "", key.split(".")[-1])
+        if isinstance(va, float) or isinstance(vb, float):
+            if va is None or vb is None or isinstance(va, (str, bool)) or isinstance(vb, (str, bool)):
+                if va != vb:
+                    problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
+                continue
+            fa, fb = float(va), float(vb)
+            if math.isnan(fa) and math.isnan(fb):
+                continue
+            r = rule_for(leaf)
+            kind, tol = (r[0], r[1]) if r is not None else ("rel", 1e-6)
+            if kind == "skip":
+                continue
+            d = abs(fa - fb)
+            worst = max(worst, d)
+            lim = tol * max(1.0, abs(fa)) if kind == "rel" else tol
+            if not d <= lim:
+                problems.append(f"{where}:{key}: {fa!r} vs {fb!r} (beyond {lim:g})")
+        elif va != vb:
+            problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
+    return problems, worst
+
+
+def compare_results(dir_a: Path, dir_b: Path, skip_dirs=("logs", "benchmarks", "video")) -> tuple[list[str], dict]:
+    """Compare every CSV and JSON file of two results trees. Returns the problems and, per file,
+    the largest difference (CSV: per column)."""
+    from rich_ocp.io import strip_run
+
+    problems: list[str] = []
+    report: dict[str, object] = {}
+    files = sorted(p.relative_to(dir_a) for p in dir_a.rglob("*") if p.suffix in (".csv", ".json")
+                   and p.relative_to(dir_a).parts[0] not in skip_dirs)
+    for rel in files:
+        pa, pb = dir_a / rel, dir_b / rel
+        if not pb.is_file():
+            problems.append(f"{rel}: missing in the second run")
+            continue
+        if rel.suffix == ".csv":
+            fa, fb = pd.read_csv(pa, comment="#"), pd.read_csv(pb, comment="#")
+            p, w = compare_frames(fa, fb, str(rel))
+            report[str(rel)] = w
+        else:
+            ja, jb = strip_run(json.loads(pa.read_text())), strip_run(json.loads(pb.read_text()))
+            p, w = compare_json(ja, jb, str(rel))
+            report[str(rel)] = w
+        problems += p
+    return problems, report
+
+
+def perturb_registration(path: Path, rel: float = 1e-12, seed: int = 0) -> None:
+    """Multiply every float of ``registration.json`` by ``1 + rel·N(0, 1)`` (seeded)."""
+    rng = np.random.default_rng(seed)
+    data = json.loads(path.read_text())
+
+    def walk(v):
+        if isinstance(v, dict):
+            return {k: (v[k] if k == "run" else walk(x)) for k, x in v.items()}
+        if isinstance(v, list):
+            return [walk(x) for x in v]
+        if isinstance(v, float):
+            return v * (1.0 + rel * float(rng.standard_normal()))
+        return v
+
+    path.write_text(json.dumps(walk(data), indent=2))
