@@ -96,7 +96,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
     contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of fingertip/palm/paper contacts (>= 2 physics_dt)
     contact_dampratio: 1.0     # (0, 10]: solref damping ratio
     noslip_iterations: 0       # int, [0, 100]: MuJoCo noslip iterations (0: off)
-    initial_penetration_mm: 0.001  # mm, [0, 0.5]: fingertips start this far inside the pen (contacts active from the first step)
+    initial_gap_mm: 0.001          # mm, [-0.5, 0.5]: fingertips start this far outside the pen (no contact decided by rounding)
     armature: 0.001     # kg m^2, [0, 1]: finger-joint armature (reflected motor inertia)
     damping: 0.01       # N m s/rad, [0, 10]: finger-joint damping
     kp: 2.0             # N m/rad: joint PD stiffness towards the IK posture that follows the pen

@@ -439,11 +439,12 @@ class SimHandConfig:
         range="(0, 0.1]")
     contact_dampratio: float = param(1.0, "solref damping ratio of those contacts", range="(0, 10]")
     noslip_iterations: int = param(0, "MuJoCo noslip post-solver iterations (0: off)", range="[0, 100]")
-    initial_penetration_mm: float = param(
-        0.001, "the fingertip spheres start this far inside the pen surface (hand mode and the OCP replay), so "
-        "that every fingertip contact is active from the first step; at exactly zero distance MuJoCo's contact "
-        "detection decides by rounding whether a fingertip touches, and the run depends on the CPU",
-        unit="mm", range="[0, 0.5]")
+    initial_gap_mm: float = param(
+        0.001, "the fingertip spheres start this far outside the pen surface (hand mode and the OCP replay); the "
+        "grip closes the gap in the first steps, at a step no rounding decides. Placed exactly on the surface (0), "
+        "whether MuJoCo detects a fingertip contact at the first step is decided by the sign of a rounding error, "
+        "and the run depends on the CPU; pressed in (< 0), the overlap pushes the pen with forces the LP never "
+        "planned (0.3 N at 1 um) and dropped a quick grasp (docs/conventions.md)", unit="mm", range="[-0.5, 0.5]")
     armature: float = param(
         0.001, "finger-joint armature (reflected motor inertia); 0 lets the contacts ring and throw the pen",
         unit="kg m^2", range="[0, 1]")

@@ -129,7 +129,8 @@ class Controller:
         self.c_local = np.asarray(contacts_local, float).reshape(3, 3)
         self.rich = bool(rich_on)
         self.lp_path = lp
-        self.lp = rich.ForceLP(mu, c_max, tie_delta) if lp == "direct" else rich.ForceLPReference(mu, c_max)
+        self.lp = (rich.ForceLP(mu, c_max, tie_delta) if lp == "direct"
+                   else rich.ForceLPReference(mu, c_max, tie_delta=tie_delta))
         self.l_c = self.pm.pen.l_c
         self.counts = {s: 0 for s in STATUSES}
         self.fused = _Fused(dw, self.c_local, mu, c_max, self.rich) if (fused and lp == "direct") else None

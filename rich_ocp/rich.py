@@ -822,15 +822,23 @@ class ForceLP:
         return LPResult(f, lam, float(x[3]), status)
 
 
+def P_rows(c_max: float) -> np.ndarray:
+    """``P`` (18,) of (A.8) for three contacts: ``[0, −c_max, 0, 0, 0, 0]`` per finger."""
+    P = np.zeros(18)
+    P[1::6] = -c_max
+    return P
+
+
 class ForceLPReference:
     """cvxpy reference of the per-step LP, formulated once with Parameters (DPP) directly
     in the forces (no null space): ``max d`` s.t. ``G_f f = w̃``, ``A B f − W_d d ≥ P``,
     ``d ≥ 0``; if infeasible, without ``d ≥ 0`` ('relaxed'); if still infeasible, with the
     fallback weights ('fallback'). Solved by Clarabel."""
 
-    def __init__(self, mu: float, c_max: float, solver: str = "CLARABEL"):
+    def __init__(self, mu: float, c_max: float, solver: str = "CLARABEL", tie_delta: float | None = None):
         import cvxpy as cp
         self.mu, self.c_max, self.solver = float(mu), float(c_max), solver
+        self.tie_delta = None if tie_delta is None else float(tie_delta)
         self.f = cp.Variable(9)
         self.d = cp.Variable()
         self.G = cp.Parameter((6, 9))
@@ -842,7 +850,11 @@ class ForceLPReference:
         base = [self.G @ self.f == self.w, self.AB @ self.f - self.Wd * self.d >= P]
         self.prob_opt = cp.Problem(cp.Maximize(self.d), base + [self.d >= 0])
         self.prob_free = cp.Problem(cp.Maximize(self.d), base)
-        for pr in (self.prob_opt, self.prob_free):
+        # the tie-break in the forces: the least-norm f with margin d_floor = d* - tie_delta
+        self.tie_rhs = cp.Parameter(18)                 # P + W_d d_floor
+        self.prob_tie = cp.Problem(cp.Minimize(cp.sum_squares(self.f)),
+                                   [self.G @ self.f == self.w, self.AB @ self.f >= self.tie_rhs])
+        for pr in (self.prob_opt, self.prob_free, self.prob_tie):
             if not pr.is_dpp():
                 raise RuntimeError("ForceLPReference is not DPP")
 
@@ -858,8 +870,16 @@ class ForceLPReference:
             self.Wd.value = wd
             prob.solve(solver=self.solver, **_solver_opts(self.solver))
             if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                f = np.array(self.f.value)
-                return LPResult(f, np.full(3, np.nan), float(self.d.value), status)
+                f, d = np.array(self.f.value), float(self.d.value)
+                if self.tie_delta is not None:
+                    self.tie_rhs.value = P_rows(self.c_max) + wd * (d - self.tie_delta)
+                    self.prob_tie.solve(solver=self.solver, **_solver_opts(self.solver))
+                    if self.prob_tie.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                        return LPResult(f, np.full(3, np.nan), d, "tie_break_failed")
+                    f = np.array(self.f.value)
+                    r = (self.AB.value @ f - P_rows(self.c_max)) / np.where(wd > 0, wd, 1.0)
+                    d = float(np.min(r[wd > 0]))
+                return LPResult(f, np.full(3, np.nan), d, status)
         raise RuntimeError(f"ForceLPReference: solver status {prob.status}")
 
 

@@ -86,26 +86,30 @@ def test_fused_path_equals_module_path(reg):
 
 
 def test_lp_reference_agrees_with_direct(reg):
-    """cvxpy/Clarabel reference vs DAQP on 200 control steps: the same status and margin d
-    at every step; the same forces wherever the optimum is unique (the max-margin LP often
-    has a whole optimal face; there the reference's forces are checked to be optimal)."""
+    """cvxpy/Clarabel reference vs DAQP on 200 control steps, both with the least-norm tie-break
+    (docs/conventions.md): the same status, the margin within the tie-break's delta, and the same
+    forces at every step — also where the max-margin LP has a whole face of optima."""
     cfg = C.from_dict(TILTED)
     mu, cmax = cfg.friction.mu, cfg.friction.c_max
     direct = Controller.from_registration(reg, reg.nominal_contacts, cfg, lp="direct")
     ref = Controller.from_registration(reg, reg.nominal_contacts, cfg, lp="cvxpy")
-    n_unique = 0
+    n_face = 0
     for st in _states(reg, direct, 200, seed=5):
         a = direct.step(*st)
         b = ref.step(*st)
         assert a.lp_status == b.lp_status
-        assert a.d == pytest.approx(b.d, abs=1e-6 * max(1.0, abs(a.d)))
+        # the direct path's force is the tie-break's: its margin within sim.lp_tie_break_delta_N of d*
+        delta = cfg.sim.lp_tie_break_delta_N
+        assert b.d - delta - 1e-6 * max(1.0, abs(b.d)) <= a.d <= b.d + 1e-6 * max(1.0, abs(b.d))
         if b.lp_status == "optimal":
             _check_step(b, mu, cmax)
         M, bb, _ = direct.lp.build(a.contacts, a.com, a.com, a.z_o, a.w_tilde)
-        if _optimal_face_width(M, bb, rich.lp_weights(mu), a.d) < 1e-7:
-            n_unique += 1
-            np.testing.assert_allclose(a.f, b.f, atol=1e-5)
-    assert n_unique >= 20
+        if _optimal_face_width(M, bb, rich.lp_weights(mu), b.d + delta) >= 1e-7:
+            n_face += 1
+        # both paths break ties by the least-norm rule, the reference in the forces (Clarabel):
+        # the same forces on every step, on a face of optima too
+        np.testing.assert_allclose(a.f, b.f, atol=1e-5)
+    assert n_face >= 20     # the rule decided on these steps
 
 
 def test_infeasible_demand_is_recorded_not_raised(reg):

@@ -43,19 +43,22 @@ def test_record_names_cpu_simd_and_blas():
     import scipy.linalg  # noqa: F401  (loaded by the record too)
     from threadpoolctl import threadpool_info
 
+    # the record is taken once per process (provenance.arithmetic is cached): a BLAS that another
+    # test loads later is not in it, so each OpenBLAS the record names is checked against itself
     checked = 0
-    for info in threadpool_info():
-        if info.get("internal_api") != "openblas":
+    infos = {Path(i["filepath"]).name: i for i in threadpool_info() if i.get("internal_api") == "openblas"}
+    for lib in ar["blas"]:
+        if lib["internal_api"] != "openblas":
             continue
+        info = infos[lib["file"]]
         so = ctypes.CDLL(info["filepath"])
         names = [f"{p}openblas_get_corename{s}" for p in ("", "scipy_") for s in ("", "64_")]
         fn = next((getattr(so, n) for n in names if hasattr(so, n)), None)
         assert fn is not None, f"{info['filepath']}: no openblas_get_corename"
         fn.restype = ctypes.c_char_p
-        mine = [b for b in ar["blas"] if b["file"] == Path(info["filepath"]).name]
-        assert len(mine) == 1 and mine[0]["architecture"].lower() == fn().decode().strip().lower()
+        assert lib["architecture"].lower() == fn().decode().strip().lower()
         checked += 1
-    assert checked == sum(b["internal_api"] == "openblas" for b in ar["blas"])
+    assert checked >= 1
 
 
 def test_arithmetic_is_computed_once():

@@ -84,7 +84,7 @@ def test_hash_covers_spec_and_base_blocks_of_the_swept_stages_only():
     reordered = dict(reversed(list(ISSUE_GRID.items())))
     assert plan(cfg_with(reordered)).hash != h  # another point order
     assert plan(cfg_with({**ISSUE_GRID, "friction.mu": [0.5, 1.0]})).hash != h
-    for over in ({"grasp": {"n_theta": 5}}, {"workspace": {"cell_mm": 8.0}}, {"seed": 1}, {"paper": {"tilt_deg": 40.0}}):
+    for over in ({"grasp": {"n_theta": 7}}, {"workspace": {"cell_mm": 8.0}}, {"seed": 1}, {"paper": {"tilt_deg": 40.0}}):
         assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash != h, over
     for over in ({"ocp": {"max_iter": 7}}, {"sim": {"control_hz": 500.0}}, {"writing": {"dwell_s": 0.1}}):
         assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash == h, over

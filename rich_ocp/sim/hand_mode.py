@@ -377,7 +377,7 @@ def initial_state(scene, data, inputs, pm, hc):
     tip0 = com_start - pm.pen.l_c * R_start[:, 2]
     centres0 = env.sphere_centres(contacts0, tip0, R_start[:, 2], float(inputs.desc.tip_radius))
     q0, _ = env.grasp_posture(inputs.desc, scene.fingers, contacts0, tip0, R_start[:, 2], grasp.q,
-                              depth=hc.initial_penetration_mm * 1e-3)   # contacts active from the start
+                              depth=-hc.initial_gap_mm * 1e-3)   # a gap: no contact decided by rounding
     data.qpos[scene.qadr] = q0
     data.qpos[scene.ring_qadr] = np.asarray(hc.ring_q, float)
     data.qpos[scene.pen_qadr:scene.pen_qadr + 3] = com_start

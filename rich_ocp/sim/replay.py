@@ -200,9 +200,9 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
     d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
     mujoco.mj_forward(m, d)
-    if hc.initial_penetration_mm > 0:
-        # the fingertips pressed sim.hand.initial_penetration_mm into the pen, so that every
-        # contact is active from the first step (at zero distance rounding decides)
+    if hc.initial_gap_mm != 0:
+        # the fingertips sim.hand.initial_gap_mm off the pen, as in hand mode: at exactly zero
+        # distance rounding decides whether MuJoCo detects a contact
         z = R_start[:, 2]
         tip0 = com0 - pm.pen.l_c * z
         centres = d.site_xpos[sc.tip_site].copy()
@@ -210,7 +210,7 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
         v = v - np.outer(v @ z, z)
         on_pen = centres - float(desc.tip_radius) * v / np.linalg.norm(v, axis=1, keepdims=True)
         q_in, _ = env.grasp_posture(desc, sc.fingers, on_pen, tip0, z, np.asarray(traj.q[0], float).reshape(3, 4),
-                                    depth=hc.initial_penetration_mm * 1e-3)
+                                    depth=-hc.initial_gap_mm * 1e-3)
         d.qpos[sc.qadr] = q_in
         mujoco.mj_forward(m, d)
     act, n_sub = build(sc, desc, cfg, dw, kp=kp, kd=kd, law=law, squeeze=squeeze)
