@@ -727,6 +727,100 @@ class DisturbanceConfig:
 
 
 @block
+class MinimalFig2Config:
+    """The paper's Fig. 2 in MuJoCo (rich_ocp/minimal_fig2.py): one body, one constant active force and a reaction
+    against two constant active forces."""
+
+    force_N: float = param(1.0, "|f_f|: the constant active force (both forces in the two-force case)", unit="N",
+                           range="(0, 1000]")
+    mass: float = param(0.02, "mass of the body (the pen's by default)", unit="kg", range="(0, 100]")
+    radius: float = param(0.005, "radius of the spherical body (its point contact with the wall)", unit="m",
+                          range="(0, 1]")
+    mu: float = param(0.5, "friction coefficient at the contact (below 1, so that the across-the-line limit "
+                      "mu |f_f| differs from the along-the-line one |f_f|)", range="(0, 5]")
+    cone: Literal["elliptic", "pyramidal"] = param(
+        "elliptic", "MuJoCo friction cone (the stage's minimal_cones.csv measures both: pyramidal creeps at "
+        "0.8-3 mm/s below the friction limit, elliptic at ~1/impratio of that)")
+    impratio: float = param(100.0, "friction-to-normal impedance ratio (elliptic cones): creep ~ 1/impratio",
+                            range="[1, 1000]")
+    timestep: float = param(0.0005, "MuJoCo step", unit="s", range="(0, 0.01]")
+    contact_timeconst: float = param(0.002, "solref time constant of the contact (>= 2 timestep)", unit="s",
+                                     range="(0, 0.1]")
+    settle_s: float = param(0.1, "the active force(s) alone before the disturbance starts", unit="s",
+                            range="[0, 10]")
+    ramp_to: float = param(3.0, "the slow ramp's last value of |f_e| / |f_f|", range="(0, 100]")
+    ramp_s: float = param(3.0, "duration of the slow ramp from 0 to ramp_to", unit="s", range="(0, 100]")
+    pulse_s: float = param(0.02, "duration of each pulse", unit="s", range="(0, 10]")
+    pulse_to: float = param(3.0, "largest pulse |f_e| / |f_f| (pulses from 0 in equal steps)", range="(0, 100]")
+    pulse_points: int = param(61, "number of pulse magnitudes from 0 to pulse_to", range="[2, 10000]")
+    window_s: float = param(0.3, "simulated time from the pulse's start (its peak displacement is taken over it)",
+                            unit="s", range="(0, 100]")
+    hold_mm: float = param(0.1, "displacement up to which the body counts as held (equilibrium)", unit="mm",
+                           range="(0, 100]")
+    record_hz: float = param(100.0, "rows per second of the ramp written to minimal_ramp.csv", unit="Hz",
+                             range="(0, 100000]")
+
+    def check(self) -> None:
+        if self.contact_timeconst < 2 * self.timestep:
+            raise ConfigError(f"contact_timeconst = {self.contact_timeconst} must be at least 2 timestep "
+                              f"({2 * self.timestep})")
+        if self.pulse_s > self.window_s:
+            raise ConfigError(f"pulse_s = {self.pulse_s} must not exceed window_s = {self.window_s}")
+
+
+HypothesisVariant = Literal["frozen_palm", "frozen_nopalm", "closed_rich", "closed_norich", "closed_nopalm"]
+HYPOTHESIS_VARIANTS = ("frozen_palm", "frozen_nopalm", "closed_rich", "closed_norich", "closed_nopalm")
+Direction = Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"]
+
+
+@block
+class HypothesisConfig:
+    """The hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/hypothesis.py): constant active forces with
+    and without the palm's reaction, in a minimal model and in the writing hand."""
+
+    minimal: MinimalFig2Config = sub(MinimalFig2Config)
+    path: str = param("triangle", "name of the paths: entry whose first point the pen is held at")
+    modes: tuple[Literal["object", "hand"], ...] = param(("object", "hand"), "simulation modes", min_length=1,
+                                                         distinct=True)
+    variants: tuple[HypothesisVariant, ...] = param(  # type: ignore[valid-type]
+        HYPOTHESIS_VARIANTS,
+        "frozen_palm: the RICH LP's fingertip forces frozen, pen on the palm; frozen_nopalm: palm contact removed, "
+        "the LP without a reaction, frozen; closed_rich, closed_norich: the per-step LP with and without RICH, pen "
+        "on the palm; closed_nopalm: the LP without RICH and no palm contact", min_length=1, distinct=True)
+    directions: tuple[Direction, ...] = param(  # type: ignore[valid-type]
+        ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"),
+        "disturbance directions (those of the disturbance stage: +-x_o, +-y_o, -+ the paper normal)", min_length=1,
+        distinct=True)
+    t_s: float = param(0.0, "plan time at which the forces are frozen and the disturbance starts; from then the "
+                       "reference holds that point at rest (freezing mid-stroke would leave the pen its writing "
+                       "speed and nothing to stop it)", unit="s", range="[0, 600]")
+    duration_s: float = param(0.02, "duration of a pulse", unit="s", range="(0, 10]")
+    point: Literal["tip", "com"] = param("tip", "where the disturbance acts on the pen")
+    window_s: float = param(0.3, "simulated time from the disturbance's start", unit="s", range="(0, 60]")
+    max_N: float = param(10.0, "largest pulse tried (the bisection's upper end)", unit="N", range="(0, 1000]")
+    resolution_N: float = param(0.1, "bisection resolution of the largest survived pulse", unit="N",
+                                range="(0, 100]")
+    recovery_mm: float = param(0.3, "tip error within which the pen counts as recovered (trials.csv)", unit="mm",
+                               range="(0, 100]")
+    sweep_to: float = param(1.5, "the constant-disturbance sweep's last magnitude, in units of the active force "
+                            "|f_f| (the frozen palm grip's resultant fingertip force)", range="(0, 100]")
+    sweep_points: int = param(7, "magnitudes of the sweep from 0 to sweep_to", range="[2, 1000]")
+    sweep_directions: tuple[Direction, ...] = param(  # type: ignore[valid-type]
+        ("into_palm", "off_palm"), "directions of the constant-disturbance sweep", min_length=1, distinct=True)
+    sweep_variants: tuple[HypothesisVariant, ...] = param(  # type: ignore[valid-type]
+        ("frozen_palm", "frozen_nopalm"), "variants of the constant-disturbance sweep (each must be in variants)",
+        min_length=1, distinct=True)
+
+    def check(self) -> None:
+        missing = [v for v in self.sweep_variants if v not in self.variants]
+        if missing:
+            raise ConfigError(f"sweep_variants {', '.join(missing)} not in variants; allowed: "
+                              f"{', '.join(self.variants)}")
+        if self.duration_s > self.window_s:
+            raise ConfigError(f"duration_s = {self.duration_s} must not exceed window_s = {self.window_s}")
+
+
+@block
 class ClaimsConfig:
     """The paper's claims tested one by one (rich_ocp/claims.py): the force decomposition and its sensitivity."""
 
@@ -793,6 +887,7 @@ class Config:
     ocp: OcpConfig = sub(OcpConfig)
     render: RenderConfig = sub(RenderConfig)
     disturbance: DisturbanceConfig = sub(DisturbanceConfig)
+    hypothesis: HypothesisConfig = sub(HypothesisConfig)
     claims: ClaimsConfig = sub(ClaimsConfig)
     paths: tuple[PathEntry, ...] = param(  # type: ignore[valid-type]
         DEFAULT_PATHS,

@@ -38,6 +38,13 @@ Start: the fingers at the IK posture of the grasp carried to the plan's first po
 on the pose map there, tip on the paper. For ``sim.hand.settle_s`` the controller holds that
 point while the LP's forces ramp up over ``grip_ramp_s``; then the plan runs.
 
+Frozen controls (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
+from the first row whose freeze flag (reference column 25) is set, every actuator's command of
+that row is held — the whole ``τ`` above, ``J_cᵀ f`` with the bias, inertia and PD terms of
+that instant, and the ring finger's — so the fingers become constant-torque sources with no
+feedback; the logged ``tau*`` and ``f1x..f3z`` are the held ones. ``palm`` false
+(:func:`session`) removes the palm contact and ``palm_free`` with it.
+
 Failures (the run stops at the first): ``dropped`` (tip error above ``drop_mm``, or fewer than
 two fingertips on the pen for longer than ``lost_contact_s``), ``slip`` (a fingertip slid more
 than ``slip_mm`` on the pen since the plan started: the sliding velocity integrated in the pen
@@ -66,9 +73,10 @@ from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, Unst
 __all__ = ["build", "monitors", "palm_push_torque", "reference", "sensing", "session", "simulate",
            "summarize_run", "N_REF", "N_STATE"]
 
-N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, spare
-N_STATE = 73      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on
-N_PAR = 13        # grasp posture (12), zero grip (1)
+N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, freeze flag
+N_STATE = 99      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on,
+#                   frozen flag, frozen controls (12 + 4 ring), frozen f (9)
+N_PAR = 14        # grasp posture (12), zero grip (1), palm_free enabled (1)
 
 
 def _joint_frames(ca, kin, finger_desc, q):
@@ -164,7 +172,8 @@ def sensing(ca, scene, sens, last_pen):
 def reference(plan, n_settle: int, n_ramp: int, w_extra=None, f_ext=None) -> np.ndarray:
     """Rows ``k = −n_settle .. N−1``: the plan (held at its first point while settling), plan
     time, writing flag, an extra demand added to ``w_d`` (tests), an external wrench on the pen
-    (disturbances), and the grip ramp."""
+    (disturbances), the grip ramp and the freeze flag (column ``FREEZE`` of object mode, 0
+    here)."""
     from rich_ocp.sim.object_mode import reference as object_reference
 
     base = object_reference(plan, n_settle, w_extra, f_ext)
@@ -275,16 +284,25 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     tip_now = x - l_c * R[:, 2]
     if hc.palm_free:
         # the PD's forces act at the contact points only where the fingertips touch: the
-        # projection applies while RICH is active and all three do
+        # projection applies while RICH is active and all three do (and the scene has a palm:
+        # par[13])
         push = palm_push_torque(ca, tau_pd, Jc, pts, x, tip_now, p_r, x_o)
         all_touch = have[0] * have[1] * have[2]
-        tau_pd = tau_pd - ca.if_else((sgn > 0) * all_touch, push, ca.SX.zeros(12))
+        tau_pd = tau_pd - ca.if_else((sgn > 0) * all_touch * (par[13] > 0.5), push, ca.SX.zeros(12))
     tau = bias + ca.vertcat(*Macc) + ca.vertcat(*JcTf) + tau_pd + float(hc.damping) * dq_f
     tau_c = ca.fmin(ca.fmax(tau, -tau_lim), tau_lim)
     clipped = ca.mmax(ca.fabs(tau_c - tau)) > 0
     ring = env.ring_hold(S.bias[scene.ring_dadr.tolist()], S.qpos[scene.ring_qadr.tolist()],
                          S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
     ring = ca.fmin(ca.fmax(ring, -tau_lim), tau_lim)
+    # frozen controls (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
+    # flag is set, every actuator's command of that row (tau = J_c^T f + bias + inertia + PD, and
+    # the ring finger's) is held, and so is the logged f
+    frozen = st[73] > 0.5
+    ctrl_now = ca.vertcat(tau_c, ring)
+    ctrl_used = ca.if_else(frozen, st[74:90], ctrl_now)
+    f_log = ca.if_else(frozen, st[90:99], f)
+    frozen_next = ca.fmax(st[73], ref[25] > 0.5)
     # ---- paper friction at the tip (the pen's latest velocity)
     pq, pv = scene.pen_qadr, scene.pen_dadr
     v_o = S.qvel[pv:pv + 3]
@@ -307,21 +325,20 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
         drift.append(ca.norm_2(c_loc[i] - dr) * 1e3)
     last_new = ca.vertcat(*c_loc)
     state_new = ca.vertcat(q_new, dq_f, ddq_new, ca.vertcat(*cent_new), last_new, ca.vertcat(*slide_new),
-                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing))
-    fn = ca.vertcat(*[ca.norm_2(Fi) for Fi in F])
+                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing), frozen_next, ctrl_used, f_log)
+    fn = ca.vertcat(*[ca.norm_2(f_log[3 * i:3 * i + 3]) for i in range(3)])
     fmn = ca.vertcat(*[ca.norm_2(v) for v in fm])
     row = row_vector("hand", {
         "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9], "p1x": ca.vertcat(*C),
-        "com_x": x, "wd0": w_d, "xi_pred": xi, "xi_meas": -ca.dot(x_o, palm), "f1x": f, "f1": fn,
+        "com_x": x, "wd0": w_d, "xi_pred": xi, "xi_meas": -ca.dot(x_o, palm), "f1x": f_log, "f1": fn,
         "fm1x": ca.vertcat(*fm), "fm1": fmn, "d": ca.if_else(failed, np.nan, S.lp[3]), "lp_status": S.code,
-        "tau0": tau_c, "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
+        "tau0": ctrl_used[0:12], "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
         "n_contacts": ca.sum1(have_v), "link_force": link_n, "writing": writing, "rich_active": sgn > 0,
         "clipped": clipped, "flags": ca.SX(0),
     })
-    ctrl = ca.vertcat(tau_c, ring)
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ctrl, xfrc, state_new, row])
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ctrl_used, xfrc, state_new, row])
     act = Actuation(name=f"hand_{'rich' if rich else 'norich'}", mode="hand", cmd1=cmd1, cmd2=cmd2,
-                    state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0]]), ref=np.zeros((0, N_REF)), k0=0,
+                    state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0, 1.0]]), ref=np.zeros((0, N_REF)), k0=0,
                     act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body,
                     W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
                     min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None)
@@ -396,8 +413,10 @@ def initial_state(scene, data, inputs, pm, hc):
 
 
 def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bool = False, scene=None,
-            w_extra=None, f_ext=None, zero_grip: bool = False):
-    """Hand mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (see :func:`simulate`)."""
+            w_extra=None, f_ext=None, zero_grip: bool = False, palm: bool = True):
+    """Hand mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (see :func:`simulate`);
+    ``palm`` false removes the palm contact (:func:`rich_ocp.sim.scene.build_scene`) and with it
+    ``palm_free``: the fingertips alone hold the pen."""
     import mujoco
 
     from rich_ocp.controller import desired_wrench
@@ -408,7 +427,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
-    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "hand")
+    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "hand", palm=palm)
     m = sc.model
     d = mujoco.MjData(m)
     dw = desired_wrench(reg, cfg)
@@ -419,13 +438,13 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     act, info = build(sc, inputs, cfg, rich=rich, dw=dw, q0=q0)
     n_settle = int(round(hc.settle_s / dt))
     act.state0 = state0
-    act.par = np.concatenate([q0, [1.0 if zero_grip else 0.0]])
+    act.par = np.concatenate([q0, [1.0 if zero_grip else 0.0, 1.0 if palm else 0.0]])
     act.ref = reference(plan, n_settle, int(round(hc.grip_ramp_s / dt)), w_extra, f_ext)
     act.k0 = -n_settle
     ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=hc.record_hz,
                        control_hz=s.control_hz, record=record)
     ses.info = {"n_settle": n_settle, "pm": dw.pm, "dt": dt, "rich": rich, "lp": lp or s.lp,
-                "n_ramp": int(round(hc.grip_ramp_s / dt))}
+                "n_ramp": int(round(hc.grip_ramp_s / dt)), "palm": palm}
     return ses
 
 

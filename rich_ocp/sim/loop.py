@@ -215,6 +215,18 @@ class Session:
         return res, log[:res.n_rows].copy()
 
 
+    def advance(self, ref: np.ndarray, k0: int, n_steps: int) -> tuple[LoopResult, np.ndarray]:
+        """Run the first ``n_steps`` rows of ``ref`` (from ``k0``) and make the state reached —
+        MuJoCo's data and the law's internal state — the start of every later run, whose
+        reference then begins at row ``k0 + n_steps``. Returns that run's result and log (a
+        failure leaves the start where it was)."""
+        res, log = self.run(np.asarray(ref, float)[:n_steps], k0)
+        if res.status == "ok":
+            self.mj.mj_copyData(self.data0, self.scene.model, self.data)
+            self.state0 = np.asarray(self.stepper.state, float)[:len(self.state0)].copy()
+        return res, log
+
+
 def execute(scene, data, act, monitors: Sequence[Monitor], *, n_sub: int, lp: str, frames_hz: float,
             control_hz: float, progress=None, record: bool = False, check_every: int = 100):
     """Run actuation ``act`` once on ``scene`` from ``data``'s state: returns ``(LoopResult, log,

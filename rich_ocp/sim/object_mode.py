@@ -24,6 +24,12 @@ clipped), inside the compiled law, fingertip Jacobians of :class:`rich_ocp.hand.
 start posture is :class:`IKTracker`'s (50 steps, MuJoCo). ``zero`` logs zeros. With ``sim.object_hand`` the scene also holds the
 (non-colliding, gravity-compensated) hand, posed at the IK posture (for renders).
 
+Frozen forces (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
+from the first row whose freeze flag (reference column :data:`FREEZE`) is set, the LP's
+fingertip forces of that row are held, as world vectors acting at the contact points that
+move with the pen; the LP still runs but is not applied. The logged ``f1x..f3z`` and ``tau*``
+are the applied forces. ``palm`` false (:func:`session`) removes the palm contact.
+
 Failures (the run stops at the first; ``summary['status']`` not ``'ok'``): ``dropped`` (tip
 error > ``sim.drop_tip_mm``, or the axis farther than ``sim.drop_axis_mm`` from the pivot, or
 the pen surface more than ``sim.palm_gap_mm`` from the internal link for longer than
@@ -44,8 +50,9 @@ __all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF", "reference", "
 IK_EVERY = 50
 """The IK posture (for the logged torques) is updated every this many control steps."""
 
-N_REF = 25   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag
-N_STATE = 49  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4)
+N_REF = 26   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag, freeze flag
+N_STATE = 59  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4), frozen flag, frozen f (9)
+FREEZE = 25   # the reference column of the freeze flag (both modes)
 
 
 class IKTracker:
@@ -97,8 +104,9 @@ class IKTracker:
 def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
     """The reference table (rows ``k = −n_settle .. N−1``): desired tip position, velocity,
     acceleration, pen-down, plan time, writing flag, an extra demand added to ``w_d``
-    (``w_extra(t)``, tests), an external wrench on the pen (``f_ext(t)``, disturbances) and
-    the IK posture's update flag (every :data:`IK_EVERY` steps from the first)."""
+    (``w_extra(t)``, tests), an external wrench on the pen (``f_ext(t)``, disturbances),
+    the IK posture's update flag (every :data:`IK_EVERY` steps from the first) and the freeze
+    flag (column :data:`FREEZE`, 0 here; see :func:`build`)."""
     N = len(plan.t)
     dt = float(plan.dt)
     ref = np.zeros((n_settle + N, N_REF))
@@ -157,7 +165,12 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
     p_r, x_o, sgn, po = a[55:58], a[58:61], a[61], a[62:65]
     failed = S.code >= 2.5
-    f = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    # frozen forces (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
+    # flag is set, the LP's forces of that row, as world vectors at the moving contact points
+    frozen = S.state[49] > 0.5
+    f = ca.if_else(frozen, S.state[50:59], f_lp)
+    frozen_next = ca.fmax(S.state[49], ref[FREEZE] > 0.5)
     dmargin = ca.if_else(failed, np.nan, S.lp[3])
     F = [f[3 * i:3 * i + 3] for i in range(3)]
     Ftot = F[0] + F[1] + F[2]
@@ -195,7 +208,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     else:
         J, q_ik_next, ik_res = J_old, q_ik, ca.SX(np.nan)
     tau = ca.vertcat(*[J[i].T @ F[i] for i in range(3)])
-    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)])
+    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)], frozen_next, f)
     z = R[:, 2]
     link_c = np.asarray(inputs.reg.internal_link_center, float)
     lc = ca.DM(link_c) - po
@@ -241,26 +254,31 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     return act, {"n_sub": n_sub}
 
 
-def monitors(cfg) -> list[Monitor]:
-    """Object mode's failure criteria, in order of priority within a step."""
+def monitors(cfg, palm: bool = True) -> list[Monitor]:
+    """Object mode's failure criteria, in order of priority within a step (``palm`` false: the
+    scene has no palm contact, so losing it is no failure)."""
     s = cfg.sim
     dt = 1.0 / s.control_hz
-    return [
+    out = [
         UnstableMonitor(),
         TipDropMonitor(s.drop_tip_mm, "sim.drop_tip_mm"),
         ThresholdRunMonitor(lambda log, sl: log["axis_err"][sl] * 1e3, s.drop_axis_mm, 0, "dropped",
                             lambda v, n: f"pen axis {v:.2f} mm from the pivot (> {s.drop_axis_mm} mm)"),
-        ThresholdRunMonitor(lambda log, sl: log["palm_gap"][sl] * 1e3, s.palm_gap_mm,
-                            int(np.floor(s.palm_loss_s / dt + 1e-9)), "dropped",
-                            lambda v, n: f"palm contact lost for {n * dt:.3f} s (> {s.palm_loss_s} s)"),
     ]
+    if palm:
+        out.append(ThresholdRunMonitor(lambda log, sl: log["palm_gap"][sl] * 1e3, s.palm_gap_mm,
+                                       int(np.floor(s.palm_loss_s / dt + 1e-9)), "dropped",
+                                       lambda v, n: f"palm contact lost for {n * dt:.3f} s (> {s.palm_loss_s} s)"))
+    return out
 
 
 def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bool = False, scene=None,
-            w_extra=None, f_ext=None):
+            w_extra=None, f_ext=None, palm: bool = True):
     """Object mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (its own reference
     table: ``inputs.plan`` with ``w_extra`` and ``f_ext``, see :func:`simulate`); a session runs
-    any other table of the same plan length or shorter (:func:`reference`)."""
+    any other table of the same plan length or shorter (:func:`reference`). ``palm`` false:
+    the internal link does not touch the pen (:func:`rich_ocp.sim.scene.build_scene`), the
+    fingertip forces alone hold it."""
     import mujoco
 
     from rich_ocp.controller import Controller, desired_wrench
@@ -271,7 +289,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
-    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "object")
+    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "object", palm=palm)
     m = sc.model
     d = mujoco.MjData(m)
     inertia = m.body_inertia[sc.pen_body].copy()
@@ -305,9 +323,9 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
 
             act.hook, act.hook_every = hook, IK_EVERY
     mujoco.mj_forward(m, d)
-    ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=50.0,
+    ses = loop.Session(sc, d, act, monitors(cfg, palm), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=50.0,
                        control_hz=s.control_hz, record=record)
-    ses.info = {"n_settle": n_settle, "pm": pm, "dt": dt, "rich": rich, "lp": lp or s.lp}
+    ses.info = {"n_settle": n_settle, "pm": pm, "dt": dt, "rich": rich, "lp": lp or s.lp, "palm": palm}
     return ses
 
 

@@ -12,7 +12,9 @@ Contacts made consistent with the model the controller uses (both modes):
   (it supplies the normal force); eq. (17)'s tangential friction is applied at the tip by the
   mode's law while the tip touches (:mod:`rich_ocp.sim.env`); ``mujoco`` keeps MuJoCo's
   Coulomb friction instead;
-* stiff pen contacts (``solref`` time constant ``sim.contact_timeconst`` / ``sim.hand.*``).
+* stiff pen contacts (``solref`` time constant ``sim.contact_timeconst`` / ``sim.hand.*``);
+* ``palm=False`` removes the palm contact (the internal link collides with nothing; its sensor
+  reads zero): the grip of the fingertips alone (:mod:`rich_ocp.hypothesis`).
 
 Object mode: the fingers do not collide (and, unless ``sim.object_hand``, are removed: palm,
 pen and paper only); elliptic cones, ``impratio`` 10. Hand mode: every hand geom collides with
@@ -107,8 +109,9 @@ def _frame_sensor(spec, name: str, kind, objtype, objname: str) -> None:
     s.objtype, s.objname = objtype, objname
 
 
-def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
-    """The MuJoCo scene of ``mode`` (``object`` or ``hand``) for the registered pen."""
+def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> Scene:
+    """The MuJoCo scene of ``mode`` (``object`` or ``hand``) for the registered pen; ``palm``
+    false: the internal link does not collide with the pen (no palm contact; its sensor reads 0)."""
     import mujoco
 
     from rich_ocp.hand import (
@@ -156,6 +159,9 @@ def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
                 j.damping = [hc.damping, 0.0, 0.0]
         for name, other, frictional in (("internal_link", "pen_body", s.palm_friction),
                                         ("paper", "pen_tip_geom", s.paper_friction == "mujoco")):
+            if name == "internal_link" and not palm:
+                spec.geom(name).contype, spec.geom(name).conaffinity = 0, 0
+                continue
             if frictional:
                 continue
             g = spec.geom(name)
@@ -181,6 +187,8 @@ def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
         if s.paper_friction == "model":
             spec.geom("paper").condim = 1
             spec.geom("pen_tip_geom").condim = 1
+        if not palm:
+            spec.geom("internal_link").contype, spec.geom("internal_link").conaffinity = 0, 0
     # sensors
     _contact_sensor(spec, "palm", ("geom", "internal_link"), ("geom", "pen_body"), "force", "netforce")
     _contact_sensor(spec, "paper", ("geom", "paper"), ("geom", "pen_tip_geom"), "force", "netforce")
