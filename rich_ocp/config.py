@@ -752,8 +752,8 @@ class MinimalFig2Config:
     ramp_s: float = param(3.0, "duration of the slow ramp from 0 to ramp_to", unit="s", range="(0, 100]")
     pulse_s: float = param(0.02, "duration of each pulse", unit="s", range="(0, 10]")
     pulse_to: float = param(3.0, "largest pulse |f_e| / |f_f| (pulses from 0 in equal steps)", range="(0, 100]")
-    pulse_points: int = param(61, "number of pulse magnitudes from 0 to pulse_to", range="[2, 10000]")
-    window_s: float = param(0.3, "simulated time from the pulse's start (its peak displacement is taken over it)",
+    pulse_points: int = param(31, "number of pulse magnitudes from 0 to pulse_to", range="[2, 10000]")
+    window_s: float = param(0.2, "simulated time from the pulse's start (its peak displacement is taken over it)",
                             unit="s", range="(0, 100]")
     hold_mm: float = param(0.1, "displacement up to which the body counts as held (equilibrium)", unit="mm",
                            range="(0, 100]")
@@ -798,13 +798,23 @@ class HypothesisConfig:
     point: Literal["tip", "com"] = param("tip", "where the disturbance acts on the pen")
     window_s: float = param(0.3, "simulated time from the disturbance's start", unit="s", range="(0, 60]")
     max_N: float = param(10.0, "largest pulse tried (the bisection's upper end)", unit="N", range="(0, 1000]")
-    resolution_N: float = param(0.1, "bisection resolution of the largest survived pulse", unit="N",
+    resolution_N: float = param(0.2, "bisection resolution of the largest survived pulse", unit="N",
                                 range="(0, 100]")
     recovery_mm: float = param(0.3, "tip error within which the pen counts as recovered (trials.csv)", unit="mm",
                                range="(0, 100]")
+    sweep_window_s: float = param(
+        0.1, "the sweep's displacement is read this long after the constant disturbance starts, against the "
+        "undisturbed run of the same variant (a frozen grip drifts by itself)", unit="s", range="(0, 60]")
+    hold_mm: float = param(
+        0.05, "sweep: displacement from the undisturbed run after sweep_window_s up to which the pen counts as held "
+        "(an unbalanced 0.03 N moves it 0.1 mm in 0.1 s; a loaded contact's compliance and the paper's viscous "
+        "creep stay below 0.05 mm)", unit="mm", range="(0, 100]")
     sweep_to: float = param(1.5, "the constant-disturbance sweep's last magnitude, in units of the active force "
                             "|f_f| (the frozen palm grip's resultant fingertip force)", range="(0, 100]")
-    sweep_points: int = param(7, "magnitudes of the sweep from 0 to sweep_to", range="[2, 1000]")
+    sweep_points: int = param(13, "magnitudes of the sweep from 0 to sweep_to", range="[2, 1000]")
+    sweep_point: Literal["tip", "com", "palm"] = param(
+        "palm", "where the sweep's constant disturbance acts: palm = the palm contact point p_r, on the line of the "
+        "palm's reaction (Fig. 2's geometry), tip, com")
     sweep_directions: tuple[Direction, ...] = param(  # type: ignore[valid-type]
         ("into_palm", "off_palm"), "directions of the constant-disturbance sweep", min_length=1, distinct=True)
     sweep_variants: tuple[HypothesisVariant, ...] = param(  # type: ignore[valid-type]
@@ -818,6 +828,8 @@ class HypothesisConfig:
                               f"{', '.join(self.variants)}")
         if self.duration_s > self.window_s:
             raise ConfigError(f"duration_s = {self.duration_s} must not exceed window_s = {self.window_s}")
+        if self.sweep_window_s > self.window_s:
+            raise ConfigError(f"sweep_window_s = {self.sweep_window_s} must not exceed window_s = {self.window_s}")
 
 
 @block

@@ -87,19 +87,29 @@ def _response(log_rows, t_end_pulse: float, recovery_mm: float) -> dict:
     return out
 
 
-def search(ses, mode_ref, plan, pm, direction, dc) -> tuple[float, bool, list[dict]]:
+def search(ses, mode_ref, plan, pm, direction, dc, *, k0: int | None = None, wrench=None, judge=None,
+           monitors=None) -> tuple[float, bool, list[dict]]:
     """Bisection of the largest survivable pulse for one session (mode and variant) and
-    direction. Returns ``(max_pulse_N, at_cap, trials)``."""
+    direction. Returns ``(max_pulse_N, at_cap, trials)``.
+
+    ``dc`` has ``t_pulse_s``, ``duration_s``, ``point``, ``max_N``, ``resolution_N`` and
+    ``recovery_mm``. By default a trial runs ``mode_ref(pulse_table(...))`` from the session's
+    first step and survives when the run ends ``ok``; ``k0`` is the first step of the table
+    (a session moved on with :meth:`rich_ocp.sim.loop.Session.advance`), ``wrench(F)`` the
+    pulse's table (N, 6) instead of :func:`pulse_table`, ``judge(res, rows) -> (ok, extra)``
+    another survival criterion (``extra`` goes into the trial's record) and ``monitors`` the
+    runs' failure criteria."""
     t0, dur = float(dc.t_pulse_s), float(dc.duration_s)
     trials: list[dict] = []
+    start = ses.act.k0 if k0 is None else int(k0)
 
     def trial(F: float) -> bool:
-        ref = mode_ref(pulse_table(plan, pm, direction, F, t0, dur, dc.point))
-        res, rows = ses.run(ref, ses.act.k0)
-        ok = res.status == "ok"
+        W = wrench(F) if wrench is not None else pulse_table(plan, pm, direction, F, t0, dur, dc.point)
+        res, rows = ses.run(mode_ref(W), start, monitors=monitors)
+        ok, extra = judge(res, rows) if judge is not None else (res.status == "ok", {})
         trials.append({"magnitude_N": F, "status": res.status, "reason": res.reason,
-                       **_response(rows[rows["writing"] > 0.5], t0 + dur, float(dc.recovery_mm))})
-        return ok
+                       **_response(rows[rows["writing"] > 0.5], t0 + dur, float(dc.recovery_mm)), **extra})
+        return bool(ok)
 
     if not trial(0.0):
         return 0.0, False, trials

@@ -38,11 +38,11 @@ Start: the fingers at the IK posture of the grasp carried to the plan's first po
 on the pose map there, tip on the paper. For ``sim.hand.settle_s`` the controller holds that
 point while the LP's forces ramp up over ``grip_ramp_s``; then the plan runs.
 
-Frozen controls (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
-from the first row whose freeze flag (reference column 25) is set, every actuator's command of
-that row is held — the whole ``τ`` above, ``J_cᵀ f`` with the bias, inertia and PD terms of
-that instant, and the ring finger's — so the fingers become constant-torque sources with no
-feedback; the logged ``tau*`` and ``f1x..f3z`` are the held ones. ``palm`` false
+Frozen torques (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
+from the first row whose freeze flag (reference column 25) is set, the writing joints' commands
+of that row are held — the whole ``τ`` above, ``J_cᵀ f`` with the bias, inertia and PD terms of
+that instant — so the three fingers become constant-torque sources with no feedback (the ring
+finger stays curled away under its hold); the logged ``tau*`` and ``f1x..f3z`` are the held ones. ``palm`` false
 (:func:`session`) removes the palm contact and ``palm_free`` with it.
 
 Failures (the run stops at the first): ``dropped`` (tip error above ``drop_mm``, or fewer than
@@ -74,8 +74,8 @@ __all__ = ["build", "monitors", "palm_push_torque", "reference", "sensing", "ses
            "summarize_run", "N_REF", "N_STATE"]
 
 N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, freeze flag
-N_STATE = 99      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on,
-#                   frozen flag, frozen controls (12 + 4 ring), frozen f (9)
+N_STATE = 95      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on,
+#                   frozen flag, frozen joint torques (12), frozen f (9)
 N_PAR = 14        # grasp posture (12), zero grip (1), palm_free enabled (1)
 
 
@@ -295,13 +295,12 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     ring = env.ring_hold(S.bias[scene.ring_dadr.tolist()], S.qpos[scene.ring_qadr.tolist()],
                          S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
     ring = ca.fmin(ca.fmax(ring, -tau_lim), tau_lim)
-    # frozen controls (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
-    # flag is set, every actuator's command of that row (tau = J_c^T f + bias + inertia + PD, and
-    # the ring finger's) is held, and so is the logged f
+    # frozen torques (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
+    # flag is set, the writing joints' commands of that row (tau = J_c^T f + bias + inertia + PD)
+    # are held, and so is the logged f; the ring finger stays curled away under its PD
     frozen = st[73] > 0.5
-    ctrl_now = ca.vertcat(tau_c, ring)
-    ctrl_used = ca.if_else(frozen, st[74:90], ctrl_now)
-    f_log = ca.if_else(frozen, st[90:99], f)
+    tau_used = ca.if_else(frozen, st[74:86], tau_c)
+    f_log = ca.if_else(frozen, st[86:95], f)
     frozen_next = ca.fmax(st[73], ref[25] > 0.5)
     # ---- paper friction at the tip (the pen's latest velocity)
     pq, pv = scene.pen_qadr, scene.pen_dadr
@@ -325,18 +324,18 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
         drift.append(ca.norm_2(c_loc[i] - dr) * 1e3)
     last_new = ca.vertcat(*c_loc)
     state_new = ca.vertcat(q_new, dq_f, ddq_new, ca.vertcat(*cent_new), last_new, ca.vertcat(*slide_new),
-                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing), frozen_next, ctrl_used, f_log)
+                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing), frozen_next, tau_used, f_log)
     fn = ca.vertcat(*[ca.norm_2(f_log[3 * i:3 * i + 3]) for i in range(3)])
     fmn = ca.vertcat(*[ca.norm_2(v) for v in fm])
     row = row_vector("hand", {
         "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9], "p1x": ca.vertcat(*C),
         "com_x": x, "wd0": w_d, "xi_pred": xi, "xi_meas": -ca.dot(x_o, palm), "f1x": f_log, "f1": fn,
         "fm1x": ca.vertcat(*fm), "fm1": fmn, "d": ca.if_else(failed, np.nan, S.lp[3]), "lp_status": S.code,
-        "tau0": ctrl_used[0:12], "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
+        "tau0": tau_used, "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
         "n_contacts": ca.sum1(have_v), "link_force": link_n, "writing": writing, "rich_active": sgn > 0,
         "clipped": clipped, "flags": ca.SX(0),
     })
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ctrl_used, xfrc, state_new, row])
+    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.vertcat(tau_used, ring), xfrc, state_new, row])
     act = Actuation(name=f"hand_{'rich' if rich else 'norich'}", mode="hand", cmd1=cmd1, cmd2=cmd2,
                     state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0, 1.0]]), ref=np.zeros((0, N_REF)), k0=0,
                     act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body,

@@ -26,8 +26,12 @@ start posture is :class:`IKTracker`'s (50 steps, MuJoCo). ``zero`` logs zeros. W
 
 Frozen forces (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
 from the first row whose freeze flag (reference column :data:`FREEZE`) is set, the LP's
-fingertip forces of that row are held, as world vectors acting at the contact points that
-move with the pen; the LP still runs but is not applied. The logged ``f1x..f3z`` and ``tau*``
+fingertip forces of that row are held, with their moment about the COM of that row: a constant
+wrench whose forces translate with the pen but do not turn with it (the LP still runs but is
+not applied). World-fixed forces at the contact points that turn with the pen would be a
+different load: the squeeze ``f_n`` at radius ``r`` then gives the spin about the axis a
+negative stiffness ``−Σ f_n r`` (about −0.09 N·m/rad against the pen's 2.5e-7 kg·m², an
+e-folding time of ~2 ms), and the undisturbed pen tumbles out of the grip in 45 ms. The logged ``f1x..f3z`` and ``tau*``
 are the applied forces. ``palm`` false (:func:`session`) removes the palm contact.
 
 Failures (the run stops at the first; ``summary['status']`` not ``'ok'``): ``dropped`` (tip
@@ -51,7 +55,8 @@ IK_EVERY = 50
 """The IK posture (for the logged torques) is updated every this many control steps."""
 
 N_REF = 26   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag, freeze flag
-N_STATE = 59  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4), frozen flag, frozen f (9)
+N_STATE = 62  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4), frozen flag, frozen f (9),
+#               frozen moment about the COM (3)
 FREEZE = 25   # the reference column of the freeze flag (both modes)
 
 
@@ -167,14 +172,14 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     failed = S.code >= 2.5
     f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
     # frozen forces (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
-    # flag is set, the LP's forces of that row, as world vectors at the moving contact points
+    # flag is set, the LP's forces of that row and their moment about the COM at that row
     frozen = S.state[49] > 0.5
     f = ca.if_else(frozen, S.state[50:59], f_lp)
     frozen_next = ca.fmax(S.state[49], ref[FREEZE] > 0.5)
     dmargin = ca.if_else(failed, np.nan, S.lp[3])
     F = [f[3 * i:3 * i + 3] for i in range(3)]
     Ftot = F[0] + F[1] + F[2]
-    Mtot = sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3))
+    Mtot = ca.if_else(frozen, S.state[59:62], sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3)))
     touching = S.state[0]
     if s.paper_friction == "model":
         fr = env.paper_friction_wrench(ca, po, v_o, om, tip, scene.paper_normal, cfg.paper.c0, cfg.paper.cv,
@@ -208,7 +213,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     else:
         J, q_ik_next, ik_res = J_old, q_ik, ca.SX(np.nan)
     tau = ca.vertcat(*[J[i].T @ F[i] for i in range(3)])
-    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)], frozen_next, f)
+    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)], frozen_next, f,
+                            Mtot)
     z = R[:, 2]
     link_c = np.asarray(inputs.reg.internal_link_center, float)
     lc = ca.DM(link_c) - po

@@ -1,0 +1,370 @@
+"""The hypothesis as the paper states it (Sec. I, Fig. 2): constant active forces with and without
+a reaction, in a minimal model and in the writing hand.
+
+The paper: "unlike two constant active forces, one constant active force and one reaction force
+can make equilibrium in spite of external disturbance unless its magnitude is greater than that
+of the active force". Two parts:
+
+1. **The minimal Fig. 2** (:mod:`rich_ocp.minimal_fig2`): one body, one constant active force
+   against a fixed wall (the reaction) or two constant active forces, in MuJoCo, with the
+   rigid-body prediction (``minimal_*.csv``).
+2. **Fig. 2 in the writing hand.** The pen is held at rest at the first point of path
+   ``hypothesis.path`` (the plan up to ``t_s``, then that point with zero velocity), by the
+   per-step LP of :mod:`rich_ocp.sim` in object and hand mode, and from ``t_s`` on disturbed.
+   The variants (``hypothesis.variants``):
+
+   * ``frozen_palm``: the RICH LP's fingertip forces at ``t_s`` frozen — constant active
+     forces — with the pen on the palm. In object mode the frozen forces act on the pen as
+     external forces (world vectors at the contact points that move with it); in hand mode the
+     writing joints' torques ``τ = J_cᵀ f + …`` of that step are held
+     (:mod:`rich_ocp.sim.object_mode`, :mod:`rich_ocp.sim.hand_mode`);
+   * ``frozen_nopalm``: the palm contact removed (:func:`rich_ocp.sim.scene.build_scene`), the
+     same grasp held by the fingertips alone: the LP without a reaction (RICH off), then frozen;
+   * ``closed_rich``, ``closed_norich``: the per-step LP with and without RICH in closed loop,
+     pen on the palm (the disturbance stage's experiment, :mod:`rich_ocp.disturbance`, at rest);
+   * ``closed_nopalm``: the LP without RICH and no palm contact, in closed loop.
+
+   One session per (palm, RICH) pair serves its frozen and its closed-loop variant: it is run
+   to ``t_s`` once (:meth:`rich_ocp.sim.loop.Session.advance`) and every trial starts from the
+   state reached there, so all variants of a pair are disturbed from the same state.
+
+Per mode, variant and direction (those of :mod:`rich_ocp.disturbance`) a pulse of
+``duration_s`` at the pen's ``point`` is searched by bisection (:func:`rich_ocp.disturbance.search`)
+for two largest magnitudes:
+
+* ``max_pulse_N``: the run survives ``window_s`` by the modes' own failure criteria (dropped,
+  slip, unstable) — the disturbance stage's measure. A frozen grip can fail it without any
+  disturbance: the pen on the palm and the paper has four degrees of freedom no reaction holds,
+  and with constant forces any imbalance — the controller's last feedback correction, the
+  1-kHz loop's step-to-step chatter — moves them (``undisturbed_lost_s``);
+* ``max_held_N``: the tip stays within ``hold_mm`` of where the *undisturbed* run of the same
+  variant has it, over ``hold_window_s`` (failure criteria off, instability only): Fig. 2's
+  "equilibrium in spite of external disturbance", the disturbance's own effect, comparable
+  between frozen and closed-loop grips.
+
+The constant-disturbance sweep: ``sweep_points`` magnitudes from 0 to ``sweep_to |f_f|`` along
+``sweep_directions`` for ``sweep_variants``, with ``|f_f|`` the magnitude of the frozen palm grip's
+resultant fingertip force ``‖Σ_i f_i‖`` at ``t_s`` (what the reactions and the weight balance: the
+internal squeeze cancels in it), per mode; the tip's displacement from the freeze point and from
+the undisturbed run after ``hold_window_s``, and whether the run survives ``window_s``.
+
+The frozen forces are logged per step (``frozen.csv``: the undisturbed frozen runs), so that
+their constancy can be checked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = ["VARIANTS", "Variant", "hold_plan", "wrench_table", "experiment", "run"]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A grip: frozen forces or the closed-loop LP, with or without the palm contact and RICH."""
+
+    loop: str          # frozen | closed
+    palm: bool
+    rich: bool
+
+    @property
+    def session_key(self) -> tuple[bool, bool]:
+        return (self.palm, self.rich)
+
+
+VARIANTS = {
+    "frozen_palm": Variant("frozen", True, True),
+    "frozen_nopalm": Variant("frozen", False, False),
+    "closed_rich": Variant("closed", True, True),
+    "closed_norich": Variant("closed", True, False),
+    "closed_nopalm": Variant("closed", False, False),
+}
+
+
+def hold_plan(plan, t_s: float, t_end: float):
+    """``plan`` up to ``t_end``, holding its point at ``t_s`` at rest from then on (the pen
+    held still; its pen-down flag kept)."""
+    from rich_ocp.disturbance import _window_plan
+    from rich_ocp.errors import UserError
+
+    if t_s > plan.t[-1] + 1e-12:
+        raise UserError(f"hypothesis.t_s = {t_s} is after the end of path {plan.name!r} ({plan.t[-1]:.2f} s); "
+                        f"allowed: [0, {plan.t[-1]:.2f}]")
+    k = int(round(t_s / plan.dt))
+    n = int(np.floor(t_end / plan.dt + 1e-9)) + 1
+    p = _window_plan(plan, min(t_end, plan.t[-1]))
+    if len(p.t) < n:                                   # the path ends first: extend its grid
+        m = n - len(p.t)
+        t = np.concatenate([p.t, p.t[-1] + plan.dt * (np.arange(m) + 1)])
+
+        def ext(a):
+            return np.concatenate([a, np.repeat(a[-1:], m, axis=0)])
+
+        p = dataclasses.replace(p, t=t, pos=ext(p.pos), vel=ext(p.vel), acc=ext(p.acc), pen_down=ext(p.pen_down),
+                                stroke=ext(p.stroke), paper_xy=ext(p.paper_xy), height_mm=ext(p.height_mm))
+    pos, vel, acc = p.pos.copy(), p.vel.copy(), p.acc.copy()
+    pos[k:] = pos[k]
+    vel[k:] = 0.0
+    acc[k:] = 0.0
+    pen_down = p.pen_down.copy()
+    pen_down[k:] = pen_down[k]
+    return dataclasses.replace(p, pos=pos, vel=vel, acc=acc, pen_down=pen_down), k
+
+
+def wrench_table(plan, pm, reg, direction, magnitude: float, t0: float, duration: float, point: str) -> np.ndarray:
+    """The disturbance as a wrench about the pen's COM per plan step (N, 6): ``point`` ``tip`` or
+    ``com`` as :func:`rich_ocp.disturbance.pulse_table`; ``palm``: the force acts at the palm
+    contact point ``p_r`` (fixed in the world), ``[F; (p_r − p_o) × F]`` at the planned pose."""
+    from rich_ocp.disturbance import pulse_table
+
+    if point != "palm":
+        return pulse_table(plan, pm, direction, magnitude, t0, duration, point)
+    F = float(magnitude) * np.asarray(direction, float)
+    p_r = np.asarray(reg.p_r, float)
+    on = (plan.t >= t0 - 1e-12) & (plan.t < t0 + duration - 1e-12)
+    W = np.zeros((len(plan.t), 6))
+    for k in np.flatnonzero(on):
+        _, p_o = pm.pose(plan.pos[k])
+        W[k, :3], W[k, 3:] = F, np.cross(p_r - np.asarray(p_o, float), F)
+    return W
+
+
+def _tip(rows) -> np.ndarray:
+    return np.stack([rows[f"tip_{a}"] for a in "xyz"], axis=1)
+
+
+def _forces(rows) -> np.ndarray:
+    return np.stack([rows[f"f{i}{a}"] for i in (1, 2, 3) for a in "xyz"], axis=1)
+
+
+def palm_gap(rows, reg) -> np.ndarray:
+    """Per row, the gap [m] between the pen's surface and the internal-link sphere (negative:
+    they overlap), from the logged COM and tip."""
+    com, tip = np.stack([rows[f"com_{a}"] for a in "xyz"], axis=1), _tip(rows)
+    z = com - tip
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    c = np.asarray(reg.internal_link_center, float) - com
+    perp = c - np.sum(c * z, axis=1, keepdims=True) * z
+    return np.linalg.norm(perp, axis=1) - float(reg.internal_link_radius) - float(reg.pen_radius)
+
+
+@dataclass
+class _Pair:
+    """One session (palm, RICH) moved on to the freeze step, and its undisturbed runs."""
+
+    ses: object
+    base: np.ndarray       # the session's reference table from the freeze step on
+    pm: object
+    undisturbed: dict      # loop -> (LoopResult, rows) over window_s
+
+
+def _pair(mod, inputs, cfg, palm: bool, rich: bool, k_s: int) -> _Pair:
+    from rich_ocp.errors import StageFailure
+
+    ses = mod.session(inputs, cfg, rich=rich, palm=palm)
+    n_settle = ses.info["n_settle"]
+    full = ses.act.ref.copy()
+    res, _ = ses.advance(full, -n_settle, n_settle + k_s)
+    if res.status != "ok":
+        raise StageFailure(f"hypothesis: the {'palm' if palm else 'no-palm'} grip "
+                           f"({'RICH' if rich else 'no RICH'}) lost the pen before t_s: {res.reason}")
+    return _Pair(ses, full[n_settle + k_s:].copy(), ses.info["pm"], {})
+
+
+def _ref(pair: _Pair, W: np.ndarray, k_s: int, frozen: bool) -> np.ndarray:
+    """The reference from the freeze step with the external wrench ``W`` (plan rows) and the
+    freeze flag."""
+    from rich_ocp.sim.object_mode import FREEZE
+
+    ref = pair.base.copy()
+    ref[:, 18:24] = W[k_s:k_s + len(ref)]
+    ref[:, FREEZE] = 1.0 if frozen else 0.0
+    return ref
+
+
+def first_failure(ses, rows):
+    """The first :class:`rich_ocp.sim.loop.Failure` of the session's own failure criteria in
+    ``rows`` (a run made with the failure criteria off), or None."""
+    fails = []
+    for mon in ses.monitors:
+        if hasattr(mon, "run"):
+            mon.run = 0
+        f = mon.check(rows, 0, len(rows))
+        if f is not None:
+            fails.append(f)
+    return min(fails, key=lambda f: f.row) if fails else None
+
+
+def predicted_sweep_limit(variant: Variant, direction: str, point: str, xi0: float) -> float:
+    """Fig. 2's prediction for a constant disturbance on the palm reaction's line (``point``
+    palm, ``into_palm``/``off_palm``) of a frozen grip: with the palm, held for any load and up
+    to the palm's force ``xi0`` at the freeze when unloading; without it, for none. NaN where
+    Fig. 2 does not apply (closed loop, another point or direction)."""
+    if variant.loop != "frozen" or point != "palm" or direction not in ("into_palm", "off_palm"):
+        return float("nan")
+    if not variant.palm:
+        return 0.0
+    return math.inf if direction == "into_palm" else float(xi0)
+
+
+def experiment(cfg, inputs, *, progress=None) -> dict:
+    """The hand part (module docstring) for ``inputs`` (registration, grasp, the plan of
+    ``hypothesis.path``): returns ``table``, ``trials``, ``sweep``, ``undisturbed`` (every
+    variant's undisturbed run, per step: the applied forces and torques, the palm force and gap;
+    lists of dicts) and ``info``."""
+    from rich_ocp.disturbance import directions, search
+    from rich_ocp.sim import hand_mode, object_mode
+    from rich_ocp.sim.loop import UnstableMonitor
+
+    hc = cfg.hypothesis
+    reg = inputs.reg
+    dt = 1.0 / cfg.sim.control_hz
+    t_end = float(hc.t_s + hc.window_s)
+    plan, k_s = hold_plan(inputs.plan, float(hc.t_s), t_end)
+    inputs = dataclasses.replace(inputs, plan=plan)
+    dirs = directions(reg)
+    table, trials, sweep, frozen_rows = [], [], [], []
+    info: dict = {"f_active_N": {}, "undisturbed": {}}
+    pulse_cfg = dataclasses.replace(cfg.disturbance, t_pulse_s=float(hc.t_s), duration_s=float(hc.duration_s),
+                                    point=hc.point, window_s=float(hc.window_s), max_N=float(hc.max_N),
+                                    resolution_N=float(hc.resolution_N), recovery_mm=float(hc.recovery_mm))
+    zero = np.zeros((len(plan.t), 6))
+    n_sweep = max(1, int(round(float(hc.sweep_window_s) / dt)))
+    for mode in hc.modes:
+        mod = object_mode if mode == "object" else hand_mode
+        pairs: dict[tuple[bool, bool], _Pair] = {}
+        for vname in hc.variants:
+            key = VARIANTS[vname].session_key
+            if key not in pairs:
+                pairs[key] = _pair(mod, inputs, cfg, key[0], key[1], k_s)
+        undist = {}
+        for vname in hc.variants:                      # the undisturbed runs: failure criteria, then all of it
+            var = VARIANTS[vname]
+            pair = pairs[var.session_key]
+            ref0 = _ref(pair, zero, k_s, var.loop == "frozen")
+            res, _ = pair.ses.run(ref0, k_s)
+            _, rows = pair.ses.run(ref0, k_s, monitors=[UnstableMonitor()])
+            undist[vname] = (res, rows)
+        # |f_f|: the frozen palm grip's resultant fingertip force at t_s (else the first variant's)
+        ref_var = "frozen_palm" if "frozen_palm" in hc.variants else hc.variants[0]
+        f0 = _forces(undist[ref_var][1])[0].reshape(3, 3)
+        f_active = float(np.linalg.norm(f0.sum(axis=0)))
+        info["f_active_N"][mode] = f_active
+        for vname in hc.variants:
+            var = VARIANTS[vname]
+            pair = pairs[var.session_key]
+            frozen = var.loop == "frozen"
+            ures, urows = undist[vname]
+            tip_u = _tip(urows)
+            tip0 = tip_u[0]
+            xi0 = float(urows["xi_meas"][0])
+            lost_s = float(ures.n_rows * dt) if ures.status != "ok" else float("nan")
+            gap = palm_gap(urows, reg)
+            info["undisturbed"][f"{mode}/{vname}"] = {
+                "status": ures.status, "reason": ures.reason, "lost_after_s": lost_s,
+                "drift_mm": float(np.linalg.norm(tip_u[-1] - tip0) * 1e3), "xi0_N": xi0,
+                "palm_force_max_N": float(np.nanmax(np.abs(urows["xi_meas"]))),
+                "palm_gap_min_mm": float(np.min(gap) * 1e3)}
+            F = _forces(urows)
+            for i, r in enumerate(urows):
+                row = {"mode": mode, "variant": vname, "loop": var.loop, "palm": var.palm, "t": float(r["t"]),
+                       "tip_disp_mm": float(np.linalg.norm(tip_u[i] - tip0) * 1e3), "xi_meas_N": float(r["xi_meas"]),
+                       "palm_gap_mm": float(gap[i] * 1e3), "lost": bool(i >= ures.n_rows)}
+                row.update({f"f{j}{a}": float(F[i, 3 * (j - 1) + k]) for j in (1, 2, 3) for k, a in enumerate("xyz")})
+                row.update({f"tau{k}": float(r[f"tau{k}"]) for k in range(12)})
+                frozen_rows.append(row)
+
+            def mode_ref(W, pair=pair, frozen=frozen):
+                return _ref(pair, W, k_s, frozen)
+
+            for dname in hc.directions:
+                Fmax, cap, tr = search(pair.ses, mode_ref, plan, pair.pm, dirs[dname], pulse_cfg, k0=k_s)
+                best = max((t for t in tr if t["status"] == "ok"), key=lambda t: t["magnitude_N"], default={})
+                table.append({
+                    "mode": mode, "variant": vname, "loop": var.loop, "palm": var.palm, "rich": var.rich,
+                    "direction": dname, "max_pulse_N": Fmax, "at_cap": bool(cap), "f_active_N": f_active,
+                    "max_pulse_ratio": Fmax / f_active if f_active > 0 else float("nan"),
+                    "undisturbed_status": ures.status, "undisturbed_lost_s": lost_s, "trials": len(tr),
+                    "max_tip_dev_mm": best.get("max_tip_dev_mm", float("nan")),
+                    "recovery_s": best.get("recovery_s", float("nan")),
+                })
+                for t in tr:
+                    trials.append({"mode": mode, "variant": vname, "loop": var.loop, "direction": dname, **t})
+                if progress is not None:
+                    progress(1)
+            if vname not in hc.sweep_variants:
+                continue
+            for dname in hc.sweep_directions:
+                limit = predicted_sweep_limit(var, dname, hc.sweep_point, xi0)
+                for Fm in np.linspace(0.0, float(hc.sweep_to) * f_active, int(hc.sweep_points)):
+                    W = wrench_table(plan, pair.pm, reg, dirs[dname], float(Fm), float(hc.t_s), t_end + 1.0,
+                                     hc.sweep_point)
+                    _, rows = pair.ses.run(_ref(pair, W, k_s, frozen), k_s, monitors=[UnstableMonitor()])
+                    fail = first_failure(pair.ses, rows)
+                    tip = _tip(rows)
+                    n = min(len(tip), len(tip_u), n_sweep)
+                    dev = np.linalg.norm(tip[:n] - tip_u[:n], axis=1) * 1e3
+                    growth = float(dev[-1] - dev[n // 2 - 1]) if n >= 2 else float("nan")
+                    sweep.append({
+                        "mode": mode, "variant": vname, "loop": var.loop, "palm": var.palm, "direction": dname,
+                        "point": hc.sweep_point, "magnitude_N": float(Fm),
+                        "ratio": float(Fm) / f_active if f_active > 0 else float("nan"), "f_active_N": f_active,
+                        "t_read_s": float(n * dt), "disp_mm": float(np.linalg.norm(tip[n - 1] - tip0) * 1e3),
+                        "rel_disp_mm": float(dev[-1]), "rel_disp_half_mm": float(dev[n // 2 - 1]) if n >= 2 else 0.0,
+                        "growth_mm": growth,
+                        "held": bool(n == n_sweep and dev[-1] <= float(hc.hold_mm)),
+                        "survived": fail is None, "status": "ok" if fail is None else fail.status,
+                        "survived_s": float((fail.row + 1 if fail is not None else len(rows)) * dt), "xi0_N": xi0,
+                        "xi_read_N": float(rows["xi_meas"][n - 1]),
+                        "predicted_limit_N": limit,
+                        "predicted_held": (bool(Fm <= limit + 1e-12) if math.isfinite(limit) or limit == math.inf
+                                           else None),
+                    })
+    return {"table": table, "trials": trials, "sweep": sweep, "undisturbed": frozen_rows, "info": info}
+
+
+def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir: Path = Path(".")) -> dict:
+    """The ``hypothesis`` stage: the minimal Fig. 2 (``minimal_ramp.csv``, ``minimal_pulses.csv``,
+    ``minimal_table.csv``, ``minimal_cones.csv``) and the hand experiment (``table.csv``,
+    ``trials.csv``, ``sweep.csv``, ``undisturbed.csv``) with ``summary.json`` (docs/data.md)."""
+    import pandas as pd
+
+    from rich_ocp import minimal_fig2
+    from rich_ocp.io import write_json
+    from rich_ocp.progress import Progress
+    from rich_ocp.sim.inputs import load_inputs
+
+    hc = cfg.hypothesis
+    t0 = time.perf_counter()
+    inputs = load_inputs(cfg, registration, grasp, hc.path, base_dir)
+    mini = minimal_fig2.run(hc.minimal)
+    t_min = time.perf_counter() - t0
+    with Progress(len(hc.modes) * len(hc.variants) * len(hc.directions), f"hypothesis {hc.path}") as prog:
+        hand = experiment(cfg, inputs, progress=prog.update)
+    for name, rows in (("minimal_ramp", mini["ramp"]), ("minimal_pulses", mini["pulses"]),
+                       ("minimal_table", mini["table"]), ("minimal_cones", mini["cones"]), ("table", hand["table"]),
+                       ("trials", hand["trials"]), ("sweep", hand["sweep"]), ("undisturbed", hand["undisturbed"])):
+        pd.DataFrame(rows).to_csv(out_dir / f"{name}.csv", index=False, float_format="%.6g")
+    summary = {
+        "path": hc.path, "modes": list(hc.modes), "variants": list(hc.variants), "directions": list(hc.directions),
+        "t_s": hc.t_s, "duration_s": hc.duration_s, "point": hc.point, "window_s": hc.window_s,
+        "hold_mm": hc.hold_mm, "sweep_point": hc.sweep_point, "sweep_window_s": hc.sweep_window_s, "max_N": hc.max_N, "resolution_N": hc.resolution_N,
+        "f_active_N": hand["info"]["f_active_N"], "undisturbed": hand["info"]["undisturbed"],
+        "minimal": {r["case"]: {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                                for k, v in r.items() if k not in ("case",)} for r in mini["table"]},
+        "max_pulse_N": {f"{r['mode']}/{r['variant']}/{r['direction']}": r["max_pulse_N"] for r in hand["table"]},
+        "contacts_source": inputs.grasp.source, "trials": len(hand["trials"]),
+        "minimal_time_s": t_min, "wall_time_s": time.perf_counter() - t0,
+    }
+    write_json(out_dir / "summary.json", summary)
+    log.info("hypothesis: %d trials in %.1f s", len(hand["trials"]), summary["wall_time_s"])
+    return summary
