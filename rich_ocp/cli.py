@@ -290,6 +290,35 @@ def _fig_disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> 
 
 
 @stage(
+    "hypothesis",
+    help="the hypothesis as the paper states it (Sec. I, Fig. 2): a minimal MuJoCo model (one constant active "
+    "force and a reaction against two active forces) and the writing hand with frozen fingertip forces, with and "
+    "without the palm contact",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "hypothesis"),
+    default_out="results/hypothesis",
+    arguments=_stage_inputs_args,
+)
+def _hypothesis(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import hypothesis
+
+    return hypothesis.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
+
+
+def _fig2_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--hypothesis", type=Path, required=True, metavar="DIR",
+                   help="the hypothesis stage's directory (minimal_ramp.csv, minimal_pulses.csv, sweep.csv, ...)")
+
+
+@stage("fig2", group="figure", help="Fig. 2: one constant active force and a reaction against two active forces, "
+       "measured in MuJoCo with the prediction drawn over it, and the writing hand's frozen grip",
+       blocks=("hypothesis",), default_out="results/figures", arguments=_fig2_args)
+def _fig2(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig2
+
+    return fig2.make(args.hypothesis, out_dir, cfg)
+
+
+@stage(
     "claims-sensitivity",
     help="the force saving of RICH under changed c_max, paper force, pen mass, speed and LP objective "
     "(quick object-mode runs)",

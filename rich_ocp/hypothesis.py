@@ -121,20 +121,24 @@ def hold_plan(plan, t_s: float, t_end: float):
 
 
 def wrench_table(plan, pm, reg, direction, magnitude: float, t0: float, duration: float, point: str) -> np.ndarray:
-    """The disturbance as a wrench about the pen's COM per plan step (N, 6): ``point`` ``tip`` or
-    ``com`` as :func:`rich_ocp.disturbance.pulse_table`; ``palm``: the force acts at the palm
-    contact point ``p_r`` (fixed in the world), ``[F; (p_r − p_o) × F]`` at the planned pose."""
-    from rich_ocp.disturbance import pulse_table
-
-    if point != "palm":
-        return pulse_table(plan, pm, direction, magnitude, t0, duration, point)
+    """The disturbance as a wrench about the pen's COM per plan step (N, 6), ``[F; (p − p_o) × F]``
+    at the planned pose, with ``p`` the tip, the COM (as :func:`rich_ocp.disturbance.pulse_table`)
+    or, for ``point`` ``palm``, the palm contact point ``p_r`` (fixed in the world). The pose
+    map is evaluated once per distinct planned point (the held plan has one)."""
     F = float(magnitude) * np.asarray(direction, float)
-    p_r = np.asarray(reg.p_r, float)
     on = (plan.t >= t0 - 1e-12) & (plan.t < t0 + duration - 1e-12)
     W = np.zeros((len(plan.t), 6))
+    poses: dict[bytes, np.ndarray] = {}
     for k in np.flatnonzero(on):
-        _, p_o = pm.pose(plan.pos[k])
-        W[k, :3], W[k, 3:] = F, np.cross(p_r - np.asarray(p_o, float), F)
+        W[k, :3] = F
+        if point == "com":
+            continue
+        p_e = np.asarray(plan.pos[k], float)
+        key = p_e.tobytes()
+        if key not in poses:
+            poses[key] = np.asarray(pm.pose(p_e)[1], float)
+        p = p_e if point == "tip" else np.asarray(reg.p_r, float)
+        W[k, 3:] = np.cross(p - poses[key], F)
     return W
 
 
@@ -155,6 +159,18 @@ def palm_gap(rows, reg) -> np.ndarray:
     c = np.asarray(reg.internal_link_center, float) - com
     perp = c - np.sum(c * z, axis=1, keepdims=True) * z
     return np.linalg.norm(perp, axis=1) - float(reg.internal_link_radius) - float(reg.pen_radius)
+
+
+@dataclass(frozen=True)
+class _Pulses:
+    """The pulse settings :func:`rich_ocp.disturbance.search` reads."""
+
+    t_pulse_s: float
+    duration_s: float
+    point: str
+    max_N: float
+    resolution_N: float
+    recovery_mm: float
 
 
 @dataclass
@@ -233,19 +249,20 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
     inputs = dataclasses.replace(inputs, plan=plan)
     dirs = directions(reg)
     table, trials, sweep, frozen_rows = [], [], [], []
-    info: dict = {"f_active_N": {}, "undisturbed": {}}
-    pulse_cfg = dataclasses.replace(cfg.disturbance, t_pulse_s=float(hc.t_s), duration_s=float(hc.duration_s),
-                                    point=hc.point, window_s=float(hc.window_s), max_N=float(hc.max_N),
-                                    resolution_N=float(hc.resolution_N), recovery_mm=float(hc.recovery_mm))
+    info: dict = {"f_active_N": {}, "undisturbed": {}, "timing_s": {}}
+    pulse_cfg = _Pulses(t_pulse_s=float(hc.t_s), duration_s=float(hc.duration_s), point=hc.point,
+                        max_N=float(hc.max_N), resolution_N=float(hc.resolution_N), recovery_mm=float(hc.recovery_mm))
     zero = np.zeros((len(plan.t), 6))
     n_sweep = max(1, int(round(float(hc.sweep_window_s) / dt)))
     for mode in hc.modes:
         mod = object_mode if mode == "object" else hand_mode
+        clock = {"sessions": time.perf_counter(), "pulses": 0.0, "sweep": 0.0}
         pairs: dict[tuple[bool, bool], _Pair] = {}
         for vname in hc.variants:
             key = VARIANTS[vname].session_key
             if key not in pairs:
                 pairs[key] = _pair(mod, inputs, cfg, key[0], key[1], k_s)
+        clock["sessions"] = time.perf_counter() - clock["sessions"]
         undist = {}
         for vname in hc.variants:                      # the undisturbed runs: failure criteria, then all of it
             var = VARIANTS[vname]
@@ -286,8 +303,12 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
             def mode_ref(W, pair=pair, frozen=frozen):
                 return _ref(pair, W, k_s, frozen)
 
+            t_pulses = time.perf_counter()
             for dname in hc.directions:
-                Fmax, cap, tr = search(pair.ses, mode_ref, plan, pair.pm, dirs[dname], pulse_cfg, k0=k_s)
+                def pulse(F, d=dirs[dname], pm=pair.pm):
+                    return wrench_table(plan, pm, reg, d, F, float(hc.t_s), float(hc.duration_s), hc.point)
+
+                Fmax, cap, tr = search(pair.ses, mode_ref, plan, pair.pm, dirs[dname], pulse_cfg, k0=k_s, wrench=pulse)
                 best = max((t for t in tr if t["status"] == "ok"), key=lambda t: t["magnitude_N"], default={})
                 table.append({
                     "mode": mode, "variant": vname, "loop": var.loop, "palm": var.palm, "rich": var.rich,
@@ -301,14 +322,16 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
                     trials.append({"mode": mode, "variant": vname, "loop": var.loop, "direction": dname, **t})
                 if progress is not None:
                     progress(1)
+            clock["pulses"] += time.perf_counter() - t_pulses
             if vname not in hc.sweep_variants:
                 continue
+            t_sweep = time.perf_counter()
             for dname in hc.sweep_directions:
                 limit = predicted_sweep_limit(var, dname, hc.sweep_point, xi0)
                 for Fm in np.linspace(0.0, float(hc.sweep_to) * f_active, int(hc.sweep_points)):
                     W = wrench_table(plan, pair.pm, reg, dirs[dname], float(Fm), float(hc.t_s), t_end + 1.0,
                                      hc.sweep_point)
-                    _, rows = pair.ses.run(_ref(pair, W, k_s, frozen), k_s, monitors=[UnstableMonitor()])
+                    _, rows = pair.ses.run(_ref(pair, W, k_s, frozen)[:n_sweep], k_s, monitors=[UnstableMonitor()])
                     fail = first_failure(pair.ses, rows)
                     tip = _tip(rows)
                     n = min(len(tip), len(tip_u), n_sweep)
@@ -329,6 +352,8 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
                         "predicted_held": (bool(Fm <= limit + 1e-12) if math.isfinite(limit) or limit == math.inf
                                            else None),
                     })
+            clock["sweep"] += time.perf_counter() - t_sweep
+        info["timing_s"][mode] = clock
     return {"table": table, "trials": trials, "sweep": sweep, "undisturbed": frozen_rows, "info": info}
 
 
@@ -363,7 +388,7 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
                                 for k, v in r.items() if k not in ("case",)} for r in mini["table"]},
         "max_pulse_N": {f"{r['mode']}/{r['variant']}/{r['direction']}": r["max_pulse_N"] for r in hand["table"]},
         "contacts_source": inputs.grasp.source, "trials": len(hand["trials"]),
-        "minimal_time_s": t_min, "wall_time_s": time.perf_counter() - t0,
+        "timing_s": {"minimal": t_min, **hand["info"]["timing_s"]}, "wall_time_s": time.perf_counter() - t0,
     }
     write_json(out_dir / "summary.json", summary)
     log.info("hypothesis: %d trials in %.1f s", len(hand["trials"]), summary["wall_time_s"])
