@@ -37,6 +37,8 @@ include: "workflow/rules/ocp.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/claims_helpers.smk"
 include: "workflow/rules/disturbance.smk"
+include: "workflow/rules/hypothesis_helpers.smk"
+include: "workflow/rules/hypothesis.smk"
 include: "workflow/rules/claims.smk"
 include: "workflow/rules/sweep_helpers.smk"
 include: "workflow/rules/sweep.smk"
@@ -54,3 +56,4 @@ rule all:
         FIG_TARGETS,
         OCP_TARGETS,
         CLAIMS_TARGETS,
+        HYPOTHESIS_TARGETS,

@@ -174,6 +174,44 @@ disturbance:            # external force pulses on the writing pen (rich_ocp/dis
   resolution_N: 0.05    # N: bisection resolution
   recovery_mm: 0.3      # mm: tip error counted as recovered
 
+hypothesis:             # the hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/hypothesis.py)
+  minimal:              # the minimal model (rich_ocp/minimal_fig2.py): one active force + a wall vs two active forces
+    force_N: 1.0        # N: |f_f|
+    mass: 0.02          # kg: the body (the pen's mass)
+    radius: 0.005       # m: the spherical body, point contact with the wall
+    mu: 0.5             # friction at the contact (< 1 so that mu |f_f| differs from |f_f|)
+    cone: elliptic      # elliptic | pyramidal (minimal_cones.csv measures both)
+    impratio: 100.0     # [1, 1000]: friction creep ~ 1/impratio
+    timestep: 0.0005    # s
+    contact_timeconst: 0.002   # s, >= 2 timestep
+    settle_s: 0.1       # s: the active force(s) alone first
+    ramp_to: 3.0        # |f_e| / |f_f| at the end of the slow ramp
+    ramp_s: 3.0         # s: duration of the ramp
+    pulse_s: 0.02       # s: each pulse
+    pulse_to: 3.0       # largest pulse |f_e| / |f_f|
+    pulse_points: 31    # pulse magnitudes from 0 to pulse_to
+    window_s: 0.2       # s from the pulse's start
+    hold_mm: 0.1        # mm: displacement counted as held
+    record_hz: 100.0    # Hz: ramp rows written
+  path: triangle        # the paths: entry whose first point the pen is held at
+  modes: [object, hand]
+  variants: [frozen_palm, frozen_nopalm, closed_rich, closed_norich, closed_nopalm]
+  directions: [into_palm, off_palm, lateral_pos, lateral_neg, into_paper, off_paper]
+  t_s: 0.0              # s: plan time of the freeze and the disturbance; the pen is held at rest from then
+  duration_s: 0.02      # s: a pulse
+  point: tip            # tip | com: where the pulses act
+  window_s: 0.3         # s simulated from the disturbance's start
+  max_N: 10.0           # N: the bisection's upper end
+  resolution_N: 0.2     # N: bisection resolution
+  recovery_mm: 0.3      # mm: tip error counted as recovered (trials.csv)
+  sweep_window_s: 0.1   # s: the sweep's displacement is read then, against the undisturbed run
+  hold_mm: 0.05         # mm: sweep displacement counted as held
+  sweep_to: 1.5         # the sweep's last magnitude / |f_f| (the frozen palm grip's resultant fingertip force)
+  sweep_points: 13      # magnitudes from 0 to sweep_to
+  sweep_point: palm     # palm (p_r, the palm reaction's line) | tip | com
+  sweep_directions: [into_palm, off_palm]
+  sweep_variants: [frozen_palm, frozen_nopalm]
+
 claims:                 # the paper's claims one by one (rich_ocp/claims.py): the force saving's sensitivity
   path: triangle        # the paths: entry of the sensitivity runs
   modes: [object]       # object | hand: modes of the sensitivity runs

@@ -28,6 +28,13 @@ ocp:
 disturbance:            # a coarser search (the default triangle's table needs the defaults)
   resolution_N: 0.2
   window_s: 0.3
+hypothesis:             # fewer pulse magnitudes and sweep points, a coarser search
+  minimal:
+    pulse_points: 16
+    ramp_s: 2.0
+  resolution_N: 0.4
+  window_s: 0.2
+  sweep_points: 7
 claims:                 # shorter sensitivity runs, one eps of the second LP
   min_force_eps: [0.5]
   max_plan_s: 1.5

@@ -1,0 +1,7 @@
+# Helpers of hypothesis.smk (functions apart from rules, for Snakemake's lint).
+
+HYPOTHESIS_PATH = config["hypothesis"]["path"]
+
+
+def hypothesis_config(wildcards):
+    return _one_path_config("hypothesis", HYPOTHESIS_PATH)
