@@ -813,8 +813,8 @@ class HypothesisConfig:
                             "|f_f| (the frozen palm grip's resultant fingertip force)", range="(0, 100]")
     sweep_points: int = param(13, "magnitudes of the sweep from 0 to sweep_to", range="[2, 1000]")
     sweep_point: Literal["tip", "com", "palm"] = param(
-        "palm", "where the sweep's constant disturbance acts: palm = the palm contact point p_r, on the line of the "
-        "palm's reaction (Fig. 2's geometry), tip, com")
+        "palm", "where the sweep's constant disturbance acts: palm = on the line of the palm's reaction (Fig. 2's "
+        "geometry): at MuJoCo's palm contact at the freeze, into_palm/off_palm along its normal; tip, com")
     sweep_directions: tuple[Direction, ...] = param(  # type: ignore[valid-type]
         ("into_palm", "off_palm"), "directions of the constant-disturbance sweep", min_length=1, distinct=True)
     sweep_variants: tuple[HypothesisVariant, ...] = param(  # type: ignore[valid-type]

@@ -120,11 +120,12 @@ def hold_plan(plan, t_s: float, t_end: float):
     return dataclasses.replace(p, pos=pos, vel=vel, acc=acc, pen_down=pen_down), k
 
 
-def wrench_table(plan, pm, reg, direction, magnitude: float, t0: float, duration: float, point: str) -> np.ndarray:
+def wrench_table(plan, pm, reg, direction, magnitude: float, t0: float, duration: float, point: str,
+                 at=None) -> np.ndarray:
     """The disturbance as a wrench about the pen's COM per plan step (N, 6), ``[F; (p − p_o) × F]``
     at the planned pose, with ``p`` the tip, the COM (as :func:`rich_ocp.disturbance.pulse_table`)
-    or, for ``point`` ``palm``, the palm contact point ``p_r`` (fixed in the world). The pose
-    map is evaluated once per distinct planned point (the held plan has one)."""
+    or, for ``point`` ``palm``, the world point ``at`` (default the palm contact point ``p_r``).
+    The pose map is evaluated once per distinct planned point (the held plan has one)."""
     F = float(magnitude) * np.asarray(direction, float)
     on = (plan.t >= t0 - 1e-12) & (plan.t < t0 + duration - 1e-12)
     W = np.zeros((len(plan.t), 6))
@@ -137,7 +138,7 @@ def wrench_table(plan, pm, reg, direction, magnitude: float, t0: float, duration
         key = p_e.tobytes()
         if key not in poses:
             poses[key] = np.asarray(pm.pose(p_e)[1], float)
-        p = p_e if point == "tip" else np.asarray(reg.p_r, float)
+        p = p_e if point == "tip" else np.asarray(reg.p_r if at is None else at, float)
         W[k, 3:] = np.cross(p - poses[key], F)
     return W
 
@@ -207,6 +208,21 @@ def _ref(pair: _Pair, W: np.ndarray, k_s: int, frozen: bool) -> np.ndarray:
     return ref
 
 
+def palm_contact(ses):
+    """The palm's contact with the pen in the session's start state (MuJoCo's contact list):
+    ``(point, into)`` with ``into`` the unit normal from the pen into the internal link (the
+    palm pushes the pen along ``−into``), or None without a palm contact."""
+    m, d, sc = ses.scene.model, ses.data0, ses.scene
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if sc.internal_geom not in (c.geom1, c.geom2):
+            continue
+        n = np.asarray(c.frame[:3], float)           # from geom1 to geom2
+        into = -n if c.geom1 == sc.internal_geom else n
+        return np.asarray(c.pos, float).copy(), into / np.linalg.norm(into)
+    return None
+
+
 def first_failure(ses, rows):
     """The first :class:`rich_ocp.sim.loop.Failure` of the session's own failure criteria in
     ``rows`` (a run made with the failure criteria off), or None."""
@@ -263,6 +279,17 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
             if key not in pairs:
                 pairs[key] = _pair(mod, inputs, cfg, key[0], key[1], k_s)
         clock["sessions"] = time.perf_counter() - clock["sessions"]
+        # the palm reaction's line for the sweep: MuJoCo's palm contact at the freeze (of the palm
+        # grip with RICH), else the controller's model of it (p_r, x_o)
+        line = palm_contact(pairs[(True, True)].ses) if (True, True) in pairs else None
+        at, into = (line if line is not None else (np.asarray(reg.p_r, float), dirs["into_palm"]))
+        info.setdefault("palm_line", {})[mode] = {
+            "source": "mujoco" if line is not None else "model", "point": at.tolist(), "into_palm": into.tolist(),
+            "angle_to_x_o_deg": float(np.degrees(np.arccos(np.clip(into @ dirs["into_palm"], -1.0, 1.0)))),
+            "offset_from_p_r_mm": float(np.linalg.norm(at - np.asarray(reg.p_r, float)) * 1e3)}
+        sweep_dirs = dict(dirs)
+        if hc.sweep_point == "palm":
+            sweep_dirs["into_palm"], sweep_dirs["off_palm"] = into, -into
         undist = {}
         for vname in hc.variants:                      # the undisturbed runs: failure criteria, then all of it
             var = VARIANTS[vname]
@@ -329,8 +356,8 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
             for dname in hc.sweep_directions:
                 limit = predicted_sweep_limit(var, dname, hc.sweep_point, xi0)
                 for Fm in np.linspace(0.0, float(hc.sweep_to) * f_active, int(hc.sweep_points)):
-                    W = wrench_table(plan, pair.pm, reg, dirs[dname], float(Fm), float(hc.t_s), t_end + 1.0,
-                                     hc.sweep_point)
+                    W = wrench_table(plan, pair.pm, reg, sweep_dirs[dname], float(Fm), float(hc.t_s), t_end + 1.0,
+                                     hc.sweep_point, at=at)
                     _, rows = pair.ses.run(_ref(pair, W, k_s, frozen)[:n_sweep], k_s, monitors=[UnstableMonitor()])
                     fail = first_failure(pair.ses, rows)
                     tip = _tip(rows)
@@ -371,6 +398,7 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
     hc = cfg.hypothesis
     t0 = time.perf_counter()
     inputs = load_inputs(cfg, registration, grasp, hc.path, base_dir)
+    hold_plan(inputs.plan, float(hc.t_s), float(hc.t_s + hc.window_s))     # bad t_s: a one-line error first
     mini = minimal_fig2.run(hc.minimal)
     t_min = time.perf_counter() - t0
     with Progress(len(hc.modes) * len(hc.variants) * len(hc.directions), f"hypothesis {hc.path}") as prog:
@@ -384,6 +412,7 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
         "t_s": hc.t_s, "duration_s": hc.duration_s, "point": hc.point, "window_s": hc.window_s,
         "hold_mm": hc.hold_mm, "sweep_point": hc.sweep_point, "sweep_window_s": hc.sweep_window_s, "max_N": hc.max_N, "resolution_N": hc.resolution_N,
         "f_active_N": hand["info"]["f_active_N"], "undisturbed": hand["info"]["undisturbed"],
+        "palm_line": hand["info"].get("palm_line", {}),
         "minimal": {r["case"]: {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                                 for k, v in r.items() if k not in ("case",)} for r in mini["table"]},
         "max_pulse_N": {f"{r['mode']}/{r['variant']}/{r['direction']}": r["max_pulse_N"] for r in hand["table"]},
