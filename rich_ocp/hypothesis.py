@@ -406,7 +406,9 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
     for name, rows in (("minimal_ramp", mini["ramp"]), ("minimal_pulses", mini["pulses"]),
                        ("minimal_table", mini["table"]), ("minimal_cones", mini["cones"]), ("table", hand["table"]),
                        ("trials", hand["trials"]), ("sweep", hand["sweep"]), ("undisturbed", hand["undisturbed"])):
-        pd.DataFrame(rows).to_csv(out_dir / f"{name}.csv", index=False, float_format="%.6g")
+        # the undisturbed runs exactly (a frozen force is checked for constancy bit by bit)
+        pd.DataFrame(rows).to_csv(out_dir / f"{name}.csv", index=False,
+                                  float_format="%.17g" if name == "undisturbed" else "%.6g")
     summary = {
         "path": hc.path, "modes": list(hc.modes), "variants": list(hc.variants), "directions": list(hc.directions),
         "t_s": hc.t_s, "duration_s": hc.duration_s, "point": hc.point, "window_s": hc.window_s,

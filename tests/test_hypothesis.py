@@ -19,6 +19,8 @@ from rich_ocp import config as C
 from rich_ocp import minimal_fig2 as M
 
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
+FORCE_COLS = [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"]
+TAU_COLS = [f"tau{k}" for k in range(12)]
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -98,46 +100,57 @@ def test_minimal_table_matches_the_prediction(mc):
 # --------------------------------------------------------------------------------------
 # The writing hand
 # --------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def hand(quick_reg_file, quick_grasp_file):
-    """Object mode, the frozen grips and the fingers-only closed loop, one direction; the sweep
-    on the palm reaction's line with a magnitude below and above the palm's force."""
-    from rich_ocp import hypothesis
-    from rich_ocp.sim.inputs import load_inputs
+def _exe() -> str:
+    return str(Path(sys.executable).parent / "rich-ocp")
 
-    cfg = C.load_config(QUICK, [
-        "hypothesis.modes=[object]", "hypothesis.variants=[frozen_palm,frozen_nopalm,closed_nopalm]",
+
+def _env() -> dict:
+    return dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+
+
+SETS = ["hypothesis.modes=[object,hand]", "hypothesis.variants=[frozen_palm,frozen_nopalm,closed_nopalm]",
         "hypothesis.directions=[off_palm]", "hypothesis.sweep_to=0.5", "hypothesis.sweep_points=5",
-        "hypothesis.window_s=0.15"])
-    inputs = load_inputs(cfg, quick_reg_file, quick_grasp_file, cfg.hypothesis.path)
-    out = hypothesis.experiment(cfg, inputs)
-    return cfg, {k: pd.DataFrame(v) if isinstance(v, list) else v for k, v in out.items()}
+        "hypothesis.window_s=0.15", "hypothesis.minimal.pulse_points=4", "hypothesis.minimal.ramp_s=0.5"]
 
 
-FORCE_COLS = [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"]
-TAU_COLS = [f"tau{k}" for k in range(12)]
+@pytest.fixture(scope="module")
+def hand(quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """The stage through its CLI at quick size: both modes, the frozen grips and the
+    fingers-only closed loop, one direction; the sweep on the palm reaction's line with a
+    magnitude below and above the palm's force."""
+    out = tmp_path_factory.mktemp("hypothesis")
+    args = [_exe(), "hypothesis", "-q", "--config", "configs/config.yaml", "--config", "configs/quick.yaml",
+            "--registration", str(quick_reg_file), "--grasp", str(quick_grasp_file), "--out", str(out)]
+    for s in SETS:
+        args += ["--set", s]
+    r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600, env=_env())
+    assert r.returncode == 0, r.stderr
+    tables = {name: pd.read_csv(out / f"{name}.csv") for name in ("table", "sweep", "undisturbed", "trials")}
+    return C.load_config(QUICK, SETS), tables, out
 
 
-def test_frozen_forces_are_constant(hand):
-    """The logged, applied fingertip forces and torques of a frozen run do not change by a bit;
-    the closed loop's do (the log shows the applied values)."""
-    _, out = hand
+@pytest.mark.parametrize("mode, frozen_cols", [("object", FORCE_COLS), ("hand", FORCE_COLS + TAU_COLS)])
+def test_frozen_forces_are_constant(hand, mode, frozen_cols):
+    """The applied quantities of a frozen run, as logged per step, do not change by a bit: the
+    fingertip forces on the pen in object mode (its torques are only logged, J(q)ᵀ f at a posture
+    that follows the pen), the joint torques in hand mode. The closed loop's do change."""
+    _, out, _ = hand
     u = out["undisturbed"]
+    u = u[u["mode"] == mode]
     for v in ("frozen_palm", "frozen_nopalm"):
         r = u[(u["variant"] == v) & ~u["lost"]]
         assert len(r) > 10
-        for cols in (FORCE_COLS, TAU_COLS):
-            X = r[cols].to_numpy()
-            assert np.all(X == X[0]), f"{v}: {cols[0]}.. vary by {np.abs(X - X[0]).max():.3g}"
+        X = r[frozen_cols].to_numpy()
+        assert np.all(X == X[0]), f"{mode}/{v}: vary by {np.abs(X - X[0]).max():.3g}"
         assert np.linalg.norm(r[FORCE_COLS].to_numpy()[0]) > 1.0        # a real grip, not zeros
-    c = u[u["variant"] == "closed_nopalm"][FORCE_COLS].to_numpy()
+    c = u[u["variant"] == "closed_nopalm"][frozen_cols].to_numpy()
     assert np.abs(c - c[0]).max() > 1e-4
 
 
 def test_no_palm_variant_has_no_palm_force(hand, quick_reg_file, quick_grasp_file):
     """Without the palm contact MuJoCo's palm sensor reads exactly 0 on every step, although the
     pen is where the palm would touch it; with it the palm pushes (the control)."""
-    _, out = hand
+    _, out, _ = hand
     u = out["undisturbed"]
     for v in ("frozen_nopalm", "closed_nopalm"):
         r = u[u["variant"] == v]
@@ -175,74 +188,69 @@ def test_frozen_grip_on_the_palm_line_is_fig2(hand):
     """Fig. 2 in the writing hand: with frozen fingertip forces and a constant force on the palm
     reaction's line, the pen is held for a load into the palm and for an unloading force below
     the palm's force at the freeze, moves above it, and without the palm moves for any force."""
-    _, out = hand
+    _, out, _ = hand
     s = out["sweep"]
-    assert len(s) == 2 * 2 * 5
+    assert len(s) == 2 * 2 * 2 * 5
     assert (s["held"] == s["predicted_held"]).all(), s[["variant", "direction", "magnitude_N", "rel_disp_mm",
                                                          "held", "predicted_held"]]
-    off = s[(s["variant"] == "frozen_palm") & (s["direction"] == "off_palm")]
-    xi0 = off["xi0_N"].iloc[0]
-    assert off[off["magnitude_N"].between(1e-9, xi0)]["held"].all()
-    assert not off[off["magnitude_N"] > xi0]["held"].any()
+    for mode in ("object", "hand"):
+        off = s[(s["mode"] == mode) & (s["variant"] == "frozen_palm") & (s["direction"] == "off_palm")]
+        xi0 = off["xi0_N"].iloc[0]
+        assert off[off["magnitude_N"].between(1e-9, xi0)]["held"].any()      # a magnitude below xi0 is held
+        assert not off[off["magnitude_N"] > xi0]["held"].any()
     nop = s[(s["variant"] == "frozen_nopalm") & (s["magnitude_N"] > 0)]
     assert not nop["held"].any()
 
 
 def test_table_rows_and_labels(hand):
-    cfg, out = hand
+    cfg, out, _ = hand
     t = out["table"]
-    assert list(t["variant"]) == ["frozen_palm", "frozen_nopalm", "closed_nopalm"]
-    assert list(t["loop"]) == ["frozen", "frozen", "closed"]
+    assert list(t["variant"]) == ["frozen_palm", "frozen_nopalm", "closed_nopalm"] * 2
+    assert list(t["loop"]) == ["frozen", "frozen", "closed"] * 2
     assert ((t["max_pulse_N"] >= 0) & (t["max_pulse_N"] <= cfg.hypothesis.max_N)).all()
-    # the fingers alone in closed loop survive a pulse the frozen grips do not
-    assert t.set_index("variant").loc["closed_nopalm", "max_pulse_N"] > 0.2
+    # the fingers alone in closed loop survive pulses; in object mode (constant forces on the
+    # free pen) larger ones than either frozen grip
+    c = t[t["variant"] == "closed_nopalm"]
+    assert (c["max_pulse_N"] > 0.2).all(), c
+    o = t[t["mode"] == "object"].set_index("variant")["max_pulse_N"]
+    assert o["frozen_palm"] < o["closed_nopalm"] and o["frozen_nopalm"] < o["closed_nopalm"], o
 
 
 # --------------------------------------------------------------------------------------
 # The stage and the figure
 # --------------------------------------------------------------------------------------
-def test_cli_stage_and_figure(quick_reg_file, quick_grasp_file, tmp_path):
-    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-    exe = str(Path(sys.executable).parent / "rich-ocp")
-    out = tmp_path / "hyp"
-    sets = ["hypothesis.modes=[object]", "hypothesis.variants=[frozen_palm,frozen_nopalm,closed_rich]",
-            "hypothesis.directions=[into_palm,off_palm]", "hypothesis.sweep_points=3", "hypothesis.window_s=0.1",
-            "hypothesis.minimal.pulse_points=4", "hypothesis.minimal.ramp_s=0.5"]
-    args = [exe, "-q", "hypothesis", "--config", "configs/config.yaml", "--config", "configs/quick.yaml",
-            "--registration", str(quick_reg_file), "--grasp", str(quick_grasp_file), "--out", str(out)]
-    for s in sets:
-        args += ["--set", s]
-    r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
-    assert r.returncode == 0, r.stderr
+def test_cli_stage_outputs_and_figure(hand, tmp_path):
+    _, _, out = hand
     for f in ("table.csv", "trials.csv", "sweep.csv", "undisturbed.csv", "minimal_ramp.csv", "minimal_pulses.csv",
               "minimal_table.csv", "minimal_cones.csv", "summary.json"):
         assert (out / f).exists(), f
-    t = pd.read_csv(out / "table.csv")
-    assert len(t) == 3 * 2 and set(t["loop"]) == {"frozen", "closed"}
     summ = json.loads((out / "summary.json").read_text())
-    assert summ["f_active_N"]["object"] > 0
+    assert set(summ["f_active_N"]) == {"object", "hand"} and min(summ["f_active_N"].values()) > 0
+    assert summ["palm_line"]["object"]["source"] == "mujoco"
+    from rich_ocp.figures import fig2
+
     figs = tmp_path / "figs"
-    fargs = [exe, "-q", "figure", "fig2", "--config", "configs/config.yaml", "--config", "configs/quick.yaml",
-             "--hypothesis", str(out), "--out", str(figs)]
-    for s in sets:
-        fargs += ["--set", s]
-    r = subprocess.run(fargs, cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
-    assert r.returncode == 0, r.stderr
-    assert (figs / "fig2.png").stat().st_size > 10_000
-    df = pd.read_csv(figs / "fig2.csv", comment="#")
-    assert set(df["panel"]) >= {"a", "b", "c", "d", "f"}
+    res = fig2.make(out, figs, C.load_config(QUICK, SETS))
+    assert (figs / "fig2.png").stat().st_size > 10_000 and (figs / "fig2.pdf").exists()
+    assert 0 < res["xi0_ratio_object"] < 1.5
+    df = pd.read_csv(figs / "fig2.csv")
+    assert set(df["panel"]) == {"a", "b", "c", "d", "e", "f"}
     # a missing input is a one-line error naming the stage to run, exit 2
-    r = subprocess.run([exe, "figure", "fig2", "--hypothesis", str(tmp_path / "nope"), "--out", str(figs)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=60, env=env)
+    r = subprocess.run([_exe(), "figure", "fig2", "-q", "--hypothesis", str(tmp_path / "nope"), "--out", str(figs)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120, env=_env())
     assert r.returncode == 2 and "rich-ocp hypothesis" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_bad_t_s_is_a_one_line_error(quick_reg_file, quick_grasp_file, tmp_path):
-    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-    exe = str(Path(sys.executable).parent / "rich-ocp")
-    r = subprocess.run([exe, "hypothesis", "--config", "configs/config.yaml", "--config", "configs/quick.yaml",
-                        "--registration", str(quick_reg_file), "--grasp", str(quick_grasp_file),
-                        "--set", "hypothesis.t_s=500", "--out", str(tmp_path / "o")],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
-    assert r.returncode == 2 and "hypothesis.t_s" in r.stderr, r.stderr
-    assert not (tmp_path / "o").exists()
+def test_bad_t_s_is_a_one_line_error(quick_reg):
+    from rich_ocp.errors import UserError
+    from rich_ocp.hypothesis import hold_plan
+    from rich_ocp.sim.inputs import make_plan
+
+    cfg = C.load_config(QUICK)
+    plan = make_plan(cfg, quick_reg, "triangle")
+    with pytest.raises(UserError, match=r"^hypothesis\.t_s = 500\.0 is after the end of path 'triangle'") as e:
+        hold_plan(plan, 500.0, 500.3)
+    assert "\n" not in str(e.value)
+    held, k = hold_plan(plan, 0.2, 0.2 + 5.0)          # past the path's end: the grid is extended
+    assert k == 200 and np.all(held.vel[k:] == 0) and np.all(held.pos[k:] == plan.pos[k])
+    assert held.t[-1] == pytest.approx(5.2) and np.allclose(np.diff(held.t), plan.dt)

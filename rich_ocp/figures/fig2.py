@@ -55,13 +55,13 @@ FLOOR_MM = 1e-4
 def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     import json
 
+    hyp_dir = require(hyp_dir, FILES, "fig2", "hypothesis")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    hyp_dir = require(hyp_dir, FILES, "fig2", "hypothesis")
     ramp = pd.read_csv(hyp_dir / "minimal_ramp.csv")
     pulses = pd.read_csv(hyp_dir / "minimal_pulses.csv")
     mtab = pd.read_csv(hyp_dir / "minimal_table.csv")
