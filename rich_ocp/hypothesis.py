@@ -14,8 +14,8 @@ of the active force". Two parts:
    The variants (``hypothesis.variants``):
 
    * ``frozen_palm``: the RICH LP's fingertip forces at ``t_s`` frozen — constant active
-     forces — with the pen on the palm. In object mode the frozen forces act on the pen as
-     external forces (world vectors at the contact points that move with it); in hand mode the
+     forces — with the pen on the palm. In object mode the frozen forces act on the pen as a
+     constant external wrench (they translate with it but do not turn with it); in hand mode the
      writing joints' torques ``τ = J_cᵀ f + …`` of that step are held
      (:mod:`rich_ocp.sim.object_mode`, :mod:`rich_ocp.sim.hand_mode`);
    * ``frozen_nopalm``: the palm contact removed (:func:`rich_ocp.sim.scene.build_scene`), the
@@ -28,28 +28,30 @@ of the active force". Two parts:
    to ``t_s`` once (:meth:`rich_ocp.sim.loop.Session.advance`) and every trial starts from the
    state reached there, so all variants of a pair are disturbed from the same state.
 
-Per mode, variant and direction (those of :mod:`rich_ocp.disturbance`) a pulse of
-``duration_s`` at the pen's ``point`` is searched by bisection (:func:`rich_ocp.disturbance.search`)
-for two largest magnitudes:
+**Pulses** (``table.csv``): per mode, variant and direction (those of :mod:`rich_ocp.disturbance`)
+the largest pulse of ``duration_s`` at the pen's ``point`` after which the run survives
+``window_s`` by the modes' own failure criteria (dropped, slip, unstable), by bisection
+(:func:`rich_ocp.disturbance.search`) — the disturbance stage's measure. A frozen grip can fail
+it without any disturbance (``undisturbed_lost_s``): the pen on the palm and on the paper has two
+reactions for six degrees of freedom, so with constant forces the other four are held by nothing,
+and any imbalance — the controller's last feedback correction, the 1-kHz loop's step-to-step
+chatter (±0.5 mN·m about the pen) — moves them; and a pulse at the tip is not on the line of
+either reaction.
 
-* ``max_pulse_N``: the run survives ``window_s`` by the modes' own failure criteria (dropped,
-  slip, unstable) — the disturbance stage's measure. A frozen grip can fail it without any
-  disturbance: the pen on the palm and the paper has four degrees of freedom no reaction holds,
-  and with constant forces any imbalance — the controller's last feedback correction, the
-  1-kHz loop's step-to-step chatter — moves them (``undisturbed_lost_s``);
-* ``max_held_N``: the tip stays within ``hold_mm`` of where the *undisturbed* run of the same
-  variant has it, over ``hold_window_s`` (failure criteria off, instability only): Fig. 2's
-  "equilibrium in spite of external disturbance", the disturbance's own effect, comparable
-  between frozen and closed-loop grips.
+**Sweep** (``sweep.csv``): Fig. 2's geometry in the hand. A constant disturbance on the line of
+the palm's reaction — at MuJoCo's palm contact at the freeze, along its normal (``sweep_point:
+palm``; 2.7° from ``x_o`` and 0.6 mm from ``p_r`` on the default registration) — into and off the
+palm, ``sweep_points`` magnitudes from 0 to ``sweep_to |f_f|``, for ``sweep_variants``. ``|f_f|``
+is the magnitude of the frozen palm grip's resultant fingertip force ``‖Σ_i f_i‖`` at ``t_s``
+(what the reactions and the weight balance: the internal squeeze cancels in it), per mode. The
+measure is the tip's displacement from the *undisturbed* run of the same variant after
+``sweep_window_s`` (a frozen grip drifts by itself), ``held`` when at most ``hold_mm``. Fig. 2
+predicts (:func:`predicted_sweep_limit`): with the palm, held for any load into the palm and off
+it up to the palm's force at the freeze ``ξ0``; without the palm, held for none.
 
-The constant-disturbance sweep: ``sweep_points`` magnitudes from 0 to ``sweep_to |f_f|`` along
-``sweep_directions`` for ``sweep_variants``, with ``|f_f|`` the magnitude of the frozen palm grip's
-resultant fingertip force ``‖Σ_i f_i‖`` at ``t_s`` (what the reactions and the weight balance: the
-internal squeeze cancels in it), per mode; the tip's displacement from the freeze point and from
-the undisturbed run after ``hold_window_s``, and whether the run survives ``window_s``.
-
-The frozen forces are logged per step (``frozen.csv``: the undisturbed frozen runs), so that
-their constancy can be checked.
+The runs' applied forces and torques are logged per step (``undisturbed.csv``: every variant's
+undisturbed run), so that a frozen grip's constancy and the palm-less grip's zero palm force can
+be checked.
 """
 
 from __future__ import annotations
