@@ -31,11 +31,12 @@ def test_every_default_target_is_made(full_run):
     res = full_run / "results"
     for f in ("workspace/registration.json", "grasp/summary.json", "sim/triangle/object_rich.csv",
               "sim/logo/hand_norich.csv", "ocp/triangle/summary.json", "ocp/logo/summary.json", "ocp/logo/comparison.csv", "disturbance/triangle/table.csv",
+              "hypothesis/triangle/table.csv", "hypothesis/triangle/sweep.csv",
               "claims/claims.csv", "claims/force_decomposition.csv", "claims/headline.csv",
               "video/triangle/hand_rich.mp4"):
         assert (res / f).is_file(), f
-    for fig in ("fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo", "fig_disturbance",
-                "fig_claims"):
+    for fig in ("fig2", "fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo",
+                "fig_disturbance", "fig_claims"):
         for ext in ("png", "pdf", "csv"):
             assert (res / "figures" / f"{fig}.{ext}").is_file(), (fig, ext)
         head = (res / "figures" / f"{fig}.csv").read_text().splitlines()[0]
@@ -64,7 +65,7 @@ def test_report_first_page_is_the_claims_table(full_run):
         assert f">{col}</th>" in header, header
     assert "RICH raises the grasp quality Q_g" in desc and "Headline numbers" in desc
     # every figure is in the report with its caption naming the config it used
-    for fig in ("fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo", "fig_disturbance",
-                "fig_claims"):
+    for fig in ("fig2", "fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo",
+                "fig_disturbance", "fig_claims"):
         assert f"{fig}.png" in html, fig
     assert "Config used" in html and "c_max" in html

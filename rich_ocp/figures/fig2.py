@@ -164,6 +164,8 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
             if var == "frozen_palm" and d == "off_palm" and np.isfinite(pred).all():
                 xi_lim = float(pred[0])
         ax.axhline(float(hc.hold_mm), color="0.5", lw=0.8, ls=":")
+        ax.text(0.01, float(hc.hold_mm), f"held ≤ {hc.hold_mm:g} mm", transform=ax.get_yaxis_transform(),
+                va="bottom", fontsize=7, color="0.4")
         if xi_lim is not None:
             ax.axvline(xi_lim, color="tab:red", lw=0.9, ls="--")
             ax.text(xi_lim, 0.97, f"  ξ0 = {xi_lim:.2f}|f_f|: the palm's force at the freeze\n  (predicted "
@@ -172,7 +174,8 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
         fa = float(s["f_active_N"].iloc[0])
         ax.set_yscale("log")
         ax.set_ylim(FLOOR_MM * 0.7, None)
-        ax.set_xlabel(f"constant disturbance at p_r / |f_f|   (|f_f| = {fa:.3f} N, the frozen resultant)")
+        ax.set_xlabel(f"constant disturbance on the palm contact's normal / |f_f|   (|f_f| = {fa:.3f} N, the frozen "
+                      "resultant)", fontsize=9)
         ax.set_ylabel(f"tip displacement vs undisturbed after {hc.sweep_window_s * 1e3:g} ms [mm]")
         ax.set_title(f"({'d' if j == 0 else 'e'}) {mode} mode, frozen fingertip forces: "
                      "held into the palm, up to ξ0 off it", fontsize=10)
