@@ -174,8 +174,7 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
         fa = float(s["f_active_N"].iloc[0])
         ax.set_yscale("log")
         ax.set_ylim(FLOOR_MM * 0.7, None)
-        ax.set_xlabel(f"constant disturbance on the palm contact's normal / |f_f|   (|f_f| = {fa:.3f} N, the frozen "
-                      "resultant)", fontsize=9)
+        ax.set_xlabel(f"constant f_e on the palm contact's normal / |f_f|  (|f_f| = {fa:.3f} N)")
         ax.set_ylabel(f"tip displacement vs undisturbed after {hc.sweep_window_s * 1e3:g} ms [mm]")
         ax.set_title(f"({'d' if j == 0 else 'e'}) {mode} mode, frozen fingertip forces: "
                      "held into the palm, up to ξ0 off it", fontsize=10)
