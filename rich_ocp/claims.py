@@ -11,8 +11,10 @@ Two stages:
 
 ``claims`` (:func:`run`)
     Gathers the pipeline's results (grasp summary, the simulations of every path, the
-    disturbance table, the OCP comparison, the sensitivity table) into
-    ``force_decomposition.csv``, ``claims.csv``, ``headline.csv`` and ``summary.json``.
+    disturbance table, the OCP comparison, the sensitivity table, the Fig. 2 hypothesis table)
+    into ``force_decomposition.csv``, ``xi_decomposition.csv`` (the measured palm force taken
+    apart into eq. (6)'s ``ξ*`` and the rest, :mod:`rich_ocp.xi_balance`), ``claims.csv``,
+    ``headline.csv`` and ``summary.json``.
 
 The force decomposition
 -----------------------
@@ -50,6 +52,11 @@ from rich_ocp.errors import ConfigError, UserError
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "XI_CORR_MIN",
+    "CLOSED_LOOP_CLAIM",
+    "FIG2_CLAIM",
+    "FIG2_VARIANTS",
+    "fig2_row",
     "DECOMPOSITION_COLUMNS",
     "CLAIMS_COLUMNS",
     "VERDICTS",
@@ -73,6 +80,19 @@ DECOMPOSITION_COLUMNS = (
 ``w̃`` and ``w_d`` are of the 6-vectors ``[F; M]`` (N and N m mixed, as the paper's wrench
 norms); ``*_force_N`` their force parts; ``mean_total_force_all_N`` the mean over every step
 (RICH-active or not)."""
+
+XI_CORR_MIN = 0.9
+"""The palm force follows eq. (6)'s ``ξ*`` when ``corr(xi_meas, xi*)`` over the RICH-active steps is at
+least this (the ξ row's rule)."""
+
+CLOSED_LOOP_CLAIM = "(closed loop) the LP with RICH survives larger pushes than the LP without RICH"
+"""The disturbance stage's row: two feedback controllers under the same physics."""
+
+FIG2_CLAIM = "a reaction force resists disturbances two active forces cannot"
+"""The paper's Fig. 2 row (Sec. I), judged by :func:`fig2_row`."""
+
+FIG2_VARIANTS = ("reaction", "two_active", "closed_loop_rich", "closed_loop_norich", "closed_loop_no_palm")
+"""The ``variant`` values of the Fig. 2 table (:func:`fig2_row`)."""
 
 CLAIMS_COLUMNS = ("claim", "paper", "reproduced", "verdict", "figure")
 VERDICTS = ("reproduced", "partly", "not reproduced")
@@ -322,6 +342,88 @@ def _verdict(all_ok: bool, some_ok: bool) -> str:
     return "reproduced" if all_ok else ("partly" if some_ok else "not reproduced")
 
 
+_CAUSES = {
+    "fingertips": "the fingertips' measured forces differ from the LP's (fingertip contact dynamics)",
+    "paper": "the paper's measured force differs from eq. (17)'s",
+    "inertia": "the pen accelerates other than commanded (pen inertia)",
+    "other_contacts": "other hand contacts (ring finger, proximal links) push the pen",
+    "residual": "a force the log does not hold",
+}
+_TAKERS = {
+    "fingertips": "the fingertips", "paper": "the paper's reaction", "inertia": "the pen's acceleration",
+    "other_contacts": "the other hand contacts", "residual": "the unlogged forces",
+}
+OTHER_CONTACT_NONE_N = 1e-3
+"""N: other hand contacts (ring finger, proximal links) count as touching the pen when the RMS of
+their force along x_o exceeds this (no force of interest is below 1 mN)."""
+
+
+def _xi_cause(dec) -> str:
+    """The measured cause of the hand-mode mismatch, for the ξ row: the correlations of the three
+    subsets and the variance shares of :mod:`rich_ocp.xi_balance`, and the terms that carry and
+    take up ``xi_meas − xi*``."""
+    from rich_ocp import xi_balance as X
+
+    if dec is None or not len(dec) or "hand" not in set(dec["mode"]):
+        return ""
+    recs = dec.to_dict("records")
+    hand = dec[(dec["mode"] == "hand") & (dec.subset == "rich_active")]
+    shares = {t: float(hand[f"share_{t}"].mean()) for t in X.TERMS[:-1]}
+    main = max(shares, key=lambda t: shares[t])
+    taker = min(shares, key=lambda t: shares[t])
+    txt = f"; hand mode taken apart (the pen's Newton-Euler equation along x_o, measured forces): {X.describe(recs)}"
+    txt += f"; cause: {_CAUSES[main]}"
+    if shares[taker] < 0:
+        txt += f", and {_TAKERS[taker]} takes up most of it"
+    if float(hand["rms_other_contacts_N"].max()) <= OTHER_CONTACT_NONE_N:
+        txt += "; the ring finger and the proximal links do not touch the pen"
+    return txt
+
+
+def fig2_row(table_path: Path | None = None, resolution_N: float = 0.05) -> dict[str, str] | None:
+    """The paper's Fig. 2 row (Sec. I: "unlike two constant active forces, one constant active force
+    and one reaction force can make equilibrium in spite of external disturbance unless its
+    magnitude is greater than that of the active force"), judged from the hypothesis table
+    ``results/hypothesis/<path>/table.csv``; ``None`` when ``table_path`` is None or the file does
+    not exist (the row is then left out).
+
+    Expected columns: ``mode`` (``object`` | ``hand`` | ``minimal`` ...), ``variant`` (one of
+    :data:`FIG2_VARIANTS`: ``reaction`` = constant active forces with the palm's reaction,
+    ``two_active`` = the same grip from constant active forces alone, ``closed_loop_rich``,
+    ``closed_loop_norich``, ``closed_loop_no_palm`` = the LP controllers), ``direction`` and
+    ``max_pulse_N`` (the largest disturbance survived). Rule: a pair (mode, direction) counts for
+    the reaction when its ``max_pulse_N`` exceeds ``two_active``'s by more than two
+    ``resolution_N``, against it when below by as much; reproduced: for it in every pair;
+    partly: in more pairs than against."""
+    if table_path is None or not Path(table_path).is_file():
+        return None
+    t = _read_csv(Path(table_path), "hypothesis table", ["mode", "variant", "direction", "max_pulse_N"])
+    bad = sorted(set(t.variant.astype(str)) - set(FIG2_VARIANTS))
+    if bad:
+        raise UserError(f"hypothesis table {table_path}: variant(s) {', '.join(bad)} not among: "
+                        f"{', '.join(FIG2_VARIANTS)}")
+    better = worse = n = 0
+    parts = []
+    for mode, g in t.groupby("mode", sort=False):
+        piv = g.pivot_table(index="direction", columns="variant", values="max_pulse_N", aggfunc="first")
+        cells = []
+        for d, r in piv.iterrows():
+            vals = [f"{r[v]:.2f}" if v in piv.columns and math.isfinite(r[v]) else "-" for v in FIG2_VARIANTS]
+            cells.append(f"{d} {'/'.join(vals)}")
+            if {"reaction", "two_active"} <= set(piv.columns) and math.isfinite(r.reaction) \
+                    and math.isfinite(r.two_active):
+                n += 1
+                better += r.reaction > r.two_active + 2 * resolution_N
+                worse += r.reaction < r.two_active - 2 * resolution_N
+        parts.append(f"{mode}: " + ", ".join(cells))
+    return {"claim": FIG2_CLAIM,
+            "paper": "Fig. 2: one constant active force and a reaction keep equilibrium under a disturbance up to "
+                     "the active force's magnitude; two constant active forces do not",
+            "reproduced": f"largest disturbance survived [N] ({'/'.join(FIG2_VARIANTS)}): {' | '.join(parts)}; "
+                          f"the reaction survives more in {better}/{n} pairs, less in {worse}/{n}",
+            "verdict": _verdict(n > 0 and better == n, better > worse), "figure": "fig2"}
+
+
 def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
     """The claims, in the paper's order, from the gathered results ``ctx`` (see :func:`run`)."""
     rows: list[dict[str, str]] = []
@@ -393,14 +495,13 @@ def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
     xi = {(p, m): s.get("xi_corr", float("nan")) for (p, m, v), s in sims.items() if v == "rich"}
     if xi:
         obj = [c for (p, m), c in xi.items() if m == "object"]
-        hand = [c for (p, m), c in xi.items() if m == "hand"]
-        # reproduced: corr >= 0.9 on every run; partly: on the object-mode runs
+        # reproduced: corr >= XI_CORR_MIN on every run; partly: on the object-mode runs
         add("the internal force behaves as a reaction (measured xi = predicted xi*)",
             "the palm force follows eq. (6)'s xi* (Sec. III, Figs. 7-8)",
-            "corr(xi_meas, xi*): " + "; ".join(f"{p} {m} {_fmt(c, 2)}" for (p, m), c in sorted(xi.items())),
-            _verdict(all(c >= 0.9 for c in xi.values()), bool(obj) and all(c >= 0.9 for c in obj)),
-            "fig7, fig8")
-        del hand
+            "corr(xi_meas, xi*): " + "; ".join(f"{p} {m} {_fmt(c, 2)}" for (p, m), c in sorted(xi.items()))
+            + _xi_cause(ctx.get("xi_decomposition")),
+            _verdict(all(c >= XI_CORR_MIN for c in xi.values()), bool(obj) and all(c >= XI_CORR_MIN for c in obj)),
+            "fig7, fig8, fig_claims")
     if sims:
         runs = sorted(sims.items())
         rms = [s.get("rms_tip_error_mm", float("nan")) for _, s in runs]
@@ -409,6 +510,10 @@ def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
         add("the hand writes the triangle and the logo", "stable writing of a triangle and a logo (Figs. 6-8)",
             f"{sum(oks)}/{len(oks)} runs ok; RMS tip error {min(rms):.3f}-{max(rms):.3f} mm",
             _verdict(all(oks) and max(rms) <= 0.3, any(oks)), "fig6, fig7, fig8")
+
+    fig2 = ctx.get("fig2_row")
+    if fig2 is not None:
+        add(**fig2)
 
     dist = ctx.get("disturbance")
     if dist is not None and len(dist):
@@ -427,10 +532,14 @@ def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
             r = g2[g2.variant == "rich"].set_index("direction").max_pulse_N
             nr = g2[g2.variant == "norich"].set_index("direction").max_pulse_N
             parts.append(f"{mode}: " + ", ".join(f"{d} {r[d]:.2f}/{nr[d]:.2f}" for d in r.index if d in nr.index))
-        # reproduced: RICH survives a larger pulse (by > 2 resolutions) in at least half of the
-        # (mode, direction) pairs and a smaller one in none; partly: larger in more than smaller
-        add("a reaction force resists disturbances two active forces cannot",
-            "Fig. 2: one active and one reaction force keep equilibrium under disturbance",
+        # a comparison of two controllers under the same physics (the pen rests on the palm in
+        # both runs), not the paper's Fig. 2 (one active force and a reaction against two active
+        # forces: fig2_row). reproduced: RICH survives a larger pulse (by > 2 resolutions) in at
+        # least half of the (mode, direction) pairs and a smaller one in none; partly: larger in
+        # more pairs than smaller
+        add(CLOSED_LOOP_CLAIM,
+            "(not the paper's experiment: Fig. 2 argues with constant forces; here both controllers feed back, the "
+            "palm's reaction acts in both runs, and RICH only changes what the LP plans for)",
             f"largest survivable pulse, RICH/no RICH [N]: {' | '.join(parts)}; RICH larger in {better}/{n}, "
             f"smaller in {worse}/{n}", _verdict(better >= n / 2 and worse == 0, better > worse), "fig_disturbance")
 
@@ -538,6 +647,11 @@ def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "results/claims/force_decomposition.csv")
             add(f"{r.path} {r['mode']}: RICH's saving of the manipulation part", r.saving_manipulation_pct, "%",
                 "results/claims/force_decomposition.csv")
+    xd = ctx.get("xi_decomposition")
+    if xd is not None:
+        for _, r in xd.iterrows():
+            add(f"{r.path} {r['mode']}: corr(xi_meas, xi*), {r.subset.replace('_', '-')} steps", r.corr, "",
+                "results/claims/xi_decomposition.csv")
     dist = ctx.get("disturbance")
     if dist is not None:
         for _, r in dist.iterrows():
@@ -559,21 +673,29 @@ def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = ("object", "hand"),
         grasp_dir: Path | None = None, disturbance_dir: Path | None = None, ocp_dir: Path | None = None,
-        sensitivity_dir: Path | None = None) -> dict:
+        sensitivity_dir: Path | None = None, hypothesis_dir: Path | None = None) -> dict:
     """The ``claims`` stage. ``sim_dirs``: ``results/sim/<path>`` directories, each with
     ``<mode>_<variant>.csv`` and ``_summary.json`` for every mode of ``modes`` and both variants;
-    the other inputs are optional (their claims are left out when not given). Writes
-    ``claims.csv``, ``force_decomposition.csv``, ``savings.csv``, ``headline.csv``,
+    the other inputs are optional (their claims are left out when not given; ``hypothesis_dir``
+    holds the Fig. 2 table ``table.csv``, :func:`fig2_row`). Writes ``claims.csv``,
+    ``force_decomposition.csv``, ``savings.csv``, ``xi_decomposition.csv`` (the palm force taken
+    apart, :mod:`rich_ocp.xi_balance`, one row per RICH run and subset), ``headline.csv``,
     ``summary.json`` and ``report.rst`` (the report's first page)."""
     import pandas as pd
 
+    from rich_ocp import xi_balance
     from rich_ocp.io import write_json
 
     much = float(cfg.claims.much_smaller_pct)
     ctx: dict[str, Any] = {}
     if grasp_dir is not None:
         ctx["grasp"] = _read_json(Path(grasp_dir) / "summary.json", "grasp summary")
-    dec_rows, sims = [], {}
+    hyp_table = None
+    if hypothesis_dir is not None:
+        hyp_table = Path(hypothesis_dir) / "table.csv"
+        if not hyp_table.is_file():
+            raise UserError(f"hypothesis table: {hyp_table} does not exist (run its stage first)")
+    dec_rows, sims, xi_rows = [], {}, []
     for d in sim_dirs:
         d = Path(d)
         for mode in modes:
@@ -583,12 +705,20 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
                 csv = d / f"{mode}_{variant}.csv"
                 s = _read_json(d / f"{mode}_{variant}_summary.json", "simulation summary")
                 sims[(d.name, mode, variant)] = s
-                df = _read_csv(csv, "simulation", ["xi_pred", "pr_x", "xo_x", "f1x", "wd0", "com_x", "p1x"])
+                df = _read_csv(csv, "simulation", ["xi_pred", "pr_x", "xo_x", "f1x", "wd0", "com_x", "p1x",
+                                                    *xi_balance.REQUIRED_COLUMNS])
                 dec_rows.append(decomposition_row(df, path=d.name, mode=mode, variant=variant, setting="default",
                                                   objective=objective_label(cfg.sim.force_objective,
                                                                             cfg.sim.min_force_eps),
                                                   status=s.get("status", "")))
+                if variant == "rich":
+                    try:
+                        xi_rows += xi_balance.table(df, path=d.name, mode=mode, cutoff_hz=float(cfg.wrench.pos_hz))
+                    except ValueError as exc:
+                        raise UserError(f"simulation {csv}: {exc}") from None
     ctx["sim_summaries"] = sims
+    ctx["xi_decomposition"] = pd.DataFrame(xi_rows, columns=list(xi_balance.COLUMNS))
+    ctx["fig2_row"] = fig2_row(hyp_table, _resolution(hypothesis_dir))
     dec = pd.DataFrame(dec_rows, columns=list(DECOMPOSITION_COLUMNS))
     sens = None
     if sensitivity_dir is not None:
@@ -610,6 +740,7 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
     claims = claims_table(ctx, much)
     pd.DataFrame(claims, columns=list(CLAIMS_COLUMNS)).to_csv(out_dir / "claims.csv", index=False)
     dec.to_csv(out_dir / "force_decomposition.csv", index=False, float_format="%.6g")
+    ctx["xi_decomposition"].to_csv(out_dir / "xi_decomposition.csv", index=False, float_format="%.6g")
     all_sav = ctx["savings"] if sens is None else pd.concat(
         [ctx["savings"], ctx["sensitivity_savings"].assign(setting=lambda t: "sensitivity: " + t.setting)],
         ignore_index=True)
@@ -622,10 +753,11 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
         "counts": {v: sum(r["verdict"] == v for r in claims) for v in VERDICTS},
         "force_reading": _force_reading(ctx, much),
         "disturbance_reading": _disturbance_reading(ctx),
+        "xi_reading": _xi_reading(ctx),
     }
     write_json(out_dir / "summary.json", summary)
     (out_dir / "report.rst").write_text(report_rst(claims, headline(ctx), summary["force_reading"],
-                                                   summary["disturbance_reading"]))
+                                                   summary["disturbance_reading"], summary["xi_reading"]))
     for r in claims:
         log.info("%-16s %s: %s", r["verdict"], r["claim"], r["reproduced"])
     return summary
@@ -657,7 +789,7 @@ def _num_text(v: Any) -> str:
 
 
 def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, Any]], reading: str,
-               disturbance: str = "") -> str:
+               disturbance: str = "", xi: str = "") -> str:
     """The Snakemake report's first page (included by workflow/report/workflow.rst): the claims
     table, the reading of "much smaller", the headline numbers."""
     parts = [
@@ -669,11 +801,42 @@ def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, 
         _rst_escape(reading) + "\n",
         *(["\nWhy the disturbance limits hardly differ\n----------------------------------------\n",
             _rst_escape(disturbance) + "\n"] if disturbance else []),
+        *(["\nWhy the measured palm force differs from xi* in hand mode\n"
+           "---------------------------------------------------------\n", _rst_escape(xi) + "\n"] if xi else []),
         "\nHeadline numbers\n----------------\n",
         _rst_table(("quantity", "value", "unit", "source"),
                    [[h["quantity"], _num_text(h["value"]), h["unit"], h["source"]] for h in head], (45, 12, 10, 33)),
     ]
     return "\n".join(parts)
+
+
+def _resolution(hypothesis_dir: Path | None, default: float = 0.05) -> float:
+    """The search resolution of the hypothesis stage (its ``summary.json``'s ``resolution_N``)."""
+    js = Path(hypothesis_dir) / "summary.json" if hypothesis_dir is not None else None
+    if js is None or not js.is_file():
+        return default
+    return float(_read_json(js, "hypothesis summary").get("resolution_N", default))
+
+
+def _xi_reading(ctx: Mapping[str, Any]) -> str:
+    """One paragraph: the palm force taken apart (:mod:`rich_ocp.xi_balance`), every RICH run."""
+    from rich_ocp import xi_balance as X
+
+    dec = ctx.get("xi_decomposition")
+    if dec is None or not len(dec):
+        return ""
+    recs = dec.to_dict("records")
+    act = dec[dec.subset == "rich_active"]
+    modes = list(dict.fromkeys(dec["mode"]))
+    txt = ("Newton's law of the pen along x_o, with the forces measured at the physics step of xi_meas, splits "
+           "xi_meas - xi* exactly into the fingertips' force error, the paper's, the pen's inertia (commanded "
+           "minus measured acceleration), the other hand contacts and a residual (largest RMS "
+           f"{1e3 * float(act.rms_residual_N.max()):.2g} mN: the log holds every force on the pen). "
+           + " ".join(X.describe(recs, m) + "." for m in modes))
+    cause = _xi_cause(dec)
+    if cause:
+        txt += " " + cause.split("; cause: ", 1)[-1][0].upper() + cause.split("; cause: ", 1)[-1][1:] + "."
+    return txt
 
 
 def _disturbance_reading(ctx: Mapping[str, Any]) -> str:

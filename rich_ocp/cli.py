@@ -316,12 +316,16 @@ def _claims_args(p: argparse.ArgumentParser) -> None:
                    help="a path's OCP directory (summary.json, comparison.csv); default: no OCP claim")
     p.add_argument("--sensitivity", type=Path, default=None, metavar="DIR",
                    help="the claims-sensitivity stage's directory (sensitivity.csv); default: none")
+    p.add_argument("--hypothesis", type=Path, default=None, metavar="DIR",
+                   help="the Fig. 2 hypothesis directory (table.csv: mode, variant, direction, max_pulse_N); "
+                   "default: no Fig. 2 claim")
 
 
 @stage(
     "claims",
-    help="the paper's claims one by one: force decomposition, verdicts, headline numbers",
-    blocks=("sim", "claims"),
+    help="the paper's claims one by one: force decomposition, the palm force taken apart, verdicts, headline "
+    "numbers",
+    blocks=("sim", "wrench", "claims"),
     default_out="results/claims",
     arguments=_claims_args,
 )
@@ -329,7 +333,7 @@ def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str,
     from rich_ocp import claims
 
     return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
-                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity)
+                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity, hypothesis_dir=args.hypothesis)
 
 
 def _fig_claims_args(p: argparse.ArgumentParser) -> None:

@@ -267,7 +267,7 @@ def fused_graph(dw: DesiredWrench, c_local, mu: float, c_max: float, rich_on: bo
     ``ForceLP.build``): ``f0 = G_f^# w̃`` in closed form, the null space from the contact
     differences orthonormalised by Gram–Schmidt, ``M = A B N_f``, ``b = P − A B f0``. Returns
     ``w_d, w_fb, w_t, xi, xi_rich, s, tip, C (3 points), p_r, x_o, M (18x3), b (18), f0 (9),
-    Nf (9x3), Rd``."""
+    Nf (9x3), Rd, f_e`` (the paper force of eq. 17 that ``w_d`` assumes, 0 while the pen is up)."""
     import casadi as ca
 
     pm, pen = dw.pm, dw.pen
@@ -349,7 +349,7 @@ def fused_graph(dw: DesiredWrench, c_local, mu: float, c_max: float, rich_on: bo
         bs.append(P - AB @ f0[i])
     return {"w_d": w_d, "w_fb": w_fb, "w_t": w_t, "xi": xi, "xi_rich": xi_rich, "s": s, "tip": tip, "C": C,
             "p_r": p_r, "x_o": x_o, "M": ca.vertcat(*Ms), "b": ca.vertcat(*bs), "f0": ca.vertcat(*f0),
-            "Nf": Nf, "Rd": Rd}
+            "Nf": Nf, "Rd": Rd, "f_e": f_e}
 
 
 class _Fused:

@@ -13,11 +13,19 @@ Input: the claims stage's ``force_decomposition.csv`` and ``savings.csv`` (:mod:
     the same for every objective, it depends only on ``w̃`` and the contacts), and the
     "much smaller" line (``claims.much_smaller_pct``). A setting where RICH is never active is
     marked "RICH inactive".
+(d) The palm force against eq. (6) (``xi_decomposition.csv``, :mod:`rich_ocp.xi_balance`):
+    ``corr(xi_meas, xi*)`` per RICH run on the RICH-active steps, the quasi-static ones and after
+    the zero-phase low-pass to ``wrench.pos_hz``, with the claims stage's 0.9 line.
+(e) What makes ``xi_meas − xi*`` in hand mode: each term's share of its variance (fingertips,
+    paper, inertia, other contacts, residual; they sum to 100 %, a negative share takes up part
+    of the others), RICH-active steps and low-passed, per hand-mode run.
 
 ``fig_claims.csv`` (long format, the plotted data): ``panel`` (``a`` | ``b`` | ``c``), ``run`` (path and
 mode, or setting), ``variant`` (rich | norich | saving), ``objective``, ``quantity``
 (``manipulation_N``, ``internal_N``, ``total_N``; in per cent ``w_tilde_vs_w_d_pct`` (here
-``1 − ‖w̃‖/‖w_d‖``), ``saving_manipulation_pct``, ``saving_internal_pct``, ``saving_total_pct``), ``value``.
+``1 − ‖w̃‖/‖w_d‖``), ``saving_manipulation_pct``, ``saving_internal_pct``, ``saving_total_pct``), ``value``;
+panels ``d`` and ``e``: ``variant`` is the subset (``rich_active``, ``quasi_static``, ``filtered``), ``quantity``
+``corr`` (d) or ``share_<term>`` (e, a fraction).
 """
 
 from __future__ import annotations
@@ -60,7 +68,10 @@ def make(claims_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     sav = pd.read_csv(claims_dir / "savings.csv")
     much = float(cfg.claims.much_smaller_pct)
     rows: list[tuple] = []
-    fig, (ax, cx, bx) = plt.subplots(1, 3, figsize=(17, 5.6), gridspec_kw={"width_ratios": [1.1, 0.9, 1.5]})
+    fig = plt.figure(figsize=(17, 10.5))
+    grid = fig.add_gridspec(2, 3, width_ratios=[1.1, 0.9, 1.5], height_ratios=[1.0, 0.9])
+    ax, cx, bx = (fig.add_subplot(grid[0, k]) for k in range(3))
+    dx, ex = fig.add_subplot(grid[1, 0:2]), fig.add_subplot(grid[1, 2])
 
     # (a) the default runs: magnitudes
     d0 = dec[dec.setting == "default"]
@@ -150,8 +161,74 @@ def make(claims_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     else:
         bx.text(0.5, 0.5, "no sensitivity runs given", ha="center", transform=bx.transAxes)
         bx.set_axis_off()
-    fig.suptitle("RICH's force saving: manipulation and internal parts of the fingertip forces", fontsize=11)
+    xi_path = claims_dir / "xi_decomposition.csv"
+    out["xi_runs"] = _xi_panels(dx, ex, pd.read_csv(xi_path) if xi_path.is_file() else None, rows)
+    fig.suptitle("RICH's force saving: manipulation and internal parts of the fingertip forces; the palm force "
+                 "against eq. (6)", fontsize=11)
     fig.tight_layout()
     df = pd.DataFrame(rows, columns=["panel", "run", "variant", "objective", "quantity", "value"])
     save(fig, df, out_dir, "fig_claims", dpi=110, float_format="%.6g")
     return out
+
+
+SUBSET_LABELS = {"rich_active": "RICH-active steps", "quasi_static": "quasi-static steps",
+                 "filtered": "low-passed to wrench.pos_hz"}
+TERM_COLOURS = {"fingertips": "tab:red", "paper": "tab:blue", "inertia": "tab:green", "other_contacts": "tab:purple",
+                "residual": "tab:gray"}
+
+
+def _xi_panels(dx, ex, xd, rows: list) -> int:
+    """Panels (d) and (e) from ``xi_decomposition.csv`` (None: not given); returns the runs drawn."""
+    from rich_ocp import xi_balance as X
+
+    if xd is None or not len(xd):
+        for a in (dx, ex):
+            a.text(0.5, 0.5, "no xi_decomposition.csv", ha="center", transform=a.transAxes)
+            a.set_axis_off()
+        return 0
+    runs = list(dict.fromkeys(zip(xd.path, xd["mode"])))
+    subsets = [s for s in X.SUBSETS if s in set(xd.subset)]
+    x = np.arange(len(runs))
+    w = 0.8 / max(len(subsets), 1)
+    cutoff = float(xd.cutoff_hz.iloc[0])
+    for j, s in enumerate(subsets):
+        sub = xd[xd.subset == s].set_index(["path", "mode"]).reindex(runs)
+        vals = sub["corr"].to_numpy(float)
+        lab = SUBSET_LABELS[s].replace("wrench.pos_hz", f"{cutoff:g} Hz (zero phase)")
+        if s == "quasi_static":
+            lab += f" (|a| <= {float(xd.quasi_static_acc_m_s2.iloc[0]):g} m/s²)"
+        dx.bar(x + (j - (len(subsets) - 1) / 2) * w, vals, w, color=OBJ_COLOURS[j % 5], label=lab)
+        for (p, m), v in zip(runs, vals):
+            rows.append(("d", f"{p} {m}", s, "", "corr", v))
+    dx.axhline(0.9, color="k", ls="--", lw=1)
+    dx.set_xticks(x)
+    dx.set_xticklabels([f"{p}\n{m}" for p, m in runs])
+    dx.set_ylim(min(0.0, float(np.nanmin(xd["corr"])) - 0.05), 1.22)
+    dx.set_ylabel("corr(xi_meas, xi*)")
+    dx.set_title("(d) the measured palm force against eq. (6)'s xi*, RICH runs (dashed: the claims stage's 0.9)",
+                 fontsize=10)
+    dx.legend(fontsize=7, loc="upper right", ncol=3)
+    dx.grid(axis="y", alpha=0.3)
+
+    hand = [r for r in runs if r[1] == "hand"] or runs
+    show = [s for s in ("rich_active", "filtered") if s in subsets]
+    groups = [(r, s) for r in hand for s in show]
+    xe = np.arange(len(groups))
+    we = 0.8 / len(X.TERMS)
+    for k, t in enumerate(X.TERMS):
+        vals = []
+        for (p, m), s in groups:
+            r = xd[(xd.path == p) & (xd["mode"] == m) & (xd.subset == s)]
+            vals.append(100 * float(r[f"share_{t}"].iloc[0]) if len(r) else np.nan)
+            rows.append(("e", f"{p} {m}", s, "", f"share_{t}", vals[-1] / 100))
+        ex.bar(xe + (k - (len(X.TERMS) - 1) / 2) * we, vals, we, color=TERM_COLOURS[t], label=t.replace("_", " "))
+    ex.axhline(0, color="k", lw=0.6)
+    ex.axhline(100, color="k", ls=":", lw=0.8)
+    ex.set_xticks(xe)
+    ex.set_xticklabels([f"{p} {m}\n{'low-passed' if s == 'filtered' else 'RICH-active'}" for (p, m), s in groups],
+                       fontsize=8)
+    ex.set_ylabel("share of var(xi_meas − xi*) [%]  (sum: 100 %)")
+    ex.set_title("(e) what makes xi_meas − xi*: Newton's law of the pen along x_o, measured forces", fontsize=10)
+    ex.legend(fontsize=7, ncol=2)
+    ex.grid(axis="y", alpha=0.3)
+    return len(runs)

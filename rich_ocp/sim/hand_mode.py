@@ -33,6 +33,10 @@ Per control step (``sim.control_hz``; physics ``sim.physics_dt``), one compiled 
    curled out of the way (:func:`rich_ocp.sim.env.ring_hold`).
 4. **Paper friction** (eq. 17) at the tip while it touches the paper (``sim.paper_friction:
    model``).
+5. **The pen's force balance** in the log row, at the physics step the sensors read: the paper's
+   force (contact plus the friction applied over the last period, kept in the state), the hand's
+   other contacts on the pen (everything on the pen less the palm, the paper and the three
+   distal links) and ``m (a − g)`` from MuJoCo's acceleration (:mod:`rich_ocp.xi_balance`).
 
 Start: the fingers at the IK posture of the grasp carried to the plan's first point, the pen
 on the pose map there, tip on the paper. For ``sim.hand.settle_s`` the controller holds that
@@ -67,7 +71,8 @@ __all__ = ["build", "monitors", "palm_push_torque", "reference", "sensing", "ses
            "summarize_run", "N_REF", "N_STATE"]
 
 N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, spare
-N_STATE = 73      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on
+N_STATE = 76      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on,
+                  # the paper friction (3) applied over the last control period
 N_PAR = 13        # grasp posture (12), zero grip (1)
 
 
@@ -128,7 +133,9 @@ def sensing(ca, scene, sens, last_pen):
     (the measured force on the pen), ``c_local`` (``pts`` in the pen frame) and ``v_slide``
     (the fingertip's material point relative to the pen's at its largest-force contact,
     tangential: the sliding velocity); the palm's force ``palm``, the paper's normal force
-    ``paper_fn`` and the largest finger-capsule normal force ``link_n``."""
+    ``paper_fn`` and the largest finger-capsule normal force ``link_n``; for the pen's force
+    balance the paper contact's force ``paper_F``, the net force ``pen_all`` of every contact on
+    the pen and the pen's acceleration minus gravity ``acc`` (``a − g``)."""
     def sv(name, off, n):
         a, _ = scene.sensor(name)
         return sens[a + off:a + off + n]
@@ -153,7 +160,10 @@ def sensing(ca, scene, sens, last_pen):
         # linvel: the pen (second body) relative to the finger (first), contact frame [n, t1, t2]
         out["v_slide"].append(ca.if_else(sv(f"slip{i}", 0, 1) > 0, -(lv[1] * tng + lv[2] * t2), ca.SX.zeros(3)))
     out["palm"] = sv("palm", 0, 3)
-    out["paper_fn"] = ca.dot(sv("paper", 0, 3), ca.DM(scene.paper_normal))
+    out["paper_F"] = sv("paper", 0, 3)
+    out["paper_fn"] = ca.dot(out["paper_F"], ca.DM(scene.paper_normal))
+    out["pen_all"] = sv("pen_all", 0, 3)
+    out["acc"] = sv("pen_acc", 0, 3)
     link_n = ca.SX(0)
     for name in scene.link_sensors:
         link_n = ca.fmax(link_n, ca.if_else(sv(name, 0, 1) > 0, sv(name, 1, 1), 0))
@@ -223,7 +233,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
                     x, R, v_s, om_s, ref[12:18])
     rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])
     aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
-                     g["p_r"], g["x_o"], g["s"], ca.reshape(g["Rd"], 9, 1))
+                     g["p_r"], g["x_o"], g["s"], ca.reshape(g["Rd"], 9, 1), g["f_e"])
     cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
     a = S.set_aux(aux.numel())
     f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
@@ -231,6 +241,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
     p_r, x_o, sgn = a[55:58], a[58:61], a[61]
     R_des = ca.reshape(a[62:71], 3, 3)
+    f_e = a[71:74]
     failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
     f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
     f = f_lp * ref[24] * (1 - par[12])
@@ -307,7 +318,13 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
         drift.append(ca.norm_2(c_loc[i] - dr) * 1e3)
     last_new = ca.vertcat(*c_loc)
     state_new = ca.vertcat(q_new, dq_f, ddq_new, ca.vertcat(*cent_new), last_new, ca.vertcat(*slide_new),
-                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing))
+                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing), fr[0:3])
+    # the pen's force balance at the physics step the sensors read: the paper (its contact and the
+    # friction applied over the last period, st[73:76]), the hand's other contacts (every contact
+    # on the pen less the palm, the paper and the writing fingers' distal links), m (a − g)
+    tip_F = [sv(f"tip{i}", 1, 3) for i in range(3)]
+    other = sn["pen_all"] - palm - sn["paper_F"] - (tip_F[0] + tip_F[1] + tip_F[2])
+    mass = float(m.body_mass[scene.pen_body])
     fn = ca.vertcat(*[ca.norm_2(Fi) for Fi in F])
     fmn = ca.vertcat(*[ca.norm_2(v) for v in fm])
     row = row_vector("hand", {
@@ -317,6 +334,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
         "tau0": tau_c, "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
         "n_contacts": ca.sum1(have_v), "link_force": link_n, "writing": writing, "rich_active": sgn > 0,
         "clipped": clipped, "flags": ca.SX(0),
+        "paper_model_x": f_e, "paper_x": sn["paper_F"] + st[73:76], "other_x": other, "inertial_x": mass * sn["acc"],
     })
     ctrl = ca.vertcat(tau_c, ring)
     cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ctrl, xfrc, state_new, row])

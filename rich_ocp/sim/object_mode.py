@@ -8,8 +8,11 @@ plus eq. (17)'s tangential paper friction while the tip touches the paper
 (:func:`rich_ocp.sim.env.paper_friction_wrench`). The fingers do not collide; the palm
 contact at ``p_r`` and the paper are real MuJoCo contacts (:mod:`rich_ocp.sim.scene`), so the
 palm's reaction arises by itself and is measured: ``xi_meas = −F_palm·x_o``, the mean over the
-physics steps of the control period that the row's command acts on (contact sensor ``palm``).
-The pen's state is read from ``qpos``/``qvel`` at the start of each control step.
+physics steps of the control period that the row's command acts on (contact sensor ``palm``);
+over the same steps, the pen's force balance (``paper_*``: the paper contact's mean force plus the
+friction applied; ``inertial_*``: ``m (a − g)`` from the mean of MuJoCo's acceleration; ``other_*``:
+0, nothing else touches the pen). The pen's state is read from ``qpos``/``qvel`` at the start of
+each control step.
 
 The pen starts on the pose map at the path's first point (the tip on the paper), at rest; the
 contacts are the grasp's (:func:`rich_ocp.sim.inputs.initial_grasp`). For ``sim.settle_s`` the
@@ -148,14 +151,14 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
                     ref[9], p_o, R, v_o, om, ref[12:18])
     rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])          # M row-major, then b
     aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
-                     g["p_r"], g["x_o"], g["s"], p_o)
+                     g["p_r"], g["x_o"], g["s"], p_o, g["f_e"])
     cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
     # cmd2 from aux
     a = S.set_aux(aux.numel())
     f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
     w_d, xi, tip = a[36:42], a[42], a[43:46]
     C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
-    p_r, x_o, sgn, po = a[55:58], a[58:61], a[61], a[62:65]
+    p_r, x_o, sgn, po, f_e = a[55:58], a[58:61], a[61], a[62:65], a[65:68]
     failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
     f = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
     dmargin = ca.if_else(failed, np.nan, S.lp[3])
@@ -216,26 +219,37 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
         "d": dmargin, "lp_status": S.code, "tau0": tau, "pr_x": p_r, "xo_x": x_o,
         "writing": ref[11], "rich_active": sgn > 0, "clipped": ca.SX(0), "flags": ca.SX(0),
         "axis_err": axis_err, "palm_gap": gap, "ik_residual": ik_res,
+        # the pen's force balance over the period (post adds the paper contact and the acceleration)
+        "paper_model_x": f_e, "paper_x": fr[0:3], "other_x": ca.SX.zeros(3), "inertial_x": ca.SX.zeros(3),
     })
     cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.SX.zeros(1), xfrc, state_next, row])
-    # post: the palm's reaction over the control period, the paper contact for the next step
-    st, acc, r = ca.SX.sym("state", N_STATE), ca.SX.sym("acc", 6), ca.SX.sym("row", row.numel())
+    # post: the palm's reaction over the control period, the paper contact for the next step, and
+    # the pen's force balance over the period (means over its physics steps: the paper contact,
+    # m (a − g) from MuJoCo's acceleration)
+    st, acc, r = ca.SX.sym("state", N_STATE), ca.SX.sym("acc", 9), ca.SX.sym("row", row.numel())
     from rich_ocp.sim.schema import log_columns
 
     cols = log_columns("object")
     ix = cols.index("xo_x")
     xo = r[ix:ix + 3]
-    xi_meas = -ca.dot(acc[0:3] / n_sub, xo)
-    r2 = ca.vertcat(r[:cols.index("xi_meas")], xi_meas, r[cols.index("xi_meas") + 1:])
+    mass = float(m.body_mass[scene.pen_body])
+    r2 = ca.vertsplit(r)
+    r2[cols.index("xi_meas")] = -ca.dot(acc[0:3] / n_sub, xo)
+    for k in range(3):
+        ip, ii = cols.index("paper_x") + k, cols.index("inertial_x") + k
+        r2[ip] = r[ip] + acc[3 + k] / n_sub
+        r2[ii] = mass * acc[6 + k] / n_sub
+    r2 = ca.vertcat(*r2)
     touch = ca.dot(acc[3:6], ca.DM(scene.paper_normal)) > 0
     post = ca.Function("rich_post", [st, acc, r], [ca.vertcat(touch, st[1:]), r2])
     pa, _ = scene.sensor("palm")
     pp, _ = scene.sensor("paper")
+    pc, _ = scene.sensor("pen_acc")
     state0 = np.zeros(N_STATE)
     state0[0] = 1.0                                    # the tip starts on the paper
     act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
                     state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
-                    pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2], np.int32),
+                    pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2, pc, pc + 1, pc + 2], np.int32),
                     W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
                     min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
                     tie_delta=tie_delta(cfg.sim))

@@ -25,13 +25,15 @@ Sensors (``Scene.sensor(name)`` -> (address, dim) in ``sensordata``; MuJoCo's co
 sensors, ``data`` and ``reduce`` as named; forces on the pen, world frame):
 
 * both modes: ``palm`` (internal link on the pen body: net force), ``paper`` (paper on the pen's
-  tip sphere: net force);
+  tip sphere: net force), ``pen_acc`` (the pen's centre-of-mass acceleration minus gravity,
+  ``a − g``: MuJoCo's ``framelinacc`` of the pen's inertial frame);
 * hand mode, per writing finger ``i``: ``tip{i}`` (distal body on the pen body: ``found``, net
   force, torque, force-weighted contact point — MuJoCo reports the origin there when the net
   force is zero), ``slip{i}`` (its largest-force contact: ``found``, position, normal, tangent,
   velocity of the pen relative to the finger in the contact frame),
   ``link_<geom>`` (each finger capsule on the pen body: ``found``, the largest contact force in
-  the contact frame), ``pen_pos``, ``pen_quat``, ``pen_linvel``, ``pen_angvel`` (the pen body
+  the contact frame), ``pen_all`` (every contact on the pen body, with anything: net force),
+  ``pen_pos``, ``pen_quat``, ``pen_linvel``, ``pen_angvel`` (the pen body
   frame), ``site_<finger>`` (fingertip sphere centres).
 """
 
@@ -87,15 +89,18 @@ class Scene:
         return self.sensors[name]
 
 
-def _contact_sensor(spec, name: str, obj: tuple[str, str], ref: tuple[str, str], data: str, reduce: str,
+def _contact_sensor(spec, name: str, obj: tuple[str, str] | None, ref: tuple[str, str], data: str, reduce: str,
                     num: int = 1) -> None:
+    """A contact sensor of the contacts between ``obj`` (None: anything) and ``ref``; its forces
+    are those on ``ref``."""
     import mujoco
 
     kinds = {"body": mujoco.mjtObj.mjOBJ_BODY, "geom": mujoco.mjtObj.mjOBJ_GEOM}
     s = spec.add_sensor()
     s.name = name
     s.type = mujoco.mjtSensor.mjSENS_CONTACT
-    s.objtype, s.objname = kinds[obj[0]], obj[1]
+    if obj is not None:
+        s.objtype, s.objname = kinds[obj[0]], obj[1]
     s.reftype, s.refname = kinds[ref[0]], ref[1]
     s.intprm = [sum(CONTACT_DATA[w] for w in data.split()), _REDUCE[reduce], num]
 
@@ -184,9 +189,13 @@ def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
     # sensors
     _contact_sensor(spec, "palm", ("geom", "internal_link"), ("geom", "pen_body"), "force", "netforce")
     _contact_sensor(spec, "paper", ("geom", "paper"), ("geom", "pen_tip_geom"), "force", "netforce")
+    # the pen's COM acceleration minus gravity (MuJoCo's, at the physics step of the contact sensors)
+    _frame_sensor(spec, "pen_acc", mujoco.mjtSensor.mjSENS_FRAMELINACC, mujoco.mjtObj.mjOBJ_BODY, "pen")
     fingers = tuple(reg.fingers)
     links: list[str] = []
     if hand:
+        # every contact on the pen body (its cylinder and its tip sphere) with anything
+        _contact_sensor(spec, "pen_all", None, ("body", "pen"), "force", "netforce")
         for i, f in enumerate(fingers):
             _contact_sensor(spec, f"tip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
                             "found force torque pos", "netforce")

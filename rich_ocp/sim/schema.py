@@ -49,10 +49,15 @@ BASE_COLUMNS: tuple[str, ...] = tuple(
     + [f"fm{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["fm1", "fm2", "fm3"]
     + ["d", "lp_status"] + [f"tau{k}" for k in range(12)]
     + _xyz("pr_") + _xyz("xo_")
+    + _xyz("paper_model_") + _xyz("paper_") + _xyz("other_") + _xyz("inertial_")
 )
 """Columns of every mode (object mode's CSV): the controller's geometry of the row included
 (``pr_*``: the palm contact point ``p_r``, ``xo_*``: the object frame's ``x_o``), so that a row's
-``xi_pred`` and ``G_f f = w̃`` can be recomputed from the row alone."""
+``xi_pred`` and ``G_f f = w̃`` can be recomputed from the row alone; then the pen's force
+balance over the physics step(s) of ``xi_meas`` (``paper_model_*``: the paper force ``f_e`` that
+``w_d`` assumes; ``paper_*``, ``other_*``: the measured forces of the paper and of the hand's
+other contacts; ``inertial_*``: ``m (a − g)`` from the pen's measured acceleration), so that
+``xi_meas − xi_pred`` can be taken apart from the row alone (:mod:`rich_ocp.xi_balance`)."""
 
 HAND_COLUMNS: tuple[str, ...] = ("slip1", "slip2", "slip3", "drift1", "drift2", "drift3", "n_contacts",
                                  "link_force")

@@ -38,6 +38,7 @@ rule claims:
             labels={"table": "force decomposition"},
         ),
         savings=f"{RESULTS}/claims/savings.csv",
+        xi_decomposition=f"{RESULTS}/claims/xi_decomposition.csv",
         headline=report(
             f"{RESULTS}/claims/headline.csv",
             caption="../report/headline.rst",
@@ -62,6 +63,7 @@ rule fig_claims:
     input:
         savings=rules.claims.output.savings,
         decomposition=rules.claims.output.decomposition,
+        xi_decomposition=rules.claims.output.xi_decomposition,
     output:
         png=report(
             f"{RESULTS}/figures/fig_claims.png",
