@@ -1,10 +1,11 @@
-"""The paper's claims as tests (issue 10), on quick-sized runs, each with its measured margin
+"""The paper's claims as tests, on quick-sized runs, each with its measured margin
 beside it; a claim that does not hold here is an ``xfail(strict=True)`` carrying its measured
 number (it turns into a failure the day it starts to hold, so the verdict is revisited).
 
 Also: the force decomposition of rich_ocp/claims.py against physics (``G_f f_m = w̃``,
-``G_f f_i = 0``, ``‖f‖² = ‖f_m‖² + ‖f_i‖²``, ``f_m`` against numpy's pseudo-inverse), the
-sensitivity stage, and the claims stage's outputs and errors.
+``G_f f_i = 0``, ``‖f‖² = ‖f_m‖² + ‖f_i‖²``, ``f_m`` against numpy's pseudo-inverse), the palm
+force taken apart (rich_ocp/xi_balance.py: Newton's law of the pen along x_o with the logged
+forces), the sensitivity stage, and the claims stage's outputs and errors.
 """
 
 from __future__ import annotations
@@ -40,15 +41,30 @@ def cfg():
 
 
 @pytest.fixture(scope="module")
-def runs(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
-    """Quick triangle runs: object and hand mode, with and without RICH, through the stage."""
+def sim_run(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """``sim_run(mode, variant)``: the quick triangle run through the stage (each run once per
+    module), its directory; a run that is not ``ok`` fails the test that asks for it."""
     d = tmp_path_factory.mktemp("claims") / "sim" / "triangle"
     d.mkdir(parents=True)
+    done: dict[tuple[str, str], dict] = {}
+
+    def get(mode: str, variant: str) -> Path:
+        if (mode, variant) not in done:
+            done[(mode, variant)] = stage.run(cfg, d, path="triangle", mode=mode, variant=variant,
+                                              registration=quick_reg_file, grasp=quick_grasp_file)
+        s = done[(mode, variant)]
+        assert s["status"] == "ok", (mode, variant, s["status"], s.get("failure_reason"))
+        return d
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def runs(sim_run):
+    """Quick triangle runs: object and hand mode, with and without RICH, through the stage."""
     for mode in ("object", "hand"):
         for v in ("rich", "norich"):
-            s = stage.run(cfg, d, path="triangle", mode=mode, variant=v, registration=quick_reg_file,
-                          grasp=quick_grasp_file)
-            assert s["status"] == "ok", s
+            d = sim_run(mode, v)
     return d
 
 
@@ -102,6 +118,182 @@ def test_decomposition_detects_a_wrong_reaction(runs):
 
 
 # --------------------------------------------------------------------------------------
+# The palm force taken apart (rich_ocp/xi_balance.py): Newton's law of the pen along x_o
+# --------------------------------------------------------------------------------------
+def _xyz(df, prefix):
+    return df[[f"{prefix}{a}" for a in "xyz"]].to_numpy()
+
+
+def _terms_by_hand(df):
+    """The terms of xi_meas - xi* recomputed row by row with plain dot products (docs/conventions.md,
+    "The palm force taken apart"), independently of rich_ocp.xi_balance."""
+    xo, F_d = _xyz(df, "xo_"), df[["wd0", "wd1", "wd2"]].to_numpy()
+    f = sum(_xyz(df, f"f{i}") for i in (1, 2, 3))
+    fm = sum(_xyz(df, f"fm{i}") for i in (1, 2, 3))
+    fm = f if np.isnan(fm).all() else fm                  # object mode: the LP's forces act as they are
+    fe, fp, fo, ma = _xyz(df, "paper_model_"), _xyz(df, "paper_"), _xyz(df, "other_"), _xyz(df, "inertial_")
+    out = {k: np.zeros(len(df)) for k in ("fingertips", "paper", "inertia", "other_contacts", "lp", "newton")}
+    for k in range(len(df)):
+        x = xo[k]
+        out["fingertips"][k] = np.dot(x, fm[k] - f[k])
+        out["paper"][k] = np.dot(x, fp[k] - fe[k])
+        out["inertia"][k] = np.dot(x, F_d[k] + fe[k] - ma[k])
+        out["other_contacts"][k] = np.dot(x, fo[k])
+        out["lp"][k] = np.dot(x, f[k] - F_d[k])           # the LP's force balance along x_o: = xi*
+        out["newton"][k] = np.dot(x, fm[k] + fp[k] + fo[k] - ma[k])   # Newton along x_o: = xi_meas
+    return out
+
+
+@pytest.mark.parametrize("mode", ["object", "hand"])
+def test_xi_decomposition_is_exact_and_newton_closes(sim_run, mode):
+    """xi_meas - xi* = fingertips + paper + inertia + other contacts + residual on every row, each
+    term equal to its row-by-row recomputation to 1e-9 N; and the residual is physics, not a
+    remainder: the LP's forces give xi* = x_o (sum f - F_d) to round-off, and Newton's law with the
+    logged forces gives xi_meas to MuJoCo's solver tolerance. Measured (quick triangle): residual
+    RMS 2.3e-6 N, max 6e-5 N in hand mode; 1e-14 N in object mode."""
+    from rich_ocp import xi_balance as X
+
+    df = pd.read_csv(sim_run(mode, "rich") / f"{mode}_rich.csv")
+    t = X.terms(df)
+    ref = _terms_by_hand(df)
+    for k in X.TERMS[:-1]:
+        np.testing.assert_allclose(t[k], ref[k], rtol=0, atol=1e-9, err_msg=k)
+    diff = df.xi_meas.to_numpy() - df.xi_pred.to_numpy()
+    np.testing.assert_allclose(sum(t[k] for k in X.TERMS), diff, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref["lp"], df.xi_pred.to_numpy(), rtol=0, atol=1e-9)
+    closure = df.xi_meas.to_numpy() - ref["newton"]
+    np.testing.assert_allclose(t["residual"], closure, rtol=0, atol=1e-9)
+    worst, rms = np.abs(closure).max(), np.sqrt(np.mean(closure**2))
+    if mode == "object":
+        assert worst <= 1e-9, worst
+        assert np.abs(t["fingertips"]).max() == 0.0
+    else:
+        assert rms <= 1e-5 and worst <= 1e-3, (rms, worst)
+        assert np.abs(t["fingertips"]).max() > 1e-3           # hand mode: the fingertips do not apply f exactly
+    # the mutation check: a fingertip's measured force left out no longer closes Newton's law
+    bad = df.copy()
+    for a in "xyz":
+        bad[f"fm1{a}" if mode == "hand" else f"f1{a}"] *= 0.5
+    res_bad = X.terms(bad)["residual"] if mode == "hand" else bad.xi_meas - _terms_by_hand(bad)["newton"]
+    assert np.abs(res_bad).max() > 1e-2
+
+
+def test_xi_subsets_are_computed_as_documented(cfg, sim_run):
+    """The table's three subsets recomputed with scipy directly: the RICH-active rows (x_o F_d > 0),
+    the quasi-static ones (|central second difference of com| <= 0.5 m/s^2) and the zero-phase
+    Butterworth low-pass of order 2 (filtfilt, default padding) at wrench.pos_hz of xi_meas and
+    xi_pred over the whole run, correlated on the RICH-active rows; the variance shares sum to 1."""
+    from scipy.signal import butter, filtfilt
+
+    from rich_ocp import xi_balance as X
+
+    df = pd.read_csv(sim_run("hand", "rich") / "hand_rich.csv")
+    hz = float(cfg.wrench.pos_hz)
+    rows = {r["subset"]: r for r in X.table(df, path="triangle", mode="hand", cutoff_hz=hz)}
+    assert list(rows) == list(X.SUBSETS)
+    xm, xs = df.xi_meas.to_numpy(), df.xi_pred.to_numpy()
+    act = np.einsum("ij,ij->i", _xyz(df, "xo_"), df[["wd0", "wd1", "wd2"]].to_numpy()) > 0
+    assert rows["rich_active"]["steps"] == act.sum()
+    assert abs(rows["rich_active"]["corr"] - np.corrcoef(xm[act], xs[act])[0, 1]) <= 1e-12
+    dt = 1.0 / cfg.sim.control_hz
+    com = _xyz(df, "com_")
+    acc = np.full(len(df), np.inf)
+    acc[1:-1] = np.linalg.norm(com[2:] - 2 * com[1:-1] + com[:-2], axis=1) / dt**2
+    qs = act & (acc <= 0.5)
+    assert rows["quasi_static"]["steps"] == qs.sum() > 0
+    assert abs(rows["quasi_static"]["corr"] - np.corrcoef(xm[qs], xs[qs])[0, 1]) <= 1e-12
+    b, a = butter(2, hz / (0.5 / dt))
+    fm_, fs_ = filtfilt(b, a, xm), filtfilt(b, a, xs)
+    assert abs(rows["filtered"]["corr"] - np.corrcoef(fm_[act], fs_[act])[0, 1]) <= 1e-9
+    d = filtfilt(b, a, xm - xs)[act]
+    assert abs(rows["filtered"]["rms_diff_N"] - np.sqrt(np.mean(d**2))) <= 1e-9
+    for r in rows.values():
+        assert abs(sum(r[f"share_{t}"] for t in X.TERMS) - 1.0) <= 1e-9, r
+        assert r["cutoff_hz"] == hz and r["quasi_static_acc_m_s2"] == 0.5
+
+
+def test_xi_decomposition_rejects_old_tables(sim_run):
+    from rich_ocp import xi_balance as X
+
+    df = pd.read_csv(sim_run("object", "rich") / "object_rich.csv").drop(columns=["inertial_x"])
+    with pytest.raises(ValueError, match="inertial_x"):
+        X.terms(df)
+
+
+def _hypothesis_table(path: Path) -> Path:
+    """A Fig. 2 table in the documented layout (claims.fig2_row), numbers made up for the rule."""
+    rows = [("object", "reaction", "into_palm", 10.0), ("object", "two_active", "into_palm", 0.1),
+            ("object", "reaction", "off_palm", 2.0), ("object", "two_active", "off_palm", 0.1),
+            ("object", "closed_loop_rich", "off_palm", 0.8), ("object", "closed_loop_norich", "off_palm", 0.8)]
+    path.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows, columns=["mode", "variant", "direction", "max_pulse_N"]).to_csv(path / "table.csv", index=False)
+    return path
+
+
+def test_fig2_hook_and_the_closed_loop_row(cfg, sim_run, tmp_path):
+    """The Fig. 2 row comes from the hypothesis table only (fig2_row: None without it); the
+    disturbance stage's comparison is its own, honestly named closed-loop row."""
+    assert claims.fig2_row(None) is None
+    assert claims.fig2_row(tmp_path / "nowhere" / "table.csv") is None
+    d = sim_run("object", "rich")
+    sim_run("object", "norich")
+    dist = tmp_path / "dist"
+    dist.mkdir()
+    pd.DataFrame([("object", v, dr, p) for v, p in (("rich", 1.4), ("norich", 1.4)) for dr in ("into_palm", "off_palm")],
+                 columns=["mode", "variant", "direction", "max_pulse_N"]).to_csv(dist / "table.csv", index=False)
+    out = tmp_path / "c1"
+    out.mkdir()
+    claims.run(cfg, out, sim_dirs=[d], modes=("object",), disturbance_dir=dist)
+    v = dict(pd.read_csv(out / "claims.csv")[["claim", "verdict"]].to_numpy())
+    assert v[claims.CLOSED_LOOP_CLAIM] == "not reproduced" and claims.FIG2_CLAIM not in v
+    out2 = tmp_path / "c2"
+    out2.mkdir()
+    claims.run(cfg, out2, sim_dirs=[d], modes=("object",), disturbance_dir=dist,
+               hypothesis_dir=_hypothesis_table(tmp_path / "hyp"))
+    t = pd.read_csv(out2 / "claims.csv")
+    order = list(t.claim)
+    assert order.index(claims.FIG2_CLAIM) == order.index(claims.CLOSED_LOOP_CLAIM) - 1
+    row = t[t.claim == claims.FIG2_CLAIM].iloc[0]
+    assert row.verdict == "reproduced" and "2/2 pairs" in row.reproduced and row.figure == "fig2"
+    with pytest.raises(claims.UserError, match="does not exist"):
+        claims.run(cfg, tmp_path, sim_dirs=[d], modes=("object",), hypothesis_dir=tmp_path / "nowhere")
+
+
+def test_xi_row_names_the_cause(cfg, sim_run, tmp_path):
+    """The claims stage writes xi_decomposition.csv (3 subsets per RICH run) and the xi row carries
+    the hand-mode correlations (RICH-active, quasi-static, filtered) and the measured cause;
+    fig_claims draws them (panels d, e)."""
+    from rich_ocp import xi_balance as X
+    from rich_ocp.figures import fig_claims
+
+    d = sim_run("hand", "rich")
+    sim_run("object", "rich")
+    sim_run("object", "norich")
+    out = tmp_path / "claims"
+    out.mkdir()
+    claims.run(cfg, out, sim_dirs=[d], modes=("object",))
+    xd = pd.read_csv(out / "xi_decomposition.csv")
+    assert list(xd.columns) == list(X.COLUMNS) and list(xd.subset) == list(X.SUBSETS)
+    # the row from the hand run's decomposition (the force rows need hand mode's run without RICH)
+    hand = X.table(pd.read_csv(d / "hand_rich.csv"), path="triangle", mode="hand", cutoff_hz=cfg.wrench.pos_hz)
+    ctx = {"sim_summaries": {("triangle", "hand", "rich"): json.loads((d / "hand_rich_summary.json").read_text()),
+                             ("triangle", "object", "rich"): json.loads((d / "object_rich_summary.json").read_text())},
+           "xi_decomposition": pd.concat([xd, pd.DataFrame(hand)], ignore_index=True)}
+    row = [r for r in claims.claims_table(ctx, MUCH) if r["claim"].startswith("the internal force behaves")][0]
+    txt = row["reproduced"]
+    for words in ("triangle hand: corr", "quasi-static", f"filtered to {cfg.wrench.pos_hz:g} Hz", "cause:",
+                  "fingertips", "paper", "inertia", "other contacts"):
+        assert words in txt, (words, txt)
+    assert row["verdict"] in claims.VERDICTS
+    fig = tmp_path / "fig"
+    fig.mkdir()
+    fig_claims.make(out, fig, cfg)
+    f = pd.read_csv(fig / "fig_claims.csv", comment="#")
+    assert {"d", "e"} <= set(f.panel)
+    np.testing.assert_allclose(f[f.panel == "d"].value.to_numpy(), xd["corr"].to_numpy(), rtol=1e-5)
+
+
+# --------------------------------------------------------------------------------------
 # The claims
 # --------------------------------------------------------------------------------------
 def test_rich_raises_grasp_quality(quick_grasp):
@@ -118,8 +310,9 @@ def test_rich_raises_grasp_quality(quick_grasp):
 @pytest.mark.parametrize("mode", ["object", "hand"])
 def test_rich_lowers_the_total_force_where_active(table, mode):
     """Figs. 7-8, read literally: RICH lowers the total fingertip force on the RICH-active
-    steps. Measured on the quick triangle: object 3.2 %, hand 3.5 % (default triangle: 4.3 %,
-    4.7 %); margin: > 1 %."""
+    steps. Measured on the quick triangle with the LP's unique (tie-broken) optimum: object
+    3.5 % (before the tie-break: object 3.2 %, hand 3.5 %; default triangle 4.3 %, 4.7 %);
+    margin: > 1 %."""
     r = table.loc[mode]
     assert r.active_fraction > 0.5, r
     assert r.saving_total_pct > 1.0, r
@@ -128,34 +321,38 @@ def test_rich_lowers_the_total_force_where_active(table, mode):
 @pytest.mark.parametrize("mode", ["object", "hand"])
 def test_rich_makes_the_manipulation_part_much_smaller(table, mode):
     """The reading of "much smaller" that reproduces: the manipulation part G_f^# w~ falls by
-    36 % (object) and 35 % (hand) on the quick triangle (default triangle: 36 %); margin: >= 25 %,
-    the claims stage's threshold."""
+    36.0 % (object) on the quick triangle with the unique LP optimum (it does not depend on the
+    LP's tie-break: a function of w~ and the contacts; hand mode measured 35 % before; default
+    triangle: 36 %); margin: >= 25 %, the claims stage's threshold."""
     assert table.loc[mode].saving_manipulation_pct >= MUCH, table.loc[mode]
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: with the paper's margin LP RICH saves 3.2 % (object) and "
-                   "3.5 % (hand) of the total force on the quick triangle (default: 4.3 %, 4.7 %), < 25 %: the "
-                   "LP's internal force (~70 % of the force norm) hardly depends on RICH")
+@pytest.mark.xfail(strict=True, reason="not reproduced: with the paper's margin LP (unique optimum) RICH saves 3.5 % "
+                   "(object) of the total force on the quick triangle (default: 4.3 %, 4.7 % before the "
+                   "tie-break), < 25 %: the LP's internal force (~70 % of the force norm) hardly depends on RICH")
 @pytest.mark.parametrize("mode", ["object", "hand"])
 def test_rich_makes_the_total_force_much_smaller(table, mode):
     s = table.loc[mode].saving_total_pct
     assert s >= MUCH, f"total-force saving {s:.1f} % < {MUCH} %"
 
 
-def test_measured_reaction_follows_xi_star_in_object_mode(runs):
-    """Figs. 7-8 (d): the palm's measured force follows eq. (6)'s xi*. Measured corr 0.99 and
-    RMS difference 2.6 mN on a ~60 mN force (quick triangle; corr 0.998); margins: corr >= 0.95,
+def test_measured_reaction_follows_xi_star_in_object_mode(sim_run):
+    """Figs. 7-8 (d): the palm's measured force follows eq. (6)'s xi*. Measured corr 0.9995 and
+    RMS difference 2.6 mN on a ~60 mN force (quick triangle); margins: corr >= 0.95,
     RMS <= 10 mN."""
-    s = json.loads((runs / "object_rich_summary.json").read_text())
+    s = json.loads((sim_run("object", "rich") / "object_rich_summary.json").read_text())
     assert s["xi_corr"] >= 0.95, s
     assert s["xi_rms_diff_N"] <= 0.01, s
 
 
-@pytest.mark.xfail(strict=True, reason="partly reproduced: in hand mode corr(xi_meas, xi*) is 0.53 on the quick "
-                   "triangle (default triangle 0.80, logo 0.48), below 0.9: the fingers' contact dynamics add "
-                   "to the palm force")
-def test_measured_reaction_follows_xi_star_in_hand_mode(runs):
-    s = json.loads((runs / "hand_rich_summary.json").read_text())
+@pytest.mark.xfail(strict=True, reason="partly reproduced: in hand mode corr(xi_meas, xi*) is 0.78 on the quick "
+                   "triangle (0.75 at quasi-static steps, 0.89 low-passed to 15 Hz; quick logo 0.32, 0.42, 0.58), "
+                   "below 0.9. Measured cause (xi_decomposition.csv): the fingertips' measured forces differ "
+                   "from the LP's (variance share +243 %), the paper's reaction takes most of it up (-237 %), "
+                   "the pen's inertia the rest (+94 %); 96 % of the squared mismatch falls in 10 % of the steps, "
+                   "the grip's transient at the start; no other hand contact touches the pen")
+def test_measured_reaction_follows_xi_star_in_hand_mode(sim_run):
+    s = json.loads((sim_run("hand", "rich") / "hand_rich_summary.json").read_text())
     assert s["xi_corr"] >= 0.9, f"hand-mode corr {s['xi_corr']:.2f}"
 
 
@@ -171,10 +368,11 @@ def disturbance_table(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
     return pd.read_csv(out / "table.csv")
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: the largest survivable pulse is the same with and without "
-                   "RICH (quick triangle, object mode: into_palm 1.41 N, off_palm 0.78 N, lateral 0.55 N both "
-                   "ways): xi* ~ 0.06 N of pre-load changes nothing measurable")
-def test_reaction_resists_disturbances(disturbance_table):
+@pytest.mark.xfail(strict=True, reason="not reproduced (the closed-loop row, not the paper's Fig. 2): the largest "
+                   "survivable pulse is the same for the LP with and without RICH (quick triangle, object mode, "
+                   "unique LP optimum: into_palm 1.41 N, off_palm 0.78 N, lateral 0.55 N both ways): the palm's "
+                   "reaction acts in both runs, and xi* ~ 0.06 N of pre-load changes nothing measurable")
+def test_closed_loop_rich_survives_larger_pushes(disturbance_table):
     t = disturbance_table.pivot(index="direction", columns="variant", values="max_pulse_N")
     better = (t["rich"] > t["norich"] + 0.2).sum()
     assert better >= len(t) / 2, f"RICH survives a larger pulse in {better}/{len(t)} directions:\n{t}"

@@ -1,4 +1,4 @@
-# The paper's claims one by one (issue 10): the sensitivity runs, the claims table with the
+# The paper's claims one by one: the sensitivity runs, the claims table with the
 # force decomposition and headline numbers, and fig_claims; `snakemake results/claims/claims.csv`.
 # Helpers (claims_inputs, claims_args, ...) are in claims_helpers.smk.
 
