@@ -649,8 +649,10 @@ def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "results/claims/force_decomposition.csv")
     xd = ctx.get("xi_decomposition")
     if xd is not None:
+        labels = {"rich_active": "RICH-active steps", "quasi_static": "quasi-static steps"}
         for _, r in xd.iterrows():
-            add(f"{r.path} {r['mode']}: corr(xi_meas, xi*), {r.subset.replace('_', '-')} steps", r.corr, "",
+            which = labels.get(r.subset, f"RICH-active steps low-passed to {r.cutoff_hz:g} Hz")
+            add(f"{r.path} {r['mode']}: corr(xi_meas, xi*), {which}", r["corr"], "",
                 "results/claims/xi_decomposition.csv")
     dist = ctx.get("disturbance")
     if dist is not None:

@@ -116,6 +116,10 @@ def _sum_fingers(df, prefix: str) -> np.ndarray:
     return sum(_vec(df, f"{prefix}{i}") for i in (1, 2, 3))
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", a, b)
+
+
 def terms(df) -> dict[str, np.ndarray]:
     """Per row of a simulation CSV table (pandas): ``xi_star`` (``xi_pred``), ``xi_meas``, ``diff`` =
     ``xi_meas − xi_star``, ``active`` (``x_oᵀ F_d > 0``) and the :data:`TERMS` (N), which sum to
@@ -125,7 +129,6 @@ def terms(df) -> dict[str, np.ndarray]:
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     if missing:
         raise ValueError(f"the table lacks the column(s) {', '.join(missing)} (rerun the simulate stage)")
-    dot = lambda a, b: np.einsum("ij,ij->i", a, b)  # noqa: E731
     xo = _vec(df, "xo_")
     F_d = df[["wd0", "wd1", "wd2"]].to_numpy(float)
     f = _sum_fingers(df, "f")
@@ -136,11 +139,11 @@ def terms(df) -> dict[str, np.ndarray]:
     F_other, inertial = _vec(df, "other_"), _vec(df, "inertial_")
     xi_star, xi_meas = df["xi_pred"].to_numpy(float), df["xi_meas"].to_numpy(float)
     out = {
-        "xi_star": xi_star, "xi_meas": xi_meas, "diff": xi_meas - xi_star, "active": dot(xo, F_d) > 0,
-        "fingertips": dot(xo, fm - f),
-        "paper": dot(xo, F_paper - f_e),
-        "inertia": dot(xo, F_d + f_e - inertial),
-        "other_contacts": dot(xo, F_other),
+        "xi_star": xi_star, "xi_meas": xi_meas, "diff": xi_meas - xi_star, "active": _dot(xo, F_d) > 0,
+        "fingertips": _dot(xo, fm - f),
+        "paper": _dot(xo, F_paper - f_e),
+        "inertia": _dot(xo, F_d + f_e - inertial),
+        "other_contacts": _dot(xo, F_other),
     }
     out["residual"] = out["diff"] - sum(out[t] for t in TERMS[:-1])
     return out
@@ -222,13 +225,18 @@ def subset_stats(parts: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, An
 
 
 def table(df, *, path: str, mode: str, cutoff_hz: float) -> list[dict[str, Any]]:
-    """One row per :data:`SUBSETS` for one run's CSV table (``COLUMNS``)."""
+    """One row per :data:`SUBSETS` for one run's CSV table (``COLUMNS``). Without a bandwidth to
+    filter to (``cutoff_hz`` 0: the object-level feedback off) the ``filtered`` row has no steps."""
     dt = control_period(df)
     parts = terms(df)
     act = parts["active"]
-    filt = {k: lowpass(v, cutoff_hz, dt) for k, v in parts.items() if k not in ("active",)}
+    if 0 < cutoff_hz < 0.5 / dt:
+        filt = {k: lowpass(v, cutoff_hz, dt) for k, v in parts.items() if k != "active"}
+        filt_mask = act
+    else:
+        filt, filt_mask = parts, np.zeros_like(act)
     masks = {"rich_active": (parts, act), "quasi_static": (parts, act & quasi_static(df, dt)),
-             "filtered": (filt, act)}
+             "filtered": (filt, filt_mask)}
     rows = []
     for s in SUBSETS:
         p, m = masks[s]

@@ -255,6 +255,14 @@ def test_fig2_hook_and_the_closed_loop_row(cfg, sim_run, tmp_path):
     assert order.index(claims.FIG2_CLAIM) == order.index(claims.CLOSED_LOOP_CLAIM) - 1
     row = t[t.claim == claims.FIG2_CLAIM].iloc[0]
     assert row.verdict == "reproduced" and "2/2 pairs" in row.reproduced and row.figure == "fig2"
+    from docutils.core import publish_parts
+    import io
+
+    err = io.StringIO()
+    publish_parts((out2 / "report.rst").read_text(), writer="html",
+                  settings_overrides={"warning_stream": err, "report_level": 2})
+    assert err.getvalue() == "", err.getvalue()
+    assert "Why the measured palm force differs" in (out2 / "report.rst").read_text()
     with pytest.raises(claims.UserError, match="does not exist"):
         claims.run(cfg, tmp_path, sim_dirs=[d], modes=("object",), hypothesis_dir=tmp_path / "nowhere")
 
