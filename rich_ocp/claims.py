@@ -358,26 +358,37 @@ OTHER_CONTACT_NONE_N = 1e-3
 their force along x_o exceeds this (no force of interest is below 1 mN)."""
 
 
-def _xi_cause(dec) -> str:
-    """The measured cause of the hand-mode mismatch, for the ξ row: the correlations of the three
-    subsets and the variance shares of :mod:`rich_ocp.xi_balance`, and the terms that carry and
-    take up ``xi_meas − xi*``."""
+def _hand_cause(dec) -> str:
+    """The measured cause of the hand-mode mismatch ``xi_meas − xi*`` (:mod:`rich_ocp.xi_balance`'s
+    table ``dec``): the term with the largest variance share over the hand-mode runs' RICH-active
+    steps, the one with the most negative share (what takes it up), and whether any other hand
+    contact touches the pen; "" without hand-mode runs."""
     from rich_ocp import xi_balance as X
 
     if dec is None or not len(dec) or "hand" not in set(dec["mode"]):
         return ""
-    recs = dec.to_dict("records")
     hand = dec[(dec["mode"] == "hand") & (dec.subset == "rich_active")]
     shares = {t: float(hand[f"share_{t}"].mean()) for t in X.TERMS[:-1]}
     main = max(shares, key=lambda t: shares[t])
     taker = min(shares, key=lambda t: shares[t])
-    txt = f"; hand mode taken apart (the pen's Newton-Euler equation along x_o, measured forces): {X.describe(recs)}"
-    txt += f"; cause: {_CAUSES[main]}"
+    txt = _CAUSES[main]
     if shares[taker] < 0:
         txt += f", and {_TAKERS[taker]} takes up most of it"
     if float(hand["rms_other_contacts_N"].max()) <= OTHER_CONTACT_NONE_N:
         txt += "; the ring finger and the proximal links do not touch the pen"
     return txt
+
+
+def _xi_cause(dec) -> str:
+    """The ξ row's addition: the hand-mode correlations of the three subsets, the variance shares
+    and the cause (:func:`_hand_cause`)."""
+    from rich_ocp import xi_balance as X
+
+    cause = _hand_cause(dec)
+    if not cause:
+        return ""
+    return (f"; hand mode taken apart (the pen's Newton-Euler equation along x_o, measured forces): "
+            f"{X.describe(dec.to_dict('records'))}; cause: {cause}")
 
 
 def fig2_row(table_path: Path | None = None, resolution_N: float = 0.05) -> dict[str, str] | None:
@@ -835,9 +846,9 @@ def _xi_reading(ctx: Mapping[str, Any]) -> str:
            "minus measured acceleration), the other hand contacts and a residual (largest RMS "
            f"{1e3 * float(act.rms_residual_N.max()):.2g} mN: the log holds every force on the pen). "
            + " ".join(X.describe(recs, m) + "." for m in modes))
-    cause = _xi_cause(dec)
+    cause = _hand_cause(dec)
     if cause:
-        txt += " " + cause.split("; cause: ", 1)[-1][0].upper() + cause.split("; cause: ", 1)[-1][1:] + "."
+        txt += f" In hand mode, {cause}."
     return txt
 
 

@@ -264,8 +264,8 @@ def _stage_inputs_args(p: argparse.ArgumentParser) -> None:
 
 @stage(
     "disturbance",
-    help="the hypothesis under disturbance (Fig. 2): the largest force pulse the writing pen survives, with and "
-    "without RICH",
+    help="closed loop under disturbance: the largest force pulse the writing pen survives under the per-step LP "
+    "with and without RICH (the same physics; not the paper's Fig. 2 experiment)",
     blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "disturbance"),
     default_out="results/disturbance",
     arguments=_stage_inputs_args,
