@@ -239,8 +239,8 @@ def test_fig2_hook_and_the_closed_loop_row(cfg, sim_run, tmp_path):
     sim_run("object", "norich")
     dist = tmp_path / "dist"
     dist.mkdir()
-    pd.DataFrame([("object", v, dr, p) for v, p in (("rich", 1.4), ("norich", 1.4)) for dr in ("into_palm", "off_palm")],
-                 columns=["mode", "variant", "direction", "max_pulse_N"]).to_csv(dist / "table.csv", index=False)
+    same = [("object", v, dr, 1.4) for v in ("rich", "norich") for dr in ("into_palm", "off_palm")]
+    pd.DataFrame(same, columns=["mode", "variant", "direction", "max_pulse_N"]).to_csv(dist / "table.csv", index=False)
     out = tmp_path / "c1"
     out.mkdir()
     claims.run(cfg, out, sim_dirs=[d], modes=("object",), disturbance_dir=dist)
@@ -269,8 +269,9 @@ def test_fig2_hook_and_the_closed_loop_row(cfg, sim_run, tmp_path):
 
 def test_xi_row_names_the_cause(cfg, sim_run, tmp_path):
     """The claims stage writes xi_decomposition.csv (3 subsets per RICH run) and the xi row carries
-    the hand-mode correlations (RICH-active, quasi-static, filtered) and the measured cause;
-    fig_claims draws them (panels d, e)."""
+    the hand-mode correlations (RICH-active, quasi-static, filtered) and the measured cause, with
+    the verdict "partly" (object mode follows xi*, hand mode does not); fig_claims draws them
+    (panels d, e)."""
     from rich_ocp import xi_balance as X
     from rich_ocp.figures import fig_claims
 
@@ -292,7 +293,7 @@ def test_xi_row_names_the_cause(cfg, sim_run, tmp_path):
     for words in ("triangle hand: corr", "quasi-static", f"filtered to {cfg.wrench.pos_hz:g} Hz", "cause:",
                   "fingertips", "paper", "inertia", "other contacts"):
         assert words in txt, (words, txt)
-    assert row["verdict"] in claims.VERDICTS
+    assert row["verdict"] == "partly", row       # measured: object 0.9995, hand 0.78 (quick triangle)
     fig = tmp_path / "fig"
     fig.mkdir()
     fig_claims.make(out, fig, cfg)

@@ -249,7 +249,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     state0[0] = 1.0                                    # the tip starts on the paper
     act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
                     state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
-                    pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2, pc, pc + 1, pc + 2], np.int32),
+                    pen_body=scene.pen_body,
+                    acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2, pc, pc + 1, pc + 2], np.int32),
                     W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
                     min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
                     tie_delta=tie_delta(cfg.sim))
