@@ -1,4 +1,4 @@
-# The paper's claims one by one (issue 10): the sensitivity runs, the claims table with the
+# The paper's claims one by one: the sensitivity runs, the claims table with the
 # force decomposition and headline numbers, and fig_claims; `snakemake results/claims/claims.csv`.
 # Helpers (claims_inputs, claims_args, ...) are in claims_helpers.smk.
 
@@ -38,6 +38,7 @@ rule claims:
             labels={"table": "force decomposition"},
         ),
         savings=f"{RESULTS}/claims/savings.csv",
+        xi_decomposition=f"{RESULTS}/claims/xi_decomposition.csv",
         headline=report(
             f"{RESULTS}/claims/headline.csv",
             caption="../report/headline.rst",
@@ -62,6 +63,7 @@ rule fig_claims:
     input:
         savings=rules.claims.output.savings,
         decomposition=rules.claims.output.decomposition,
+        xi_decomposition=rules.claims.output.xi_decomposition,
     output:
         png=report(
             f"{RESULTS}/figures/fig_claims.png",
