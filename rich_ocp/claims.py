@@ -55,7 +55,8 @@ __all__ = [
     "XI_CORR_MIN",
     "CLOSED_LOOP_CLAIM",
     "FIG2_CLAIM",
-    "FIG2_VARIANTS",
+    "FIG2_RAMP_TOL",
+    "FIG2_SWEEP_AGREE",
     "fig2_row",
     "DECOMPOSITION_COLUMNS",
     "CLAIMS_COLUMNS",
@@ -91,8 +92,6 @@ CLOSED_LOOP_CLAIM = "(closed loop) the LP with RICH survives larger pushes than 
 FIG2_CLAIM = "a reaction force resists disturbances two active forces cannot"
 """The paper's Fig. 2 row (Sec. I), judged by :func:`fig2_row`."""
 
-FIG2_VARIANTS = ("reaction", "two_active", "closed_loop_rich", "closed_loop_norich", "closed_loop_no_palm")
-"""The ``variant`` values of the Fig. 2 table (:func:`fig2_row`)."""
 
 CLAIMS_COLUMNS = ("claim", "paper", "reproduced", "verdict", "figure")
 VERDICTS = ("reproduced", "partly", "not reproduced")
@@ -391,48 +390,66 @@ def _xi_cause(dec) -> str:
             f"{X.describe(dec.to_dict('records'))}; cause: {cause}")
 
 
-def fig2_row(table_path: Path | None = None, resolution_N: float = 0.05) -> dict[str, str] | None:
+FIG2_RAMP_TOL = 0.05
+"""The minimal model agrees with Fig. 2 when each case's measured ramp break (the ratio
+``|f_e|/|f_f|`` at which it starts to move) is within this fraction of the predicted one (and
+both are absent for the loading case), and its largest held pulse equals the predicted one."""
+
+FIG2_SWEEP_AGREE = 0.9
+"""The writing hand agrees with Fig. 2 when at least this fraction of the constant-disturbance
+sweep's cells (frozen grip, with and without the palm, along the palm's line) is held or moves
+as predicted."""
+
+
+def fig2_row(hypothesis_dir: Path | None = None, resolution_N: float = 0.05) -> dict[str, str] | None:
     """The paper's Fig. 2 row (Sec. I: "unlike two constant active forces, one constant active force
     and one reaction force can make equilibrium in spite of external disturbance unless its
-    magnitude is greater than that of the active force"), judged from the hypothesis table
-    ``results/hypothesis/<path>/table.csv``; ``None`` when ``table_path`` is None or the file does
-    not exist (the row is then left out).
+    magnitude is greater than that of the active force"), judged on the hypothesis stage's outputs
+    (``results/hypothesis/<path>/``, docs/data.md); ``None`` without them.
 
-    Expected columns: ``mode`` (``object`` | ``hand`` | ``minimal`` ...), ``variant`` (one of
-    :data:`FIG2_VARIANTS`: ``reaction`` = constant active forces with the palm's reaction,
-    ``two_active`` = the same grip from constant active forces alone, ``closed_loop_rich``,
-    ``closed_loop_norich``, ``closed_loop_no_palm`` = the LP controllers), ``direction`` and
-    ``max_pulse_N`` (the largest disturbance survived). Rule: a pair (mode, direction) counts for
-    the reaction when its ``max_pulse_N`` exceeds ``two_active``'s by more than two
-    ``resolution_N``, against it when below by as much; reproduced: for it in every pair;
-    partly: in more pairs than against."""
-    if table_path is None or not Path(table_path).is_file():
+    Two parts: (1) the minimal model (``minimal_table.csv``): every case's ramp break within
+    :data:`FIG2_RAMP_TOL` of the prediction and its largest held pulse as predicted; (2) the writing
+    hand with frozen fingertip forces (``sweep.csv``: a constant disturbance along the palm's line,
+    0 to 1.5 |f_f|, with and without the palm contact): the fraction of cells held or moving as
+    predicted, at least :data:`FIG2_SWEEP_AGREE`. Reproduced: both; partly: (1) only; not
+    reproduced: neither. The frozen grips' pulse table (``table.csv``) is quoted beside them."""
+    if hypothesis_dir is None:
         return None
-    t = _read_csv(Path(table_path), "hypothesis table", ["mode", "variant", "direction", "max_pulse_N"])
-    bad = sorted(set(t.variant.astype(str)) - set(FIG2_VARIANTS))
-    if bad:
-        raise UserError(f"hypothesis table {table_path}: variant(s) {', '.join(bad)} not among: "
-                        f"{', '.join(FIG2_VARIANTS)}")
-    better = worse = n = 0
-    parts = []
-    for mode, g in t.groupby("mode", sort=False):
+    d = Path(hypothesis_dir)
+    mt = _read_csv(d / "minimal_table.csv", "hypothesis minimal table",
+                   ["case", "ramp_break_measured", "ramp_break_predicted", "pulse_held_measured",
+                    "pulse_held_predicted"])
+    sw = _read_csv(d / "sweep.csv", "hypothesis sweep", ["mode", "variant", "direction", "ratio", "held",
+                                                          "predicted_held"])
+    tb = _read_csv(d / "table.csv", "hypothesis table", ["mode", "variant", "direction", "max_pulse_N"])
+    ok_min, cells = True, []
+    for _, r in mt.iterrows():
+        meas, pred = float(r.ramp_break_measured), float(r.ramp_break_predicted)
+        ramp_ok = (math.isnan(meas) and math.isnan(pred)) or (
+            math.isfinite(meas) and math.isfinite(pred) and abs(meas - pred) <= FIG2_RAMP_TOL * max(pred, 0.05))
+        pulse_ok = abs(float(r.pulse_held_measured) - float(r.pulse_held_predicted)) <= 1e-9
+        ok_min &= bool(ramp_ok and pulse_ok)
+        br = "never" if math.isnan(meas) else f"{meas:.3f}"
+        brp = "never" if math.isnan(pred) else f"{pred:.3f}"
+        cells.append(f"{r.case} breaks at {br} (predicted {brp})")
+    held = sw["held"].astype(str).str.lower() == "true"
+    pred = sw["predicted_held"].astype(str).str.lower() == "true"
+    agree = float((held == pred).mean()) if len(sw) else float("nan")
+    hand_ok = math.isfinite(agree) and agree >= FIG2_SWEEP_AGREE
+    pulses = []
+    for mode, g in tb[tb.variant.astype(str).str.startswith("frozen")].groupby("mode", sort=False):
         piv = g.pivot_table(index="direction", columns="variant", values="max_pulse_N", aggfunc="first")
-        cells = []
-        for d, r in piv.iterrows():
-            vals = [f"{r[v]:.2f}" if v in piv.columns and math.isfinite(r[v]) else "-" for v in FIG2_VARIANTS]
-            cells.append(f"{d} {'/'.join(vals)}")
-            if {"reaction", "two_active"} <= set(piv.columns) and math.isfinite(r.reaction) \
-                    and math.isfinite(r.two_active):
-                n += 1
-                better += r.reaction > r.two_active + 2 * resolution_N
-                worse += r.reaction < r.two_active - 2 * resolution_N
-        parts.append(f"{mode}: " + ", ".join(cells))
+        pulses.append(f"{mode}: " + ", ".join(
+            f"{k} {piv.loc[k].get('frozen_palm', float('nan')):.2f}/{piv.loc[k].get('frozen_nopalm', float('nan')):.2f}"
+            for k in piv.index))
+    verdict = "reproduced" if (ok_min and hand_ok) else "partly" if ok_min else "not reproduced"
     return {"claim": FIG2_CLAIM,
             "paper": "Fig. 2: one constant active force and a reaction keep equilibrium under a disturbance up to "
                      "the active force's magnitude; two constant active forces do not",
-            "reproduced": f"largest disturbance survived [N] ({'/'.join(FIG2_VARIANTS)}): {' | '.join(parts)}; "
-                          f"the reaction survives more in {better}/{n} pairs, less in {worse}/{n}",
-            "verdict": _verdict(n > 0 and better == n, better > worse), "figure": "fig2"}
+            "reproduced": f"minimal model, |f_e|/|f_f|: {'; '.join(cells)}; writing hand, frozen forces, constant "
+                          f"disturbance on the palm's line: {agree:.0%} of {len(sw)} cells as predicted; frozen grips' "
+                          f"largest pulse at the tip, palm/no palm [N]: {' | '.join(pulses)}",
+            "verdict": verdict, "figure": "fig2"}
 
 
 def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
@@ -703,11 +720,8 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
     ctx: dict[str, Any] = {}
     if grasp_dir is not None:
         ctx["grasp"] = _read_json(Path(grasp_dir) / "summary.json", "grasp summary")
-    hyp_table = None
-    if hypothesis_dir is not None:
-        hyp_table = Path(hypothesis_dir) / "table.csv"
-        if not hyp_table.is_file():
-            raise UserError(f"hypothesis table: {hyp_table} does not exist (run its stage first)")
+    if hypothesis_dir is not None and not (Path(hypothesis_dir) / "table.csv").is_file():
+        raise UserError(f"hypothesis table: {Path(hypothesis_dir) / 'table.csv'} does not exist (run its stage first)")
     dec_rows, sims, xi_rows = [], {}, []
     for d in sim_dirs:
         d = Path(d)
@@ -731,7 +745,7 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
                         raise UserError(f"simulation {csv}: {exc}") from None
     ctx["sim_summaries"] = sims
     ctx["xi_decomposition"] = pd.DataFrame(xi_rows, columns=list(xi_balance.COLUMNS))
-    ctx["fig2_row"] = fig2_row(hyp_table, _resolution(hypothesis_dir))
+    ctx["fig2_row"] = fig2_row(hypothesis_dir)
     dec = pd.DataFrame(dec_rows, columns=list(DECOMPOSITION_COLUMNS))
     sens = None
     if sensitivity_dir is not None:
@@ -821,14 +835,6 @@ def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, 
                    [[h["quantity"], _num_text(h["value"]), h["unit"], h["source"]] for h in head], (45, 12, 10, 33)),
     ]
     return "\n".join(parts)
-
-
-def _resolution(hypothesis_dir: Path | None, default: float = 0.05) -> float:
-    """The search resolution of the hypothesis stage (its ``summary.json``'s ``resolution_N``)."""
-    js = Path(hypothesis_dir) / "summary.json" if hypothesis_dir is not None else None
-    if js is None or not js.is_file():
-        return default
-    return float(_read_json(js, "hypothesis summary").get("resolution_N", default))
 
 
 def _xi_reading(ctx: Mapping[str, Any]) -> str:

@@ -220,21 +220,41 @@ def test_xi_decomposition_rejects_old_tables(sim_run):
         X.terms(df)
 
 
-def _hypothesis_table(path: Path) -> Path:
-    """A Fig. 2 table in the documented layout (claims.fig2_row), numbers made up for the rule."""
-    rows = [("object", "reaction", "into_palm", 10.0), ("object", "two_active", "into_palm", 0.1),
-            ("object", "reaction", "off_palm", 2.0), ("object", "two_active", "off_palm", 0.1),
-            ("object", "closed_loop_rich", "off_palm", 0.8), ("object", "closed_loop_norich", "off_palm", 0.8)]
+def _hypothesis_dir(path: Path, minimal_ok: bool = True, sweep_agree: int = 10) -> Path:
+    """The hypothesis stage's three tables in their documented layout (docs/data.md), numbers made
+    up for the rule: the minimal model on its prediction or off it, and a 10-cell sweep of which
+    ``sweep_agree`` cells are held or move as predicted."""
     path.mkdir(parents=True, exist_ok=True)
-    pd.DataFrame(rows, columns=["mode", "variant", "direction", "max_pulse_N"]).to_csv(path / "table.csv", index=False)
+    nan = float("nan")
+    brk = 1.03 if minimal_ok else 0.5
+    pd.DataFrame([("reaction/unload", brk, 1.03, 1.0, 1.0), ("reaction/load", nan, nan, 3.0, 3.0),
+                  ("two_active/along", 0.03, 0.03, 0.0, 0.0)],
+                 columns=["case", "ramp_break_measured", "ramp_break_predicted", "pulse_held_measured",
+                          "pulse_held_predicted"]).to_csv(path / "minimal_table.csv", index=False)
+    pd.DataFrame([("hand", "frozen_palm", "off_palm", 0.25 * k, k < 5, (k < 5) == (k < sweep_agree))
+                  for k in range(10)],
+                 columns=["mode", "variant", "direction", "ratio", "predicted_held", "held"]).to_csv(
+        path / "sweep.csv", index=False)
+    pd.DataFrame([("hand", "frozen_palm", "off_palm", 0.6), ("hand", "frozen_nopalm", "off_palm", 0.0)],
+                 columns=["mode", "variant", "direction", "max_pulse_N"]).to_csv(path / "table.csv", index=False)
     return path
 
 
+def test_fig2_row_rule(tmp_path):
+    """reproduced: the minimal model as predicted and >= 90 % of the hand sweep's cells; partly: the
+    minimal model only; not reproduced: neither."""
+    assert claims.fig2_row(None) is None
+    assert claims.fig2_row(_hypothesis_dir(tmp_path / "a"))["verdict"] == "reproduced"
+    assert claims.fig2_row(_hypothesis_dir(tmp_path / "b", sweep_agree=8))["verdict"] == "partly"
+    r = claims.fig2_row(_hypothesis_dir(tmp_path / "c", minimal_ok=False, sweep_agree=8))
+    assert r["verdict"] == "not reproduced" and "reaction/unload breaks at 0.500 (predicted 1.030)" in r["reproduced"]
+    assert "80% of 10 cells" in claims.fig2_row(_hypothesis_dir(tmp_path / "d", sweep_agree=8))["reproduced"]
+
+
 def test_fig2_hook_and_the_closed_loop_row(cfg, sim_run, tmp_path):
-    """The Fig. 2 row comes from the hypothesis table only (fig2_row: None without it); the
+    """The Fig. 2 row comes from the hypothesis stage only (fig2_row: None without it); the
     disturbance stage's comparison is its own, honestly named closed-loop row."""
     assert claims.fig2_row(None) is None
-    assert claims.fig2_row(tmp_path / "nowhere" / "table.csv") is None
     d = sim_run("object", "rich")
     sim_run("object", "norich")
     dist = tmp_path / "dist"
@@ -249,12 +269,12 @@ def test_fig2_hook_and_the_closed_loop_row(cfg, sim_run, tmp_path):
     out2 = tmp_path / "c2"
     out2.mkdir()
     claims.run(cfg, out2, sim_dirs=[d], modes=("object",), disturbance_dir=dist,
-               hypothesis_dir=_hypothesis_table(tmp_path / "hyp"))
+               hypothesis_dir=_hypothesis_dir(tmp_path / "hyp"))
     t = pd.read_csv(out2 / "claims.csv")
     order = list(t.claim)
     assert order.index(claims.FIG2_CLAIM) == order.index(claims.CLOSED_LOOP_CLAIM) - 1
     row = t[t.claim == claims.FIG2_CLAIM].iloc[0]
-    assert row.verdict == "reproduced" and "2/2 pairs" in row.reproduced and row.figure == "fig2"
+    assert row.verdict == "reproduced" and "100% of 10 cells" in row.reproduced and row.figure == "fig2"
     from docutils.core import publish_parts
     import io
 

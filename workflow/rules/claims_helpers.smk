@@ -51,6 +51,7 @@ def claims_inputs(wildcards):
         inputs["disturbance"] = rules.disturbance.output.table
     if "triangle" in SIM_PATHS:
         inputs["ocp"] = f"{RESULTS}/ocp/triangle/comparison.csv"
+    inputs["hypothesis"] = f"{RESULTS}/hypothesis/{config['hypothesis']['path']}/table.csv"   # the Fig. 2 row
     return inputs
 
 
@@ -62,4 +63,5 @@ def claims_args(wildcards, input):
         args += f" --disturbance {os.path.dirname(input.disturbance)}"
     if "ocp" in input.keys():
         args += f" --ocp {os.path.dirname(input.ocp)}"
+    args += f" --hypothesis {os.path.dirname(input.hypothesis)}"
     return args
