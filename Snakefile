@@ -39,6 +39,8 @@ include: "workflow/rules/grasp_task_helpers.smk"
 include: "workflow/rules/grasp_task.smk"
 include: "workflow/rules/claims_helpers.smk"
 include: "workflow/rules/disturbance.smk"
+include: "workflow/rules/hypothesis_helpers.smk"
+include: "workflow/rules/hypothesis.smk"
 include: "workflow/rules/claims.smk"
 include: "workflow/rules/sweep_helpers.smk"
 include: "workflow/rules/sweep.smk"
@@ -57,3 +59,4 @@ rule all:
         OCP_TARGETS,
         GRASP_TASK_TARGETS,
         CLAIMS_TARGETS,
+        HYPOTHESIS_TARGETS,

@@ -24,7 +24,7 @@ paper:
   c0: 0.05              # N, [0, 10]: Coulomb friction of the paper on the tip
   cv: 0.5               # N s/m, [0, 100]: viscous friction
   normal_force: 0.5     # N, [0, 50]: desired normal force on the paper
-  eps_v: 0.001          # m/s, (0, 1]: regularisation of v/|v|
+  eps_v: 0.01           # m/s, (0, 1]: regularisation of v/|v| (small values make the simulated tip chatter at rest)
   gravity: 9.81         # m/s^2, [0, 20]: gravity points along -normal
 
 friction:
@@ -77,6 +77,8 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
   lp: simplex            # simplex (compiled, default) | direct (DAQP) | cvxpy (reference)
   force_objective: margin  # margin (the paper's LP) | margin_then_min_force (then least total normal force)
   min_force_eps: 0.05   # [0, 1): margin_then_min_force keeps d >= d* - eps |d*|
+  lp_tie_break: least_norm    # least_norm | none: a unique force where the LP optimum is a face (docs/conventions.md)
+  lp_tie_break_delta_N: 1.0e-6    # N, [1e-9, 1e-3]: how far below the optimum the tie-break may go
   paper_x_hint: [0.0, 0.0, 1.0]   # 3-vector: paper x axis hint (projected onto the paper); paper y = normal x paper x
   paper_friction: model # model (frictionless contact + eq. 17 at the tip) | mujoco (MuJoCo Coulomb friction)
   palm_friction: false  # object mode: friction at the internal-link contact (false: pure normal reaction)
@@ -94,6 +96,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
     contact_timeconst: 0.002   # s, (0, 0.1]: solref time constant of fingertip/palm/paper contacts (>= 2 physics_dt)
     contact_dampratio: 1.0     # (0, 10]: solref damping ratio
     noslip_iterations: 0       # int, [0, 100]: MuJoCo noslip iterations (0: off)
+    initial_gap_mm: 0.001          # mm, [-0.5, 0.5]: fingertips start this far outside the pen (no contact decided by rounding)
     armature: 0.001     # kg m^2, [0, 1]: finger-joint armature (reflected motor inertia)
     damping: 0.01       # N m s/rad, [0, 10]: finger-joint damping
     kp: 2.0             # N m/rad: joint PD stiffness towards the IK posture that follows the pen
@@ -173,6 +176,44 @@ disturbance:            # external force pulses on the writing pen (rich_ocp/dis
   max_N: 10.0           # N: the search's upper end
   resolution_N: 0.05    # N: bisection resolution
   recovery_mm: 0.3      # mm: tip error counted as recovered
+
+hypothesis:             # the hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/hypothesis.py)
+  minimal:              # the minimal model (rich_ocp/minimal_fig2.py): one active force + a wall vs two active forces
+    force_N: 1.0        # N: |f_f|
+    mass: 0.02          # kg: the body (the pen's mass)
+    radius: 0.005       # m: the spherical body, point contact with the wall
+    mu: 0.5             # friction at the contact (< 1 so that mu |f_f| differs from |f_f|)
+    cone: elliptic      # elliptic | pyramidal (minimal_cones.csv measures both)
+    impratio: 100.0     # [1, 1000]: friction creep ~ 1/impratio
+    timestep: 0.0005    # s
+    contact_timeconst: 0.002   # s, >= 2 timestep
+    settle_s: 0.1       # s: the active force(s) alone first
+    ramp_to: 3.0        # |f_e| / |f_f| at the end of the slow ramp
+    ramp_s: 3.0         # s: duration of the ramp
+    pulse_s: 0.02       # s: each pulse
+    pulse_to: 3.0       # largest pulse |f_e| / |f_f|
+    pulse_points: 31    # pulse magnitudes from 0 to pulse_to
+    window_s: 0.2       # s from the pulse's start
+    hold_mm: 0.1        # mm: displacement counted as held
+    record_hz: 100.0    # Hz: ramp rows written
+  path: triangle        # the paths: entry whose first point the pen is held at
+  modes: [object, hand]
+  variants: [frozen_palm, frozen_nopalm, closed_rich, closed_norich, closed_nopalm]
+  directions: [into_palm, off_palm, lateral_pos, lateral_neg, into_paper, off_paper]
+  t_s: 0.0              # s: plan time of the freeze and the disturbance; the pen is held at rest from then
+  duration_s: 0.02      # s: a pulse
+  point: tip            # tip | com: where the pulses act
+  window_s: 0.3         # s simulated from the disturbance's start
+  max_N: 10.0           # N: the bisection's upper end
+  resolution_N: 0.2     # N: bisection resolution
+  recovery_mm: 0.3      # mm: tip error counted as recovered (trials.csv)
+  sweep_window_s: 0.1   # s: the sweep's displacement is read then, against the undisturbed run
+  hold_mm: 0.05         # mm: sweep displacement counted as held
+  sweep_to: 1.5         # the sweep's last magnitude / |f_f| (the frozen palm grip's resultant fingertip force)
+  sweep_points: 13      # magnitudes from 0 to sweep_to
+  sweep_point: palm     # palm (p_r, the palm reaction's line) | tip | com
+  sweep_directions: [into_palm, off_palm]
+  sweep_variants: [frozen_palm, frozen_nopalm]
 
 claims:                 # the paper's claims one by one (rich_ocp/claims.py): the force saving's sensitivity
   path: triangle        # the paths: entry of the sensitivity runs

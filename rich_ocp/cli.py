@@ -264,8 +264,8 @@ def _stage_inputs_args(p: argparse.ArgumentParser) -> None:
 
 @stage(
     "disturbance",
-    help="the hypothesis under disturbance (Fig. 2): the largest force pulse the writing pen survives, with and "
-    "without RICH",
+    help="closed loop under disturbance: the largest force pulse the writing pen survives under the per-step LP "
+    "with and without RICH (the same physics; not the paper's Fig. 2 experiment)",
     blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "disturbance"),
     default_out="results/disturbance",
     arguments=_stage_inputs_args,
@@ -287,6 +287,35 @@ def _fig_disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> 
     from rich_ocp.figures import fig_disturbance
 
     return fig_disturbance.make(args.disturbance, out_dir, cfg)
+
+
+@stage(
+    "hypothesis",
+    help="the hypothesis as the paper states it (Sec. I, Fig. 2): a minimal MuJoCo model (one constant active "
+    "force and a reaction against two active forces) and the writing hand with frozen fingertip forces, with and "
+    "without the palm contact",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "hypothesis"),
+    default_out="results/hypothesis",
+    arguments=_stage_inputs_args,
+)
+def _hypothesis(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp import hypothesis
+
+    return hypothesis.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
+
+
+def _fig2_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--hypothesis", type=Path, required=True, metavar="DIR",
+                   help="the hypothesis stage's directory (minimal_ramp.csv, minimal_pulses.csv, sweep.csv, ...)")
+
+
+@stage("fig2", group="figure", help="Fig. 2: one constant active force and a reaction against two active forces, "
+       "measured in MuJoCo with the prediction drawn over it, and the writing hand's frozen grip",
+       blocks=("hypothesis",), default_out="results/figures", arguments=_fig2_args)
+def _fig2(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig2
+
+    return fig2.make(args.hypothesis, out_dir, cfg)
 
 
 @stage(
@@ -318,12 +347,16 @@ def _claims_args(p: argparse.ArgumentParser) -> None:
                    help="the claims-sensitivity stage's directory (sensitivity.csv); default: none")
     p.add_argument("--grasp-task", type=Path, default=None, metavar="DIR",
                    help="the grasp-task study's directory (summary.json); default: no grasp-task claim")
+    p.add_argument("--hypothesis", type=Path, default=None, metavar="DIR",
+                   help="the Fig. 2 hypothesis directory (table.csv: mode, variant, direction, max_pulse_N); "
+                   "default: no Fig. 2 claim")
 
 
 @stage(
     "claims",
-    help="the paper's claims one by one: force decomposition, verdicts, headline numbers",
-    blocks=("sim", "claims"),
+    help="the paper's claims one by one: force decomposition, the palm force taken apart, verdicts, headline "
+    "numbers",
+    blocks=("sim", "wrench", "claims"),
     default_out="results/claims",
     arguments=_claims_args,
 )
@@ -331,7 +364,8 @@ def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str,
     from rich_ocp import claims
 
     return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
-                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity, grasp_task_dir=args.grasp_task)
+                      ocp_dir=args.ocp, sensitivity_dir=args.sensitivity, hypothesis_dir=args.hypothesis,
+                      grasp_task_dir=args.grasp_task)
 
 
 def _fig_claims_args(p: argparse.ArgumentParser) -> None:
@@ -532,6 +566,11 @@ class _VersionAction(argparse.Action):
         dirty = {True: " (dirty)", False: "", None: " (dirty: unknown)"}[rec["dirty"]]
         lines = [f"rich-ocp {rec['version']}", f"commit {rec['commit']}{dirty}", f"uv.lock sha256 {rec['uv_lock_sha256']}"]
         lines += [f"{k} {v}" for k, v in rec["libraries"].items()]
+        ar = rec["arithmetic"]
+        lines += [f"cpu {ar['cpu']} ({ar['machine']})",
+                  "numpy simd baseline " + " ".join(ar["numpy_simd"]["baseline"])
+                  + "; dispatch " + " ".join(ar["numpy_simd"]["found"])]
+        lines += [f"blas {b['internal_api']} {b['version']} kernel {b['architecture']} ({b['file']})" for b in ar["blas"]]
         print("\n".join(lines))
         parser.exit(0)
 
@@ -542,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="RICH robotic handwriting: run one pipeline stage (Snakemake chains them).",
     )
     parser.add_argument("--version", action=_VersionAction, nargs=0,
-                        help="print the package version, git commit, uv.lock hash and library versions, and exit")
+                        help="print the package version, git commit, uv.lock hash, library versions, CPU, SIMD and BLAS kernels, and exit")
     subs = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     sp = subs.add_parser("schema", help="print or write the JSON schema of the configuration")

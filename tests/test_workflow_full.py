@@ -1,11 +1,14 @@
 """The whole workflow at quick sizes in a temporary copy of the repository: `snakemake`
-makes every default target, a second `snakemake` has nothing to do, and
-`snakemake --report` writes Snakemake's report whose first page is the claims table."""
+makes every default target, a second `snakemake` has nothing to do,
+`snakemake --report` writes Snakemake's report whose first page is the claims table, and a
+rerun from a registration changed at rounding level (1e-12 relative, which also moves every
+writing plan) gives the same outputs within stated tolerances (tests/_stability.py)."""
 
 from __future__ import annotations
 
 import importlib.util
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -31,11 +34,12 @@ def test_every_default_target_is_made(full_run):
     res = full_run / "results"
     for f in ("workspace/registration.json", "grasp/summary.json", "sim/triangle/object_rich.csv",
               "sim/logo/hand_norich.csv", "ocp/triangle/summary.json", "ocp/logo/summary.json", "ocp/logo/comparison.csv", "disturbance/triangle/table.csv",
+              "hypothesis/triangle/table.csv", "hypothesis/triangle/sweep.csv",
               "claims/claims.csv", "claims/force_decomposition.csv", "claims/headline.csv",
               "video/triangle/hand_rich.mp4", "grasp_task/table.csv", "grasp_task/spearman.csv"):
         assert (res / f).is_file(), f
-    for fig in ("fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo", "fig_disturbance",
-                "fig_claims", "fig_grasp_task"):
+    for fig in ("fig2", "fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo",
+                "fig_disturbance", "fig_claims", "fig_grasp_task"):
         for ext in ("png", "pdf", "csv"):
             assert (res / "figures" / f"{fig}.{ext}").is_file(), (fig, ext)
         head = (res / "figures" / f"{fig}.csv").read_text().splitlines()[0]
@@ -64,8 +68,38 @@ def test_report_first_page_is_the_claims_table(full_run):
         assert f">{col}</th>" in header, header
     assert "RICH raises the grasp quality Q_g" in desc and "Headline numbers" in desc
     # every figure is in the report with its caption naming the config it used
-    for fig in ("fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo", "fig_disturbance",
-                "fig_claims", "fig_grasp_task"):
+    for fig in ("fig2", "fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo",
+                "fig_disturbance", "fig_claims", "fig_grasp_task"):
         assert f"{fig}.png" in html, fig
     assert "does Q_g predict the cost of writing?" in desc
     assert "Config used" in html and "c_max" in html
+
+
+@pytest.fixture(scope="module")
+def perturbed_run(full_run, tmp_path_factory):
+    """A copy of the finished quick run whose registration.json (the workspace stage's output that
+    every later stage reads, and the frame of every writing plan) is changed by 1e-12 (relative)
+    in every float; Snakemake reruns everything downstream of it."""
+    from tests._stability import perturb_registration
+
+    dst = tmp_path_factory.mktemp("perturbed") / "repo"
+    shutil.copytree(full_run, dst, symlinks=True)
+    perturb_registration(dst / "results" / "workspace" / "registration.json")
+    r = snakemake(dst, *QUICK, timeout=2400)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
+    assert "grasp" in r.stdout + r.stderr              # the stages downstream of the registration ran
+    return dst
+
+
+@pytest.mark.slow
+def test_outputs_are_stable_under_rounding_level_changes(full_run, perturbed_run, capsys):
+    """Forces agree to 1e-6 N, positions to 1e-9 m, counts and statuses exactly, in every CSV and
+    JSON file of the quick workflow (tolerance per column and its reason: tests/_stability.py)."""
+    from tests._stability import compare_results
+
+    problems, report = compare_results(full_run / "results", perturbed_run / "results")
+    with capsys.disabled():                             # the largest difference per file, for the record
+        for name, w in report.items():
+            worst = max(w.values(), default=0.0) if isinstance(w, dict) else w
+            print(f"  {name}: largest difference {worst:.3g}")
+    assert not problems, "\n".join(problems[:40])

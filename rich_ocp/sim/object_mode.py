@@ -8,8 +8,11 @@ plus eq. (17)'s tangential paper friction while the tip touches the paper
 (:func:`rich_ocp.sim.env.paper_friction_wrench`). The fingers do not collide; the palm
 contact at ``p_r`` and the paper are real MuJoCo contacts (:mod:`rich_ocp.sim.scene`), so the
 palm's reaction arises by itself and is measured: ``xi_meas = −F_palm·x_o``, the mean over the
-physics steps of the control period that the row's command acts on (contact sensor ``palm``).
-The pen's state is read from ``qpos``/``qvel`` at the start of each control step.
+physics steps of the control period that the row's command acts on (contact sensor ``palm``);
+over the same steps, the pen's force balance (``paper_*``: the paper contact's mean force plus the
+friction applied; ``inertial_*``: ``m (a − g)`` from the mean of MuJoCo's acceleration; ``other_*``:
+0, nothing else touches the pen). The pen's state is read from ``qpos``/``qvel`` at the start of
+each control step.
 
 The pen starts on the pose map at the path's first point (the tip on the paper), at rest; the
 contacts are the grasp's (:func:`rich_ocp.sim.inputs.initial_grasp`). For ``sim.settle_s`` the
@@ -24,6 +27,16 @@ clipped), inside the compiled law, fingertip Jacobians of :class:`rich_ocp.hand.
 start posture is :class:`IKTracker`'s (50 steps, MuJoCo). ``zero`` logs zeros. With ``sim.object_hand`` the scene also holds the
 (non-colliding, gravity-compensated) hand, posed at the IK posture (for renders).
 
+Frozen forces (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
+from the first row whose freeze flag (reference column :data:`FREEZE`) is set, the LP's
+fingertip forces of that row are held, with their moment about the COM of that row: a constant
+wrench whose forces translate with the pen but do not turn with it (the LP still runs but is
+not applied). World-fixed forces at the contact points that turn with the pen would be a
+different load: the squeeze ``f_n`` at radius ``r`` then gives the spin about the axis a
+negative stiffness ``−Σ f_n r`` (about −0.09 N·m/rad against the pen's 2.5e-7 kg·m², an
+e-folding time of ~2 ms), and the undisturbed pen tumbles out of the grip in 45 ms. The logged ``f1x..f3z`` and ``tau*``
+are the applied forces. ``palm`` false (:func:`session`) removes the palm contact.
+
 Failures (the run stops at the first; ``summary['status']`` not ``'ok'``): ``dropped`` (tip
 error > ``sim.drop_tip_mm``, or the axis farther than ``sim.drop_axis_mm`` from the pivot, or
 the pen surface more than ``sim.palm_gap_mm`` from the internal link for longer than
@@ -35,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 
 from rich_ocp.sim import env
-from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
+from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 
 __all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF", "reference", "session", "simulate",
@@ -44,8 +57,10 @@ __all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF", "reference", "
 IK_EVERY = 50
 """The IK posture (for the logged torques) is updated every this many control steps."""
 
-N_REF = 25   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag
-N_STATE = 49  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4)
+N_REF = 26   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag, freeze flag
+N_STATE = 62  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4), frozen flag, frozen f (9),
+#               frozen moment about the COM (3)
+FREEZE = 25   # the reference column of the freeze flag (both modes)
 
 
 class IKTracker:
@@ -97,8 +112,9 @@ class IKTracker:
 def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
     """The reference table (rows ``k = −n_settle .. N−1``): desired tip position, velocity,
     acceleration, pen-down, plan time, writing flag, an extra demand added to ``w_d``
-    (``w_extra(t)``, tests), an external wrench on the pen (``f_ext(t)``, disturbances) and
-    the IK posture's update flag (every :data:`IK_EVERY` steps from the first)."""
+    (``w_extra(t)``, tests), an external wrench on the pen (``f_ext(t)``, disturbances),
+    the IK posture's update flag (every :data:`IK_EVERY` steps from the first) and the freeze
+    flag (column :data:`FREEZE`, 0 here; see :func:`build`)."""
     N = len(plan.t)
     dt = float(plan.dt)
     ref = np.zeros((n_settle + N, N_REF))
@@ -148,20 +164,25 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
                     ref[9], p_o, R, v_o, om, ref[12:18])
     rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])          # M row-major, then b
     aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
-                     g["p_r"], g["x_o"], g["s"], p_o)
+                     g["p_r"], g["x_o"], g["s"], p_o, g["f_e"])
     cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
     # cmd2 from aux
     a = S.set_aux(aux.numel())
     f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
     w_d, xi, tip = a[36:42], a[42], a[43:46]
     C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
-    p_r, x_o, sgn, po = a[55:58], a[58:61], a[61], a[62:65]
-    failed = S.code >= 2.5
-    f = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    p_r, x_o, sgn, po, f_e = a[55:58], a[58:61], a[61], a[62:65], a[65:68]
+    failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
+    f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    # frozen forces (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
+    # flag is set, the LP's forces of that row and their moment about the COM at that row
+    frozen = S.state[49] > 0.5
+    f = ca.if_else(frozen, S.state[50:59], f_lp)
+    frozen_next = ca.fmax(S.state[49], ref[FREEZE] > 0.5)
     dmargin = ca.if_else(failed, np.nan, S.lp[3])
     F = [f[3 * i:3 * i + 3] for i in range(3)]
     Ftot = F[0] + F[1] + F[2]
-    Mtot = sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3))
+    Mtot = ca.if_else(frozen, S.state[59:62], sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3)))
     touching = S.state[0]
     if s.paper_friction == "model":
         fr = env.paper_friction_wrench(ca, po, v_o, om, tip, scene.paper_normal, cfg.paper.c0, cfg.paper.cv,
@@ -195,7 +216,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     else:
         J, q_ik_next, ik_res = J_old, q_ik, ca.SX(np.nan)
     tau = ca.vertcat(*[J[i].T @ F[i] for i in range(3)])
-    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)])
+    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)], frozen_next, f,
+                            Mtot)
     z = R[:, 2]
     link_c = np.asarray(inputs.reg.internal_link_center, float)
     lc = ca.DM(link_c) - po
@@ -216,51 +238,69 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
         "d": dmargin, "lp_status": S.code, "tau0": tau, "pr_x": p_r, "xo_x": x_o,
         "writing": ref[11], "rich_active": sgn > 0, "clipped": ca.SX(0), "flags": ca.SX(0),
         "axis_err": axis_err, "palm_gap": gap, "ik_residual": ik_res,
+        # the pen's force balance over the period (post adds the paper contact and the acceleration)
+        "paper_model_x": f_e, "paper_x": fr[0:3], "other_x": ca.SX.zeros(3), "inertial_x": ca.SX.zeros(3),
     })
     cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.SX.zeros(1), xfrc, state_next, row])
-    # post: the palm's reaction over the control period, the paper contact for the next step
-    st, acc, r = ca.SX.sym("state", N_STATE), ca.SX.sym("acc", 6), ca.SX.sym("row", row.numel())
+    # post: the palm's reaction over the control period, the paper contact for the next step, and
+    # the pen's force balance over the period (means over its physics steps: the paper contact,
+    # m (a − g) from MuJoCo's acceleration)
+    st, acc, r = ca.SX.sym("state", N_STATE), ca.SX.sym("acc", 9), ca.SX.sym("row", row.numel())
     from rich_ocp.sim.schema import log_columns
 
     cols = log_columns("object")
     ix = cols.index("xo_x")
     xo = r[ix:ix + 3]
-    xi_meas = -ca.dot(acc[0:3] / n_sub, xo)
-    r2 = ca.vertcat(r[:cols.index("xi_meas")], xi_meas, r[cols.index("xi_meas") + 1:])
+    mass = float(m.body_mass[scene.pen_body])
+    r2 = ca.vertsplit(r)
+    r2[cols.index("xi_meas")] = -ca.dot(acc[0:3] / n_sub, xo)
+    for k in range(3):
+        ip, ii = cols.index("paper_x") + k, cols.index("inertial_x") + k
+        r2[ip] = r[ip] + acc[3 + k] / n_sub
+        r2[ii] = mass * acc[6 + k] / n_sub
+    r2 = ca.vertcat(*r2)
     touch = ca.dot(acc[3:6], ca.DM(scene.paper_normal)) > 0
     post = ca.Function("rich_post", [st, acc, r], [ca.vertcat(touch, st[1:]), r2])
     pa, _ = scene.sensor("palm")
     pp, _ = scene.sensor("paper")
+    pc, _ = scene.sensor("pen_acc")
     state0 = np.zeros(N_STATE)
     state0[0] = 1.0                                    # the tip starts on the paper
     act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
                     state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
-                    pen_body=scene.pen_body, acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2], np.int32),
+                    pen_body=scene.pen_body,
+                    acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2, pc, pc + 1, pc + 2], np.int32),
                     W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
-                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None)
+                    min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
+                    tie_delta=tie_delta(cfg.sim))
     return act, {"n_sub": n_sub}
 
 
-def monitors(cfg) -> list[Monitor]:
-    """Object mode's failure criteria, in order of priority within a step."""
+def monitors(cfg, palm: bool = True) -> list[Monitor]:
+    """Object mode's failure criteria, in order of priority within a step (``palm`` false: the
+    scene has no palm contact, so losing it is no failure)."""
     s = cfg.sim
     dt = 1.0 / s.control_hz
-    return [
+    out = [
         UnstableMonitor(),
         TipDropMonitor(s.drop_tip_mm, "sim.drop_tip_mm"),
         ThresholdRunMonitor(lambda log, sl: log["axis_err"][sl] * 1e3, s.drop_axis_mm, 0, "dropped",
                             lambda v, n: f"pen axis {v:.2f} mm from the pivot (> {s.drop_axis_mm} mm)"),
-        ThresholdRunMonitor(lambda log, sl: log["palm_gap"][sl] * 1e3, s.palm_gap_mm,
-                            int(np.floor(s.palm_loss_s / dt + 1e-9)), "dropped",
-                            lambda v, n: f"palm contact lost for {n * dt:.3f} s (> {s.palm_loss_s} s)"),
     ]
+    if palm:
+        out.append(ThresholdRunMonitor(lambda log, sl: log["palm_gap"][sl] * 1e3, s.palm_gap_mm,
+                                       int(np.floor(s.palm_loss_s / dt + 1e-9)), "dropped",
+                                       lambda v, n: f"palm contact lost for {n * dt:.3f} s (> {s.palm_loss_s} s)"))
+    return out
 
 
 def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bool = False, scene=None,
-            w_extra=None, f_ext=None):
+            w_extra=None, f_ext=None, palm: bool = True):
     """Object mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (its own reference
     table: ``inputs.plan`` with ``w_extra`` and ``f_ext``, see :func:`simulate`); a session runs
-    any other table of the same plan length or shorter (:func:`reference`)."""
+    any other table of the same plan length or shorter (:func:`reference`). ``palm`` false:
+    the internal link does not touch the pen (:func:`rich_ocp.sim.scene.build_scene`), the
+    fingertip forces alone hold it."""
     import mujoco
 
     from rich_ocp.controller import Controller, desired_wrench
@@ -271,7 +311,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
-    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "object")
+    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "object", palm=palm)
     m = sc.model
     d = mujoco.MjData(m)
     inertia = m.body_inertia[sc.pen_body].copy()
@@ -305,9 +345,9 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
 
             act.hook, act.hook_every = hook, IK_EVERY
     mujoco.mj_forward(m, d)
-    ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=50.0,
+    ses = loop.Session(sc, d, act, monitors(cfg, palm), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=50.0,
                        control_hz=s.control_hz, record=record)
-    ses.info = {"n_settle": n_settle, "pm": pm, "dt": dt, "rich": rich, "lp": lp or s.lp}
+    ses.info = {"n_settle": n_settle, "pm": pm, "dt": dt, "rich": rich, "lp": lp or s.lp, "palm": palm}
     return ses
 
 

@@ -12,7 +12,9 @@ Contacts made consistent with the model the controller uses (both modes):
   (it supplies the normal force); eq. (17)'s tangential friction is applied at the tip by the
   mode's law while the tip touches (:mod:`rich_ocp.sim.env`); ``mujoco`` keeps MuJoCo's
   Coulomb friction instead;
-* stiff pen contacts (``solref`` time constant ``sim.contact_timeconst`` / ``sim.hand.*``).
+* stiff pen contacts (``solref`` time constant ``sim.contact_timeconst`` / ``sim.hand.*``);
+* ``palm=False`` removes the palm contact (the internal link collides with nothing; its sensor
+  reads zero): the grip of the fingertips alone (:mod:`rich_ocp.hypothesis`).
 
 Object mode: the fingers do not collide (and, unless ``sim.object_hand``, are removed: palm,
 pen and paper only); elliptic cones, ``impratio`` 10. Hand mode: every hand geom collides with
@@ -25,13 +27,15 @@ Sensors (``Scene.sensor(name)`` -> (address, dim) in ``sensordata``; MuJoCo's co
 sensors, ``data`` and ``reduce`` as named; forces on the pen, world frame):
 
 * both modes: ``palm`` (internal link on the pen body: net force), ``paper`` (paper on the pen's
-  tip sphere: net force);
+  tip sphere: net force), ``pen_acc`` (the pen's centre-of-mass acceleration minus gravity,
+  ``a − g``: MuJoCo's ``framelinacc`` of the pen's inertial frame);
 * hand mode, per writing finger ``i``: ``tip{i}`` (distal body on the pen body: ``found``, net
   force, torque, force-weighted contact point — MuJoCo reports the origin there when the net
   force is zero), ``slip{i}`` (its largest-force contact: ``found``, position, normal, tangent,
   velocity of the pen relative to the finger in the contact frame),
   ``link_<geom>`` (each finger capsule on the pen body: ``found``, the largest contact force in
-  the contact frame), ``pen_pos``, ``pen_quat``, ``pen_linvel``, ``pen_angvel`` (the pen body
+  the contact frame), ``pen_all`` (every contact on the pen body, with anything: net force),
+  ``pen_pos``, ``pen_quat``, ``pen_linvel``, ``pen_angvel`` (the pen body
   frame), ``site_<finger>`` (fingertip sphere centres).
 """
 
@@ -87,15 +91,18 @@ class Scene:
         return self.sensors[name]
 
 
-def _contact_sensor(spec, name: str, obj: tuple[str, str], ref: tuple[str, str], data: str, reduce: str,
+def _contact_sensor(spec, name: str, obj: tuple[str, str] | None, ref: tuple[str, str], data: str, reduce: str,
                     num: int = 1) -> None:
+    """A contact sensor of the contacts between ``obj`` (None: anything) and ``ref``; its forces
+    are those on ``ref``."""
     import mujoco
 
     kinds = {"body": mujoco.mjtObj.mjOBJ_BODY, "geom": mujoco.mjtObj.mjOBJ_GEOM}
     s = spec.add_sensor()
     s.name = name
     s.type = mujoco.mjtSensor.mjSENS_CONTACT
-    s.objtype, s.objname = kinds[obj[0]], obj[1]
+    if obj is not None:
+        s.objtype, s.objname = kinds[obj[0]], obj[1]
     s.reftype, s.refname = kinds[ref[0]], ref[1]
     s.intprm = [sum(CONTACT_DATA[w] for w in data.split()), _REDUCE[reduce], num]
 
@@ -107,8 +114,9 @@ def _frame_sensor(spec, name: str, kind, objtype, objname: str) -> None:
     s.objtype, s.objname = objtype, objname
 
 
-def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
-    """The MuJoCo scene of ``mode`` (``object`` or ``hand``) for the registered pen."""
+def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> Scene:
+    """The MuJoCo scene of ``mode`` (``object`` or ``hand``) for the registered pen; ``palm``
+    false: the internal link does not collide with the pen (no palm contact; its sensor reads 0)."""
     import mujoco
 
     from rich_ocp.hand import (
@@ -156,6 +164,9 @@ def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
                 j.damping = [hc.damping, 0.0, 0.0]
         for name, other, frictional in (("internal_link", "pen_body", s.palm_friction),
                                         ("paper", "pen_tip_geom", s.paper_friction == "mujoco")):
+            if name == "internal_link" and not palm:
+                spec.geom(name).contype, spec.geom(name).conaffinity = 0, 0
+                continue
             if frictional:
                 continue
             g = spec.geom(name)
@@ -181,12 +192,18 @@ def build_scene(desc, reg: Registration, cfg, mode: str) -> Scene:
         if s.paper_friction == "model":
             spec.geom("paper").condim = 1
             spec.geom("pen_tip_geom").condim = 1
+        if not palm:
+            spec.geom("internal_link").contype, spec.geom("internal_link").conaffinity = 0, 0
     # sensors
     _contact_sensor(spec, "palm", ("geom", "internal_link"), ("geom", "pen_body"), "force", "netforce")
     _contact_sensor(spec, "paper", ("geom", "paper"), ("geom", "pen_tip_geom"), "force", "netforce")
+    # the pen's COM acceleration minus gravity (MuJoCo's, at the physics step of the contact sensors)
+    _frame_sensor(spec, "pen_acc", mujoco.mjtSensor.mjSENS_FRAMELINACC, mujoco.mjtObj.mjOBJ_BODY, "pen")
     fingers = tuple(reg.fingers)
     links: list[str] = []
     if hand:
+        # every contact on the pen body (its cylinder and its tip sphere) with anything
+        _contact_sensor(spec, "pen_all", None, ("body", "pen"), "force", "netforce")
         for i, f in enumerate(fingers):
             _contact_sensor(spec, f"tip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
                             "found force torque pos", "netforce")
