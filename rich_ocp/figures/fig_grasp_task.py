@@ -90,7 +90,8 @@ def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     summary = read_json(study_dir / "summary.json")
     data = plot_data(table, summary)
     paths = list(summary["paths"])
-    fig, axes = plt.subplots(2, len(paths), figsize=(5.6 * len(paths), 8.0), squeeze=False)
+    fig, axes = plt.subplots(2, len(paths), figsize=(5.6 * len(paths), 8.4), squeeze=False)
+    legend: dict[str, Any] = {}
     for i, (col, label) in enumerate(ROWS):
         for j, path in enumerate(paths):
             panel = _letter(i, j, len(paths))
@@ -116,15 +117,15 @@ def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
             tkp = d[(d["task_optimum_path"] == 1) & (d["task_optimum"] == 0)]
             if len(tkp):
                 ax.scatter(tkp["q_g"], tkp["value"], marker="o", s=300, facecolors="none", edgecolors="tab:red",
-                           linewidths=1.3, linestyles="--", zorder=4, label=f"task optimum ({path} alone)")
+                           linewidths=1.3, linestyles="--", zorder=4, label="task optimum (this path alone)")
             drawn = len(d)
             missing = "" if drawn == n_all else f"; {n_all - drawn} failed run(s) not drawn"
             ax.set_title(f"({panel}) {path}: {label}\n{_rho_text(summary, path, col)}{missing}", fontsize=9)
             ax.set_xlabel("grasp quality $Q_g$ (eq. 14)")
             ax.set_ylabel("torque effort $\\int\\|\\tau\\|^2 dt$ [N$^2$ m$^2$ s]")
             ax.grid(alpha=0.3)
-            if i == 0 and j == 0:
-                ax.legend(fontsize=7, loc="best")
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                legend.setdefault(lab, h)
     ov = summary.get("overall") or {}
     to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
     if to:
@@ -140,7 +141,9 @@ def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
                  f"N = {summary['ocp_n_intervals']} intervals (main OCP: {summary['main_ocp_n_intervals']})\n"
                  f"task optimum: least OCP effort summed over the paths with {where} smallest friction margin "
                  f"≥ {summary['min_margin_N']:g} N on every path\n{best}", fontsize=10)
-    fig.tight_layout()
+    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=min(6, len(legend)), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     save(fig, data, out_dir, "fig_grasp_task", dpi=110, float_format="%.8g")
     return {"points": int(data["point"].nunique()) if len(data) else 0, "rows": int(len(data)),
             "task_optimum": to and to["point"], "q_g_optimum": qo and qo["point"],
