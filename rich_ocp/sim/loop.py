@@ -139,6 +139,10 @@ def run(stepper, data, log: np.ndarray, *, k0: int, n_steps: int, monitors: Sequ
                 if f is not None and (fail is None or f.row < fail.row):
                     fail = f
             checked = i + 1
+            if fail is None and flags & 2:
+                # a non-finite state ends every run, monitored or not: MuJoCo stepping on NaN
+                # (a pen flown off a frozen grip) can take the process down
+                fail = UnstableMonitor().check(log, i, i + 1)
             if fail is not None:
                 status, reason, n_rows = fail.status, fail.reason, fail.row + 1
                 break

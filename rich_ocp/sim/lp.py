@@ -266,6 +266,8 @@ def project3(A, c):
         skip.append(sk)
         n.append((a0 / nr, a1 / nr, a2 / nr))
         h.append(float(c[k]) / nr)
+    if not all(math.isfinite(v) for row in n for v in row) or not all(math.isfinite(v) for v in h):
+        return FAILED, None                          # non-finite rows: no projection
     z = [0.0, 0.0, 0.0]
     act: list[int] = []
     u: list[float] = []
@@ -309,7 +311,7 @@ def project3(A, c):
                 r[j] = s / R[j][j]
             dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
             s = n[p][0] * z[0] + n[p][1] * z[1] + n[p][2] * z[2] - h[p]
-            full = dd > QP_TINY * QP_TINY
+            full = q < 3 and dd > QP_TINY * QP_TINY      # three active rows span R³: d = 0
             t2 = -s / dd if full else float("inf")
             t1, l = float("inf"), -1
             for j in range(q):

@@ -270,6 +270,8 @@ int rich_project3(int m, const double* A, const double* c, double* z) {
   z[0] = z[1] = z[2] = 0.0;
   int act[3], q = 0;
   double u[3];
+  for (int k = 0; k < m; ++k)                   /* non-finite rows: no projection */
+    if (!isfinite(n[k][0]) || !isfinite(n[k][1]) || !isfinite(n[k][2]) || !isfinite(h[k])) return RICH_LP_FAILED;
   for (int it = 0; it < RICH_QP_MAXIT; ++it) {
     int p = -1;                                  /* the most violated row (ties: the first) */
     double sp = -QP_TOL;
@@ -308,7 +310,7 @@ int rich_project3(int m, const double* A, const double* c, double* z) {
       }
       double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
       double s = n[p][0] * z[0] + n[p][1] * z[1] + n[p][2] * z[2] - h[p];
-      int full = dd > QP_TINY * QP_TINY;
+      int full = q < 3 && dd > QP_TINY * QP_TINY;   /* three active rows span R^3: d = 0 */
       double t2 = full ? -s / dd : INFINITY;     /* the step that makes row p hold */
       double t1 = INFINITY;                      /* the step at which an active multiplier hits 0 */
       int l = -1;
