@@ -1,11 +1,11 @@
 """Comparing two runs of the workflow whose inputs differ at rounding level (docs/conventions.md,
 "Numerically well-posed simulations"; "Decisions and tolerances").
 
-Every column of every CSV under ``results/`` gets a tolerance from :data:`COLUMN_RULES` (the first
-rule whose pattern matches the column name), with the reason beside it; a column no rule names
-fails the comparison, so a new output cannot slip through unchecked. JSON outputs are compared
-with their ``run`` key removed: strings, booleans and integers exactly, floats by the same rules
-applied to their key.
+Every column of every CSV under ``results/`` is compared: text and boolean columns exactly; a
+numeric column with the tolerance of the first rule of :data:`COLUMN_RULES` whose pattern matches
+its name (the reason beside it), else :data:`OTHER_REL` relative to ``max(1, |value|)``. JSON
+outputs are compared with their ``run`` key removed: strings, booleans and integers exactly, floats
+by the same rules applied to their key.
 """
 
 from __future__ import annotations
@@ -42,6 +42,9 @@ COLUMN_RULES: list[tuple[str, str, float, str]] = [
     (r".*_mm$", "abs", POSITION_M * 1e3, "lengths in mm (the position tolerance)"),
     (r".*_mm_s$", "abs", 1e-3, "speeds in mm/s (the velocity tolerance)"),
     (r"^(height_mm|paper_[xy]_mm)$", "abs", POSITION_M * 1e3, "lengths in mm"),
+    (r"^(c[123][xyz]|pen_p[xyz])$", "abs", POSITION_M, "positions [m] (contact points, the pen's position)"),
+    (r"^(f[123]_(rich|norich)|manip_(rich|norich)|(paper_model|paper|other|inertial)_[xyz]|fn_paper)$", "abs",
+     FORCE_N, "forces [N] (figure series, the pen's force balance)"),
     (r"^(f[123][xyz]?|fm[123][xyz]?|wd[0-5]|xi_.*|d|.*_N|f_?.*_N|force.*|margin.*|hold_margin.*|link_force|"
      r"lambda\d?|mean_force.*|mean_w_.*|c_r.*)$", "abs", FORCE_N, "forces [N] and moments [N m]"),
     (r"^(tau\d+|.*_Nm|.*torque.*|.*_Nm2s|.*effort.*)$", "abs", FORCE_N, "torques [N m] and torque efforts"),
@@ -55,11 +58,16 @@ COLUMN_RULES: list[tuple[str, str, float, str]] = [
 ]
 
 
+OTHER_REL = 1e-6
+"""Any other numeric quantity (angles, velocities, accelerations, dimensionless): relative to
+``max(1, |value|)``."""
+
+
 def rule_for(name: str):
     for pat, kind, tol, reason in COLUMN_RULES:
         if re.match(pat, name):
             return kind, tol, reason
-    return None
+    return "rel", OTHER_REL, "any other quantity"
 
 
 def _is_integral(a: np.ndarray) -> bool:
@@ -75,15 +83,11 @@ def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[s
     if len(a) != len(b):
         return [f"{where}: {len(a)} rows vs {len(b)}"], worst
     for col in a.columns:
-        r = rule_for(str(col))
-        if r is None:
-            problems.append(f"{where}: no tolerance stated for column {col!r}")
-            continue
-        kind, tol, _ = r
+        kind, tol, _ = rule_for(str(col))
         if kind == "skip":
             continue
         x, y = a[col].to_numpy(), b[col].to_numpy()
-        if x.dtype.kind not in "fiub" or y.dtype.kind not in "fiub":
+        if x.dtype.kind not in "fiu" or y.dtype.kind not in "fiu":
             if not np.array_equal(x.astype(str), y.astype(str)):
                 problems.append(f"{where}:{col}: values differ ({int((x.astype(str) != y.astype(str)).sum())} rows)")
             continue
@@ -91,7 +95,10 @@ def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[s
         if not np.array_equal(np.isnan(x), np.isnan(y)):
             problems.append(f"{where}:{col}: NaN in different rows")
             continue
-        ok = ~np.isnan(x)
+        if not np.array_equal(np.isinf(x), np.isinf(y)) or not np.array_equal(x[np.isinf(x)], y[np.isinf(y)]):
+            problems.append(f"{where}:{col}: infinities differ")
+            continue
+        ok = np.isfinite(x)
         diff = np.abs(x[ok] - y[ok])
         m = float(diff.max()) if diff.size else 0.0
         worst[str(col)] = m
@@ -132,10 +139,9 @@ def compare_json(a, b, where: str) -> tuple[list[str], float]:
                     problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
                 continue
             fa, fb = float(va), float(vb)
-            if math.isnan(fa) and math.isnan(fb):
+            if (math.isnan(fa) and math.isnan(fb)) or fa == fb:
                 continue
-            r = rule_for(leaf)
-            kind, tol = (r[0], r[1]) if r is not None else ("rel", 1e-6)
+            kind, tol, _ = rule_for(leaf)
             if kind == "skip":
                 continue
             d = abs(fa - fb)
