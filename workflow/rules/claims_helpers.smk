@@ -52,6 +52,8 @@ def claims_inputs(wildcards):
     if "triangle" in SIM_PATHS:
         inputs["ocp"] = f"{RESULTS}/ocp/triangle/comparison.csv"
     inputs["hypothesis"] = f"{RESULTS}/hypothesis/{config['hypothesis']['path']}/table.csv"   # the Fig. 2 row
+    if GRASP_TASK_TARGETS:
+        inputs["grasp_task"] = rules.grasp_task_summary.output.summary
     return inputs
 
 
@@ -64,4 +66,6 @@ def claims_args(wildcards, input):
     if "ocp" in input.keys():
         args += f" --ocp {os.path.dirname(input.ocp)}"
     args += f" --hypothesis {os.path.dirname(input.hypothesis)}"
+    if "grasp_task" in input.keys():
+        args += f" --grasp-task {os.path.dirname(input.grasp_task)}"
     return args
