@@ -25,13 +25,13 @@ EXACT = 0.0
 # (pattern, kind, tolerance, reason); kind: "abs" absolute, "rel" relative to max(1, |value|),
 # "exact", "skip". First match wins.
 COLUMN_RULES: list[tuple[str, str, float, str]] = [
-    (r"^(ctrl_us|cmd_us|phys_us|wall_time_s|cpu_time_s|real_time_factor.*|.*_wall_s|solve_s|build_s)$",
-     "skip", 0.0, "wall-clock measurements"),
+    (r"^(ctrl_us|cmd_us|phys_us|(wall|cpu|solve|build|compile|transcribe|nlpsol_build)_time_s|real_time_factor.*|"
+     r".*_wall_s|solve_s|build_s|t_wall_.*)$", "skip", 0.0, "wall-clock measurements"),
     (r"^(t|time_s|t_s|start_s|end_s|duration_s|recovery_s|h_s)$", "abs", 1e-12,
      "times of the plan and of events on its grid (a different step would differ by 1e-3 s)"),
     (r"^(sample_id|rank|k|i_theta\d?|i_axial\d?|n_.*|steps.*|trials|stroke|pen_down|lp_status|status|"
      r"reason|.*holdable.*|passes_filter|reachable|object_ok|optimal.*|at_cap|kind|label|panel|finger|path|"
-     r"mode|variant|direction|setting|objective|active_steps|lp_fallbacks|held|completed|success|series|"
+     r"mode|variant|direction|setting|active_steps|lp_fallbacks|held|completed|success|series|"
      r"source|law|solver|transcription|name|row|knot|node|phase|contact|touching|down|writing|count.*)$",
      "exact", EXACT, "counts, indices, flags and statuses: decisions, identical or the run differs"),
     (r"^(tip|tip_des|com|pr|xo|p[123]|c|x|y|z|p|tip_plan|contact\d?)_?[xyz]$", "abs", POSITION_M,
