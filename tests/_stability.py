@@ -102,7 +102,9 @@ def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[s
         diff = np.abs(x[ok] - y[ok])
         m = float(diff.max()) if diff.size else 0.0
         worst[str(col)] = m
-        if kind == "exact" or (_is_integral(x) and _is_integral(y) and kind != "rel" and tol == 0):
+        if kind == "exact" and not (_is_integral(x) and _is_integral(y)):
+            kind, tol = "rel", OTHER_REL              # a name that reads like a count, holding reals
+        if kind == "exact":
             bad = m > 0
         elif kind == "rel":
             bad = bool(np.any(diff > tol * np.maximum(1.0, np.abs(x[ok]))))
@@ -144,6 +146,8 @@ def compare_json(a, b, where: str) -> tuple[list[str], float]:
             kind, tol, _ = rule_for(leaf)
             if kind == "skip":
                 continue
+            if kind == "exact" and not (float(fa).is_integer() and float(fb).is_integer()):
+                kind, tol = "rel", OTHER_REL          # a name that reads like a count, holding reals
             d = abs(fa - fb)
             worst = max(worst, d)
             lim = tol * max(1.0, abs(fa)) if kind == "rel" else tol
