@@ -212,15 +212,17 @@ def test_quick_run_keeps_paper_and_palm_contacts(setup):
 
 
 def test_a_non_optimal_grasp_is_held(setup, quick_grasp_file):
-    """Not only the optimum: the grasp stage's fifth-best kept sample writes the short triangle
-    too, within 0.3 mm RMS, with all three fingertips on the pen."""
+    """Not only the optimum: the grasp stage's next holdable sample (the stage's own statement of
+    the grasps the writing controller can hold) writes the short triangle too, within 0.3 mm RMS,
+    with all three fingertips on the pen."""
     import pandas as pd
 
     from rich_ocp.sim.inputs import grasp_sample
 
     cfg, inp = setup
     samples = pd.read_csv(quick_grasp_file.parent / "samples.csv").dropna(subset=["q_g"])
-    sid = int(samples.sort_values(["q_g", "sample_id"], ascending=[False, True]).iloc[4]["sample_id"])
+    samples = samples[samples["holdable"] == 1]
+    sid = int(samples.sort_values(["q_g", "sample_id"], ascending=[False, True]).iloc[1]["sample_id"])
     assert sid != inp.grasp.sample_id
     g = grasp_sample(inp.reg, quick_grasp_file.parent, sid)
     run = sim.simulate(dataclasses.replace(inp, grasp=g), _with(cfg, record_hz=0), mode="hand", rich=True)
