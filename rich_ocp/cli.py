@@ -345,11 +345,11 @@ def _claims_args(p: argparse.ArgumentParser) -> None:
                    help="a path's OCP directory (summary.json, comparison.csv); default: no OCP claim")
     p.add_argument("--sensitivity", type=Path, default=None, metavar="DIR",
                    help="the claims-sensitivity stage's directory (sensitivity.csv); default: none")
-    p.add_argument("--grasp-task", type=Path, default=None, metavar="DIR",
-                   help="the grasp-task study's directory (summary.json); default: no grasp-task claim")
     p.add_argument("--hypothesis", type=Path, default=None, metavar="DIR",
                    help="the Fig. 2 hypothesis directory (table.csv: mode, variant, direction, max_pulse_N); "
                    "default: no Fig. 2 claim")
+    p.add_argument("--grasp-task", type=Path, default=None, metavar="DIR",
+                   help="the grasp-task study's directory (summary.json); default: no grasp-task claim")
 
 
 @stage(
