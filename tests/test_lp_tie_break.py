@@ -17,7 +17,7 @@ from rich_ocp import codegen, rich
 from rich_ocp.sim import lp as LP
 from rich_ocp.sim.actuation import NATIVE_DIR
 
-from tests.test_sim_lp import _problems
+from tests.test_sim_lp import _problems, random_contacts
 
 MU, C_MAX, DELTA = 1.0, 10.0, 1e-6
 W = rich.lp_weights(MU)
@@ -175,14 +175,7 @@ def test_forces_agree_with_an_independent_force_space_solution():
     F_vertex = rich.ForceLP(MU, C_MAX)
     checked = 0
     while checked < 40:
-        z = rng.normal(size=3)
-        z /= np.linalg.norm(z)
-        p_o = rng.normal(size=3) * 0.01
-        e1 = np.cross(z, [1.0, 0.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(z, e1)
-        th, s = rng.uniform(0, 2 * np.pi, 3), rng.uniform(-0.02, 0.02, 3)
-        C = p_o + s[:, None] * z + 0.005 * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
+        z, p_o, C = random_contacts(rng)
         w = rng.normal(size=6) * np.array([1, 1, 1, 0.05, 0.05, 0.05])
         try:
             res = F.solve(C, p_o, p_o, z, w)

@@ -16,19 +16,25 @@ from rich_ocp.sim.actuation import NATIVE_DIR
 MU, C_MAX = 1.0, 10.0
 
 
+def random_contacts(rng):
+    """A random pen axis ``z``, COM ``p_o`` and three contact points ``C`` on a 5 mm pen."""
+    z = rng.normal(size=3)
+    z /= np.linalg.norm(z)
+    p_o = rng.normal(size=3) * 0.01
+    e1 = np.cross(z, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(z, e1)
+    th, s = rng.uniform(0, 2 * np.pi, 3), rng.uniform(-0.02, 0.02, 3)
+    C = p_o + s[:, None] * z + 0.005 * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
+    return z, p_o, C
+
+
 def _problems(n, seed=3, scales=(0.1, 1.0, 5.0)):
     rng = np.random.default_rng(seed)
     F = rich.ForceLP(MU, C_MAX)
     out = []
     while len(out) < n:
-        z = rng.normal(size=3)
-        z /= np.linalg.norm(z)
-        p_o = rng.normal(size=3) * 0.01
-        e1 = np.cross(z, [1.0, 0.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(z, e1)
-        th, s = rng.uniform(0, 2 * np.pi, 3), rng.uniform(-0.02, 0.02, 3)
-        C = p_o + s[:, None] * z + 0.005 * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
+        z, p_o, C = random_contacts(rng)
         w = rng.normal(size=6) * np.array([1, 1, 1, 0.05, 0.05, 0.05]) * rng.choice(scales)
         try:
             M, b, _ = F.build(C, p_o, p_o, z, w)
