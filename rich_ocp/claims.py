@@ -905,6 +905,18 @@ def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, 
     return "\n".join(parts)
 
 
+XI_RESIDUAL_NEGLIGIBLE_N = 1e-9
+"""N: a residual of Newton's law of the pen whose RMS is below this is the arithmetic's (MuJoCo's
+forces summed in double precision, ~1e-14 N per step); the text then gives this bound, not the
+rounding noise itself, which changes from one machine to the next."""
+
+
+def _residual_text(rms_N: float) -> str:
+    if math.isfinite(rms_N) and rms_N < XI_RESIDUAL_NEGLIGIBLE_N:
+        return f"largest RMS below {1e3 * XI_RESIDUAL_NEGLIGIBLE_N:.0e} mN: the log holds every force on the pen"
+    return f"largest RMS {1e3 * rms_N:.2g} mN"
+
+
 def _xi_reading(ctx: Mapping[str, Any]) -> str:
     """One paragraph: the palm force taken apart (:mod:`rich_ocp.xi_balance`), every RICH run."""
     from rich_ocp import xi_balance as X
@@ -917,8 +929,8 @@ def _xi_reading(ctx: Mapping[str, Any]) -> str:
     modes = list(dict.fromkeys(dec["mode"]))
     txt = ("Newton's law of the pen along x_o, with the forces measured at the physics step of xi_meas, splits "
            "xi_meas - xi* exactly into the fingertips' force error, the paper's, the pen's inertia (commanded "
-           "minus measured acceleration), the other hand contacts and a residual (largest RMS "
-           f"{1e3 * float(act.rms_residual_N.max()):.2g} mN: the log holds every force on the pen). "
+           "minus measured acceleration), the other hand contacts and a residual ("
+           + _residual_text(float(act.rms_residual_N.max())) + "). "
            + " ".join(X.describe(recs, m) + "." for m in modes))
     cause = _hand_cause(dec)
     if cause:

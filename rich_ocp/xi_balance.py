@@ -258,7 +258,7 @@ def describe(rows, mode: str = "hand") -> str:
 
         def pct(r, t):
             v = r.get(f"share_{t}", float("nan"))
-            return "n/a" if not math.isfinite(v) else f"{100 * v:+.0f} %"
+            return "n/a" if not math.isfinite(v) else _signed_pct(v)
 
         out.append(
             f"{path} {mode}: corr {_f(a.get('corr'))}, quasi-static {_f(q.get('corr'))} "
@@ -268,6 +268,13 @@ def describe(rows, mode: str = "hand") -> str:
             f"{100 * TOP_FRACTION:.0f} % of the steps; shares of its variance: "
             + ", ".join(f"{t.replace('_', ' ')} {pct(a, t)}" for t in TERMS))
     return "; ".join(out)
+
+
+def _signed_pct(v: float) -> str:
+    """``v`` (a fraction) as a signed whole percentage; a share that rounds to 0 is "0 %", never
+    "+0 %" or "-0 %" (the residual's share is rounding noise of either sign)."""
+    r = round(100 * v)
+    return "0 %" if r == 0 else f"{r:+d} %"
 
 
 def _pct_of(k, n) -> str:

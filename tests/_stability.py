@@ -1,7 +1,8 @@
 """Comparing two runs of the workflow whose inputs differ at rounding level (docs/conventions.md,
 "Numerically well-posed simulations"; "Decisions and tolerances").
 
-Every column of every CSV under ``results/`` is compared: text and boolean columns exactly; a
+Every column of every CSV under ``results/`` is compared: text and boolean columns exactly (but a
+number printed in a text may be one unit of its last digit off, :func:`texts_agree`); a
 numeric column with the tolerance of the first rule of :data:`COLUMN_RULES` whose pattern matches
 its name (the reason beside it), else :data:`OTHER_REL` relative to ``max(1, |value|)``. JSON
 outputs are compared with their ``run`` key removed: strings, booleans and integers exactly, floats
@@ -77,6 +78,38 @@ def _is_integral(a: np.ndarray) -> bool:
     return a.dtype.kind in "iub" or (a.dtype.kind == "f" and np.all(np.isnan(a) | (a == np.round(a))))
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def _last_digit_unit(tok: str) -> float:
+    """The value of one unit in the last printed digit of the number ``tok`` ("0.53" → 0.01,
+    "8.8e-12" → 1e-13, "255" → 1)."""
+    mant, _, exp = tok.lower().lstrip("+-").partition("e")
+    decimals = len(mant.split(".")[1]) if "." in mant else 0
+    return 10.0 ** (-decimals + (int(exp) if exp else 0))
+
+
+def texts_agree(a: str, b: str) -> bool:
+    """Two texts agree when they are equal, or when they differ only in printed numbers that are
+    one unit of their last printed digit apart (a value that moved within its tolerance can round
+    to the neighbouring digit: 0.545 → "0.55" on one machine, "0.54" on another). Words, the
+    number of numbers and every sign of a non-zero number must be the same."""
+    if a == b:
+        return True
+    if _NUMBER.split(a) != _NUMBER.split(b):
+        return False
+    na, nb = _NUMBER.findall(a), _NUMBER.findall(b)
+    if len(na) != len(nb):
+        return False
+    for x, y in zip(na, nb):
+        if x == y:
+            continue
+        unit = max(_last_digit_unit(x), _last_digit_unit(y))
+        if not abs(float(x) - float(y)) <= unit * (1 + 1e-9):
+            return False
+    return True
+
+
 def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[str], dict[str, float]]:
     """Problems (list of one-line strings) and the largest difference per checked column."""
     problems: list[str] = []
@@ -91,8 +124,10 @@ def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[s
             continue
         x, y = a[col].to_numpy(), b[col].to_numpy()
         if x.dtype.kind not in "fiu" or y.dtype.kind not in "fiu":
-            if not np.array_equal(x.astype(str), y.astype(str)):
-                problems.append(f"{where}:{col}: values differ ({int((x.astype(str) != y.astype(str)).sum())} rows)")
+            sx, sy = x.astype(str), y.astype(str)
+            n_bad = sum(not texts_agree(u, v) for u, v in zip(sx, sy))
+            if n_bad:
+                problems.append(f"{where}:{col}: values differ ({n_bad} rows)")
             continue
         x, y = x.astype(float), y.astype(float)
         if not np.array_equal(np.isnan(x), np.isnan(y)):
@@ -156,6 +191,9 @@ def compare_json(a, b, where: str) -> tuple[list[str], float]:
             lim = tol * max(1.0, abs(fa)) if kind == "rel" else tol
             if not d <= lim:
                 problems.append(f"{where}:{key}: {fa!r} vs {fb!r} (beyond {lim:g})")
+        elif isinstance(va, str) and isinstance(vb, str):
+            if not texts_agree(va, vb):
+                problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
         elif va != vb:
             problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
     return problems, worst

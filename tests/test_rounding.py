@@ -177,3 +177,30 @@ def test_joint_grid_ends_exactly_on_the_limit():
     # a range not a whole number of steps stops below its limit
     Q = W.joint_grid(np.array([[0.0, 0.95]] * 4), 0.1)
     assert Q.shape == (10 ** 4, 4) and np.isclose(Q[:, 0].max(), 0.9)
+
+
+def test_the_rounding_comparison_of_texts():
+    """The rounding test's rule for texts (tests/_stability.py): a printed number may be one unit
+    of its last digit off, nothing else may change."""
+    from tests._stability import texts_agree
+
+    assert texts_agree("corr 0.53 (12 %)", "corr 0.54 (12 %)")
+    assert texts_agree("residual +0 %", "residual -0 %")
+    assert texts_agree("RMS 8.8e-12 mN", "RMS 8.9e-12 mN")
+    assert not texts_agree("corr 0.53", "corr 0.55")
+    assert not texts_agree("RMS 8.8e-12 mN", "RMS 6.2e-12 mN")
+    assert not texts_agree("share +3 %", "share -3 %")
+    assert not texts_agree("partly", "reproduced")
+    assert not texts_agree("held 3 of 4", "held 3 of 4 (1 failed)")
+
+
+def test_the_xi_reading_prints_no_rounding_noise():
+    """The claims' ξ paragraph gives the negligible residual as a bound and a zero share unsigned:
+    both are the arithmetic's noise, of either sign and size on another machine."""
+    from rich_ocp import claims, xi_balance
+
+    assert claims._residual_text(8.8e-15) == claims._residual_text(6.2e-15)
+    assert "mN" in claims._residual_text(2e-6) and "2e-06" not in claims._residual_text(1e-15)
+    assert xi_balance._signed_pct(-1e-18) == xi_balance._signed_pct(1e-18) == "0 %"
+    assert xi_balance._signed_pct(0.26) == "+26 %"
+    assert xi_balance._signed_pct(-1.55) == "-155 %"
