@@ -586,19 +586,70 @@ def _densify(pts: np.ndarray) -> np.ndarray:
     return np.vstack(out)
 
 
+def _cubic_spline(x: np.ndarray, y: np.ndarray, natural: bool = False):
+    """``scipy.interpolate.CubicSpline(x, y, bc_type="natural" if natural else "not-a-knot")``
+    of ``(n, d)`` data as a `PPoly`, without CubicSpline's per-call checks and conversions (a
+    few hundred µs, most of the time of a short curve). For n = 2 (natural) and n >= 4
+    (not-a-knot) it does the same floating-point operations as CubicSpline, the same tridiagonal
+    solve (LAPACK ``gtsv``, as ``scipy.linalg.solve_banded``) and the same Hermite coefficients,
+    so the coefficients are the same bit for bit (tests/test_paths.py checks it); any other case
+    is CubicSpline's."""
+    from scipy.interpolate import CubicSpline, PPoly  # lazy: config.py imports this module
+
+    n = len(x)
+    if n != 2 if natural else n < 4:
+        return CubicSpline(x, y, bc_type="natural" if natural else "not-a-knot")
+    from scipy.linalg import get_lapack_funcs
+
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    dx = np.diff(x)
+    dxr = dx.reshape(-1, 1)
+    slope = np.diff(y, axis=0) / dxr
+    A = np.zeros((3, n))  # banded: upper diagonal, diagonal, lower diagonal
+    b = np.empty((n, y.shape[1]))
+    A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
+    A[0, 2:] = dx[:-1]
+    A[-1, :-2] = dx[1:]
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    if natural:  # zero second derivative at both ends
+        zero = np.zeros(y.shape[1])
+        A[1, 0] = 2 * dx[0]
+        A[0, 1] = dx[0]
+        b[0] = -0.5 * zero * dx[0] ** 2 + 3 * (y[1] - y[0])
+        A[1, -1] = 2 * dx[-1]
+        A[-1, -2] = dx[-1]
+        b[-1] = 0.5 * zero * dx[-1] ** 2 + 3 * (y[-1] - y[-2])
+    else:  # not-a-knot: the third derivative continuous at the second and last-but-one points
+        A[1, 0] = dx[1]
+        A[0, 1] = x[2] - x[0]
+        d = x[2] - x[0]
+        b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
+        A[1, -1] = dx[-2]
+        A[-1, -2] = x[-1] - x[-3]
+        d = x[-1] - x[-3]
+        b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
+    gtsv, = get_lapack_funcs(("gtsv",), (A, b))
+    *_, deriv, info = gtsv(A[2, :-1], A[1, :], A[0, 1:], b, True, True, True, True)
+    if info != 0:  # pragma: no cover - the knots are strictly increasing
+        raise np.linalg.LinAlgError("singular spline system")
+    # cubic Hermite coefficients from the values and the first derivatives
+    t = (deriv[:-1] + deriv[1:] - 2 * slope) / dxr
+    c = np.stack((t / dxr, (slope - deriv[:-1]) / dxr - t, deriv[:-1], y[:-1]))
+    return PPoly.construct_fast(c, x)
+
+
 class _Curve:
     """A C2 planar curve Q(s), s ≈ arc length in [0, L] (cubic spline in s)."""
 
     def __init__(self, pts: np.ndarray):
-        from scipy.interpolate import CubicSpline  # lazy: config.py imports this module
-
         pts = _densify(pts)
         chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         if len(pts) == 2:
             self.L = float(chord[-1])
-            self.spline = CubicSpline([0.0, self.L], pts, bc_type="natural")  # a straight line
+            self.spline = _cubic_spline(np.array([0.0, self.L]), pts, natural=True)  # a straight line
             return
-        P = CubicSpline(chord, pts, bc_type="not-a-knot")
+        P = _cubic_spline(chord, pts)
         dP = P.derivative()
         speed = lambda u: np.linalg.norm(dP(u), axis=-1)  # noqa: E731
         xg, wg = np.polynomial.legendre.leggauss(6)
@@ -623,7 +674,7 @@ class _Curve:
         knots = P(u)
         knots[0], knots[-1] = pts[0], pts[-1]
         self.L = L
-        self.spline = CubicSpline(s_grid, knots, bc_type="not-a-knot")
+        self.spline = _cubic_spline(s_grid, knots)
 
     def eval(self, s):
         return self.spline(s), self.spline(s, 1), self.spline(s, 2)
@@ -637,24 +688,71 @@ class _Curve:
 # --------------------------------------------------------------------------------------
 # 1-D rest-to-rest profile along [0, L]
 # --------------------------------------------------------------------------------------
+def _min_plus_scan(w: np.ndarray, c: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """``f[0] = w[0]; f[j + 1] = min(w[j + 1], f[j] + c[j])`` along a concatenation of runs
+    (a run ends where ``last`` is True; ``c`` is constant within a run), the same floats as
+    that loop, without looping over the elements.
+
+    Rounded addition of ``c`` is monotone, so the loop's ``f[j]`` is the smallest of the
+    chains ``w[i] + c + ... + c`` (``j - i`` additions, in that order) over ``i <= j`` in the
+    run. All chains advance together, one addition per round; a chain that is not below the
+    current ``f`` at its position never will be (the chain that set ``f`` stays at or below
+    it), so it is dropped. The rounds end when no chain is left, after at most the longest
+    stretch of acceleration, a few dozen steps of `PASS_DS_MM`."""
+    f = w.copy()
+    j = np.flatnonzero(~last)
+    val = f[j]
+    while len(j):
+        val = val + c[j]
+        j = j + 1
+        lower = val < f[j]
+        j, val = j[lower], val[lower]
+        f[j] = val
+        going = ~last[j]
+        j, val = j[going], val[going]
+    return f
+
+
+def _speed_passes(ws: list[np.ndarray], two_a_ds: list[float]) -> list[np.ndarray]:
+    """The forward pass (accelerate at most ``a_max``: ``w[j + 1] = min(w[j + 1], w[j] + 2
+    a_max ds)`` for j up) and then the backward pass (decelerate at most ``a_max``: the same
+    for j down) of every profile's ``v²`` grid, all profiles in one `_min_plus_scan` each way."""
+    lens = np.array([len(w) for w in ws])
+    W = np.concatenate(ws)
+    C = np.repeat(np.asarray(two_a_ds, dtype=float), lens)
+    ends = np.cumsum(lens) - 1
+    last = np.zeros(len(W), dtype=bool)
+    last[ends] = True
+    first = np.zeros(len(W), dtype=bool)
+    first[ends - lens + 1] = True
+    W = _min_plus_scan(W, C, last)
+    W = _min_plus_scan(W[::-1].copy(), C[::-1].copy(), first[::-1].copy())[::-1]
+    return np.split(W, ends[:-1] + 1)
+
+
 class _Profile:
     """Rest-to-rest motion S(τ) from 0 to L, τ in [0, duration]: forward/backward pass on
-    v², triangular time smoothing, optional uniform slow-down `lam`."""
+    v², triangular time smoothing, optional uniform slow-down `lam`.
 
-    def __init__(self, L: float, v_lim_fn, v_cap: float, a_max: float, b: float):
-        self.L = L
-        self.b = b
+    Made in two steps, so that the passes of all a plan's profiles run together
+    (`_speed_passes`): `_Profile.grid` (the arc-length grid and its ``v²`` limit), then
+    ``_Profile(L, b, s, ds, w)`` with the passed ``w``."""
+
+    @staticmethod
+    def grid(L: float, v_lim_fn, v_cap: float) -> tuple[np.ndarray, float, np.ndarray]:
+        """Arc-length grid ``s`` (step ``ds`` <= `PASS_DS_MM`) and ``w = v_lim(s)²``, 0 at the ends."""
         m = max(4, int(math.ceil(L / PASS_DS_MM)))
         s = np.linspace(0.0, L, m + 1)
         ds = L / m
         vl = np.full(m + 1, v_cap) if v_lim_fn is None else np.minimum(v_cap, v_lim_fn(s))
         w = vl**2
         w[0] = w[-1] = 0.0
-        two_a_ds = 2.0 * a_max * ds
-        for j in range(m):  # forward: accelerate at most a_max
-            w[j + 1] = min(w[j + 1], w[j] + two_a_ds)
-        for j in range(m, 0, -1):  # backward: decelerate at most a_max
-            w[j - 1] = min(w[j - 1], w[j] + two_a_ds)
+        return s, ds, w
+
+    def __init__(self, L: float, b: float, s: np.ndarray, ds: float, w: np.ndarray):
+        self.L = L
+        self.b = b
+        m = len(s) - 1
         v = np.sqrt(w)
         dts = 2.0 * ds / (v[:-1] + v[1:])
         acc = (v[1:] - v[:-1]) / dts
@@ -682,39 +780,72 @@ class _Profile:
     def eval(self, tau):
         """S, dS/dτ, d²S/dτ² at local times tau (array) in [0, duration]."""
         tau = np.asarray(tau, dtype=float)
-        b = self.b
-        x = np.clip(tau / self.lam, 0.0, self.T0 + 2.0 * b) - b  # time of s0
-        xp, xm = x + b, x - b
-        S = (self.I2(xp) - 2.0 * self.I2(x) + self.I2(xm)) / b**2
-        V = (self.I1(xp) - 2.0 * self.I1(x) + self.I1(xm)) / b**2
-        A = (self.s0(xp) - 2.0 * self.s0(x) + self.s0(xm)) / b**2
-        S = np.clip(S, 0.0, self.L)
-        before, after = x <= -b, x >= self.T0 + b
-        S = np.where(before, 0.0, np.where(after, self.L, S))
-        V = np.where(before | after, 0.0, V)
-        A = np.where(before | after, 0.0, A)
-        return S, V / self.lam, A / self.lam**2
+        return _eval_profiles([self], tau, [len(tau)])
 
-    def check_grid(self, v_cap: float) -> np.ndarray:
-        # steps of at most b/10 in time and 0.01 mm along the curve
+    def check_grid_size(self, v_cap: float) -> int:
+        """Intervals of the grid on which the smoothed motion is checked: steps of at most b/10
+        in time and 0.01 mm along the curve."""
         h = min(self.b / 10.0, 0.01 / v_cap)
-        n = max(400, int(math.ceil((self.T0 + 2 * self.b) / h)))
-        return np.linspace(0.0, self.duration, n + 1)
+        return max(400, int(math.ceil((self.T0 + 2 * self.b) / h)))
+
+
+def _linspaces(stops: np.ndarray, nums: np.ndarray) -> np.ndarray:
+    """``np.concatenate([np.linspace(0.0, stop, num) for ...])`` (num >= 2) in one pass: the same
+    floats as np.linspace (``arange(num) * (stop / (num - 1)) + 0.0``, the last point ``stop``)."""
+    stops = np.asarray(stops, dtype=float)
+    nums = np.asarray(nums, dtype=np.int64)
+    ends = np.cumsum(nums)
+    j = np.arange(ends[-1]) - np.repeat(ends - nums, nums)
+    y = j.astype(float) * np.repeat(stops / (nums - 1).astype(float), nums)
+    y += 0.0
+    y[ends - 1] = stops
+    return y
+
+
+def _eval_profiles(profs, tau: np.ndarray, counts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """S, dS/dτ, d²S/dτ² of every profile at its local times (``tau``: the profiles' times one
+    after the other, ``counts[k]`` of them for ``profs[k]``): the smoothed profile as the second
+    difference of the antiderivatives of ``s0`` over the kernel's half-width b."""
+    counts = np.asarray(counts, dtype=np.int64)
+
+    def each(vals):  # one value per profile -> one per time
+        return np.repeat(np.asarray(vals, dtype=float), counts)
+
+    b = each([p.b for p in profs])
+    lam = each([p.lam for p in profs])
+    x = np.clip(tau / lam, 0.0, each([p.T0 + 2.0 * p.b for p in profs])) - b  # time of s0
+    xp, xm = x + b, x - b
+    # each profile's s0 and antiderivatives at its x + b, x, x - b (one call per function)
+    n = len(tau)
+    I2, I1, A = np.empty((3, n)), np.empty((3, n)), np.empty((3, n))
+    i0 = 0
+    for p, k in zip(profs, counts.tolist()):
+        if k:
+            sl = slice(i0, i0 + k)
+            arg = np.concatenate([xp[sl], x[sl], xm[sl]])
+            I2[:, sl] = p.I2(arg).reshape(3, k)
+            I1[:, sl] = p.I1(arg).reshape(3, k)
+            A[:, sl] = p.s0(arg).reshape(3, k)
+        i0 += k
+    b2 = each([p.b**2 for p in profs])
+    S = (I2[0] - 2.0 * I2[1] + I2[2]) / b2
+    V = (I1[0] - 2.0 * I1[1] + I1[2]) / b2
+    A = (A[0] - 2.0 * A[1] + A[2]) / b2
+    L = each([p.L for p in profs])
+    S = np.clip(S, 0.0, L)
+    before, after = x <= -b, x >= each([p.T0 + p.b for p in profs])
+    S = np.where(before, 0.0, np.where(after, L, S))
+    V = np.where(before | after, 0.0, V)
+    A = np.where(before | after, 0.0, A)
+    return S, V / lam, A / each([p.lam**2 for p in profs])
 
 
 # --------------------------------------------------------------------------------------
 # Plan pieces (paper frame: x, y, height in mm)
 # --------------------------------------------------------------------------------------
 class _Hold:
-    pen = True
-
     def __init__(self, p: np.ndarray, duration: float, stroke: int):
         self.p, self.duration, self.stroke = p, duration, stroke
-
-    def eval(self, tau):
-        n = len(tau)
-        z = np.zeros((n, 3))
-        return np.tile(self.p, (n, 1)), z, z.copy()
 
 
 class _CurvePiece:
@@ -724,14 +855,6 @@ class _CurvePiece:
     @property
     def duration(self):
         return self.profile.duration
-
-    def eval(self, tau):
-        S, V, A = self.profile.eval(tau)
-        q, d1, d2 = self.curve.eval(S)
-        p = np.column_stack([q, np.zeros(len(S))])
-        vel = np.column_stack([d1 * V[:, None], np.zeros(len(S))])
-        acc = np.column_stack([d2 * (V**2)[:, None] + d1 * A[:, None], np.zeros(len(S))])
-        return p, vel, acc
 
 
 class _LinePiece:
@@ -746,12 +869,58 @@ class _LinePiece:
     def duration(self):
         return self.profile.duration
 
-    def eval(self, tau):
-        S, V, A = self.profile.eval(tau)
-        p = self.p0 + S[:, None] * self.dir
+
+def _eval_pieces(pieces, tau: np.ndarray, counts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration (paper frame, ``(n, 3)``) of the pieces at their
+    local times (``tau``: ``counts[k]`` times of ``pieces[k]``, one piece after the other)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    n = len(tau)
+    p, v, a = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    bounds = np.concatenate([[0], np.cumsum(counts)])
+    spans = [slice(int(i0), int(i1)) for i0, i1 in zip(bounds[:-1], bounds[1:])]
+    moving = [k for k, pc in enumerate(pieces) if not isinstance(pc, _Hold) and counts[k]]
+    for k, pc in enumerate(pieces):
+        if isinstance(pc, _Hold):
+            p[spans[k]] = pc.p
+    if not moving:
+        return p, v, a
+    sel = np.concatenate([np.arange(spans[k].start, spans[k].stop) for k in moving])
+    cnt = counts[moving]
+    S, V, A = _eval_profiles([pieces[k].profile for k in moving], tau[sel], cnt)
+    is_curve = np.array([isinstance(pieces[k], _CurvePiece) for k in moving])
+    on_curve = np.repeat(is_curve, cnt)
+    # curves: the arc-length spline at S, and the chain rule through the profile
+    Sc, Vc, Ac = S[on_curve], V[on_curve], A[on_curve]
+    m = len(Sc)
+    q, d1, d2 = np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
+    i0 = 0
+    for k, k_n in zip(moving, cnt.tolist()):
+        pc = pieces[k]
+        if isinstance(pc, _CurvePiece):
+            sl = slice(i0, i0 + k_n)
+            q[sl], d1[sl], d2[sl] = pc.curve.eval(Sc[sl])
+            i0 += k_n
+    rows = sel[on_curve]
+    p[rows, :2] = q
+    v[rows, :2] = d1 * Vc[:, None]
+    a[rows, :2] = d2 * (Vc**2)[:, None] + d1 * Ac[:, None]
+    # pen-up moves: straight lines
+    lines = [pieces[k] for k, c in zip(moving, is_curve) if not c]
+    if lines:
+        on_line = ~on_curve
+        cl = cnt[~is_curve]
+        Sl, Vl, Al = S[on_line], V[on_line], A[on_line]
+        p0 = np.repeat(np.array([pc.p0 for pc in lines]), cl, axis=0)
+        p1 = np.repeat(np.array([pc.p1 for pc in lines]), cl, axis=0)
+        d = np.repeat(np.array([pc.dir for pc in lines]), cl, axis=0)
+        L = np.repeat(np.array([pc.profile.L for pc in lines]), cl)
+        rows = sel[on_line]
+        pl = p0 + Sl[:, None] * d
         # exact end points (S is clipped to [0, L]): pen exactly on the paper at the ends
-        p = np.where((S >= self.profile.L)[:, None], self.p1, p)
-        return p, V[:, None] * self.dir, A[:, None] * self.dir
+        p[rows] = np.where((Sl >= L)[:, None], p1, pl)
+        v[rows] = Vl[:, None] * d
+        a[rows] = Al[:, None] * d
+    return p, v, a
 
 
 def _v_lim_curvature(curve: _Curve, a_max: float):
@@ -763,22 +932,41 @@ def _v_lim_curvature(curve: _Curve, a_max: float):
     return f
 
 
-def _fit_curve_profile(curve: _Curve, v_cap: float, a_max: float, b: float) -> _Profile:
-    prof = _Profile(curve.L, _v_lim_curvature(curve, a_max), v_cap, a_max, b)
-    # the smoothed motion is checked against the true limits; slow it down uniformly if needed
-    tau = prof.check_grid(v_cap)
-    S, V, A = prof.eval(tau)
-    _, d1, d2 = curve.eval(S)
+def _profiles(requests, a_max: float, b: float) -> list[_Profile]:
+    """One `_Profile` per ``(L, v_lim_fn, v_cap)`` request, their passes run together."""
+    grids = [_Profile.grid(L, fn, v) for L, fn, v in requests]
+    ws = _speed_passes([w for _, _, w in grids], [2.0 * a_max * ds for _, ds, _ in grids])
+    return [_Profile(req[0], b, s, ds, w) for req, (s, ds, _), w in zip(requests, grids, ws)]
+
+
+def _fit_curve_profiles(curves: list[_Curve], profs: list[_Profile], v_cap: float, a_max: float) -> None:
+    """The smoothed motion along each curve is checked against the true limits on a fine grid
+    (`_Profile.check_grid_size`); where it exceeds them, the profile is slowed down uniformly
+    (its ``lam`` set)."""
+    if not curves:
+        return
+    nums = np.array([p.check_grid_size(v_cap) + 1 for p in profs])
+    tau = _linspaces([p.duration for p in profs], nums)
+    S, V, A = _eval_profiles(profs, tau, nums)
+    d1, d2 = np.empty((len(S), 2)), np.empty((len(S), 2))
+    i0 = 0
+    for c, k in zip(curves, nums.tolist()):
+        sl = slice(i0, i0 + k)
+        d1[sl], d2[sl] = c.spline(S[sl], 1), c.spline(S[sl], 2)
+        i0 += k
     speed = np.linalg.norm(d1, axis=1) * V
     a_vec = d2 * (V**2)[:, None] + d1 * A[:, None]
     t_hat = d1 / np.maximum(np.linalg.norm(d1, axis=1, keepdims=True), 1e-12)
     a_t = np.sum(a_vec * t_hat, axis=1)
     a_n = np.linalg.norm(a_vec - a_t[:, None] * t_hat, axis=1)
-    lam = max(1.0, float(np.max(speed)) / v_cap,
-              math.sqrt(float(np.max(np.abs(a_t))) / a_max), math.sqrt(float(np.max(a_n)) / a_max))
-    if lam > 1.0 + 1e-9:
-        prof.lam = lam * (1.0 + 1e-6)
-    return prof
+    starts = np.concatenate([[0], np.cumsum(nums)[:-1]])
+    top_speed = np.maximum.reduceat(speed, starts)
+    top_a_t = np.maximum.reduceat(np.abs(a_t), starts)
+    top_a_n = np.maximum.reduceat(a_n, starts)
+    for prof, sp, at, an in zip(profs, top_speed.tolist(), top_a_t.tolist(), top_a_n.tolist()):
+        lam = max(1.0, sp / v_cap, math.sqrt(at / a_max), math.sqrt(an / a_max))
+        if lam > 1.0 + 1e-9:
+            prof.lam = lam * (1.0 + 1e-6)
 
 
 # --------------------------------------------------------------------------------------
@@ -818,26 +1006,34 @@ class PathPlan:
         ti = t / self._time_scale
         idx = np.clip(np.searchsorted(self._starts, ti, side="right") - 1, 0, len(self._pieces) - 1)
         n = len(t)
-        p, v, a = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        stroke = np.zeros(n, dtype=int)
-        for k in np.unique(idx):
-            sel = idx == k
-            piece = self._pieces[k]
-            tau = np.clip(ti[sel] - self._starts[k], 0.0, piece.duration)
-            p[sel], v[sel], a[sel] = piece.eval(tau)
-            stroke[sel] = piece.stroke
+        # the samples of each piece, in their order (a stable sort; for the plan's own sorted
+        # times the identity)
+        order = np.argsort(idx, kind="stable")
+        k_of = idx[order]
+        ks, first = np.unique(k_of, return_index=True)
+        counts = np.diff(np.append(first, n))
+        pieces = [self._pieces[k] for k in ks.tolist()]
+        durations = np.array([pc.duration for pc in self._pieces])
+        tau = np.clip(ti[order] - self._starts[k_of], 0.0, durations[k_of])
+        ps, vs, as_ = _eval_pieces(pieces, tau, counts)
+        p, v, a = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        p[order], v[order], a[order] = ps, vs, as_
+        stroke = np.empty(n, dtype=int)
+        stroke[order] = np.repeat([pc.stroke for pc in pieces], counts)
         v /= self._time_scale
         a /= self._time_scale**2
         pen = p[:, 2] <= 0.0
         p[pen, 2] = 0.0
         # pen-up pieces touch the paper at their ends: attribute those instants to the strokes
-        for k in np.unique(idx):
-            piece = self._pieces[k]
-            if isinstance(piece, _LinePiece):
-                sel = (idx == k) & pen
-                if np.any(sel):
-                    first = (ti[sel] - self._starts[k]) < 0.5 * piece.duration
-                    stroke[np.nonzero(sel)[0]] = np.where(first, piece.stroke_before, piece.stroke_after)
+        is_line = np.repeat([isinstance(pc, _LinePiece) for pc in pieces], counts)
+        touch = is_line & pen[order]
+        if np.any(touch):
+            half = np.repeat([0.5 * pc.duration for pc in pieces], counts)[touch]
+            before = np.repeat([getattr(pc, "stroke_before", -1) for pc in pieces], counts)[touch]
+            after = np.repeat([getattr(pc, "stroke_after", -1) for pc in pieces], counts)[touch]
+            rows = order[touch]
+            first_half = (ti[rows] - self._starts[k_of[touch]]) < half
+            stroke[rows] = np.where(first_half, before, after)
         stroke[~pen] = -1
         return p, v, a, pen, stroke
 
@@ -916,27 +1112,34 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
             f"make it smaller, or give the path fit: true to scale it into the area"
         )
 
-    pieces = []
     lift = writing.lift_mm
     v_tr = writing.travel_speed_mm_s
-
-    def line(p0, p1, before, after):
-        L = float(np.linalg.norm(p1 - p0))
-        return _LinePiece(p0, p1, _Profile(L, None, v_tr, a_max, b), before, after)
 
     def p3(xy, h=0.0):
         return np.array([xy[0], xy[1], h], dtype=float)
 
-    if writing.dwell_s > 0:
-        pieces.append(_Hold(p3(strokes[0][0]), writing.dwell_s, 0))
+    # the pieces in order: (kind, data, profile request); the profiles are made together
+    items = []
     for k, curves in enumerate(curves_per_stroke):
         if k > 0:
             a, c = strokes[k - 1][-1], strokes[k][0]
-            pieces.append(line(p3(a), p3(a, lift), k - 1, k))
-            pieces.append(line(p3(a, lift), p3(c, lift), k - 1, k))
-            pieces.append(line(p3(c, lift), p3(c), k - 1, k))
+            for p0, p1 in ((p3(a), p3(a, lift)), (p3(a, lift), p3(c, lift)), (p3(c, lift), p3(c))):
+                items.append(("line", (p0, p1, k - 1, k), (float(np.linalg.norm(p1 - p0)), None, v_tr)))
         for c in curves:
-            pieces.append(_CurvePiece(c, _fit_curve_profile(c, v_cap, a_max, b), k))
+            items.append(("curve", (c, k), (c.L, _v_lim_curvature(c, a_max), v_cap)))
+    profiles = _profiles([req for _, _, req in items], a_max, b)
+    on_curves = [(data[0], prof) for (kind, data, _), prof in zip(items, profiles) if kind == "curve"]
+    _fit_curve_profiles([c for c, _ in on_curves], [p for _, p in on_curves], v_cap, a_max)
+    pieces = []
+    if writing.dwell_s > 0:
+        pieces.append(_Hold(p3(strokes[0][0]), writing.dwell_s, 0))
+    for (kind, data, _), prof in zip(items, profiles):
+        if kind == "line":
+            p0, p1, before, after = data
+            pieces.append(_LinePiece(p0, p1, prof, before, after))
+        else:
+            c, k = data
+            pieces.append(_CurvePiece(c, prof, k))
     if writing.dwell_s > 0:
         pieces.append(_Hold(p3(strokes[-1][-1]), writing.dwell_s, len(strokes) - 1))
 
