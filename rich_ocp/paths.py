@@ -771,6 +771,13 @@ class _Profile:
         self.s0 = PPoly(c, x)
         self.I1 = self.s0.antiderivative(1)
         self.I2 = self.s0.antiderivative(2)
+        # I2, I1 and s0 as the columns of one piecewise polynomial, the lower degrees padded with
+        # leading zero coefficients (which add exact zeros): one interval search for the three
+        k = self.I2.c.shape[0]
+        cc = np.zeros((k, m + 2, 3))
+        for j, f in enumerate((self.I2, self.I1, self.s0)):
+            cc[k - f.c.shape[0]:, :, j] = f.c
+        self._I2_I1_s0 = PPoly.construct_fast(cc, self.s0.x)
         self.lam = 1.0
 
     @property
@@ -802,31 +809,51 @@ def _linspaces(stops: np.ndarray, nums: np.ndarray) -> np.ndarray:
     return y
 
 
+_BATCH = 1 << 16
+"""Samples evaluated together (pieces are grouped into batches of about this many samples, so
+that the temporaries stay small whatever the length of the path)."""
+
+
+def _batches(counts) -> list[tuple[int, int, int, int]]:
+    """``(k0, k1, i0, i1)``: pieces ``k0:k1`` with samples ``i0:i1`` (``counts[k]`` samples of
+    piece k, one piece after the other), about `_BATCH` samples each (at least one piece)."""
+    ends = np.cumsum(counts)
+    out = []
+    k0, i0 = 0, 0
+    n = len(ends)
+    while k0 < n:
+        k1 = max(int(np.searchsorted(ends, i0 + _BATCH, side="right")), k0 + 1)
+        i1 = int(ends[k1 - 1])
+        out.append((k0, k1, i0, i1))
+        k0, i0 = k1, i1
+    return out
+
+
 def _eval_profiles(profs, tau: np.ndarray, counts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """S, dS/dτ, d²S/dτ² of every profile at its local times (``tau``: the profiles' times one
     after the other, ``counts[k]`` of them for ``profs[k]``): the smoothed profile as the second
     difference of the antiderivatives of ``s0`` over the kernel's half-width b."""
     counts = np.asarray(counts, dtype=np.int64)
 
-    def each(vals):  # one value per profile -> one per time
-        return np.repeat(np.asarray(vals, dtype=float), counts)
+    def each(vals):  # one value per profile -> one per time (a scalar if they are all the same)
+        vals = np.asarray(vals, dtype=float)
+        return float(vals[0]) if np.all(vals == vals[0]) else np.repeat(vals, counts)
 
     b = each([p.b for p in profs])
     lam = each([p.lam for p in profs])
-    x = np.clip(tau / lam, 0.0, each([p.T0 + 2.0 * p.b for p in profs])) - b  # time of s0
+    scaled = not (isinstance(lam, float) and lam == 1.0)  # x / 1.0 is x: skip it
+    x = np.clip(tau / lam if scaled else tau, 0.0, each([p.T0 + 2.0 * p.b for p in profs])) - b  # time of s0
     xp, xm = x + b, x - b
     # each profile's s0 and antiderivatives at its x + b, x, x - b (one call per function)
     n = len(tau)
-    I2, I1, A = np.empty((3, n)), np.empty((3, n)), np.empty((3, n))
+    vals = np.empty((3, n, 3))  # (x + b, x, x - b), time, (I2, I1, s0)
     i0 = 0
     for p, k in zip(profs, counts.tolist()):
         if k:
             sl = slice(i0, i0 + k)
-            arg = np.concatenate([xp[sl], x[sl], xm[sl]])
-            I2[:, sl] = p.I2(arg).reshape(3, k)
-            I1[:, sl] = p.I1(arg).reshape(3, k)
-            A[:, sl] = p.s0(arg).reshape(3, k)
+            vals[:, sl] = p._I2_I1_s0(np.concatenate([xp[sl], x[sl], xm[sl]])).reshape(3, k, 3)
         i0 += k
+    I2, I1, A = vals[:, :, 0], vals[:, :, 1], vals[:, :, 2]
     b2 = each([p.b**2 for p in profs])
     S = (I2[0] - 2.0 * I2[1] + I2[2]) / b2
     V = (I1[0] - 2.0 * I1[1] + I1[2]) / b2
@@ -834,10 +861,13 @@ def _eval_profiles(profs, tau: np.ndarray, counts) -> tuple[np.ndarray, np.ndarr
     L = each([p.L for p in profs])
     S = np.clip(S, 0.0, L)
     before, after = x <= -b, x >= each([p.T0 + p.b for p in profs])
+    rest = before | after
     S = np.where(before, 0.0, np.where(after, L, S))
-    V = np.where(before | after, 0.0, V)
-    A = np.where(before | after, 0.0, A)
-    return S, V / lam, A / each([p.lam**2 for p in profs])
+    V = np.where(rest, 0.0, V)
+    A = np.where(rest, 0.0, A)
+    if scaled:
+        V, A = V / lam, A / each([p.lam**2 for p in profs])
+    return S, V, A
 
 
 # --------------------------------------------------------------------------------------
@@ -946,27 +976,29 @@ def _fit_curve_profiles(curves: list[_Curve], profs: list[_Profile], v_cap: floa
     if not curves:
         return
     nums = np.array([p.check_grid_size(v_cap) + 1 for p in profs])
-    tau = _linspaces([p.duration for p in profs], nums)
-    S, V, A = _eval_profiles(profs, tau, nums)
-    d1, d2 = np.empty((len(S), 2)), np.empty((len(S), 2))
-    i0 = 0
-    for c, k in zip(curves, nums.tolist()):
-        sl = slice(i0, i0 + k)
-        d1[sl], d2[sl] = c.spline(S[sl], 1), c.spline(S[sl], 2)
-        i0 += k
-    speed = np.linalg.norm(d1, axis=1) * V
-    a_vec = d2 * (V**2)[:, None] + d1 * A[:, None]
-    t_hat = d1 / np.maximum(np.linalg.norm(d1, axis=1, keepdims=True), 1e-12)
-    a_t = np.sum(a_vec * t_hat, axis=1)
-    a_n = np.linalg.norm(a_vec - a_t[:, None] * t_hat, axis=1)
-    starts = np.concatenate([[0], np.cumsum(nums)[:-1]])
-    top_speed = np.maximum.reduceat(speed, starts)
-    top_a_t = np.maximum.reduceat(np.abs(a_t), starts)
-    top_a_n = np.maximum.reduceat(a_n, starts)
-    for prof, sp, at, an in zip(profs, top_speed.tolist(), top_a_t.tolist(), top_a_n.tolist()):
-        lam = max(1.0, sp / v_cap, math.sqrt(at / a_max), math.sqrt(an / a_max))
-        if lam > 1.0 + 1e-9:
-            prof.lam = lam * (1.0 + 1e-6)
+    for k0, k1, _, _ in _batches(nums):
+        ps, cs, ns = profs[k0:k1], curves[k0:k1], nums[k0:k1]
+        tau = _linspaces([p.duration for p in ps], ns)
+        S, V, A = _eval_profiles(ps, tau, ns)
+        d1, d2 = np.empty((len(S), 2)), np.empty((len(S), 2))
+        i0 = 0
+        for c, k in zip(cs, ns.tolist()):
+            sl = slice(i0, i0 + k)
+            d1[sl], d2[sl] = c.spline(S[sl], 1), c.spline(S[sl], 2)
+            i0 += k
+        speed = np.linalg.norm(d1, axis=1) * V
+        a_vec = d2 * (V**2)[:, None] + d1 * A[:, None]
+        t_hat = d1 / np.maximum(np.linalg.norm(d1, axis=1, keepdims=True), 1e-12)
+        a_t = np.sum(a_vec * t_hat, axis=1)
+        a_n = np.linalg.norm(a_vec - a_t[:, None] * t_hat, axis=1)
+        starts = np.concatenate([[0], np.cumsum(ns)[:-1]])
+        top_speed = np.maximum.reduceat(speed, starts)
+        top_a_t = np.maximum.reduceat(np.abs(a_t), starts)
+        top_a_n = np.maximum.reduceat(a_n, starts)
+        for prof, sp, at, an in zip(ps, top_speed.tolist(), top_a_t.tolist(), top_a_n.tolist()):
+            lam = max(1.0, sp / v_cap, math.sqrt(at / a_max), math.sqrt(an / a_max))
+            if lam > 1.0 + 1e-9:
+                prof.lam = lam * (1.0 + 1e-6)
 
 
 # --------------------------------------------------------------------------------------
@@ -1014,10 +1046,11 @@ class PathPlan:
         counts = np.diff(np.append(first, n))
         pieces = [self._pieces[k] for k in ks.tolist()]
         durations = np.array([pc.duration for pc in self._pieces])
-        tau = np.clip(ti[order] - self._starts[k_of], 0.0, durations[k_of])
-        ps, vs, as_ = _eval_pieces(pieces, tau, counts)
         p, v, a = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-        p[order], v[order], a[order] = ps, vs, as_
+        for k0, k1, i0, i1 in _batches(counts):
+            rows, k_rows = order[i0:i1], k_of[i0:i1]
+            tau = np.clip(ti[rows] - self._starts[k_rows], 0.0, durations[k_rows])
+            p[rows], v[rows], a[rows] = _eval_pieces(pieces[k0:k1], tau, counts[k0:k1])
         stroke = np.empty(n, dtype=int)
         stroke[order] = np.repeat([pc.stroke for pc in pieces], counts)
         v /= self._time_scale
