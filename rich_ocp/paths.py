@@ -639,8 +639,43 @@ def _cubic_spline(x: np.ndarray, y: np.ndarray, natural: bool = False):
     return PPoly.construct_fast(c, x)
 
 
+def _straight_splines(P0: np.ndarray, P1: np.ndarray) -> tuple[np.ndarray, list]:
+    """Lengths and splines of the straight pieces ``P0[k] -> P1[k]`` (``(n, 2)``): the same
+    floats as ``_Curve`` of each two-point piece (``_cubic_spline(np.array([0.0, L]), [p0,
+    p1], natural=True)``), the arithmetic done for all of them at once."""
+    from scipy.interpolate import PPoly  # lazy: config.py imports this module
+    from scipy.linalg import get_lapack_funcs
+
+    n = len(P0)
+    d = P1 - P0
+    L = np.linalg.norm(d, axis=1)
+    Lr = L[:, None]
+    slope = d / Lr
+    zero = np.zeros((n, 2))
+    b = np.empty((n, 2, 2))
+    b[:, 0] = -0.5 * zero * (L**2)[:, None] + 3 * d
+    b[:, 1] = 0.5 * zero * (L**2)[:, None] + 3 * d
+    diag = np.column_stack([2 * L, 2 * L])
+    gtsv, = get_lapack_funcs(("gtsv",), (diag, b[0]))
+    deriv = np.empty((n, 2, 2))
+    for k in range(n):
+        *_, deriv[k], info = gtsv(L[k:k + 1], diag[k], L[k:k + 1], b[k], True, True, True, True)
+        if info != 0:  # pragma: no cover - L > 0
+            raise np.linalg.LinAlgError("singular spline system")
+    t = (deriv[:, 0] + deriv[:, 1] - 2 * slope) / Lr
+    c = np.stack((t / Lr, (slope - deriv[:, 0]) / Lr - t, deriv[:, 0], P0), axis=1)[:, :, None, :]
+    Lf = L.tolist()
+    return L, [PPoly.construct_fast(c[k], np.array([0.0, Lf[k]])) for k in range(n)]
+
+
 class _Curve:
     """A C2 planar curve Q(s), s ≈ arc length in [0, L] (cubic spline in s)."""
+
+    @classmethod
+    def straight(cls, L: float, spline) -> "_Curve":
+        self = object.__new__(cls)
+        self.L, self.spline = L, spline
+        return self
 
     def __init__(self, pts: np.ndarray):
         pts = _densify(pts)
@@ -679,11 +714,6 @@ class _Curve:
     def eval(self, s):
         return self.spline(s), self.spline(s, 1), self.spline(s, 2)
 
-    def curvature(self, s):
-        d1, d2 = self.spline(s, 1), self.spline(s, 2)
-        cross = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
-        return np.abs(cross) / np.maximum(np.linalg.norm(d1, axis=-1), 1e-12) ** 3
-
 
 # --------------------------------------------------------------------------------------
 # 1-D rest-to-rest profile along [0, L]
@@ -713,49 +743,16 @@ def _min_plus_scan(w: np.ndarray, c: np.ndarray, last: np.ndarray) -> np.ndarray
     return f
 
 
-def _speed_passes(ws: list[np.ndarray], two_a_ds: list[float]) -> list[np.ndarray]:
-    """The forward pass (accelerate at most ``a_max``: ``w[j + 1] = min(w[j + 1], w[j] + 2
-    a_max ds)`` for j up) and then the backward pass (decelerate at most ``a_max``: the same
-    for j down) of every profile's ``v²`` grid, all profiles in one `_min_plus_scan` each way."""
-    lens = np.array([len(w) for w in ws])
-    W = np.concatenate(ws)
-    C = np.repeat(np.asarray(two_a_ds, dtype=float), lens)
-    ends = np.cumsum(lens) - 1
-    last = np.zeros(len(W), dtype=bool)
-    last[ends] = True
-    first = np.zeros(len(W), dtype=bool)
-    first[ends - lens + 1] = True
-    W = _min_plus_scan(W, C, last)
-    W = _min_plus_scan(W[::-1].copy(), C[::-1].copy(), first[::-1].copy())[::-1]
-    return np.split(W, ends[:-1] + 1)
-
-
 class _Profile:
     """Rest-to-rest motion S(τ) from 0 to L, τ in [0, duration]: forward/backward pass on
-    v², triangular time smoothing, optional uniform slow-down `lam`.
+    v², triangular time smoothing, optional uniform slow-down `lam`. Made by `_profiles`, for
+    all the pieces of a plan at once."""
 
-    Made in two steps, so that the passes of all a plan's profiles run together
-    (`_speed_passes`): `_Profile.grid` (the arc-length grid and its ``v²`` limit), then
-    ``_Profile(L, b, s, ds, w)`` with the passed ``w``."""
-
-    @staticmethod
-    def grid(L: float, v_lim_fn, v_cap: float) -> tuple[np.ndarray, float, np.ndarray]:
-        """Arc-length grid ``s`` (step ``ds`` <= `PASS_DS_MM`) and ``w = v_lim(s)²``, 0 at the ends."""
-        m = max(4, int(math.ceil(L / PASS_DS_MM)))
-        s = np.linspace(0.0, L, m + 1)
-        ds = L / m
-        vl = np.full(m + 1, v_cap) if v_lim_fn is None else np.minimum(v_cap, v_lim_fn(s))
-        w = vl**2
-        w[0] = w[-1] = 0.0
-        return s, ds, w
-
-    def __init__(self, L: float, b: float, s: np.ndarray, ds: float, w: np.ndarray):
+    def __init__(self, L: float, b: float, s: np.ndarray, v: np.ndarray, dts: np.ndarray,
+                 acc: np.ndarray):
         self.L = L
         self.b = b
         m = len(s) - 1
-        v = np.sqrt(w)
-        dts = 2.0 * ds / (v[:-1] + v[1:])
-        acc = (v[1:] - v[:-1]) / dts
         t = np.concatenate([[0.0], np.cumsum(dts)])
         T = float(t[-1])
         self.T0 = T
@@ -953,20 +950,63 @@ def _eval_pieces(pieces, tau: np.ndarray, counts) -> tuple[np.ndarray, np.ndarra
     return p, v, a
 
 
-def _v_lim_curvature(curve: _Curve, a_max: float):
-    def f(s):
-        k = curve.curvature(s)
-        with np.errstate(divide="ignore"):
-            return np.where(k > 1e-12, np.sqrt(_CURVATURE_MARGIN * a_max / np.maximum(k, 1e-300)), np.inf)
-
-    return f
+def _curvatures(curves: list[_Curve], u: np.ndarray, counts) -> np.ndarray:
+    """Curvature [1/mm] of each curve at its arc lengths (``u``: ``counts[k]`` of ``curves[k]``
+    one curve after the other)."""
+    d1, d2 = np.empty((len(u), 2)), np.empty((len(u), 2))
+    i0 = 0
+    for c, k in zip(curves, np.asarray(counts).tolist()):
+        d1[i0:i0 + k], d2[i0:i0 + k] = c.spline(u[i0:i0 + k], 1), c.spline(u[i0:i0 + k], 2)
+        i0 += k
+    cross = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
+    return np.abs(cross) / np.maximum(np.linalg.norm(d1, axis=-1), 1e-12) ** 3
 
 
 def _profiles(requests, a_max: float, b: float) -> list[_Profile]:
-    """One `_Profile` per ``(L, v_lim_fn, v_cap)`` request, their passes run together."""
-    grids = [_Profile.grid(L, fn, v) for L, fn, v in requests]
-    ws = _speed_passes([w for _, _, w in grids], [2.0 * a_max * ds for _, ds, _ in grids])
-    return [_Profile(req[0], b, s, ds, w) for req, (s, ds, _), w in zip(requests, grids, ws)]
+    """One `_Profile` per ``(L, curve, v_cap)`` request (``curve`` None: a straight move at
+    ``v_cap``, else the speed limit of its curvature too), all at once: on an arc-length grid
+    of step at most `PASS_DS_MM`, ``v_lim(s) = min(v_cap, sqrt(0.9 a_max / κ(s)))``, ``w =
+    v_lim²`` (0 at both ends) cut down by the forward and the backward pass, ``v = sqrt(w)``,
+    constant acceleration between grid points."""
+    L = np.array([r[0] for r in requests], dtype=float)
+    ms = np.array([max(4, int(math.ceil(Lk / PASS_DS_MM))) for Lk in L.tolist()])
+    ds = L / ms
+    nums = ms + 1
+    s = _linspaces(L, nums)
+    ends = np.cumsum(nums)
+    first, last = ends - nums, ends - 1
+    v_cap = np.repeat([r[2] for r in requests], nums)
+    vl = v_cap.copy()
+    on_curve = np.repeat([r[1] is not None for r in requests], nums)
+    if np.any(on_curve):
+        curved = [k for k, r in enumerate(requests) if r[1] is not None]
+        kappa = _curvatures([requests[k][1] for k in curved], s[on_curve], nums[curved])
+        with np.errstate(divide="ignore"):
+            v_kappa = np.where(kappa > 1e-12, np.sqrt(_CURVATURE_MARGIN * a_max / np.maximum(kappa, 1e-300)), np.inf)
+        vl[on_curve] = np.minimum(v_cap[on_curve], v_kappa)
+    w = vl**2
+    w[first] = 0.0
+    w[last] = 0.0
+    # the forward pass (accelerate at most a_max: w[j + 1] = min(w[j + 1], w[j] + 2 a_max ds)
+    # for j up) and then the backward pass (decelerate at most a_max: the same for j down)
+    two_a_ds = np.repeat(2.0 * a_max * ds, nums)
+    is_last = np.zeros(len(w), dtype=bool)
+    is_last[last] = True
+    is_first = np.zeros(len(w), dtype=bool)
+    is_first[first] = True
+    w = _min_plus_scan(w, two_a_ds, is_last)
+    w = _min_plus_scan(w[::-1].copy(), two_a_ds[::-1].copy(), is_first[::-1].copy())[::-1]
+    v = np.sqrt(w)
+    # intervals: from each grid point but the last of its profile to the next
+    step = ~is_last[:-1]
+    v0, v1 = v[:-1][step], v[1:][step]
+    dts = np.repeat(2.0 * ds, ms) / (v0 + v1)
+    acc = (v1 - v0) / dts
+    out = []
+    for k, (Lk, f, e) in enumerate(zip(L.tolist(), first.tolist(), ends.tolist())):
+        i0, i1 = f - k, e - k - 1  # the profile's intervals
+        out.append(_Profile(Lk, b, s[f:e], v[f:e], dts[i0:i1], acc[i0:i1]))
+    return out
 
 
 def _fit_curve_profiles(curves: list[_Curve], profs: list[_Profile], v_cap: float, a_max: float) -> None:
@@ -1038,17 +1078,18 @@ class PathPlan:
         ti = t / self._time_scale
         idx = np.clip(np.searchsorted(self._starts, ti, side="right") - 1, 0, len(self._pieces) - 1)
         n = len(t)
-        # the samples of each piece, in their order (a stable sort; for the plan's own sorted
-        # times the identity)
-        order = np.argsort(idx, kind="stable")
-        k_of = idx[order]
+        # the samples of each piece, in their order (a stable sort; the plan's own times are
+        # sorted already, and their rows are taken as slices)
+        in_order = bool(np.all(idx[1:] >= idx[:-1]))
+        order = np.arange(n) if in_order else np.argsort(idx, kind="stable")
+        k_of = idx if in_order else idx[order]
         ks, first = np.unique(k_of, return_index=True)
         counts = np.diff(np.append(first, n))
         pieces = [self._pieces[k] for k in ks.tolist()]
         durations = np.array([pc.duration for pc in self._pieces])
         p, v, a = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
         for k0, k1, i0, i1 in _batches(counts):
-            rows, k_rows = order[i0:i1], k_of[i0:i1]
+            rows, k_rows = slice(i0, i1) if in_order else order[i0:i1], k_of[i0:i1]
             tau = np.clip(ti[rows] - self._starts[k_rows], 0.0, durations[k_rows])
             p[rows], v[rows], a[rows] = _eval_pieces(pieces[k0:k1], tau, counts[k0:k1])
         stroke = np.empty(n, dtype=int)
@@ -1094,15 +1135,27 @@ def _resolve_base(base_dir):
 def _curves_and_extent(strokes, corner_deg: float):
     """The smooth curves between stop points of each stroke, and the largest ``|x|, |y|`` of
     the curves and the strokes' points [mm]."""
-    curves_per_stroke = []
-    for s in strokes:
-        stops = _stop_indices(s, corner_deg)
-        curves_per_stroke.append([_Curve(s[i:j + 1]) for i, j in zip(stops[:-1], stops[1:])])
+    spans = [list(zip(stops[:-1], stops[1:])) for stops in (_stop_indices(s, corner_deg) for s in strokes)]
+    # the straight pieces (two points) all at once
+    ends = [(s[i], s[j]) for s, sp in zip(strokes, spans) for i, j in sp if j == i + 1]
+    straight = []
+    if ends:
+        L, splines = _straight_splines(np.array([a for a, _ in ends]), np.array([e for _, e in ends]))
+        straight = [_Curve.straight(Lk, sp) for Lk, sp in zip(L.tolist(), splines)]
+    straight.reverse()
+    curves_per_stroke = [[straight.pop() if j == i + 1 else _Curve(s[i:j + 1]) for i, j in sp]
+                         for s, sp in zip(strokes, spans)]
+    curves = [c for cs in curves_per_stroke for c in cs]
+    nums = np.array([max(8, int(math.ceil(c.L / 0.05))) + 1 for c in curves])
     ext = np.zeros(2)
-    for curves in curves_per_stroke:
-        for c in curves:
-            q = c.spline(np.linspace(0.0, c.L, max(8, int(math.ceil(c.L / 0.05))) + 1))
-            ext = np.maximum(ext, np.max(np.abs(q), axis=0))
+    for k0, k1, _, _ in _batches(nums):
+        u = _linspaces([c.L for c in curves[k0:k1]], nums[k0:k1])
+        q = np.empty((len(u), 2))
+        i0 = 0
+        for c, k in zip(curves[k0:k1], nums[k0:k1].tolist()):
+            q[i0:i0 + k] = c.spline(u[i0:i0 + k])
+            i0 += k
+        ext = np.maximum(ext, np.max(np.abs(q), axis=0))
     for s in strokes:
         ext = np.maximum(ext, np.max(np.abs(s), axis=0))
     return curves_per_stroke, ext
@@ -1159,7 +1212,7 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
             for p0, p1 in ((p3(a), p3(a, lift)), (p3(a, lift), p3(c, lift)), (p3(c, lift), p3(c))):
                 items.append(("line", (p0, p1, k - 1, k), (float(np.linalg.norm(p1 - p0)), None, v_tr)))
         for c in curves:
-            items.append(("curve", (c, k), (c.L, _v_lim_curvature(c, a_max), v_cap)))
+            items.append(("curve", (c, k), (c.L, c, v_cap)))
     profiles = _profiles([req for _, _, req in items], a_max, b)
     on_curves = [(data[0], prof) for (kind, data, _), prof in zip(items, profiles) if kind == "curve"]
     _fit_curve_profiles([c for c, _ in on_curves], [p for _, p in on_curves], v_cap, a_max)
