@@ -125,6 +125,7 @@ writing:                # timing and limits of all paths (rich_ocp/paths.py Writ
   dwell_s: 0.2          # s: rest, pen down, at the start and at the end
   area_mm: [15.0, 15.0] # mm: half-width and half-height of the writing area around the paper origin
   smooth_s: 0.025       # s: half-width of the time kernel that smooths the speed profile
+  max_duration_s: 600.0 # s, (0, 86400]: longest plan accepted; a longer path is refused before it is sampled
 
 ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   transcription: collocation   # collocation (minimal coordinates, inverse dynamics) | multiple_shooting (RK4, small N)

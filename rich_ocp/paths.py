@@ -341,6 +341,12 @@ class WritingConfig:
         metadata=_meta("half-width of the triangular time kernel that smooths the speed "
                        "profile (acceleration C1, jerk ≈ a_max/smooth_s)", "s", "(0, 1]"),
     )
+    max_duration_s: float = field(
+        default=600.0,
+        metadata=_meta("longest plan accepted (dwells, strokes and pen-up moves, or the path's "
+                       "duration_s): a longer path is refused as soon as its duration, or a lower "
+                       "bound of it, is known, before its samples are computed", "s", "(0, 86400]"),
+    )
 
     def __post_init__(self) -> None:
         def check(key, lo, hi, lo_open=True, hi_open=False):
@@ -360,6 +366,7 @@ class WritingConfig:
         check("travel_speed_mm_s", 0, 1000)
         check("dwell_s", 0, 60, lo_open=False)
         check("smooth_s", 0, 1)
+        check("max_duration_s", 0, 86400)
         area = self.area_mm
         try:
             area = tuple(float(a) for a in area)
@@ -486,39 +493,99 @@ def _svg_strokes(spec: PathSpec, base_dir) -> list[np.ndarray]:
 
 
 def _dedup(s: np.ndarray, tol: float) -> np.ndarray:
-    keep = [0]
-    for i in range(1, len(s)):
-        if np.linalg.norm(s[i] - s[keep[-1]]) >= tol:
-            keep.append(i)
-    if len(keep) > 1 and keep[-1] != len(s) - 1:
-        keep[-1] = len(s) - 1  # keep the true end point
+    """Drop every point closer than `tol` to the last point kept (the end point is kept in
+    place of the last kept one).
+
+    The decision for point i is ``np.linalg.norm(s[i] - s[last kept]) >= tol``. Where the
+    previous point was kept and the consecutive distance is clear of `tol` (by far more than
+    rounding), the point is kept without that call; runs of such points are skipped at once."""
+    n = len(s)
+    if n < 2:
+        return s[[0]]
+    gap = np.linalg.norm(np.diff(s, axis=0), axis=1)  # gap[i - 1]: from point i - 1 to i
+    clear = gap >= tol * (1.0 + 1e-9)
+    unclear = np.flatnonzero(~clear) + 1  # points whose decision needs the exact test
+    keep = [np.array([0])]
+    last = 0
+    i = 1
+    while i < n:
+        if last == i - 1 and clear[i - 1]:
+            j = int(unclear[np.searchsorted(unclear, i)]) if len(unclear) and unclear[-1] >= i else n
+            keep.append(np.arange(i, j))  # kept, each one after a kept neighbour
+            last, i = j - 1, j
+            continue
+        if np.linalg.norm(s[i] - s[last]) >= tol:
+            keep.append(np.array([i]))
+            last = i
+        i += 1
+    keep = np.concatenate(keep)
+    if len(keep) > 1 and keep[-1] != n - 1:
+        keep[-1] = n - 1  # keep the true end point
     return s[keep]
 
 
 def _merge_touching(strokes: list[np.ndarray], tol: float) -> list[np.ndarray]:
-    remaining = list(strokes)
-    out = []
+    """Join strokes whose ends touch (within `tol`): each chain starts with the first stroke
+    left; the first stroke left (in order) that touches one of its ends is attached (checked in
+    the order: its start at the chain's end, its end at the chain's end, its end at the chain's
+    start, its start at the chain's start), until none does.
+
+    The strokes that could touch an end are found on a grid of cells 2·tol wide (a touching end
+    lies in one of the 3 × 3 cells around it), so the cost grows with the number of strokes,
+    not with its square; a chain is kept as its parts and concatenated once."""
     close = lambda a, b: float(np.linalg.norm(a - b)) <= tol  # noqa: E731
-    while remaining:
-        chain = remaining.pop(0)
-        changed = True
-        while changed:
-            changed = False
-            for i, s in enumerate(remaining):
-                if close(chain[-1], s[0]):
-                    chain = np.vstack([chain, s[1:]])
-                elif close(chain[-1], s[-1]):
-                    chain = np.vstack([chain, s[::-1][1:]])
-                elif close(chain[0], s[-1]):
-                    chain = np.vstack([s[:-1], chain])
-                elif close(chain[0], s[0]):
-                    chain = np.vstack([s[::-1][:-1], chain])
+    cell = 2.0 * tol
+    grid: dict[tuple[int, int], set[int]] = {}
+
+    def key(p):
+        return int(math.floor(p[0] / cell)), int(math.floor(p[1] / cell))
+
+    for i, s in enumerate(strokes):
+        for p in (s[0], s[-1]):
+            grid.setdefault(key(p), set()).add(i)
+
+    def near(p):
+        kx, ky = key(p)
+        out = set()
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                out |= grid.get((kx + dx, ky + dy), set())
+        return out
+
+    def remove(i):
+        for p in (strokes[i][0], strokes[i][-1]):
+            grid[key(p)].discard(i)
+
+    left = set(range(len(strokes)))
+    order = iter(range(len(strokes)))
+    out = []
+    for first in order:
+        if first not in left:
+            continue
+        left.discard(first)
+        remove(first)
+        parts = [strokes[first]]
+        head, tail = strokes[first][0], strokes[first][-1]
+        while True:
+            for i in sorted(near(head) | near(tail)):
+                s = strokes[i]
+                if close(tail, s[0]):
+                    parts.append(s[1:])
+                elif close(tail, s[-1]):
+                    parts.append(s[::-1][1:])
+                elif close(head, s[-1]):
+                    parts.insert(0, s[:-1])
+                elif close(head, s[0]):
+                    parts.insert(0, s[::-1][:-1])
                 else:
                     continue
-                remaining.pop(i)
-                changed = True
+                left.discard(i)
+                remove(i)
+                head, tail = parts[0][0], parts[-1][-1]
                 break
-        out.append(chain)
+            else:
+                break
+        out.append(np.vstack(parts) if len(parts) > 1 else parts[0])
     return out
 
 
@@ -562,12 +629,49 @@ def strokes_for(spec: PathSpec, base_dir: str | Path | None = None) -> list[np.n
 # --------------------------------------------------------------------------------------
 # Smooth curves between stop points
 # --------------------------------------------------------------------------------------
-def _stop_indices(s: np.ndarray, corner_deg: float) -> list[int]:
+def _turn_cosines(s: np.ndarray) -> np.ndarray:
+    """Cosine of the direction change at each inner vertex of a polyline."""
     d = np.diff(s, axis=0)
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    cosang = np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)
-    corners = np.nonzero(cosang < math.cos(math.radians(corner_deg)))[0] + 1
+    return np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)
+
+
+def _stop_indices(s: np.ndarray, corner_deg: float) -> list[int]:
+    corners = np.nonzero(_turn_cosines(s) < math.cos(math.radians(corner_deg)))[0] + 1
     return [0, *corners.tolist(), len(s) - 1]
+
+
+def _min_rest_to_rest_time(L, v: float, a: float):
+    """Shortest time [s] to move L [mm] from rest to rest at speed <= v and |acceleration| <= a."""
+    L = np.asarray(L, dtype=float)
+    return np.where(L >= v * v / a, L / v + v / a, 2.0 * np.sqrt(L / a))
+
+
+def _duration_floor(strokes, writing: "WritingConfig", v_cap: float, scalable: bool) -> float:
+    """A lower bound [s] of the plan's duration from its strokes alone, before any curve is
+    built: every piece between stop points is a rest-to-rest move at most as fast as the
+    time-optimal one over its polyline's length (the curve through the points is at least that
+    long), plus the ``2 smooth_s`` the smoothing adds; likewise the pen-up moves; and the
+    dwells. If `scalable` (``fit: true``: the strokes may still be scaled down), only what
+    does not shrink with them counts: the rests, the dwells and the lifts, and only the corners
+    clear of ``corner_deg`` by far more than rounding."""
+    b2 = 2.0 * writing.smooth_s
+    a, v_tr = writing.max_acc_mm_s2, writing.travel_speed_mm_s
+    total = 2.0 * writing.dwell_s
+    gaps = len(strokes) - 1
+    total += gaps * (2.0 * (float(_min_rest_to_rest_time(writing.lift_mm, v_tr, a)) + b2) + b2)
+    cos_c = math.cos(math.radians(writing.corner_deg))
+    for s in strokes:
+        if scalable:
+            total += (int(np.count_nonzero(_turn_cosines(s) < cos_c - 1e-7)) + 1) * b2
+            continue
+        stops = np.asarray(_stop_indices(s, writing.corner_deg))
+        run = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(s, axis=0), axis=1))])
+        total += float(np.sum(_min_rest_to_rest_time(run[stops[1:]] - run[stops[:-1]], v_cap, a))) + b2 * (len(stops) - 1)
+    if not scalable and gaps:
+        hops = np.array([np.linalg.norm(s1[0] - s0[-1]) for s0, s1 in zip(strokes[:-1], strokes[1:])])
+        total += float(np.sum(_min_rest_to_rest_time(hops, v_tr, a)))
+    return total * (1.0 - 1e-6)  # clear of rounding
 
 
 def _densify(pts: np.ndarray) -> np.ndarray:
@@ -1009,10 +1113,11 @@ def _profiles(requests, a_max: float, b: float) -> list[_Profile]:
     return out
 
 
-def _fit_curve_profiles(curves: list[_Curve], profs: list[_Profile], v_cap: float, a_max: float) -> None:
+def _fit_curve_profiles(curves: list[_Curve], profs: list[_Profile], v_cap: float, a_max: float,
+                        tick=None) -> None:
     """The smoothed motion along each curve is checked against the true limits on a fine grid
     (`_Profile.check_grid_size`); where it exceeds them, the profile is slowed down uniformly
-    (its ``lam`` set)."""
+    (its ``lam`` set). ``tick(n)`` (if given) is called as curves are checked."""
     if not curves:
         return
     nums = np.array([p.check_grid_size(v_cap) + 1 for p in profs])
@@ -1039,6 +1144,8 @@ def _fit_curve_profiles(curves: list[_Curve], profs: list[_Profile], v_cap: floa
             lam = max(1.0, sp / v_cap, math.sqrt(at / a_max), math.sqrt(an / a_max))
             if lam > 1.0 + 1e-9:
                 prof.lam = lam * (1.0 + 1e-6)
+        if tick is not None:
+            tick(k1 - k0)
 
 
 # --------------------------------------------------------------------------------------
@@ -1073,7 +1180,7 @@ class PathPlan:
     _starts: np.ndarray = field(repr=False, default=None)
     _time_scale: float = field(repr=False, default=1.0)
 
-    def _eval_paper(self, t):
+    def _eval_paper(self, t, tick=None):
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         ti = t / self._time_scale
         idx = np.clip(np.searchsorted(self._starts, ti, side="right") - 1, 0, len(self._pieces) - 1)
@@ -1092,6 +1199,8 @@ class PathPlan:
             rows, k_rows = slice(i0, i1) if in_order else order[i0:i1], k_of[i0:i1]
             tau = np.clip(ti[rows] - self._starts[k_rows], 0.0, durations[k_rows])
             p[rows], v[rows], a[rows] = _eval_pieces(pieces[k0:k1], tau, counts[k0:k1])
+            if tick is not None:
+                tick(k1 - k0)
         stroke = np.empty(n, dtype=int)
         stroke[order] = np.repeat([pc.stroke for pc in pieces], counts)
         v /= self._time_scale
@@ -1132,9 +1241,11 @@ def _resolve_base(base_dir):
     return Path(base_dir) if base_dir is not None else Path(".")
 
 
-def _curves_and_extent(strokes, corner_deg: float):
+def _curves_and_extent(strokes, corner_deg: float, tick=None):
     """The smooth curves between stop points of each stroke, and the largest ``|x|, |y|`` of
-    the curves and the strokes' points [mm]."""
+    the curves and the strokes' points [mm]. ``tick(n)`` (if given) is called as curves are
+    made."""
+    tick = tick or (lambda n: None)
     spans = [list(zip(stops[:-1], stops[1:])) for stops in (_stop_indices(s, corner_deg) for s in strokes)]
     # the straight pieces (two points) all at once
     ends = [(s[i], s[j]) for s, sp in zip(strokes, spans) for i, j in sp if j == i + 1]
@@ -1142,9 +1253,17 @@ def _curves_and_extent(strokes, corner_deg: float):
     if ends:
         L, splines = _straight_splines(np.array([a for a, _ in ends]), np.array([e for _, e in ends]))
         straight = [_Curve.straight(Lk, sp) for Lk, sp in zip(L.tolist(), splines)]
+    tick(len(straight))
     straight.reverse()
-    curves_per_stroke = [[straight.pop() if j == i + 1 else _Curve(s[i:j + 1]) for i, j in sp]
-                         for s, sp in zip(strokes, spans)]
+
+    def curve(s, i, j):
+        if j == i + 1:
+            return straight.pop()
+        c = _Curve(s[i:j + 1])
+        tick(1)
+        return c
+
+    curves_per_stroke = [[curve(s, i, j) for i, j in sp] for s, sp in zip(strokes, spans)]
     curves = [c for cs in curves_per_stroke for c in cs]
     nums = np.array([max(8, int(math.ceil(c.L / 0.05))) + 1 for c in curves])
     ext = np.zeros(2)
@@ -1161,14 +1280,32 @@ def _curves_and_extent(strokes, corner_deg: float):
     return curves_per_stroke, ext
 
 
+def _too_long(spec: PathSpec, writing: WritingConfig, seconds: float, exact: bool) -> PathError:
+    what = (f"duration_s {seconds:g} s is" if spec.duration_s is not None else
+            f"its writing takes {seconds:.4g} s," if exact else f"its writing would take at least {seconds:.4g} s,")
+    return PathError(
+        f"path {spec.name!r}: {what} longer than writing.max_duration_s = {writing.max_duration_s:g} s; "
+        f"raise writing.max_duration_s or shorten the path"
+    )
+
+
 def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
          base_dir: str | Path | None = None) -> PathPlan:
-    """Time-parametrise `spec` on `paper` with the limits of `writing`, sampled every `dt` [s]."""
+    """Time-parametrise `spec` on `paper` with the limits of `writing`, sampled every `dt` [s].
+
+    A plan longer than ``writing.max_duration_s`` is a `PathError`, raised as soon as its
+    duration or a lower bound of it exceeds the limit: ``duration_s`` before anything else,
+    the strokes' bound (`_duration_floor`) before any curve is built, the unsmoothed
+    profiles' total before the limits are checked, the duration before it is sampled. A
+    plan that takes more than a few seconds to make reports its progress
+    (`rich_ocp.progress.Progress`)."""
+    from rich_ocp.progress import Progress
+
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
         raise PathError(f"path {spec.name!r}: dt must be a positive number of seconds, got {dt!r}")
+    if spec.duration_s is not None and spec.duration_s > writing.max_duration_s:
+        raise _too_long(spec, writing, spec.duration_s, True)
     strokes = strokes_for(spec, _resolve_base(base_dir))
-    a_max = writing.max_acc_mm_s2
-    b = writing.smooth_s
     v_cap = writing.max_speed_mm_s
     if spec.speed_mm_s is not None:
         if spec.speed_mm_s > v_cap * (1 + 1e-12):
@@ -1177,16 +1314,33 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
                 f"writing.max_speed_mm_s {v_cap:g}"
             )
         v_cap = spec.speed_mm_s
+    if spec.duration_s is None:
+        floor = _duration_floor(strokes, writing, v_cap, scalable=bool(spec.fit))
+        if floor > writing.max_duration_s:
+            raise _too_long(spec, writing, floor, False)
 
+    n_curves = sum(len(_stop_indices(s, writing.corner_deg)) - 1 for s in strokes)
+    # units of progress: each curve made, each curve checked, each piece sampled
+    holds = 2 if writing.dwell_s > 0 else 0
+    with Progress(3 * n_curves + 3 * (len(strokes) - 1) + holds, f"plan {spec.name}", delay=2.0) as prog:
+        out = _plan(spec, writing, paper, dt, strokes, v_cap, prog)
+        prog.update(max(prog.total - prog.n, 0))  # pieces too short for a sample
+        return out
+
+
+def _plan(spec, writing, paper, dt, strokes, v_cap, prog) -> PathPlan:
+    a_max = writing.max_acc_mm_s2
+    b = writing.smooth_s
     # smooth curves between stop points, and the writing-area check on them
-    curves_per_stroke, ext = _curves_and_extent(strokes, writing.corner_deg)
+    curves_per_stroke, ext = _curves_and_extent(strokes, writing.corner_deg, prog.update)
     area = np.asarray(writing.area_mm)
     over = ext - area
     if spec.fit and np.any(over > 1e-9):
         # uniform scaling about the origin scales the smoothed curves' extent by the same factor
         factor = float(np.min(area / ext)) * (1.0 - 1e-9)
         strokes = [s * factor for s in strokes]
-        curves_per_stroke, ext = _curves_and_extent(strokes, writing.corner_deg)
+        prog.total += sum(len(cs) for cs in curves_per_stroke)
+        curves_per_stroke, ext = _curves_and_extent(strokes, writing.corner_deg, prog.update)
         over = ext - area
         log.info("path %r: scaled by %.4g to fit the writing area (|x| <= %g, |y| <= %g mm); extent now "
                  "|x| <= %.3g, |y| <= %.3g mm", spec.name, factor, area[0], area[1], ext[0], ext[1])
@@ -1214,8 +1368,13 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
         for c in curves:
             items.append(("curve", (c, k), (c.L, c, v_cap)))
     profiles = _profiles([req for _, _, req in items], a_max, b)
+    dwells = 2.0 * writing.dwell_s if writing.dwell_s > 0 else 0.0
+    if spec.duration_s is None:
+        floor = dwells + float(np.sum([p.duration for p in profiles]))  # before any slow-down
+        if floor > writing.max_duration_s * (1 + 1e-12):
+            raise _too_long(spec, writing, floor, False)
     on_curves = [(data[0], prof) for (kind, data, _), prof in zip(items, profiles) if kind == "curve"]
-    _fit_curve_profiles([c for c, _ in on_curves], [p for _, p in on_curves], v_cap, a_max)
+    _fit_curve_profiles([c for c, _ in on_curves], [p for _, p in on_curves], v_cap, a_max, prog.update)
     pieces = []
     if writing.dwell_s > 0:
         pieces.append(_Hold(p3(strokes[0][0]), writing.dwell_s, 0))
@@ -1241,6 +1400,8 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
             )
         scale = spec.duration_s / T
         T = float(spec.duration_s)
+    if T > writing.max_duration_s:
+        raise _too_long(spec, writing, T, True)
     n = int(math.floor(T / dt + 1e-9))
     if n * dt < T - 1e-12:
         n += 1
@@ -1251,7 +1412,7 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
         strokes=tuple(strokes), paper=paper, _pieces=tuple(pieces), _starts=starts,
         _time_scale=scale,
     )
-    p, v, a, pen, stroke = stub._eval_paper(t)
+    p, v, a, pen, stroke = stub._eval_paper(t, prog.update)
     R = paper.rotation
     arrays = dict(
         pos=paper.origin + p @ R.T * 1e-3,

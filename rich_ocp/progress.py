@@ -28,7 +28,8 @@ class Progress:
 
     ``with Progress(len(items), "IK") as p: ... p.update()``. By default it reports only when
     the `rich_ocp` logger is enabled for INFO (so `rich-ocp --quiet` silences it);
-    `enabled=True/False` forces it. `clock` is injectable for tests.
+    `enabled=True/False` forces it. With `delay` [s], nothing is reported before that much
+    time has passed (work that ends sooner prints nothing). `clock` is injectable for tests.
     """
 
     bar_width = 24
@@ -44,6 +45,7 @@ class Progress:
         clock=time.monotonic,
         min_interval: float = 0.1,
         log_interval: float = 10.0,
+        delay: float = 0.0,
     ):
         self.total = max(int(total), 0)
         self.desc = desc
@@ -58,6 +60,8 @@ class Progress:
         self.clock = clock
         self.min_interval = min_interval
         self.log_interval = log_interval
+        self.delay = delay
+        self._shown = False
         self.n = 0
         self._t0 = clock()
         self._last_draw = -float("inf")
@@ -76,6 +80,12 @@ class Progress:
         if not self.enabled:
             return
         now = self.clock()
+        if not self._shown:
+            if now - self._t0 < self.delay:
+                return
+            if self.delay > 0 and not self.tty:
+                self._log(now)  # the first line once the delay has passed
+                return
         if self.tty:
             if now - self._last_draw >= self.min_interval or self.n >= self.total:
                 self._draw(now)
@@ -106,12 +116,14 @@ class Progress:
         )
         self.stream.flush()
         self._last_draw = now
+        self._shown = True
 
     def _log(self, now: float) -> None:
         self.stream.write(self._line(now) + "\n")
         self.stream.flush()
         self._last_log_t = now
         self._last_log_frac = self.n / self.total if self.total else 1.0
+        self._shown = True
 
     def close(self) -> None:
         if self._closed:
@@ -120,6 +132,8 @@ class Progress:
         if not self.enabled:
             return
         now = self.clock()
+        if not self._shown and now - self._t0 < self.delay:
+            return  # over before the delay: nothing was shown, nothing to close
         if self.tty:
             self._draw(now)
             self.stream.write("\n")
