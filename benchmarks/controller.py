@@ -13,9 +13,11 @@
 2. Real-time factors of object and hand mode (simulated time / wall time of the loop, and
    per CPU second, since the machines are shared).
 
-    uv run python benchmarks/controller.py [--config FILE ...] [--path triangle] [--cvxpy-steps 200]
+    uv run python benchmarks/controller.py [--config FILE ...] [--path triangle] [--cvxpy-steps 200] [--tiny]
 
-The paper orientation can be set with ``--set paper.normal=[...]`` like the CLI.
+The paper orientation can be set with ``--set paper.normal=[...]`` like the CLI. Reads
+``results/workspace/registration.json`` (``--registration``, ``--results``); ``--tiny``: the
+quick sizes with the registration computed here, 50 cvxpy steps (seconds).
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+import _common  # noqa: E402
 
 
 def _time_steps(fn, states, repeat=1):
@@ -55,12 +59,18 @@ def main(argv=None) -> int:
     ap.add_argument("--config", action="append", type=Path, default=None)
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     ap.add_argument("--path", default="triangle")
-    ap.add_argument("--registration", type=Path, default=ROOT / "results/workspace/registration.json")
-    ap.add_argument("--cvxpy-steps", type=int, default=200)
+    ap.add_argument("--registration", type=Path, default=None,
+                    help="registration.json (default: <results>/workspace/registration.json)")
+    ap.add_argument("--cvxpy-steps", type=int, default=None, help="steps of the cvxpy reference (default 200; "
+                    "--tiny: 50)")
+    _common.add_arguments(ap)
     args = ap.parse_args(argv)
-    files = args.config or [ROOT / "configs/config.yaml"]
-    cfg = C.load_config(files, args.overrides)
-    inputs = load_inputs(cfg, args.registration, None, args.path, ROOT)
+    args.cvxpy_steps = args.cvxpy_steps or (50 if args.tiny else 200)
+    cfg = C.load_config(_common.config_files(args.config, args.tiny), args.overrides)
+    with _common.results_dir(args, cfg, () if args.registration else ("workspace",)) as res:
+        reg_file = args.registration or res / "workspace" / "registration.json"
+        _common.require(reg_file)
+        inputs = load_inputs(cfg, reg_file, None, args.path, ROOT)
     reg, desc, plan = inputs.reg, inputs.desc, inputs.plan
     print(f"path {args.path}: {plan.duration:.2f} s, {len(plan.t)} control steps at {cfg.sim.control_hz:g} Hz")
 

@@ -11,7 +11,11 @@
 3. The filter switched off (`grasp.filter: false`): every one of the 64,000 samples, with
    and without RICH. Target: < 30 s on 2 cores.
 
-    uv run python benchmarks/grasp_quality.py [--config FILE ...] [--processes 2] [--repeat 3]
+    uv run python benchmarks/grasp_quality.py [--config FILE ...] [--processes 2] [--repeat 3] [--tiny]
+
+The registration is computed here from the config (or read with ``--registration``), and the
+hold wrench of the holdability filter is the one the stage derives from it. ``--tiny``: the
+quick sizes (5 x 4 candidates per finger, 8,000 samples), one run, small subsets (seconds).
 
 For the solvers on synthetic grasps (and the per-step LP) see grasp_quality_solvers.py.
 """
@@ -34,21 +38,23 @@ from rich_ocp import grasp as G  # noqa: E402
 from rich_ocp import rich  # noqa: E402
 from rich_ocp.config import load_config  # noqa: E402
 from rich_ocp.hand import hand_description  # noqa: E402
+from rich_ocp.registration import Registration  # noqa: E402
+
+import _common  # noqa: E402
 
 
-def registration(cfg, path: Path | None) -> dict:
+def registration(cfg, path: Path | None) -> Registration:
+    """``path`` read, or the workspace stage's registration computed from ``cfg`` (no I/O)."""
     from rich_ocp import workspace
-    from rich_ocp.io import read_json
 
     if path is not None:
-        return read_json(path)
+        return Registration.load(path)
     desc = hand_description(cfg)
     pen = workspace.PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
     res = workspace.compute(desc, tuple(cfg.hand.writing_fingers), np.deg2rad(cfg.workspace.step_deg),
-                            cfg.workspace.cell_mm / 1000.0, pen, cfg.hand.internal_normal_hint)
-    import json
-
-    return json.loads(json.dumps(res["registration"], default=lambda o: o.tolist()))
+                            cfg.workspace.cell_mm / 1000.0, pen, cfg.hand.internal_normal_hint,
+                            paper_normal=cfg.paper.normal, paper_tilt=np.deg2rad(cfg.paper.tilt_deg))
+    return res["registration"]
 
 
 def main() -> int:
@@ -57,15 +63,20 @@ def main() -> int:
     ap.add_argument("--registration", type=Path, default=None,
                     help="registration.json to use (default: computed here from the config)")
     ap.add_argument("--processes", type=int, default=2)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--n-cvxpy", type=int, default=30, help="samples for the cvxpy-DPP subset (x6 QPs)")
-    ap.add_argument("--n-daqp", type=int, default=1000, help="samples for DAQP (x6 QPs)")
-    ap.add_argument("--no-full", action="store_true", help="skip the 64,000-sample run")
+    ap.add_argument("--repeat", type=int, default=None, help="runs of the stage (default 3; --tiny: 1)")
+    ap.add_argument("--n-cvxpy", type=int, default=None, help="samples for the cvxpy-DPP subset (x6 QPs; default 30, "
+                    "--tiny: 2)")
+    ap.add_argument("--n-daqp", type=int, default=None, help="samples for DAQP (x6 QPs; default 1000, --tiny: 100)")
+    ap.add_argument("--no-full", action="store_true", help="skip the run of every sample (filter off)")
+    _common.add_arguments(ap, results=False)
     a = ap.parse_args()
-    cfg = load_config(a.config or [ROOT / "configs" / "config.yaml"], [f"grasp.processes={a.processes}"])
+    a.repeat = a.repeat or (1 if a.tiny else 3)
+    a.n_cvxpy = a.n_cvxpy or (2 if a.tiny else 30)
+    a.n_daqp = a.n_daqp or (100 if a.tiny else 1000)
+    cfg = load_config(_common.config_files(a.config, a.tiny), [f"grasp.processes={a.processes}"])
     desc = hand_description(cfg)
     reg = registration(cfg, a.registration)
-    s = G.settings(cfg)
+    s = dataclasses.replace(G.settings(cfg), hold_wrench=tuple(float(v) for v in G.hold_wrench(reg, cfg)))
     print(f"grasp-quality benchmark: {s.n_theta}x{s.n_axial} candidates per finger, mu={s.mu:g}, "
           f"c_max={s.c_max:g} N, {s.friction_model}, {a.processes} processes")
 

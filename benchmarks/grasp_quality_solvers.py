@@ -7,7 +7,9 @@ so DAQP's figure excludes building). Then the full-size workload (64,000 samples
 wrenches × RICH on/off) on 2 processes. Per-step LP: ForceLP (DAQP, incl. building) vs
 ForceLPReference (cvxpy/Clarabel).
 
-    uv run python benchmarks/grasp_quality_solvers.py [--n 5000] [--full]
+    uv run python benchmarks/grasp_quality_solvers.py [--n 5000] [--full] [--tiny]
+
+``--tiny``: 300 samples, 5 for cvxpy, 50 LP steps (seconds).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import _common  # noqa: E402
 from _rich_cases import random_wrenches, realistic_grasps  # noqa: E402
 
 from rich_ocp import rich  # noqa: E402
@@ -28,12 +31,16 @@ MU, CMAX = 1.0, 10.0
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=5000, help="samples for the fast path")
-    ap.add_argument("--n-cvxpy", type=int, default=50, help="samples for cvxpy")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=None, help="samples for the fast path (default 5000; --tiny: 300)")
+    ap.add_argument("--n-cvxpy", type=int, default=None, help="samples for cvxpy (default 50; --tiny: 5)")
     ap.add_argument("--full", action="store_true", help="also run 64,000 × 6 × 2")
-    ap.add_argument("--lp-steps", type=int, default=300)
+    ap.add_argument("--lp-steps", type=int, default=None, help="per-step LP problems (default 300; --tiny: 50)")
+    _common.add_arguments(ap, results=False)
     a = ap.parse_args()
+    a.n = a.n or (300 if a.tiny else 5000)
+    a.n_cvxpy = min(a.n, a.n_cvxpy or (5 if a.tiny else 50))
+    a.lp_steps = a.lp_steps or (50 if a.tiny else 300)
     rng = np.random.default_rng(0)
     g = realistic_grasps(rng, a.n)
     x_o, _, z_o = rich.object_frame(g["z_o"], g["p_o"], g["p_r"])
@@ -117,14 +124,15 @@ def main():
         for s in steps:
             lp.solve(*s)
     t_lp = (time.perf_counter() - t) / (5 * len(steps))
+    sub = steps[:100]
     t = time.perf_counter()
-    for s in steps[:100]:
+    for s in sub:
         lp.build(*s)
-    t_build = (time.perf_counter() - t) / 100
+    t_build = (time.perf_counter() - t) / len(sub)
     t = time.perf_counter()
-    for s in steps[:100]:
+    for s in sub:
         ref.solve(*s)
-    t_ref = (time.perf_counter() - t) / 100
+    t_ref = (time.perf_counter() - t) / len(sub)
     print("per-step force LP (per step)")
     print(f"  ForceLP direct (DAQP, incl. building):       {t_lp * 1e6:8.2f} us"
           f"   (building alone {t_build * 1e6:.2f} us)")

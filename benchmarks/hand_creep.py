@@ -8,7 +8,10 @@ sliding, the RMS tip error and the CPU real-time factor. Cases: the config's def
 (``sim.hand``), then one parameter changed at a time (impratio, cone, solref time constant,
 noslip iterations, friction mu). This is what rich_ocp/sim/hand_mode.py's docstring numbers come from.
 
-    uv run python benchmarks/hand_creep.py [--hold 3] [--config FILE ...]
+    uv run python benchmarks/hand_creep.py [--hold 3] [--config FILE ...] [--tiny]
+
+Reads ``results/`` (``--results``); ``--tiny``: the quick sizes with the workspace and grasp
+stages computed here, a 1 s hold, four of the cases (seconds).
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import _common  # noqa: E402
+
 CASES = (
     {},
     {"impratio": 1.0}, {"impratio": 3.0}, {"impratio": 10.0}, {"impratio": 30.0},
@@ -32,25 +37,29 @@ CASES = (
     {"impratio": 10.0, "noslip_iterations": 3}, {"impratio": 10.0, "noslip_iterations": 10},
     {"impratio": 10.0, "mu": 0.5}, {"impratio": 10.0, "mu": 1.5},
 )
+TINY_CASES = (CASES[0], CASES[1], CASES[5], CASES[9])   # the defaults, impratio, cone, noslip
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", action="append", default=None, help="config file(s) (default: configs/config.yaml)")
     ap.add_argument("--path", default="triangle", help="path whose first point is held (default: triangle)")
-    ap.add_argument("--hold", type=float, default=3.0, help="hold duration [s] (default: 3)")
+    ap.add_argument("--hold", type=float, default=None, help="hold duration [s] (default: 3; --tiny: 1)")
+    _common.add_arguments(ap)
     args = ap.parse_args(argv)
+    args.hold = args.hold or (1.0 if args.tiny else 3.0)
 
     from rich_ocp import config as C
     from rich_ocp import sim
     from rich_ocp.sim.inputs import load_inputs
 
-    files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
+    files = _common.config_files(args.config, args.tiny)
     base = C.deep_merge(C.merged_dict(files), {"sim": {"hand": {"record_hz": 0.0}}})
     cfg0 = C.from_dict(base)
-    gfile = ROOT / "results" / "grasp" / "summary.json"
-    inputs = load_inputs(cfg0, ROOT / "results" / "workspace" / "registration.json",
-                         gfile if gfile.exists() else None, args.path, ROOT)
+    with _common.results_dir(args, cfg0) as res:
+        reg_file, gfile = res / "workspace" / "registration.json", res / "grasp" / "summary.json"
+        _common.require(reg_file)
+        inputs = load_inputs(cfg0, reg_file, gfile if gfile.exists() else None, args.path, ROOT)
     plan = inputs.plan
     n = int(round(args.hold / plan.dt))
     z = np.zeros((n, 3))
@@ -63,7 +72,7 @@ def main(argv=None) -> int:
           f"{inputs.grasp.source}; defaults: impratio {cfg0.sim.hand.impratio:g}, "
           f"cone {cfg0.sim.hand.cone}, solref {cfg0.sim.hand.contact_timeconst * 1e3:g} ms, "
           f"noslip {cfg0.sim.hand.noslip_iterations}, mu {cfg0.friction.mu:g}")
-    for case in CASES:
+    for case in TINY_CASES if args.tiny else CASES:
         case = dict(case)
         mu = case.pop("mu", None)
         over = {"sim": {"hand": case}}

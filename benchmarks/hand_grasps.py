@@ -6,9 +6,13 @@ keeps (``samples.csv`` ``holdable``), and for the registration's nominal grasp, 
 the nominal grasp), ``q_g``, ``status``, ``failure_reason``, ``rms_tip_error_mm``,
 ``max_tip_error_mm``, ``max_slip_mm``, ``min_fingertips``, ``torque_clipped_steps``, and in
 total ``held`` (runs that end ``ok``), ``n`` and ``within_0_3_mm`` (held with RMS <= 0.3 mm).
-Target (issue 8): all hold with RMS <= 0.3 mm.
+Target: all hold with RMS <= 0.3 mm (the holdability filter keeps only grasps the
+controller's LP holds with a margin, docs/conventions.md "Holdability filter and the optimum").
 
-    uv run python benchmarks/hand_grasps.py [--top 10] [--path triangle] [--json FILE] [--config FILE ...]
+    uv run python benchmarks/hand_grasps.py [--top 10] [--path triangle] [--json FILE] [--config FILE ...] [--tiny]
+
+``--tiny``: the quick sizes with the workspace and grasp stages computed here, the two best
+grasps (seconds).
 """
 
 from __future__ import annotations
@@ -23,16 +27,19 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import _common  # noqa: E402
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", action="append", default=None)
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--path", default="triangle")
-    ap.add_argument("--top", type=int, default=10)
-    ap.add_argument("--results", type=Path, default=ROOT / "results")
+    ap.add_argument("--top", type=int, default=None, help="best grasps to run (default 10; --tiny: 2)")
     ap.add_argument("--json", type=Path, default=None)
+    _common.add_arguments(ap)
     args = ap.parse_args(argv)
+    args.top = args.top or (2 if args.tiny else 10)
 
     import pandas as pd
 
@@ -40,16 +47,16 @@ def main(argv=None) -> int:
     from rich_ocp import sim
     from rich_ocp.sim.inputs import Grasp, grasp_sample, load_inputs
 
-    cfg = C.load_config([Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])],
-                        list(args.set) + ["sim.hand.record_hz=0"])
-    res = args.results
-    inputs = load_inputs(cfg, res / "workspace" / "registration.json", None, args.path, ROOT)
-    samples = pd.read_csv(res / "grasp" / "samples.csv").dropna(subset=["q_g"])
-    if "holdable" in samples.columns:               # the grasp stage's holdability filter
-        samples = samples[samples["holdable"] == 1]
-    best = samples.sort_values(["q_g", "sample_id"], ascending=[False, True]).head(args.top)
-    reg = inputs.reg
-    grasps = [(grasp_sample(reg, res / "grasp", int(r.sample_id)), float(r.q_g)) for r in best.itertuples()]
+    cfg = C.load_config(_common.config_files(args.config, args.tiny), list(args.set) + ["sim.hand.record_hz=0"])
+    with _common.results_dir(args, cfg) as res:
+        _common.require(res / "workspace" / "registration.json", res / "grasp" / "samples.csv")
+        inputs = load_inputs(cfg, res / "workspace" / "registration.json", None, args.path, ROOT)
+        samples = pd.read_csv(res / "grasp" / "samples.csv").dropna(subset=["q_g"])
+        if "holdable" in samples.columns:               # the grasp stage's holdability filter
+            samples = samples[samples["holdable"] == 1]
+        best = samples.sort_values(["q_g", "sample_id"], ascending=[False, True]).head(args.top)
+        reg = inputs.reg
+        grasps = [(grasp_sample(reg, res / "grasp", int(r.sample_id)), float(r.q_g)) for r in best.itertuples()]
     grasps.append((Grasp(reg.nominal_contacts, reg.nominal_q, "registration nominal"), None))
     rows = []
     for g, q_g in grasps:

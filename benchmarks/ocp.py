@@ -1,7 +1,8 @@
 """Trajectory optimisation: build, compile and solve times of IPOPT and FATROP (one run).
 
-`uv run python benchmarks/ocp.py [--paths triangle logo] [--n 50 200 400] [--json FILE] [--plot PNG]`
-(``--from-json FILE --plot PNG`` re-plots an earlier run.)
+`uv run python benchmarks/ocp.py [--paths triangle logo] [--n 50 200 400] [--json FILE] [--plot PNG] [--tiny]`
+(``--from-json FILE --plot PNG`` re-plots an earlier run; ``--tiny``: the quick sizes, the
+triangle at N = 10, its inputs computed here: seconds.)
 
 Reads results/workspace/registration.json, results/grasp/summary.json and (for the initial
 guess, as the stage does with ``ocp.guess: lp_run``) results/sim/<path>/object_rich.csv: run
@@ -15,8 +16,9 @@ the same guess on the same compiled NLP. Prints one line per solve and writes th
 "compile_cached_s", "solvers": {"ipopt": {"status", "success", "iterations", "solve_s",
 "s_per_iteration", "objective"}, "fatrop": {...}}, "objective_rel_diff"}], "checks": {...}}``
 
-``checks`` compares with issue 9's targets on this 2-core machine: triangle N = 200 solve
-≤ 10 s, logo N = 400 ≤ 30 s, building and compiling ≤ 60 s cold and ≤ 2 s cached. Times are
+``checks`` compares with the OCP's speed targets on a 2-core machine (``TARGETS``): triangle
+N = 200 solve ≤ 10 s, logo N = 400 ≤ 30 s, building and compiling ≤ 60 s cold and ≤ 2 s
+cached. Times are
 wall-clock on a shared machine; ``ratio_to_first`` is each solve's time over the first row's
 IPOPT solve (the baseline measured in this run). Single-threaded solvers (MUMPS / FATROP's
 Riccati), one process.
@@ -32,6 +34,8 @@ import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
+
+import _common
 
 TARGETS = {"triangle_N200_solve_s": 10.0, "logo_N400_solve_s": 30.0, "build_cold_s": 60.0, "build_cached_s": 2.0}
 
@@ -124,11 +128,11 @@ def plot(data: dict, png: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--paths", nargs="+", default=["triangle", "logo"])
-    ap.add_argument("--n", type=int, nargs="+", default=[50, 200, 400])
+    ap.add_argument("--paths", nargs="+", default=None, help="paths (default: triangle logo; --tiny: triangle)")
+    ap.add_argument("--n", type=int, nargs="+", default=None, help="intervals N (default: 50 200 400; --tiny: 10)")
     ap.add_argument("--solvers", nargs="+", default=["ipopt", "fatrop"], choices=["ipopt", "fatrop"])
     ap.add_argument("--config", type=Path, action="append", default=None)
-    ap.add_argument("--results", type=Path, default=Path("results"))
+    _common.add_arguments(ap)
     ap.add_argument("--json", type=Path, default=None, help="write the runs and checks to FILE")
     ap.add_argument("--fatrop-tol", type=float, default=None,
                     help="FATROP's tolerance (default: ocp.tol, as IPOPT's); tests/test_ocp.py uses 3e-9 to meet "
@@ -139,22 +143,33 @@ def main() -> None:
     if args.from_json:
         plot(json.loads(args.from_json.read_text()), args.plot or args.from_json.with_suffix(".png"))
         return
+    args.paths = args.paths or (["triangle"] if args.tiny else ["triangle", "logo"])
+    args.n = args.n or ([10] if args.tiny else [50, 200, 400])
     from rich_ocp import config as C
+
+    cfg = C.load_config(_common.config_files(args.config, args.tiny))
+    if args.tiny and args.results is None:
+        with _common.results_dir(args, cfg, ("workspace", "grasp", "sim"), args.paths[0]) as res:
+            for path in args.paths[1:]:     # the guess's LP run of every further path
+                _common.compute_stages(cfg, res, ("sim",), path)
+            run_all(args, cfg, res)
+    else:
+        run_all(args, cfg, args.results or _common.ROOT / "results")
+
+
+def run_all(args, cfg, results: Path) -> None:
     from rich_ocp.io import read_json
     from rich_ocp.registration import Registration
 
-    cfg = C.load_config(args.config or [Path("configs/config.yaml")])
-    reg_p, gr_p = args.results / "workspace" / "registration.json", args.results / "grasp" / "summary.json"
-    for p in (reg_p, gr_p):
-        if not p.exists():
-            raise SystemExit(f"error: {p} does not exist: run `uv run snakemake` first")
+    reg_p, gr_p = results / "workspace" / "registration.json", results / "grasp" / "summary.json"
+    _common.require(reg_p, gr_p)
     reg, grasp = Registration.load(reg_p), read_json(gr_p)
     runs, base = [], None
     print(f"{'path':>9} {'N':>4} {'h_ms':>6} {'nw':>6} {'cold_s':>7} {'cached_s':>8} {'solver':>7} {'solve_s':>8} "
           f"{'iter':>5} {'s/iter':>7} {'ratio':>6} {'objective':>12} status")
     for path in args.paths:
         for N in args.n:
-            r = one(cfg, reg, grasp, path, N, args.solvers, args.results, args.fatrop_tol)
+            r = one(cfg, reg, grasp, path, N, args.solvers, results, args.fatrop_tol)
             runs.append(r)
             for s, v in r["solvers"].items():
                 base = base or v["solve_s"]

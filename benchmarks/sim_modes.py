@@ -19,7 +19,10 @@ the hand scene's physics of one control period (physics-only replay, CPU) — ta
 ``controller_to_physics_python_call`` is the same with the controller called from Python
 (ctypes included). The process is pinned to one CPU and BLAS/OpenMP threads limited to one.
 
-    uv run python benchmarks/sim_modes.py [--path triangle] [--repeat 3] [--json FILE] [--config FILE ...]
+    uv run python benchmarks/sim_modes.py [--path triangle] [--repeat 3] [--json FILE] [--config FILE ...] [--tiny]
+
+Reads ``results/`` (``--results``); ``--tiny``: the quick sizes with the workspace and grasp
+stages computed here, one run per mode (seconds).
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+import _common  # noqa: E402
 
 
 def _pin_one_core() -> str:
@@ -86,21 +91,26 @@ def main(argv=None) -> int:
     ap.add_argument("--config", action="append", default=None, help="config file(s) (default: configs/config.yaml)")
     ap.add_argument("--set", action="append", default=[], help="override key=value (YAML value), repeatable")
     ap.add_argument("--path", default="triangle", help="name of a paths: entry (default: triangle)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per mode (default: 3)")
+    ap.add_argument("--repeat", type=int, default=None, help="runs per mode (default: 3; --tiny: 1)")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this JSON file")
+    _common.add_arguments(ap)
     args = ap.parse_args(argv)
+    args.repeat = args.repeat or (1 if args.tiny else 3)
+    files = [f.resolve() for f in _common.config_files(args.config, args.tiny)]
+    if args.results is not None:
+        args.results = args.results.resolve()
     pin = _pin_one_core()
 
     from rich_ocp import config as C
     from rich_ocp import sim
     from rich_ocp.sim.inputs import load_inputs
 
-    files = [Path(f) for f in (args.config or [ROOT / "configs" / "config.yaml"])]
     os.chdir(ROOT)
     cfg = C.load_config(files, list(args.set) + ["sim.hand.record_hz=0"])
-    gfile = ROOT / "results" / "grasp" / "summary.json"
-    inputs = load_inputs(cfg, ROOT / "results" / "workspace" / "registration.json",
-                         gfile if gfile.exists() else None, args.path, ROOT)
+    with _common.results_dir(args, cfg) as res:
+        reg_file, gfile = res / "workspace" / "registration.json", res / "grasp" / "summary.json"
+        _common.require(reg_file)
+        inputs = load_inputs(cfg, reg_file, gfile if gfile.exists() else None, args.path, ROOT)
     print(f"sim_modes: path {args.path} ({inputs.plan.t[-1]:.2f} s), {pin}, grasp {inputs.grasp.source}, "
           f"{args.repeat} runs per mode")
     out: dict = {"path": args.path, "repeat": args.repeat, "pinning": pin, "grasp": inputs.grasp.source}
