@@ -1,4 +1,4 @@
-# Example parameter sweep (issue 11): 3 x 2 x 3 = 18 grid points, one grasp-quality job each;
+# Example parameter sweep (docs/sweep.md): 3 x 2 x 3 = 18 grid points, one grasp-quality job each;
 # the pen radii other than the base 0.005 m get a workspace job each, the friction values
 # reuse the base workspace. Run it (after the targets, as always with --configfile):
 #   uv run snakemake sweep --configfile configs/sweep_example.yaml                     # locally

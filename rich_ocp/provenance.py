@@ -52,7 +52,7 @@ TIMING_KEYS = frozenset({
     "ipopt_timing", "solver_timing", "time_split_us",
 })
 """Top-level keys of a stage's JSON moved under ``run.timing`` (wall-clock measurements; the
-OCP summary's ``solve_time_s`` stays at the top level, where issue 9 fixed it)."""
+OCP summary's ``solve_time_s`` stays at the top level, where docs/data.md documents it)."""
 
 LIBRARIES = ("numpy", "scipy", "mujoco", "casadi", "cvxpy", "clarabel", "highspy", "daqp", "threadpoolctl")
 ROOT = Path(__file__).resolve().parent.parent

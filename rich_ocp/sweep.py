@@ -1,4 +1,4 @@
-"""Parameter sweeps (issue 11): a grid of config points, one grasp-quality job per point.
+"""Parameter sweeps (docs/sweep.md): a grid of config points, one grasp-quality job per point.
 
 The ``sweep:`` block's ``grid`` maps dotted config keys to lists of values, e.g.
 ``{friction.mu: [0.5, 1.0, 1.5], friction.c_max: [5, 10], pen.radius: [0.004, 0.005, 0.006]}``;

@@ -1,4 +1,4 @@
-"""Determinism (issue 11): the same config and seed give byte-identical CSVs and JSON, apart
+"""Determinism (DEVELOPERS.md, quality bar): the same config and seed give byte-identical CSVs and JSON, apart
 from the one ``run`` key (provenance and wall-clock timing) of the JSON files. The chain
 workspace -> grasp -> simulate (object and hand mode) runs twice, each time from scratch in
 the same directory, through the CLI; every output file is compared byte for byte."""

@@ -1,6 +1,7 @@
-"""Faults (issue 11): a stage killed outright (SIGKILL) while it writes leaves no output that
-could be taken for a finished one, and its rerun completes; malformed inputs each get a
-one-line error, a non-zero exit and no result files."""
+"""Faults (DEVELOPERS.md's quality bar; docs/design.md, "Stage outputs"): a stage killed
+outright (SIGKILL) while it writes leaves no output that could be taken for a finished one,
+and its rerun completes; malformed inputs each get a one-line error, a non-zero exit and no
+result files."""
 
 from __future__ import annotations
 

@@ -491,7 +491,7 @@ def test_default_settings_acceptance(default_run):
 
 
 # --------------------------------------------------------------------------------------
-# holdability filter (issue 8): the optimum is a grasp hand mode can hold
+# holdability filter (docs/conventions.md): the optimum is a grasp hand mode can hold
 # --------------------------------------------------------------------------------------
 def test_holdability_filter_counts_and_optimum(quick_run, quick_ws):
     """Every non-degenerate sample gets the per-step LP's margin for holding the pen still; the

@@ -1,4 +1,4 @@
-"""The package's import graph has no cycle: data flows one way (issue 8).
+"""The package's import graph has no cycle: data flows one way (docs/design.md, "sim/").
 
 Every ``import``/``from ... import`` statement inside ``rich_ocp`` counts, at module level or
 inside a function (a lazy import is still a dependency). ``from pkg import name`` is an edge to

@@ -473,7 +473,7 @@ def test_plot_plan_and_pngs(tmp_path):
 
 
 # --------------------------------------------------------------------------------------
-# fit: true (issue 11)
+# fit: true (a path scaled into the writing area)
 # --------------------------------------------------------------------------------------
 GRAM = dict(name="gram", kind="text", text="gram", font="cursive", height_mm=12.0)
 

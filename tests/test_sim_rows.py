@@ -1,4 +1,4 @@
-"""Every logged row can be recomputed from the row alone (issue 8): the geometry the controller
+"""Every logged row can be recomputed from the row alone (docs/data.md): the geometry the controller
 used is in the row (contacts ``p1..p3``, ``com``, ``tip``, ``pr``, ``xo``), so ``xi_pred`` (eq. 6)
 and the equilibrium of the fingertip forces with the reduced wrench, ``G_f f = w̃`` (eqs. 7-8,
 19), follow from the written CSV to 1e-9 — in object and in hand mode. Also: the native and the

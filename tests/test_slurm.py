@@ -1,4 +1,4 @@
-"""The SLURM proof (issue 11): tests/slurm/run.sh installs Debian's slurm-wlm, slurmdbd,
+"""The SLURM proof (docs/slurm.md): tests/slurm/run.sh installs Debian's slurm-wlm, slurmdbd,
 MariaDB and munge, starts a one-node cluster on localhost, runs a two-point quick sweep with
 `snakemake --workflow-profile profiles/slurm`, checks with sacct that its jobs ran as SLURM
 jobs and ended COMPLETED, and stops the cluster. Skipped where the packages can neither be

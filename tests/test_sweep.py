@@ -21,7 +21,8 @@ from rich_ocp.cli import stage_blocks
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICK = [ROOT / "configs" / "config.yaml", ROOT / "configs" / "quick.yaml"]
-ISSUE_GRID = {"friction.mu": [0.5, 1.0, 1.5], "friction.c_max": [5, 10], "pen.radius": [0.004, 0.005, 0.006]}
+EXAMPLE_GRID = {  # the grid of configs/sweep_example.yaml
+    "friction.mu": [0.5, 1.0, 1.5], "friction.c_max": [5, 10], "pen.radius": [0.004, 0.005, 0.006]}
 
 _spec = importlib.util.spec_from_file_location("_wf", Path(__file__).with_name("test_workflow.py"))
 _wf = importlib.util.module_from_spec(_spec)
@@ -49,8 +50,8 @@ def test_default_config_has_no_sweep():
     assert plan(C.load_config(QUICK)) is None
 
 
-def test_issue_grid_expands_first_key_slowest():
-    sw = plan(cfg_with(ISSUE_GRID))
+def test_example_grid_expands_first_key_slowest():
+    sw = plan(cfg_with(EXAMPLE_GRID))
     assert sw.keys == ("friction.mu", "friction.c_max", "pen.radius")
     assert len(sw.points) == 18 and [p.id for p in sw.points][:3] == ["p000", "p001", "p002"]
     combos = [tuple(v for _, v in p.values) for p in sw.points]
@@ -63,7 +64,7 @@ def test_issue_grid_expands_first_key_slowest():
 
 
 def test_workspace_jobs_only_for_points_that_change_a_workspace_block():
-    sw = plan(cfg_with(ISSUE_GRID))
+    sw = plan(cfg_with(EXAMPLE_GRID))
     by_radius: dict[float, set] = {}
     for p in sw.points:
         by_radius.setdefault(p.cfg.pen.radius, set()).add(p.workspace)
@@ -78,23 +79,23 @@ def test_workspace_jobs_only_for_points_that_change_a_workspace_block():
 
 
 def test_hash_covers_spec_and_base_blocks_of_the_swept_stages_only():
-    h = plan(cfg_with(ISSUE_GRID)).hash
-    assert h == plan(cfg_with(ISSUE_GRID)).hash and len(h) == S.HASH_LENGTH
-    assert plan(cfg_with({**ISSUE_GRID, "friction.mu": ["0.5", "1.0", "1.5"]})).hash == h  # same values
-    reordered = dict(reversed(list(ISSUE_GRID.items())))
+    h = plan(cfg_with(EXAMPLE_GRID)).hash
+    assert h == plan(cfg_with(EXAMPLE_GRID)).hash and len(h) == S.HASH_LENGTH
+    assert plan(cfg_with({**EXAMPLE_GRID, "friction.mu": ["0.5", "1.0", "1.5"]})).hash == h  # same values
+    reordered = dict(reversed(list(EXAMPLE_GRID.items())))
     assert plan(cfg_with(reordered)).hash != h  # another point order
-    assert plan(cfg_with({**ISSUE_GRID, "friction.mu": [0.5, 1.0]})).hash != h
+    assert plan(cfg_with({**EXAMPLE_GRID, "friction.mu": [0.5, 1.0]})).hash != h
     for over in ({"grasp": {"n_theta": 7}}, {"workspace": {"cell_mm": 8.0}}, {"seed": 1}, {"paper": {"tilt_deg": 40.0}}):
-        assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash != h, over
+        assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": EXAMPLE_GRID}})).hash != h, over
     for over in ({"ocp": {"max_iter": 7}}, {"sim": {"control_hz": 500.0}}, {"writing": {"dwell_s": 0.1}}):
-        assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": ISSUE_GRID}})).hash == h, over
+        assert plan(C.load_config(QUICK, {**over, "sweep": {"grid": EXAMPLE_GRID}})).hash == h, over
     # with simulate, the simulate stage's blocks count too, and only the swept path of paths:
-    hs = plan(cfg_with(ISSUE_GRID, simulate=True)).hash
+    hs = plan(cfg_with(EXAMPLE_GRID, simulate=True)).hash
     assert hs != h
     assert plan(C.load_config(QUICK, {"sim": {"control_hz": 500.0},
-                                        "sweep": {"grid": ISSUE_GRID, "simulate": True}})).hash != hs
+                                        "sweep": {"grid": EXAMPLE_GRID, "simulate": True}})).hash != hs
     other_paths = {"paths": [{"name": "triangle", "kind": "triangle", "side_mm": 8.0}, {"name": "x", "kind": "logo"}]}
-    assert plan(C.load_config(QUICK, {**other_paths, "sweep": {"grid": ISSUE_GRID, "simulate": True}})).hash == hs
+    assert plan(C.load_config(QUICK, {**other_paths, "sweep": {"grid": EXAMPLE_GRID, "simulate": True}})).hash == hs
 
 
 def test_point_json_holds_exactly_the_stage_blocks_with_the_point_values():
@@ -105,7 +106,7 @@ def test_point_json_holds_exactly_the_stage_blocks_with_the_point_values():
     sim = json.loads(S.point_json(p, "simulate", sw))
     assert [e["name"] for e in sim["paths"]] == ["triangle"] and sim["friction"]["mu"] == 0.7
     # the summary stage's JSON keeps the grid's order (it orders the points), the rest sorted
-    cfg = cfg_with(dict(reversed(list(ISSUE_GRID.items()))))
+    cfg = cfg_with(dict(reversed(list(EXAMPLE_GRID.items()))))
     data = json.loads(S.stage_json(cfg, stage_blocks("sweep-summary")))
     assert list(data["sweep"]["grid"]) == ["pen.radius", "friction.c_max", "friction.mu"]
     assert list(data) == sorted(data)

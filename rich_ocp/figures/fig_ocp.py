@@ -1,4 +1,4 @@
-"""fig_ocp_<path>: the trajectory optimisation vs the per-step LP on one path (issue 9).
+"""fig_ocp_<path>: the trajectory optimisation vs the per-step LP on one path.
 
 Panels: (a) fingertip-force magnitudes over time (the OCP's dense trajectory per finger;
 RICH-LP and no-RICH LP per finger), (b) joint-torque norms ``‖τ‖`` of the 12 writing joints,

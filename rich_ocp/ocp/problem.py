@@ -1,7 +1,7 @@
 """The optimal control problem's physics, independent of any transcription.
 
 World frame = palm frame, SI units, every force ``f`` is the force applied **to the pen**
-(NOTES.md). The pen's motion is prescribed: its tip follows the plan and its pose is the
+(docs/conventions.md, "Frames" and "Forces and signs"). The pen's motion is prescribed: its tip follows the plan and its pose is the
 exact point-pivot pose map of :class:`rich_ocp.wrench.PoseMap`. The fingers (thumb, index,
 middle; 4 joints each) carry it through three sticking contacts.
 

@@ -160,10 +160,11 @@ def n_friction_rows(pb: Problem) -> int:
 
 def _cone_expr(ca, pb: Problem, c_r, c_t, c_z):
     """The friction rows of one contact (each ``>= 0``, with the row ``c_r,min ≤ c_r ≤
-    c_max``, ``c_r ≥ 0``): ``friction.model: pyramid`` (the project's default, NOTES.md) the
-    linearised pyramid ``μ_d c_r ∓ c_θ``, ``μ_d c_r ∓ c_z`` (linear in the forces, so in
-    ``z``); ``cone`` the exact cone ``μ_d² c_r² − c_θ² − c_z²`` [N²]. The pyramid with the
-    design coefficient ``μ_d = 0.5 μ`` lies inside the true cone (``√2 μ_d < μ``). Measured:
+    c_max``, ``c_r ≥ 0``; docs/conventions.md, "Friction constraints"): ``friction.model:
+    pyramid`` (the default, as in the paper, A.3–A.4) the linearised pyramid
+    ``μ_d c_r ∓ c_θ``, ``μ_d c_r ∓ c_z`` (linear in the forces, so in ``z``); ``cone`` the
+    exact cone ``μ_d² c_r² − c_θ² − c_z²`` [N²]. The pyramid with the design coefficient
+    ``μ_d = 0.5 μ`` lies inside the true cone (``√2 μ_d < μ``). Measured:
     the smoothed cone ``μ_d c_r − sqrt(c_θ² + c_z² + ε²)`` (curvature ~1/ε at zero tangential
     force) stalled FATROP (no convergence in 1000 iterations at N = 20); the squared cone
     converged there but lost IPOPT on the logo at N = 400 (its gradient vanishes with the

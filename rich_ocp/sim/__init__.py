@@ -1,5 +1,5 @@
-"""The writing simulation in MuJoCo (issue 4, restructured in issue 8): one stepping loop for
-the object mode, the hand mode and the OCP replay.
+"""The writing simulation in MuJoCo (Sec. IV): one stepping loop for the object mode, the
+hand mode and the OCP replay.
 
 Data flow (one way): :mod:`~rich_ocp.sim.inputs` (registration, grasp, plan) ->
 :mod:`~rich_ocp.sim.scene` (the MuJoCo model and its sensors) -> a mode's

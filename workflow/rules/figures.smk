@@ -1,4 +1,4 @@
-# Figs. 6-8 (writing simulation) and one mp4 per run (issue 4, parts 6-7).
+# Figs. 6-8 (writing simulation, Sec. IV) and one mp4 per run.
 # Fig. 7 draws the path named `triangle`, Fig. 8 the path named `logo` (entries of `paths:`),
 # one figure row per mode of FIG_MODES; Fig. 6 renders their hand-mode runs with RICH.
 

@@ -1,4 +1,4 @@
-# Trajectory optimisation (issue 9): one job per path of `paths:`, e.g.
+# Trajectory optimisation (beyond the paper; rich_ocp/ocp/): one job per path of `paths:`, e.g.
 # `snakemake results/ocp/hello/summary.json` after adding a path named `hello`.
 # Helpers (ocp_inputs, ocp_config, OCP_TARGETS) are in sim_helpers.smk.
 

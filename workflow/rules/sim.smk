@@ -1,4 +1,4 @@
-# Writing simulation (issue 4): one job per (path, mode, variant), driven by the `paths:` config.
+# Writing simulation (Sec. IV): one job per (path, mode, variant), driven by the `paths:` config.
 # e.g. `snakemake results/sim/hello/object_rich.csv` after adding a path named `hello`.
 # Helpers (sim_config, sim_inputs, SIM_PATHS) are in sim_helpers.smk.
 

@@ -1,4 +1,4 @@
-# Parameter sweeps (issue 11): `snakemake sweep --configfile configs/sweep_example.yaml`.
+# Parameter sweeps (docs/sweep.md): `snakemake sweep --configfile configs/sweep_example.yaml`.
 # The sweep: block's grid expands into points (rich_ocp/sweep.py); per point one grasp job
 # (and, with sweep.simulate, one simulation per controller variant), per distinct set of
 # workspace blocks other than the base one a workspace job; then the summary table and
