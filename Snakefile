@@ -30,6 +30,7 @@ validate(config, "configs/schema.json", set_default=True)  # also fills in the d
 include: "workflow/rules/common.smk"
 include: "workflow/rules/resources.smk"
 include: "workflow/rules/workspace.smk"
+include: "workflow/rules/hand.smk"
 include: "workflow/rules/grasp.smk"
 include: "workflow/rules/sim_helpers.smk"
 include: "workflow/rules/sim.smk"

@@ -6,19 +6,12 @@ CLAIMS_PATH = config["claims"]["path"]
 CLAIMS_SIM_PATHS = [p for p in ("triangle", "logo") if p in SIM_PATHS]
 
 
-def _one_path_config(stage, name):
-    """The stage's blocks with `paths` cut down to `name`: editing another path reruns nothing."""
-    data = json.loads(stage_config(stage))
-    data["paths"] = [p for p in data["paths"] if p["name"] == name]
-    return json.dumps(data, sort_keys=True)
-
-
 def disturbance_config(wildcards):
-    return _one_path_config("disturbance", DISTURBANCE_PATH)
+    return paths_config("disturbance", DISTURBANCE_PATH)
 
 
 def claims_sensitivity_config(wildcards):
-    return _one_path_config("claims-sensitivity", CLAIMS_PATH)
+    return paths_config("claims-sensitivity", CLAIMS_PATH)
 
 
 def path_inputs(name):

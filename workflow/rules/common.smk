@@ -18,6 +18,15 @@ def stage_config(stage):
     return json.dumps(select_blocks(CFG, stage_blocks(stage)), sort_keys=True)
 
 
+def paths_config(stage, names):
+    """`stage_config(stage)` with `paths` cut down to the entries named `names` (one name or
+    a list), in the config's order: editing another path reruns none of the stage's jobs."""
+    names = [names] if isinstance(names, str) else list(names)
+    data = json.loads(stage_config(stage))
+    data["paths"] = [p for p in data["paths"] if p["name"] in names]
+    return json.dumps(data, sort_keys=True)
+
+
 def logfile(name):
     return f"{RESULTS}/logs/{name}.log"
 

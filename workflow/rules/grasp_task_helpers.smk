@@ -12,9 +12,7 @@ GRASP_TASK_DIR = f"{RESULTS}/grasp_task"
 
 def grasp_task_point_config(wildcards):
     """The grasp-task stage's blocks with `paths` cut down to the study's paths."""
-    data = json.loads(stage_config("grasp-task"))
-    data["paths"] = [p for p in data["paths"] if p["name"] in GRASP_TASK_PATHS]
-    return json.dumps(data, sort_keys=True)
+    return paths_config("grasp-task", GRASP_TASK_PATHS)
 
 
 def grasp_task_point_inputs(wildcards):

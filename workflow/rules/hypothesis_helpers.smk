@@ -4,4 +4,4 @@ HYPOTHESIS_PATH = config["hypothesis"]["path"]
 
 
 def hypothesis_config(wildcards):
-    return _one_path_config("hypothesis", HYPOTHESIS_PATH)
+    return paths_config("hypothesis", HYPOTHESIS_PATH)

@@ -1,9 +1,6 @@
 # Helpers of workflow/rules/sim.smk (kept apart: Snakemake's lint wants functions and rules in
 # different files).
 
-import json
-from pathlib import Path
-
 SIM_PATHS = [p["name"] for p in config.get("paths", [])]
 SIM_MODES = ["object", "hand"]
 SIM_VARIANTS = ["rich", "norich"]
@@ -19,9 +16,7 @@ def _sim_path_entry(name):
 def sim_config(wildcards):
     """The simulate stage's blocks with `paths` cut down to this job's path, so that editing
     one path reruns only its simulations."""
-    data = json.loads(stage_config("simulate"))
-    data["paths"] = [p for p in data["paths"] if p["name"] == wildcards.path]
-    return json.dumps(data, sort_keys=True)
+    return paths_config("simulate", wildcards.path)
 
 
 def sim_inputs(wildcards):
@@ -38,9 +33,7 @@ def sim_inputs(wildcards):
 
 def ocp_config(wildcards):
     """The ocp stage's blocks with `paths` cut down to this job's path."""
-    data = json.loads(stage_config("ocp"))
-    data["paths"] = [p for p in data["paths"] if p["name"] == wildcards.path]
-    return json.dumps(data, sort_keys=True)
+    return paths_config("ocp", wildcards.path)
 
 
 def ocp_inputs(wildcards):

@@ -1,4 +1,4 @@
-# Common-workspace search (Sec. III-A) and Fig. 4.
+# Common-workspace search (Sec. III-A) and Fig. 4. The hand model: hand.smk.
 
 
 rule workspace:
@@ -45,22 +45,3 @@ rule fig4:
         "rich-ocp figure fig4 --workspace {params.workspace} --config-json {params.cfg:q}"
         " --out {params.out} > {log} 2>&1"
 
-
-rule hand_model:
-    input:
-        hand=config["hand"]["description"],
-        registration=rules.workspace.output.registration,
-    output:
-        hand=f"{RESULTS}/hand/hand.xml",
-        scene=f"{RESULTS}/hand/scene.xml",
-    params:
-        cfg=stage_config("hand"),
-        workspace=lambda wildcards, input: os.path.dirname(input.registration),
-        out=lambda wildcards, output: os.path.dirname(output.hand),
-    log:
-        logfile("hand_model"),
-    benchmark:
-        benchfile("hand_model")
-    shell:
-        "rich-ocp hand --workspace {params.workspace} --config-json {params.cfg:q}"
-        " --out {params.out} > {log} 2>&1"
