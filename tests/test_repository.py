@@ -1,6 +1,6 @@
 """The product speaks of the software: code, tests, docs, configs and the workflow cite the
-paper (by section or equation) or ``docs/...``, never a work ticket by number, a copy of the
-tickets, or a notes file that lies outside the repository.
+paper (by section or equation) or ``docs/...``, never a work item of the project's tracker by
+number, a copy of those items, or a notes file that lies outside the repository.
 
 ``DEVELOPERS.md`` (the developers' guide, which speaks of the process) is not checked. The
 patterns are assembled from pieces so that this file does not match them itself.
@@ -16,11 +16,11 @@ CHECKED = ("rich_ocp", "tests", "docs", "configs", "workflow", "benchmarks", "ex
            "Snakefile", "README.md", "pyproject.toml", ".ci")
 SKIPPED_DIRS = {"__pycache__", ".venv", ".git", ".snakemake", ".pytest_cache"}
 
-_ISSUE, _TICKET, _NOTES = "iss" + "ue", "tick" + "et", "NOT" + "ES"
+_ISSUE, _TRACKED, _NOTES = "iss" + "ue", "tick" + "et", "NOT" + "ES"
 FORBIDDEN = {
-    "a ticket number": re.compile(rf"\b(?:{_ISSUE}|{_TICKET})s?\s*(?:no\.?\s*)?#?\s*\d+", re.IGNORECASE),
-    "the tickets' copies": re.compile(rf"docs/{_ISSUE}s\b", re.IGNORECASE),
-    "a session's ticket": re.compile(r"\bfiled by a sess" + "ion", re.IGNORECASE),
+    "a tracker number": re.compile(rf"\b(?:{_ISSUE}|{_TRACKED})s?\s*(?:no\.?\s*)?#?\s*\d+", re.IGNORECASE),
+    "the tracker's copies": re.compile(rf"docs/{_ISSUE}s\b", re.IGNORECASE),
+    "a session's work item": re.compile(r"\bfiled by a sess" + "ion", re.IGNORECASE),
     "the notes file outside the repository": re.compile(rf"\b{_NOTES}\.md\b"),
 }
 
@@ -51,22 +51,22 @@ def offences(files: list[Path], root: Path = ROOT) -> list[str]:
     return found
 
 
-def test_no_ticket_numbers_or_outside_notes_in_the_product():
+def test_no_tracker_numbers_or_outside_notes_in_the_product():
     files = checked_files()
     assert len(files) > 100 and ROOT / "README.md" in files and Path(__file__).resolve() in files
     found = offences(files)
     assert not found, "cite the paper or docs/... instead:\n" + "\n".join(found)
 
 
-def test_the_tickets_copies_are_gone():
+def test_the_tracker_copies_are_gone():
     assert not (ROOT / "docs" / f"{_ISSUE}s").exists()
 
 
 def test_the_patterns_find_what_they_forbid(tmp_path):
     (tmp_path / "docs").mkdir()
-    bad = [f"# the tip error ({_ISSUE} 4)", f"see {_ISSUE.capitalize()} #12", f"({_TICKET} 7, parts 1-2)",
+    bad = [f"# the tip error ({_ISSUE} 4)", f"see {_ISSUE.capitalize()} #12", f"({_TRACKED} 7, parts 1-2)",
            f"read docs/{_ISSUE}s/3-grasp.md", f"{_NOTES}.md fixes it", f"# {_ISSUE} 2: filed by a sess" + "ion"]
-    good = ["an issue of the solver", "the 4 issues below", "tissue 3", "docs/conventions.md, Sec. III-B",
+    good = ["an issue of the solver", "the 4 issues below", "t" + _ISSUE + " 3", "docs/conventions.md, Sec. III-B",
             "notes.md is a user file"]
     (tmp_path / "docs" / "bad.md").write_text("\n".join(bad) + "\n")
     (tmp_path / "docs" / "good.md").write_text("\n".join(good) + "\n")
