@@ -52,31 +52,10 @@ SWEEP_STYLE = {
 FLOOR_MM = 1e-4
 
 
-def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
-    import json
-
-    hyp_dir = require(hyp_dir, FILES, "fig2", "hypothesis")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import pandas as pd
-
-    ramp = pd.read_csv(hyp_dir / "minimal_ramp.csv")
-    pulses = pd.read_csv(hyp_dir / "minimal_pulses.csv")
-    mtab = pd.read_csv(hyp_dir / "minimal_table.csv")
-    sweep = pd.read_csv(hyp_dir / "sweep.csv")
-    table = pd.read_csv(hyp_dir / "table.csv")
-    summary = json.loads((hyp_dir / "summary.json").read_text())
-    mc = cfg.hypothesis.minimal
-    hold = float(mc.hold_mm)
+def _ramp_panel(ax, ramp, mc) -> list[tuple]:
+    """(a) the slow ramp: the body's displacement against |f_e| / |f_f|, measured and predicted."""
+    hold, ymax = float(mc.hold_mm), 1.0
     rows: list[tuple] = []
-    fig, axes = plt.subplots(2, 3, figsize=(16.5, 9.6))
-    out: dict[str, Any] = {}
-
-    # (a) the slow ramp
-    ax = axes[0, 0]
-    ymax = 1.0
     for case, (col, lab) in CASE_STYLE.items():
         r = ramp[ramp["case"] == case]
         ax.plot(r["ratio"], r["disp_mm"], color=col, lw=2.2, alpha=0.75, label=lab)
@@ -95,15 +74,19 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     ax.set_title(f"(a) slow ramp over {mc.ramp_s:g} s: measured (solid), predicted (dashed)", fontsize=10)
     ax.legend(fontsize=7, loc="center right")
     ax.grid(alpha=0.3)
+    return rows
 
-    # (b) pulses
-    ax = axes[0, 1]
+
+def _pulse_panel(ax, pulses, mtab, mc) -> list[tuple]:
+    """(b) pulses: the peak displacement against the pulse's |f_e| / |f_f|, with each case's
+    predicted limit and largest held pulse (``minimal_table.csv``)."""
+    rows: list[tuple] = []
     for case, (col, lab) in CASE_STYLE.items():
         p = pulses[pulses["case"] == case]
         ax.plot(p["ratio"], np.maximum(p["peak_disp_mm"], FLOOR_MM), "o", ms=3.5, color=col, label=lab)
         ax.plot(p["ratio"], np.maximum(p["pred_peak_mm"], FLOOR_MM), color=col, lw=0.9, ls="--")
         rows += [("b", case, x, m, q, "mm") for x, m, q in zip(p["ratio"], p["peak_disp_mm"], p["pred_peak_mm"])]
-    ax.axhline(hold, color="0.5", lw=0.8, ls=":")
+    ax.axhline(float(mc.hold_mm), color="0.5", lw=0.8, ls=":")
     ax.set_yscale("log")
     ax.set_ylim(FLOOR_MM * 0.7, None)
     ax.set_xlabel(f"pulse |f_e| / |f_f| ({mc.pulse_s * 1e3:g} ms)")
@@ -116,10 +99,14 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
         lines.append(f"{r.case}: limit {lim}, held ≤ {r.pulse_held_measured:g} (pred. {r.pulse_held_predicted:g})")
     ax.text(0.98, 0.03, "\n".join(lines), transform=ax.transAxes, ha="right", va="bottom", fontsize=6.5,
             bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.9))
+    return rows
 
-    # (c) the reaction
-    ax = axes[0, 2]
-    F = float(mc.force_N)
+
+def _reaction_panel(ax, ramp, mc) -> list[tuple]:
+    """(c) the wall's force on the body during the ramp while it is held, against the rigid-body
+    prediction ``|f_f| ∓ f_e`` (normal) and ``min(f_e, μ|f_f|)`` (friction)."""
+    F, hold = float(mc.force_N), float(mc.hold_mm)
+    rows: list[tuple] = []
     for case, kind in (("reaction/unload", "normal"), ("reaction/load", "normal"), ("reaction/across", "tangential")):
         col, lab = CASE_STYLE[case]
         r = ramp[(ramp["case"] == case) & (ramp["disp_mm"] <= hold)]
@@ -141,49 +128,52 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     ax.set_title("(c) the wall's reaction cancels f_e while the body is held", fontsize=10)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
+    return rows
 
-    # (d), (e) the writing hand's frozen grip: constant disturbance on the palm's line
-    hc = cfg.hypothesis
-    for j, mode in enumerate(("object", "hand")):
-        ax = axes[1, j]
-        s = sweep[sweep["mode"] == mode]
-        if s.empty:
-            ax.text(0.5, 0.5, f"{mode} mode not in hypothesis.modes", ha="center", transform=ax.transAxes)
-            ax.set_axis_off()
+
+def _sweep_panel(ax, sweep, mode: str, panel: str, hc) -> tuple[list[tuple], float | None]:
+    """(d) object mode or (e) hand mode: the frozen grip's tip displacement under a constant
+    disturbance on the palm's line, into and off the palm, with and without the palm contact;
+    returns the rows and the predicted unloading limit ``ξ0 / |f_f|`` (None: not drawn)."""
+    rows: list[tuple] = []
+    s = sweep[sweep["mode"] == mode]
+    if s.empty:
+        ax.text(0.5, 0.5, f"{mode} mode not in hypothesis.modes", ha="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return rows, None
+    xi_lim = None
+    for (var, d), (col, ls, lab) in SWEEP_STYLE.items():
+        q = s[(s["variant"] == var) & (s["direction"] == d)]
+        if q.empty:
             continue
-        xi_lim = None
-        for (var, d), (col, ls, lab) in SWEEP_STYLE.items():
-            q = s[(s["variant"] == var) & (s["direction"] == d)]
-            if q.empty:
-                continue
-            pred = q["predicted_limit_N"].to_numpy(float) / q["f_active_N"].to_numpy(float)
-            ax.plot(q["ratio"], np.maximum(q["rel_disp_mm"], FLOOR_MM), marker="o", ms=3.5, color=col, ls=ls,
-                    label=lab)
-            rows += [(("d" if j == 0 else "e"), f"{mode}/{var}/{d}", x, m, pr, "mm")
-                     for x, m, pr in zip(q["ratio"], q["rel_disp_mm"], pred)]
-            if var == "frozen_palm" and d == "off_palm" and np.isfinite(pred).all():
-                xi_lim = float(pred[0])
-        ax.axhline(float(hc.hold_mm), color="0.5", lw=0.8, ls=":")
-        ax.text(0.01, float(hc.hold_mm), f"held ≤ {hc.hold_mm:g} mm", transform=ax.get_yaxis_transform(),
-                va="bottom", fontsize=7, color="0.4")
-        if xi_lim is not None:
-            ax.axvline(xi_lim, color="tab:red", lw=0.9, ls="--")
-            ax.text(xi_lim, 0.97, f"  ξ0 = {xi_lim:.2f}|f_f|: the palm's force at the freeze\n  (predicted "
-                    "unloading limit)", transform=ax.get_xaxis_transform(), va="top", ha="left", fontsize=7.5,
-                    color="tab:red")
-        fa = float(s["f_active_N"].iloc[0])
-        ax.set_yscale("log")
-        ax.set_ylim(FLOOR_MM * 0.7, None)
-        ax.set_xlabel(f"constant f_e on the palm contact's normal / |f_f|  (|f_f| = {fa:.3f} N)")
-        ax.set_ylabel(f"tip displacement vs undisturbed after {hc.sweep_window_s * 1e3:g} ms [mm]")
-        ax.set_title(f"({'d' if j == 0 else 'e'}) {mode} mode, frozen fingertip forces: "
-                     "held into the palm, up to ξ0 off it", fontsize=10)
-        ax.legend(fontsize=7, loc="lower right")
-        ax.grid(alpha=0.3, which="both")
-        out[f"xi0_ratio_{mode}"] = xi_lim
+        pred = q["predicted_limit_N"].to_numpy(float) / q["f_active_N"].to_numpy(float)
+        ax.plot(q["ratio"], np.maximum(q["rel_disp_mm"], FLOOR_MM), marker="o", ms=3.5, color=col, ls=ls, label=lab)
+        rows += [(panel, f"{mode}/{var}/{d}", x, m, pr, "mm") for x, m, pr in zip(q["ratio"], q["rel_disp_mm"], pred)]
+        if var == "frozen_palm" and d == "off_palm" and np.isfinite(pred).all():
+            xi_lim = float(pred[0])
+    ax.axhline(float(hc.hold_mm), color="0.5", lw=0.8, ls=":")
+    ax.text(0.01, float(hc.hold_mm), f"held ≤ {hc.hold_mm:g} mm", transform=ax.get_yaxis_transform(),
+            va="bottom", fontsize=7, color="0.4")
+    if xi_lim is not None:
+        ax.axvline(xi_lim, color="tab:red", lw=0.9, ls="--")
+        ax.text(xi_lim, 0.97, f"  ξ0 = {xi_lim:.2f}|f_f|: the palm's force at the freeze\n  (predicted "
+                "unloading limit)", transform=ax.get_xaxis_transform(), va="top", ha="left", fontsize=7.5,
+                color="tab:red")
+    fa = float(s["f_active_N"].iloc[0])
+    ax.set_yscale("log")
+    ax.set_ylim(FLOOR_MM * 0.7, None)
+    ax.set_xlabel(f"constant f_e on the palm contact's normal / |f_f|  (|f_f| = {fa:.3f} N)")
+    ax.set_ylabel(f"tip displacement vs undisturbed after {hc.sweep_window_s * 1e3:g} ms [mm]")
+    ax.set_title(f"({panel}) {mode} mode, frozen fingertip forces: held into the palm, up to ξ0 off it", fontsize=10)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(alpha=0.3, which="both")
+    return rows, xi_lim
 
-    # (f) the largest pulse survived at the tip
-    ax = axes[1, 2]
+
+def _pulse_table_panel(fig, ax, table, hc) -> list[tuple]:
+    """(f) the largest pulse survived at the tip per direction (``table.csv``), every mode and
+    variant, as a log-scaled map."""
+    rows: list[tuple] = []
     dirs = list(dict.fromkeys(table["direction"]))
     keys = list(dict.fromkeys(zip(table["mode"], table["variant"])))
     M = np.full((len(keys), len(dirs)), np.nan)
@@ -205,6 +195,35 @@ def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     cb.set_label("log10 largest pulse [N]", fontsize=8)
     ax.set_title(f"(f) largest {hc.duration_s * 1e3:g} ms pulse at the {hc.point} survived [N] "
                  f"({hc.window_s:g} s, the modes' criteria)", fontsize=9.5)
+    return rows
+
+
+def make(hyp_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
+    import json
+
+    hyp_dir = require(hyp_dir, FILES, "fig2", "hypothesis")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    ramp = pd.read_csv(hyp_dir / "minimal_ramp.csv")
+    mtab = pd.read_csv(hyp_dir / "minimal_table.csv")
+    summary = json.loads((hyp_dir / "summary.json").read_text())
+    mc, hc = cfg.hypothesis.minimal, cfg.hypothesis
+    fig, axes = plt.subplots(2, 3, figsize=(16.5, 9.6))
+    out: dict[str, Any] = {}
+    rows = _ramp_panel(axes[0, 0], ramp, mc)
+    rows += _pulse_panel(axes[0, 1], pd.read_csv(hyp_dir / "minimal_pulses.csv"), mtab, mc)
+    rows += _reaction_panel(axes[0, 2], ramp, mc)
+    sweep = pd.read_csv(hyp_dir / "sweep.csv")
+    for j, (mode, panel) in enumerate((("object", "d"), ("hand", "e"))):
+        r, xi_lim = _sweep_panel(axes[1, j], sweep, mode, panel, hc)
+        rows += r
+        if (sweep["mode"] == mode).any():
+            out[f"xi0_ratio_{mode}"] = xi_lim
+    rows += _pulse_table_panel(fig, axes[1, 2], pd.read_csv(hyp_dir / "table.csv"), hc)
     fig.suptitle("Fig. 2: one constant active force and a reaction hold against a disturbance up to |f_f| "
                  "(unloading) or any (loading); two constant active forces hold against none", fontsize=11.5)
     fig.tight_layout()

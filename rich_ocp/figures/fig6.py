@@ -60,6 +60,39 @@ def translucent(model, alpha: float = 0.3) -> None:
             model.geom_rgba[g, 3] = min(float(model.geom_rgba[g, 3]), alpha)
 
 
+def _path_panels(ax_overview, ax_closeup, name: str, sim_dir: Path, reg, desc, frame, cfg, mode: str,
+                 variant: str):
+    """One path's column: (top) the overview and (bottom) the close-up of the run's last pose with
+    the whole ink trace; returns the ink points drawn (fig6.csv's rows) and the column's numbers."""
+    import pandas as pd
+
+    from rich_ocp import render as R
+
+    ft, fq, df = load_frames(sim_dir, mode, variant)
+    model = R.scene_model(mode, desc, reg, cfg)
+    pp, n = R.paper_plane(model)
+    ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
+                      touch_plane=reg.paper_origin)
+    with R.Renderer(model, *PANEL, shadows=cfg.render.figure_shadows, reflections=cfg.render.figure_shadows) as r:
+        img_o = r.render(fq[-1], overview_camera(reg), ink)
+        translucent(model)
+        img_c = r.render(fq[-1], closeup_camera(reg), ink)
+    ax_overview.imshow(img_o)
+    ax_closeup.imshow(img_c)
+    ax_overview.set_title(f"{LABELS.get(name, name)} — {mode} mode, {'with' if variant == 'rich' else 'without'} RICH",
+                          fontsize=10)
+    ax_closeup.set_title("close-up of the paper (hand and pen translucent), ink = pen-down tip trace", fontsize=8)
+    for ax in (ax_overview, ax_closeup):
+        ax.set_axis_off()
+    loc = (ink.xyz - frame.origin) @ frame.rotation * 1e3
+    rows = pd.DataFrame({"path": name, "t": ink.t, "start": ink.start.astype(int),
+                         "x": ink.xyz[:, 0], "y": ink.xyz[:, 1], "z": ink.xyz[:, 2],
+                         "paper_x_mm": loc[:, 0], "paper_y_mm": loc[:, 1]})
+    info = {"ink_points": int(len(ink.t)), "ink_polylines": int(ink.start.sum()),
+            "frames": int(len(ft)), "t_end_s": float(ft[-1])}
+    return rows, info
+
+
 def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mode: str = "hand",
          variant: str = "rich") -> dict[str, Any]:
     import matplotlib
@@ -68,7 +101,6 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp import render as R
     from rich_ocp.hand import hand_description
     from rich_ocp.registration import Registration
     from rich_ocp.sim.inputs import paper_frame
@@ -80,30 +112,9 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     fig, axes = plt.subplots(2, len(names), figsize=(6.2 * len(names), 9.6), squeeze=False)
     rows, info = [], {}
     for c, name in enumerate(names):
-        ft, fq, df = load_frames(sim_dirs[name], mode, variant)
-        model = R.scene_model(mode, desc, reg, cfg)
-        pp, n = R.paper_plane(model)
-        ink = R.ink_trace(df["t"].to_numpy(), df[["tip_x", "tip_y", "tip_z"]].to_numpy(), pp, n,
-                          touch_plane=reg.paper_origin)
-        with R.Renderer(model, *PANEL, shadows=cfg.render.figure_shadows,
-                        reflections=cfg.render.figure_shadows) as r:
-            img_o = r.render(fq[-1], overview_camera(reg), ink)
-            translucent(model)
-            img_c = r.render(fq[-1], closeup_camera(reg), ink)
-        axes[0, c].imshow(img_o)
-        axes[1, c].imshow(img_c)
-        axes[0, c].set_title(f"{LABELS.get(name, name)} — {mode} mode, {'with' if variant == 'rich' else 'without'} RICH",
-                             fontsize=10)
-        axes[1, c].set_title("close-up of the paper (hand and pen translucent), ink = pen-down tip trace",
-                             fontsize=8)
-        loc = (ink.xyz - frame.origin) @ frame.rotation * 1e3
-        rows.append(pd.DataFrame({"path": name, "t": ink.t, "start": ink.start.astype(int),
-                                  "x": ink.xyz[:, 0], "y": ink.xyz[:, 1], "z": ink.xyz[:, 2],
-                                  "paper_x_mm": loc[:, 0], "paper_y_mm": loc[:, 1]}))
-        info[name] = {"ink_points": int(len(ink.t)), "ink_polylines": int(ink.start.sum()),
-                      "frames": int(len(ft)), "t_end_s": float(ft[-1])}
-    for ax in axes.ravel():
-        ax.set_axis_off()
+        r, info[name] = _path_panels(axes[0, c], axes[1, c], name, sim_dirs[name], reg, desc, frame, cfg, mode,
+                                     variant)
+        rows.append(r)
     fig.suptitle("Fig. 6 — dynamic simulation of robotic handwriting (MuJoCo)", fontsize=11)
     fig.tight_layout()
     out_dir = Path(out_dir)

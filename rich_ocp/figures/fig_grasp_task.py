@@ -76,6 +76,54 @@ def _rho_text(summary, path, col) -> str:
     return f"Spearman ρ = {float(rho):+.2f} (p = {float(p):.2g}, n = {n})"
 
 
+def _effort_panel(ax, d, summary: dict[str, Any], path: str, col: str, label: str, panel: str, n_all: int) -> None:
+    """One path's Q_g against one torque effort (``col``): the studied grasps by role and
+    feasibility, the Q_g optimum, the task optimum (all paths, this path alone), Spearman's ρ."""
+    for role, (marker, colour, lab) in ROLE_STYLE.items():
+        for feas in (1, 0):
+            s = d[(d["role"] == role) & (d["feasible"] == feas)]
+            if s.empty:
+                continue
+            ax.scatter(s["q_g"], s["value"], marker=marker, s=46, zorder=3, facecolors=colour if feas else "none",
+                       edgecolors=colour, label=f"{lab}" + ("" if feas else " (infeasible)"))
+    opt = d[d["q_g_optimum"] == 1]
+    if len(opt):
+        ax.scatter(opt["q_g"], opt["value"], marker="*", s=260, facecolors="none", edgecolors="black",
+                   linewidths=1.3, zorder=4, label="Q_g optimum")
+    tk = d[d["task_optimum"] == 1]
+    if len(tk):
+        ax.scatter(tk["q_g"], tk["value"], marker="o", s=300, facecolors="none", edgecolors="tab:red",
+                   linewidths=2.0, zorder=4, label="task optimum (all paths)")
+    tkp = d[(d["task_optimum_path"] == 1) & (d["task_optimum"] == 0)]
+    if len(tkp):
+        ax.scatter(tkp["q_g"], tkp["value"], marker="o", s=300, facecolors="none", edgecolors="tab:red",
+                   linewidths=1.3, linestyles="--", zorder=4, label="task optimum (this path alone)")
+    missing = "" if len(d) == n_all else f"; {n_all - len(d)} failed run(s) not drawn"
+    ax.set_title(f"({panel}) {path}: {label}\n{_rho_text(summary, path, col)}{missing}", fontsize=9)
+    ax.set_xlabel("grasp quality $Q_g$ (eq. 14)")
+    ax.set_ylabel("torque effort $\\int\\|\\tau\\|^2 dt$ [N$^2$ m$^2$ s]")
+    ax.grid(alpha=0.3)
+
+
+def _title(summary: dict[str, Any]) -> str:
+    """The suptitle: the study's size, the task optimum's rule and where it lies."""
+    ov = summary.get("overall") or {}
+    to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
+    if to:
+        sav = to.get("saving_percent", math.nan)
+        best = (f"here sample {to['sample_id']} (Q_g rank {to['rank']}): OCP effort {to['effort_Nm2s']:.4g} N² m² s, "
+                f"{sav:.1f} % below the Q_g optimum's"
+                if qo and to["point"] != qo["point"] else "here the Q_g optimum is the task optimum")
+    else:
+        best = "no grasp meets the constraint"
+    where = "the hand-mode LP's" if summary["margin_from"] == "hand_lp" else "the OCP's"
+    return (f"Does Q_g predict the cost of writing? {summary['counts']['available']} holdable grasps "
+            f"({summary['k_top']} of largest Q_g, {summary['k_random']} random); OCP with "
+            f"N = {summary['ocp_n_intervals']} intervals (main OCP: {summary['main_ocp_n_intervals']})\n"
+            f"task optimum: least OCP effort summed over the paths with {where} smallest friction margin "
+            f"≥ {summary['min_margin_N']:g} N on every path\n{best}")
+
+
 def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     import matplotlib
 
@@ -95,56 +143,17 @@ def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     for i, (col, label) in enumerate(ROWS):
         for j, path in enumerate(paths):
             panel = _letter(i, j, len(paths))
-            ax = axes[i, j]
             d = data[(data["panel"] == panel) & (data["path"] == path)]
-            n_all = int((table["path"] == path).sum())
-            for role, (marker, colour, lab) in ROLE_STYLE.items():
-                for feas in (1, 0):
-                    s = d[(d["role"] == role) & (d["feasible"] == feas)]
-                    if s.empty:
-                        continue
-                    ax.scatter(s["q_g"], s["value"], marker=marker, s=46, zorder=3,
-                               facecolors=colour if feas else "none", edgecolors=colour,
-                               label=f"{lab}" + ("" if feas else " (infeasible)"))
-            opt = d[d["q_g_optimum"] == 1]
-            if len(opt):
-                ax.scatter(opt["q_g"], opt["value"], marker="*", s=260, facecolors="none", edgecolors="black",
-                           linewidths=1.3, zorder=4, label="Q_g optimum")
-            tk = d[d["task_optimum"] == 1]
-            if len(tk):
-                ax.scatter(tk["q_g"], tk["value"], marker="o", s=300, facecolors="none", edgecolors="tab:red",
-                           linewidths=2.0, zorder=4, label="task optimum (all paths)")
-            tkp = d[(d["task_optimum_path"] == 1) & (d["task_optimum"] == 0)]
-            if len(tkp):
-                ax.scatter(tkp["q_g"], tkp["value"], marker="o", s=300, facecolors="none", edgecolors="tab:red",
-                           linewidths=1.3, linestyles="--", zorder=4, label="task optimum (this path alone)")
-            drawn = len(d)
-            missing = "" if drawn == n_all else f"; {n_all - drawn} failed run(s) not drawn"
-            ax.set_title(f"({panel}) {path}: {label}\n{_rho_text(summary, path, col)}{missing}", fontsize=9)
-            ax.set_xlabel("grasp quality $Q_g$ (eq. 14)")
-            ax.set_ylabel("torque effort $\\int\\|\\tau\\|^2 dt$ [N$^2$ m$^2$ s]")
-            ax.grid(alpha=0.3)
-            for h, lab in zip(*ax.get_legend_handles_labels()):
+            _effort_panel(axes[i, j], d, summary, path, col, label, panel, int((table["path"] == path).sum()))
+            for h, lab in zip(*axes[i, j].get_legend_handles_labels()):
                 legend.setdefault(lab, h)
-    ov = summary.get("overall") or {}
-    to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
-    if to:
-        sav = to.get("saving_percent", math.nan)
-        best = (f"here sample {to['sample_id']} (Q_g rank {to['rank']}): OCP effort {to['effort_Nm2s']:.4g} N² m² s, "
-                f"{sav:.1f} % below the Q_g optimum's"
-                if qo and to["point"] != qo["point"] else "here the Q_g optimum is the task optimum")
-    else:
-        best = "no grasp meets the constraint"
-    where = "the hand-mode LP's" if summary["margin_from"] == "hand_lp" else "the OCP's"
-    fig.suptitle(f"Does Q_g predict the cost of writing? {summary['counts']['available']} holdable grasps "
-                 f"({summary['k_top']} of largest Q_g, {summary['k_random']} random); OCP with "
-                 f"N = {summary['ocp_n_intervals']} intervals (main OCP: {summary['main_ocp_n_intervals']})\n"
-                 f"task optimum: least OCP effort summed over the paths with {where} smallest friction margin "
-                 f"≥ {summary['min_margin_N']:g} N on every path\n{best}", fontsize=10)
+    fig.suptitle(_title(summary), fontsize=10)
     fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=min(6, len(legend)), fontsize=8,
                frameon=False)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     save(fig, data, out_dir, "fig_grasp_task", dpi=110, float_format="%.8g")
+    ov = summary.get("overall") or {}
+    to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
     return {"points": int(data["point"].nunique()) if len(data) else 0, "rows": int(len(data)),
             "task_optimum": to and to["point"], "q_g_optimum": qo and qo["point"],
             "rho_ocp_effort": {p: summary.get("spearman", {}).get(p, {}).get("ocp_torque_effort_Nm2s", {}).get("rho")

@@ -86,72 +86,88 @@ def plot_data(df, keys: list[str]):
     return pd.DataFrame(rows, columns=["panel", "quantity", "facet", "point", *keys, "value"])
 
 
-def _lines(plt, df, key: str):
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
+def _line_panel(ax, df, key: str, panel: str, title: str, series) -> None:
+    """One line panel of a one-key sweep: each series of ``LINES`` over the key's values."""
     xs = df[key].tolist()
     numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
     pos = np.asarray(xs, float) if numeric else np.arange(len(xs))
+    for col, lab, colour, style in series:
+        ax.plot(pos, df[col].to_numpy(float), style, marker="o", color=colour, label=lab)
+    ax.set_title(f"({panel}) {title}", fontsize=10)
+    ax.set_xlabel(key)
+    if not numeric or len(xs) <= 8:
+        ax.set_xticks(pos, [_label(x) for x in xs])
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def _lines(plt, df, key: str):
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
     for ax, (panel, title, series) in zip(axes.flat, LINES):
-        for col, lab, colour, style in series:
-            ax.plot(pos, df[col].to_numpy(float), style, marker="o", color=colour, label=lab)
-        ax.set_title(f"({panel}) {title}", fontsize=10)
-        ax.set_xlabel(key)
-        if not numeric or len(xs) <= 8:
-            ax.set_xticks(pos, [_label(x) for x in xs])
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _line_panel(ax, df, key, panel, title, series)
     axes[1, 0].axhline(0.0, color="k", lw=0.6)
     return fig
 
 
-def _heatmaps(plt, df, keys: list[str]):
+def _norm(col: str, vals: np.ndarray):
+    """One quantity's colour scale over all its panels (the RICH gain centred on 0)."""
     from matplotlib import colors
 
-    k0, k1, rest = keys[0], keys[1], keys[2:]
+    fin = vals[np.isfinite(vals)]
+    if col == "rich_gain_percent":
+        m = float(np.max(np.abs(fin))) if fin.size else 1.0
+        return colors.TwoSlopeNorm(0.0, -max(m, 1e-9), max(m, 1e-9))
+    lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (0.0, 1.0)
+    return colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
+
+
+def _heatmap_panel(ax, df, keys: list[str], facet: tuple, j: int, cm, norm):
+    """Panel ``j`` of ``HEATMAPS`` for one facet (the other keys' values): the quantity over the
+    first two keys, each cell annotated; returns the image (for the column's colour bar)."""
+    (col, title, cmap), (k0, k1, rest) = HEATMAPS[j], (keys[0], keys[1], keys[2:])
     v0, v1 = _ordered(df[k0].tolist()), _ordered(df[k1].tolist())
+    grid = np.full((len(v0), len(v1)), np.nan)
+    for _, r in df.iterrows():
+        if tuple(r[k] for k in rest) == facet:
+            grid[v0.index(r[k0]), v1.index(r[k1])] = float(r[col])
+    im = ax.imshow(np.ma.masked_invalid(grid), cmap=cm, norm=norm, aspect="auto", origin="lower")
+    for a in range(len(v0)):
+        for b in range(len(v1)):
+            x = grid[a, b]
+            if not math.isfinite(x):
+                txt_c = "k"
+            elif cmap == "RdBu":
+                txt_c = "w" if abs(float(norm(x)) - 0.5) > 0.35 else "k"
+            else:
+                txt_c = "w" if float(norm(x)) < 0.45 else "k"
+            ax.text(b, a, _fmt(x), ha="center", va="center", fontsize=8, color=txt_c)
+    ax.set_xticks(range(len(v1)), [_label(v) for v in v1], fontsize=8)
+    ax.set_yticks(range(len(v0)), [_label(v) for v in v0], fontsize=8)
+    ax.set_xlabel(k1, fontsize=8)
+    ax.set_ylabel(k0, fontsize=8)
+    head = f"({'abcd'[j]}) {title}"
+    if rest:
+        head += "\n" + ", ".join(f"{k} = {_label(v)}" for k, v in zip(rest, facet))
+    ax.set_title(head, fontsize=9)
+    return im
+
+
+def _heatmaps(plt, df, keys: list[str]):
+    rest = keys[2:]
+    nv0, nv1 = len(_ordered(df[keys[0]].tolist())), len(_ordered(df[keys[1]].tolist()))
     facets = _ordered([tuple(r[k] for k in rest) for _, r in df.iterrows()]) if rest else [()]
     nrow, ncol = len(facets), len(HEATMAPS)
-    cw = max(2.6, 0.75 * len(v1) + 1.6)
-    rh = max(2.2, 0.45 * len(v0) + 1.3)
+    cw = max(2.6, 0.75 * nv1 + 1.6)
+    rh = max(2.2, 0.45 * nv0 + 1.3)
     fig, axes = plt.subplots(nrow, ncol, figsize=(cw * ncol, rh * nrow + 0.6), squeeze=False,
                              constrained_layout=True)
-    for j, (col, title, cmap) in enumerate(HEATMAPS):
-        vals = df[col].to_numpy(float)
-        fin = vals[np.isfinite(vals)]
-        if col == "rich_gain_percent":
-            m = float(np.max(np.abs(fin))) if fin.size else 1.0
-            norm = colors.TwoSlopeNorm(0.0, -max(m, 1e-9), max(m, 1e-9))
-        else:
-            lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (0.0, 1.0)
-            norm = colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
+    for j, (col, _, cmap) in enumerate(HEATMAPS):
+        norm = _norm(col, df[col].to_numpy(float))
         cm = plt.get_cmap(cmap).copy()
         cm.set_bad("0.85")
         im = None
         for i, facet in enumerate(facets):
-            ax = axes[i, j]
-            grid = np.full((len(v0), len(v1)), np.nan)
-            for _, r in df.iterrows():
-                if tuple(r[k] for k in rest) == facet:
-                    grid[v0.index(r[k0]), v1.index(r[k1])] = float(r[col])
-            im = ax.imshow(np.ma.masked_invalid(grid), cmap=cm, norm=norm, aspect="auto", origin="lower")
-            for a in range(len(v0)):
-                for b in range(len(v1)):
-                    x = grid[a, b]
-                    if not math.isfinite(x):
-                        txt_c = "k"
-                    elif cmap == "RdBu":
-                        txt_c = "w" if abs(float(norm(x)) - 0.5) > 0.35 else "k"
-                    else:
-                        txt_c = "w" if float(norm(x)) < 0.45 else "k"
-                    ax.text(b, a, _fmt(x), ha="center", va="center", fontsize=8, color=txt_c)
-            ax.set_xticks(range(len(v1)), [_label(v) for v in v1], fontsize=8)
-            ax.set_yticks(range(len(v0)), [_label(v) for v in v0], fontsize=8)
-            ax.set_xlabel(k1, fontsize=8)
-            ax.set_ylabel(k0, fontsize=8)
-            head = f"({'abcd'[j]}) {title}"
-            if rest:
-                head += "\n" + ", ".join(f"{k} = {_label(v)}" for k, v in zip(rest, facet))
-            ax.set_title(head, fontsize=9)
+            im = _heatmap_panel(axes[i, j], df, keys, facet, j, cm, norm)
         fig.colorbar(im, ax=axes[:, j].tolist(), shrink=0.9, pad=0.02)
     return fig
 

@@ -157,100 +157,96 @@ def _shade(ax, t, active):
         ax.axvspan(t[s], t[e - 1] + dt, color="gold", alpha=0.25, lw=0, zorder=0)
 
 
-def _plot(data, st, title: str, fingers: Sequence[str]):
-    import matplotlib
+def _path_panel(ax, g, s: dict[str, Any], tag: str) -> None:
+    """(a) the desired path (solid pen down, dotted pen up) and the RICH run's ink, with the RMS
+    tip errors."""
+    dx, dy = g["des_x_mm"].to_numpy(), g["des_y_mm"].to_numpy()
+    pen = g["pen_down"].to_numpy(bool)
+    ax.plot(np.where(pen, dx, np.nan), np.where(pen, dy, np.nan), color="0.6", lw=3.0, label="desired")
+    ax.plot(np.where(~pen, dx, np.nan), np.where(~pen, dy, np.nan), color="0.6", lw=1.0, ls=":",
+            label="pen-up move")
+    ax.plot(g["drawn_x_mm"], g["drawn_y_mm"], color="navy", lw=1.0, label="drawn (ink, RICH)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("paper x [mm]")
+    ax.set_ylabel("paper y [mm]")
+    ax.set_title(f"(a) path — {tag}", fontsize=10)
+    ax.legend(fontsize=7, loc="best")
+    txt = (f"RMS tip error (pen down):\n  without RICH {s.get('rms_tip_error_norich_mm', np.nan):.3f} mm\n"
+           f"  with RICH {s.get('rms_tip_error_rich_mm', np.nan):.3f} mm")
+    ax.text(0.02, 0.02, txt, transform=ax.transAxes, fontsize=7, va="bottom",
+            bbox=dict(fc="white", ec="0.8", alpha=0.85))
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def _force_panel(ax, g, s: dict[str, Any], tag: str, v: str, fingers: Sequence[str]) -> None:
+    """(b) without RICH or (c) with RICH: the fingertip-force magnitudes over time (both panels on
+    the same y scale), the RICH-active steps shaded; (c) also carries RICH's change of the total."""
     from matplotlib.patches import Patch
 
-    modes = list(dict.fromkeys(data["mode"]))
-    fig, axes = plt.subplots(len(modes), 5, figsize=(21, 3.9 * len(modes)), squeeze=False,
-                             gridspec_kw={"width_ratios": [1.0, 1.25, 1.25, 1.25, 1.25]})
-    for r, mode in enumerate(modes):
-        g = data[data["mode"] == mode]
-        s = st[mode]
-        t = g["t"].to_numpy()
-        act = g["rich_active"].to_numpy(bool)
-        tag = f"{mode} mode"
-        # (a) path
-        ax = axes[r, 0]
-        dx, dy = g["des_x_mm"].to_numpy(), g["des_y_mm"].to_numpy()
-        pen = g["pen_down"].to_numpy(bool)
-        ax.plot(np.where(pen, dx, np.nan), np.where(pen, dy, np.nan), color="0.6", lw=3.0, label="desired")
-        ax.plot(np.where(~pen, dx, np.nan), np.where(~pen, dy, np.nan), color="0.6", lw=1.0, ls=":",
-                label="pen-up move")
-        ax.plot(g["drawn_x_mm"], g["drawn_y_mm"], color="navy", lw=1.0, label="drawn (ink, RICH)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("paper x [mm]")
-        ax.set_ylabel("paper y [mm]")
-        ax.set_title(f"(a) path — {tag}", fontsize=10)
-        ax.legend(fontsize=7, loc="best")
-        txt = (f"RMS tip error (pen down):\n  without RICH {s.get('rms_tip_error_norich_mm', np.nan):.3f} mm\n"
-               f"  with RICH {s.get('rms_tip_error_rich_mm', np.nan):.3f} mm")
-        ax.text(0.02, 0.02, txt, transform=ax.transAxes, fontsize=7, va="bottom",
-                bbox=dict(fc="white", ec="0.8", alpha=0.85))
-        # (b), (c) forces
-        fmax = float(np.nanmax(g[[f"f{i}_{v}" for i in (1, 2, 3) for v in VARIANTS]].to_numpy()))
-        for c, v in ((1, "norich"), (2, "rich")):
-            ax = axes[r, c]
-            _shade(ax, t, act)
-            for i in (1, 2, 3):
-                ax.plot(t, g[f"f{i}_{v}"], color=FINGER_COLOURS[i - 1], lw=1.0,
-                        label=f"$f_{i}$ ({fingers[i - 1]})")
-            tot = g[[f"f1_{v}", f"f2_{v}", f"f3_{v}"]].to_numpy().sum(axis=1)
-            ax.set_ylim(0, 1.08 * fmax)
-            ax.set_xlim(t[0], t[-1])
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel("fingertip force [N]")
-            lab = "(b) without RICH" if v == "norich" else "(c) with RICH"
-            ax.set_title(f"{lab} — {tag}", fontsize=10)
-            m_act = s[f"mean_total_force_active_{v}_N"]
-            ax.text(0.02, 0.03, f"mean $f_1+f_2+f_3$: {tot.mean():.2f} N (all), {m_act:.2f} N (RICH-active)",
-                    transform=ax.transAxes, fontsize=7, bbox=dict(fc="white", ec="0.8", alpha=0.85))
-            handles, labels = ax.get_legend_handles_labels()
-            handles.append(Patch(color="gold", alpha=0.25))
-            labels.append("RICH active")
-            ax.legend(handles, labels, fontsize=7, loc="upper right", ncol=2)
+    t, act = g["t"].to_numpy(), g["rich_active"].to_numpy(bool)
+    fmax = float(np.nanmax(g[[f"f{i}_{w}" for i in (1, 2, 3) for w in VARIANTS]].to_numpy()))
+    _shade(ax, t, act)
+    for i in (1, 2, 3):
+        ax.plot(t, g[f"f{i}_{v}"], color=FINGER_COLOURS[i - 1], lw=1.0, label=f"$f_{i}$ ({fingers[i - 1]})")
+    tot = g[[f"f1_{v}", f"f2_{v}", f"f3_{v}"]].to_numpy().sum(axis=1)
+    ax.set_ylim(0, 1.08 * fmax)
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("fingertip force [N]")
+    lab = "(b) without RICH" if v == "norich" else "(c) with RICH"
+    ax.set_title(f"{lab} — {tag}", fontsize=10)
+    m_act = s[f"mean_total_force_active_{v}_N"]
+    ax.text(0.02, 0.03, f"mean $f_1+f_2+f_3$: {tot.mean():.2f} N (all), {m_act:.2f} N (RICH-active)",
+            transform=ax.transAxes, fontsize=7, bbox=dict(fc="white", ec="0.8", alpha=0.85))
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(Patch(color="gold", alpha=0.25))
+    labels.append("RICH active")
+    ax.legend(handles, labels, fontsize=7, loc="upper right", ncol=2)
+    if v == "rich":
         red = s["force_reduction_active_pct"]
-        axes[r, 2].text(0.98, 0.13, f"RICH-active steps: {100 * s['rich_active_fraction']:.0f} %\n"
-                        f"mean total force there: {s['mean_total_force_active_norich_N']:.2f} → "
-                        f"{s['mean_total_force_active_rich_N']:.2f} N ({-red:+.1f} %)",
-                        transform=axes[r, 2].transAxes, fontsize=7, ha="right",
-                        bbox=dict(fc="lightyellow", ec="0.7", alpha=0.9))
-        # (d) reaction force
-        ax = axes[r, 3]
-        _shade(ax, t, act)
-        ax.plot(t, g["xi_meas"], color="tab:orange", lw=0.8, label=r"measured (MuJoCo palm contact)")
-        ax.plot(t, g["xi_pred"], color="k", lw=1.2, ls="--", label=r"predicted $\xi^*$ (eq. 6)")
-        ax.set_xlim(t[0], t[-1])
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("reaction force [N]")
-        ax.set_title(f"(d) reaction force, with RICH — {tag}", fontsize=10)
-        ax.legend(fontsize=7, loc="upper right", title_fontsize=7,
-                  title=f"corr over RICH-active steps: {s['xi_corr']:.3f}")
-        # (e) manipulation part
-        ax = axes[r, 4]
-        _shade(ax, t, act)
-        for v, col, lab in (("norich", "tab:blue", "without RICH"), ("rich", "tab:red", "with RICH")):
-            ax.plot(t, g[f"manip_{v}"], color=col, lw=1.0, label=lab)
-        ax.set_xlim(t[0], t[-1])
-        ax.set_ylim(0, None)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(r"manipulation part $\|G_f^\# \tilde w\|$ [N]")
-        ax.set_title(f"(e) manipulation part of the force — {tag}", fontsize=10)
-        ax.legend(fontsize=7, loc="upper right")
-        ax.text(0.02, 0.03, f"mean over RICH-active steps: {s['mean_manipulation_active_norich_N']:.2f} → "
-                f"{s['mean_manipulation_active_rich_N']:.2f} N ({-s['manipulation_reduction_active_pct']:+.1f} %)",
-                transform=ax.transAxes, fontsize=7, bbox=dict(fc="lightyellow", ec="0.7", alpha=0.9))
-    fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    return fig
+        ax.text(0.98, 0.13, f"RICH-active steps: {100 * s['rich_active_fraction']:.0f} %\n"
+                f"mean total force there: {s['mean_total_force_active_norich_N']:.2f} → "
+                f"{s['mean_total_force_active_rich_N']:.2f} N ({-red:+.1f} %)",
+                transform=ax.transAxes, fontsize=7, ha="right", bbox=dict(fc="lightyellow", ec="0.7", alpha=0.9))
+
+
+def _reaction_panel(ax, g, s: dict[str, Any], tag: str) -> None:
+    """(d) the palm's reaction force with RICH: predicted ``ξ*`` and measured."""
+    t = g["t"].to_numpy()
+    _shade(ax, t, g["rich_active"].to_numpy(bool))
+    ax.plot(t, g["xi_meas"], color="tab:orange", lw=0.8, label=r"measured (MuJoCo palm contact)")
+    ax.plot(t, g["xi_pred"], color="k", lw=1.2, ls="--", label=r"predicted $\xi^*$ (eq. 6)")
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("reaction force [N]")
+    ax.set_title(f"(d) reaction force, with RICH — {tag}", fontsize=10)
+    ax.legend(fontsize=7, loc="upper right", title_fontsize=7, title=f"corr over RICH-active steps: {s['xi_corr']:.3f}")
+
+
+def _manipulation_panel(ax, g, s: dict[str, Any], tag: str) -> None:
+    """(e) the manipulation part ``‖G_f^# w̃‖`` without and with RICH."""
+    t = g["t"].to_numpy()
+    _shade(ax, t, g["rich_active"].to_numpy(bool))
+    for v, col, lab in (("norich", "tab:blue", "without RICH"), ("rich", "tab:red", "with RICH")):
+        ax.plot(t, g[f"manip_{v}"], color=col, lw=1.0, label=lab)
+    ax.set_xlim(t[0], t[-1])
+    ax.set_ylim(0, None)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"manipulation part $\|G_f^\# \tilde w\|$ [N]")
+    ax.set_title(f"(e) manipulation part of the force — {tag}", fontsize=10)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.text(0.02, 0.03, f"mean over RICH-active steps: {s['mean_manipulation_active_norich_N']:.2f} → "
+            f"{s['mean_manipulation_active_rich_N']:.2f} N ({-s['manipulation_reduction_active_pct']:+.1f} %)",
+            transform=ax.transAxes, fontsize=7, bbox=dict(fc="lightyellow", ec="0.7", alpha=0.9))
 
 
 def make(fig_name: str, title: str, sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg,
          modes: Sequence[str] = ("object",)) -> dict[str, Any]:
     """Write ``<fig_name>.png|pdf|csv`` for the path directory ``sim_dir``; returns the numbers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     from rich_ocp.registration import Registration
     from rich_ocp.sim.inputs import paper_frame
 
@@ -260,13 +256,22 @@ def make(fig_name: str, title: str, sim_dir: Path, workspace_dir: Path, out_dir:
         raise UserError(f"--modes {','.join(modes)!r} is not allowed; must be a comma-separated list of: object, hand")
     data = figure_data(sim_dir, paper_frame(reg, cfg), modes)
     st = stats(data, sim_dir)
-    fig = _plot(data, st, title, list(reg.fingers))
+    rows = list(dict.fromkeys(data["mode"]))
+    fig, axes = plt.subplots(len(rows), 5, figsize=(21, 3.9 * len(rows)), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.0, 1.25, 1.25, 1.25, 1.25]})
+    for r, mode in enumerate(rows):
+        g, s, tag = data[data["mode"] == mode], st[mode], f"{mode} mode"
+        _path_panel(axes[r, 0], g, s, tag)
+        for c, v in ((1, "norich"), (2, "rich")):
+            _force_panel(axes[r, c], g, s, tag, v, list(reg.fingers))
+        _reaction_panel(axes[r, 3], g, s, tag)
+        _manipulation_panel(axes[r, 4], g, s, tag)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_dir / f"{fig_name}.png", dpi=130)
     fig.savefig(out_dir / f"{fig_name}.pdf")
-    import matplotlib.pyplot as plt
-
     plt.close(fig)
     data.to_csv(out_dir / f"{fig_name}.csv", index=False, float_format="%.9g")
     return {"figure": fig_name, "png": str(out_dir / f"{fig_name}.png"), "stats": st}
