@@ -29,9 +29,12 @@ over the *RICH-active* rows, ``x_oᵀ F_d > 0`` (the same test in both variants)
 
 Verdicts
 --------
-Each claim gets ``reproduced``, ``partly`` or ``not reproduced`` by the rule written in its
-row's function below (:func:`claims_table`); ``much smaller`` means a saving of at least
-``claims.much_smaller_pct`` per cent (default 25 %).
+Each claim is one entry of :data:`CLAIMS` (:class:`Claim`): its statement, the paper's, what it
+measures on the gathered results (:func:`gather`), the named thresholds its rule compares the
+measurement with, the rule (``reproduced``, ``partly`` or ``not reproduced``) and its figure.
+``claims.csv`` and the report's table (:func:`claims_table`) and tests/test_claims.py are built
+from the same entries. ``much smaller`` means a saving of at least ``claims.much_smaller_pct``
+per cent (default 25 %).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +61,10 @@ __all__ = [
     "FIG2_RAMP_TOL",
     "FIG2_SWEEP_AGREE",
     "fig2_row",
+    "grasp_task_claim",
+    "Claim",
+    "CLAIMS",
+    "CLAIMS_BY_KEY",
     "DECOMPOSITION_COLUMNS",
     "CLAIMS_COLUMNS",
     "VERDICTS",
@@ -68,6 +75,7 @@ __all__ = [
     "run_sensitivity",
     "savings",
     "claims_table",
+    "gather",
     "run",
 ]
 
@@ -225,12 +233,49 @@ def _cut_plan(plan, t_end: float | None):
                                height_mm=plan.height_mm[:n])
 
 
+def _setting_inputs(cfg, base_inputs, st: Setting, cc, base_dir: Path):
+    """One setting's config and simulation inputs (the plan cut to ``claims.max_plan_s``), and
+    whether its values are the configured ones (then its runs are the default's)."""
+    from rich_ocp import sweep
+
+    same = bool(st.values) and all(_current(cfg, base_inputs.reg, k) == v for k, v in st.values.items())
+    cfg_s = sweep.assign(cfg, {k: v for k, v in st.values.items() if k != "pen.mass"}) if st.values else cfg
+    reg = base_inputs.reg
+    if "pen.mass" in st.values:
+        reg = dataclasses.replace(reg, pen_mass=float(st.values["pen.mass"]))
+    inputs = base_inputs
+    if st.values and not same:
+        from rich_ocp.sim.inputs import make_plan
+
+        inputs = dataclasses.replace(base_inputs, reg=reg, plan=make_plan(cfg_s, reg, cc.path, base_dir))
+    return cfg_s, dataclasses.replace(inputs, plan=_cut_plan(inputs.plan, cc.max_plan_s)), same
+
+
+def _sensitivity_row(inputs, cfg_o, st: Setting, label: str, mode: str, variant: str, path: str) -> dict[str, Any]:
+    """One sensitivity run: its :func:`decomposition_row` and LP fallbacks (a run that is not
+    ``ok`` is logged)."""
+    from rich_ocp import sim
+
+    try:
+        sr = sim.simulate(inputs, cfg_o, mode=mode, rich=variant == "rich")
+    except ValueError as exc:
+        raise UserError(f"claims sensitivity {st.name} {mode}: {exc}") from None
+    status = sr.summary["status"]
+    if status != "ok":
+        log.warning("claims sensitivity %s %s %s %s: %s (%s)", st.name, label, mode, variant, status,
+                    sr.summary.get("failure_reason", ""))
+    row = decomposition_row(sr.rows, path=path, mode=mode, variant=variant, setting=st.name, objective=label,
+                            status=status)
+    row["lp_fallbacks"] = int(sr.summary.get("lp_fallbacks", 0))
+    return row
+
+
 def run_sensitivity(cfg, out_dir: Path, *, registration: Path, grasp: Path | None,
                     base_dir: Path = Path(".")) -> dict:
     """The ``claims-sensitivity`` stage: writes ``sensitivity.csv`` and ``sensitivity.json``."""
     import pandas as pd
 
-    from rich_ocp import sim, sweep
+    from rich_ocp import sweep
     from rich_ocp.io import write_json
     from rich_ocp.progress import Progress
     from rich_ocp.sim.inputs import load_inputs
@@ -243,20 +288,10 @@ def run_sensitivity(cfg, out_dir: Path, *, registration: Path, grasp: Path | Non
     rows: list[dict] = []
     failures = 0
     t0 = time.perf_counter()
-    done: dict[tuple, list[dict]] = {}
+    done: dict[tuple, dict] = {}
     with Progress(len(sets) * len(objectives) * len(cc.modes) * 2, f"claims sensitivity {cc.path}") as prog:
         for st in sets:
-            same = st.values and all(_current(cfg, base_inputs.reg, k) == v for k, v in st.values.items())
-            cfg_s = sweep.assign(cfg, {k: v for k, v in st.values.items() if k != "pen.mass"}) if st.values else cfg
-            reg = base_inputs.reg
-            if "pen.mass" in st.values:
-                reg = dataclasses.replace(reg, pen_mass=float(st.values["pen.mass"]))
-            inputs = base_inputs
-            if st.values and not same:
-                from rich_ocp.sim.inputs import make_plan
-
-                inputs = dataclasses.replace(base_inputs, reg=reg, plan=make_plan(cfg_s, reg, cc.path, base_dir))
-            inputs = dataclasses.replace(inputs, plan=_cut_plan(inputs.plan, cc.max_plan_s))
+            cfg_s, inputs, same = _setting_inputs(cfg, base_inputs, st, cc, base_dir)
             for obj, eps in objectives:
                 cfg_o = sweep.assign(cfg_s, {"sim.force_objective": obj, "sim.min_force_eps": eps})
                 label = objective_label(obj, eps)
@@ -264,25 +299,12 @@ def run_sensitivity(cfg, out_dir: Path, *, registration: Path, grasp: Path | Non
                     for variant in ("rich", "norich"):
                         key = (label, mode, variant)
                         if same and key in done:      # the value is the configured one: the default run
-                            base = done[key][0]
-                            rows.append({**base, "setting": st.name})
-                            prog.update(1)
-                            continue
-                        try:
-                            sr = sim.simulate(inputs, cfg_o, mode=mode, rich=variant == "rich")
-                        except ValueError as exc:
-                            raise UserError(f"claims sensitivity {st.name} {mode}: {exc}") from None
-                        status = sr.summary["status"]
-                        failures += status != "ok"
-                        if status != "ok":
-                            log.warning("claims sensitivity %s %s %s %s: %s (%s)", st.name, label, mode, variant,
-                                        status, sr.summary.get("failure_reason", ""))
-                        row = decomposition_row(sr.rows, path=cc.path, mode=mode, variant=variant, setting=st.name,
-                                                objective=label, status=status)
-                        row["lp_fallbacks"] = int(sr.summary.get("lp_fallbacks", 0))
-                        rows.append(row)
-                        if st.name == "default":
-                            done.setdefault(key, []).append(row)
+                            rows.append({**done[key], "setting": st.name})
+                        else:
+                            rows.append(_sensitivity_row(inputs, cfg_o, st, label, mode, variant, cc.path))
+                            failures += rows[-1]["status"] != "ok"
+                            if st.name == "default":
+                                done.setdefault(key, rows[-1])
                         prog.update(1)
     table = pd.DataFrame(rows, columns=[*DECOMPOSITION_COLUMNS, "lp_fallbacks"])
     table.to_csv(out_dir / "sensitivity.csv", index=False, float_format="%.6g")
@@ -401,7 +423,463 @@ sweep's cells (frozen grip, with and without the palm, along the palm's line) is
 as predicted."""
 
 
-def fig2_row(hypothesis_dir: Path | None = None, resolution_N: float = 0.05) -> dict[str, str] | None:
+FIG2_RAMP_FLOOR = 0.05
+"""|f_e|/|f_f|: the ramp-break tolerance :data:`FIG2_RAMP_TOL` is a fraction of the predicted break,
+but of at least this (a break predicted near 0, the two active forces', is not judged to 1e-3)."""
+
+FIG2_PULSE_TOL = 1e-9
+"""|f_e|/|f_f|: the largest held pulse equals the predicted one when they differ by at most this
+(both are grid values of the same pulse sequence; the tolerance is round-off)."""
+
+GRASP_SAMPLES_PAPER = 64000
+"""The paper's number of fingertip-contact samples (Sec. III-B: 20 × 20 × 20 × 8 per finger pair)."""
+GRASP_KEPT_PAPER = 2500
+"""The paper's "about 2,500" samples kept by the collision filter (Sec. III-B)."""
+GRASP_KEPT_TOL = 0.2
+"""The kept count reproduces "about 2,500" when within this fraction of it."""
+
+Q_G_HIGHER_FRACTION = 0.9
+"""RICH raises Q_g when it is higher on at least this fraction of the samples non-degenerate with
+and without RICH (and higher on average)."""
+
+TIP_RMS_MAX_MM = 0.3
+"""mm: the hand writes the path when every run is ``ok`` with an RMS tip error (pen down) of at
+most this."""
+
+DISTURBANCE_MARGIN_RESOLUTIONS = 2.0
+"""One variant survives a larger pulse than the other when its limit is larger by more than this
+many search resolutions (``disturbance.resolution_N``; the limits are known to one resolution)."""
+DISTURBANCE_BETTER_SHARE = 0.5
+"""The closed-loop row is reproduced when RICH survives a larger pulse in at least this share of
+the (mode, direction) pairs, and a smaller one in none."""
+
+GRASP_TASK_RHO = -0.5
+"""Q_g "predicts" a cost when Spearman's ρ(Q_g, OCP torque effort) is at most this (a higher Q_g
+goes with a lower effort)."""
+GRASP_TASK_SAVING_PCT = 10.0
+"""... and the task optimum saves less than this over the Q_g optimum."""
+
+CONFIGURED_THRESHOLDS = {"much_smaller_pct": "claims.much_smaller_pct"}
+"""Thresholds that are config keys, not constants: "much smaller" is a saving of at least
+``claims.much_smaller_pct`` per cent (default 25 %; the gathered results' ``much_smaller_pct``)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One claim, one row of ``claims.csv``: ``statement`` (the ``claim`` column), ``paper`` (what
+    the paper says), ``figure``; ``stages`` whose results it reads (the claims stage's inputs:
+    ``sim``, ``grasp``, ``sensitivity``, ``hypothesis``, ``disturbance``, ``ocp``,
+    ``grasp_task``); ``thresholds``, the names of the module's constants its rule compares with
+    (or of a configured threshold, :data:`CONFIGURED_THRESHOLDS`).
+
+    ``measure(ctx)`` takes the gathered results (:func:`gather`) to the measurement (a dict; None
+    when its inputs were not given: the row is left out); ``rule(m, th)`` the measurement and the
+    thresholds' values to ``(holds everywhere, holds somewhere)``, hence ``reproduced``,
+    ``partly`` or ``not reproduced``; ``report(m, th)`` the ``reproduced`` column. ``statement``
+    and ``figure`` are format strings over the thresholds' values and the measurement's keys.
+    ``best``: the best verdict the rule can give (``partly`` for a scope the paper does not
+    state)."""
+
+    key: str
+    statement: str
+    paper: str
+    figure: str
+    stages: tuple[str, ...]
+    thresholds: tuple[str, ...]
+    measure: Callable[[Mapping[str, Any]], dict[str, Any] | None]
+    rule: Callable[[Mapping[str, Any], Mapping[str, float]], tuple[bool, bool]]
+    report: Callable[[Mapping[str, Any], Mapping[str, float]], str]
+    best: str = "reproduced"
+
+    def limits(self, ctx: Mapping[str, Any]) -> dict[str, float]:
+        """The thresholds' values: the module's constants, the configured ones from ``ctx``."""
+        return {n: float(ctx[n]) if n in CONFIGURED_THRESHOLDS else globals()[n] for n in self.thresholds}
+
+    def verdict(self, m: Mapping[str, Any], th: Mapping[str, float]) -> str:
+        return _verdict(*self.rule(m, th))
+
+    def row(self, ctx: Mapping[str, Any]) -> dict[str, str] | None:
+        """The ``claims.csv`` row (:data:`CLAIMS_COLUMNS`) on the gathered results ``ctx``."""
+        m = self.measure(ctx)
+        if m is None:
+            return None
+        th = self.limits(ctx)
+        names = {**m, **th}
+        return {"claim": self.statement.format(**names), "paper": self.paper, "reproduced": self.report(m, th),
+                "verdict": self.verdict(m, th), "figure": self.figure.format(**names)}
+
+
+def _all_any(values, threshold: float) -> tuple[bool, bool]:
+    ok = np.asarray(values, float) >= threshold
+    return bool(np.all(ok)), bool(np.any(ok))
+
+
+# --- the grasp stage (Fig. 5) ---------------------------------------------------------
+def _grasp_counts(ctx) -> dict[str, Any] | None:
+    g = ctx.get("grasp")
+    if not g:
+        return None
+    c = g["counts"]
+    return {"total": int(c["total"]), "kept": int(c["kept"]), "holdable": int(c.get("holdable", 0))}
+
+
+def _grasp_counts_rule(m, th) -> tuple[bool, bool]:
+    samples = m["total"] == th["GRASP_SAMPLES_PAPER"]
+    close = abs(m["kept"] - th["GRASP_KEPT_PAPER"]) / th["GRASP_KEPT_PAPER"] <= th["GRASP_KEPT_TOL"]
+    return samples and close, samples
+
+
+def _grasp_counts_report(m, th) -> str:
+    return (f"{m['total']:,} samples; {m['kept']:,} kept ({100 * m['kept'] / m['total']:.1f} %); "
+            f"{m['holdable']} holdable")
+
+
+def _q_g(ctx) -> dict[str, Any] | None:
+    g = ctx.get("grasp")
+    if not g:
+        return None
+    cmp = g["comparison"]
+    return {"mean_norich": cmp["mean_q_g_norich_both"], "mean_rich": cmp["mean_q_g_both"], "n_both": int(cmp["n_both"]),
+            "fraction_higher": float(cmp["fraction_rich_higher"]), "n_nondegenerate_norich":
+            cmp["n_nondegenerate_norich"], "n_nondegenerate": cmp["n_nondegenerate"]}
+
+
+def _q_g_rule(m, th) -> tuple[bool, bool]:
+    higher = m["mean_rich"] > m["mean_norich"]
+    return m["fraction_higher"] >= th["Q_G_HIGHER_FRACTION"] and higher, higher
+
+
+def _q_g_report(m, th) -> str:
+    return (f"mean Q_g {m['mean_norich']:.3f} -> {m['mean_rich']:.3f} over the {m['n_both']} samples non-degenerate "
+            f"both ways; higher on {100 * m['fraction_higher']:.0f} %; non-degenerate {m['n_nondegenerate_norich']} "
+            f"-> {m['n_nondegenerate']}")
+
+
+# --- the simulations: RICH's saving (Figs. 7-8) ----------------------------------------
+def _default_savings(ctx, column: str) -> dict[str, Any] | None:
+    """``column`` of the default runs under the paper's LP, per (path, mode) (:func:`savings`)."""
+    sv = ctx.get("savings")
+    d = sv[(sv.setting == "default") & (sv.objective == "margin")] if sv is not None and len(sv) else None
+    if d is None or not len(d):
+        return None
+    return {"runs": [f"{r.path} {r['mode']}" for _, r in d.iterrows()], "saving_pct": d[column].to_numpy(),
+            "w_tilde_vs_w_d_pct": d.w_tilde_vs_w_d_pct.to_numpy()}
+
+
+def _saving_rule(m, th) -> tuple[bool, bool]:
+    return _all_any(m["saving_pct"], th["much_smaller_pct"])
+
+
+def _listing(m) -> str:
+    return "; ".join(f"{run} {-s:+.1f} %" for run, s in zip(m["runs"], m["saving_pct"]))
+
+
+def _manipulation_report(m, th) -> str:
+    wt = m["w_tilde_vs_w_d_pct"]
+    return (f"manipulation part: {_listing(m)}; ||w~|| vs ||w_d||: {np.nanmin(wt):+.0f} to {np.nanmax(wt):+.0f} % "
+            "(the palm's moment arm replaces finger moments)")
+
+
+def _second_lp(ctx) -> dict[str, Any] | None:
+    """The total-force saving of the default setting under the second LP (every eps), from the
+    sensitivity runs."""
+    ss = ctx.get("sensitivity_savings")
+    if ss is None or not len(ss):
+        return None
+    mf = ss[(ss.setting == "default") & (ss.objective != "margin")]
+    if not len(mf):
+        return None
+    return {"runs": [f"{r.objective} {r['mode']}" for _, r in mf.iterrows()],
+            "saving_pct": mf.saving_total_pct.to_numpy()}
+
+
+def _sensitivity(ctx) -> dict[str, Any] | None:
+    ss = ctx.get("sensitivity_savings")
+    return {"savings": ss} if ss is not None and len(ss) else None
+
+
+def _conditions_rule(m, th) -> tuple[bool, bool]:
+    return False, bool((m["savings"].saving_total_pct >= th["much_smaller_pct"]).any())
+
+
+def _conditions_report(m, th) -> str:
+    ss = m["savings"]
+    big = ss[ss.saving_total_pct >= th["much_smaller_pct"]]
+    ok = ss[(ss.status_rich == "ok") & (ss.status_norich == "ok")]
+    best = ok.loc[ok.saving_total_pct.idxmax()] if len(ok) else None
+    where = "; ".join(sorted({f"{r.setting} ({r.objective})" for _, r in big.iterrows()})) if len(big) else "no setting"
+    never = sorted({r.setting for _, r in ss.iterrows() if r.active_fraction == 0})
+    return ((f"{where}; largest: {_fmt(best.saving_total_pct)} % at {best.setting} ({best.objective})"
+             if best is not None else "no run succeeded")
+            + (f"; RICH never active (x_o F_d <= 0 on every step) at {', '.join(never)}" if never else ""))
+
+
+# --- the simulations: the palm force and the writing (Figs. 6-8) ------------------------
+def _xi(ctx) -> dict[str, Any] | None:
+    sims = ctx.get("sim_summaries") or {}
+    xi = {(p, m): s.get("xi_corr", float("nan")) for (p, m, v), s in sims.items() if v == "rich"}
+    return {"corr": xi, "cause": _xi_cause(ctx.get("xi_decomposition"))} if xi else None
+
+
+def _xi_rule(m, th) -> tuple[bool, bool]:
+    lim = th["XI_CORR_MIN"]
+    obj = [c for (p, mode), c in m["corr"].items() if mode == "object"]
+    return all(c >= lim for c in m["corr"].values()), bool(obj) and all(c >= lim for c in obj)
+
+
+def _xi_report(m, th) -> str:
+    return ("corr(xi_meas, xi*): " + "; ".join(f"{p} {mode} {_fmt(c, 2)}" for (p, mode), c in sorted(m["corr"].items()))
+            + m["cause"])
+
+
+def _writing(ctx) -> dict[str, Any] | None:
+    runs = sorted((ctx.get("sim_summaries") or {}).items())
+    if not runs:
+        return None
+    return {"rms_mm": [s.get("rms_tip_error_mm", float("nan")) for _, s in runs],
+            "ok": [s.get("status") == "ok" for _, s in runs]}
+
+
+def _writing_rule(m, th) -> tuple[bool, bool]:
+    return all(m["ok"]) and max(m["rms_mm"]) <= th["TIP_RMS_MAX_MM"], any(m["ok"])
+
+
+def _writing_report(m, th) -> str:
+    return (f"{sum(m['ok'])}/{len(m['ok'])} runs ok; RMS tip error {min(m['rms_mm']):.3f}-{max(m['rms_mm']):.3f} mm")
+
+
+# --- the hypothesis stage (Fig. 2) ----------------------------------------------------
+def _fig2(ctx) -> dict[str, Any] | None:
+    """The minimal model's ramp breaks and held pulses per case, the writing hand's sweep cells
+    held or moving as predicted, and the frozen grips' pulse table (the hypothesis stage's
+    tables, :func:`_read_hypothesis`)."""
+    h = ctx.get("hypothesis")
+    if h is None:
+        return None
+    mt, sw, tb = h["minimal_table"], h["sweep"], h["table"]
+    cases = [(str(r.case), float(r.ramp_break_measured), float(r.ramp_break_predicted), float(r.pulse_held_measured),
+              float(r.pulse_held_predicted)) for _, r in mt.iterrows()]
+    held = sw["held"].astype(str).str.lower() == "true"
+    pred = sw["predicted_held"].astype(str).str.lower() == "true"
+    pulses = []
+    for mode, g in tb[tb.variant.astype(str).str.startswith("frozen")].groupby("mode", sort=False):
+        piv = g.pivot_table(index="direction", columns="variant", values="max_pulse_N", aggfunc="first")
+        pulses.append(f"{mode}: " + ", ".join(
+            f"{k} {piv.loc[k].get('frozen_palm', float('nan')):.2f}/{piv.loc[k].get('frozen_nopalm', float('nan')):.2f}"
+            for k in piv.index))
+    return {"cases": cases, "agree": float((held == pred).mean()) if len(sw) else float("nan"), "cells": len(sw),
+            "pulses": pulses}
+
+
+def _fig2_case_ok(case, th) -> bool:
+    _, meas, pred, pulse_meas, pulse_pred = case
+    ramp_ok = (math.isnan(meas) and math.isnan(pred)) or (
+        math.isfinite(meas) and math.isfinite(pred)
+        and abs(meas - pred) <= th["FIG2_RAMP_TOL"] * max(pred, th["FIG2_RAMP_FLOOR"]))
+    return bool(ramp_ok and abs(pulse_meas - pulse_pred) <= th["FIG2_PULSE_TOL"])
+
+
+def _fig2_rule(m, th) -> tuple[bool, bool]:
+    ok_min = all(_fig2_case_ok(c, th) for c in m["cases"])
+    hand_ok = math.isfinite(m["agree"]) and m["agree"] >= th["FIG2_SWEEP_AGREE"]
+    return ok_min and hand_ok, ok_min
+
+
+def _fig2_report(m, th) -> str:
+    def brk(x):
+        return "never" if math.isnan(x) else f"{x:.3f}"
+
+    cells = [f"{case} breaks at {brk(meas)} (predicted {brk(pred)})" for case, meas, pred, _, _ in m["cases"]]
+    return (f"minimal model, |f_e|/|f_f|: {'; '.join(cells)}; writing hand, frozen forces, constant disturbance on "
+            f"the palm's line: {m['agree']:.0%} of {m['cells']} cells as predicted; frozen grips' largest pulse at the "
+            f"tip, palm/no palm [N]: {' | '.join(m['pulses'])}")
+
+
+# --- the disturbance stage -------------------------------------------------------------
+def _closed_loop(ctx) -> dict[str, Any] | None:
+    """The largest survivable pulse with and without RICH per (mode, direction), and the search's
+    resolution."""
+    dist = ctx.get("disturbance")
+    if dist is None or not len(dist):
+        return None
+    pairs = []
+    for (mode, direction), g in dist.groupby(["mode", "direction"], sort=False):
+        r, nr = g[g.variant == "rich"].max_pulse_N, g[g.variant == "norich"].max_pulse_N
+        if not (r.empty or nr.empty):
+            pairs.append((float(r.iloc[0]), float(nr.iloc[0])))
+    parts = []
+    for mode, g in dist.groupby("mode", sort=False):
+        r = g[g.variant == "rich"].set_index("direction").max_pulse_N
+        nr = g[g.variant == "norich"].set_index("direction").max_pulse_N
+        parts.append(f"{mode}: " + ", ".join(f"{d} {r[d]:.2f}/{nr[d]:.2f}" for d in r.index if d in nr.index))
+    return {"pairs": pairs, "resolution_N": float(ctx.get("disturbance_resolution_N", 0.05)), "parts": parts}
+
+
+def _closed_loop_counts(m, th) -> tuple[int, int, int]:
+    """(pairs where RICH survives a larger pulse, a smaller one, all pairs)."""
+    margin = th["DISTURBANCE_MARGIN_RESOLUTIONS"] * m["resolution_N"]
+    better = sum(a > b + margin for a, b in m["pairs"])
+    worse = sum(a < b - margin for a, b in m["pairs"])
+    return better, worse, len(m["pairs"])
+
+
+def _closed_loop_rule(m, th) -> tuple[bool, bool]:
+    better, worse, n = _closed_loop_counts(m, th)
+    return better >= th["DISTURBANCE_BETTER_SHARE"] * n and worse == 0, better > worse
+
+
+def _closed_loop_report(m, th) -> str:
+    better, worse, n = _closed_loop_counts(m, th)
+    return (f"largest survivable pulse, RICH/no RICH [N]: {' | '.join(m['parts'])}; RICH larger in {better}/{n}, "
+            f"smaller in {worse}/{n}")
+
+
+# --- the OCP (Sec. V) -------------------------------------------------------------------
+def _ocp(ctx) -> dict[str, Any] | None:
+    """The OCP's torque effort and mean total force against the hand-mode LP's (planned, and as
+    applied in the MuJoCo replay when the comparison has that row; :func:`_ocp_record`)."""
+    ocp = ctx.get("ocp")
+    if not ocp or ocp.get("torque_effort_ocp") is None or ocp.get("torque_effort_lp") is None:
+        return None
+    return {"effort_ocp": ocp["torque_effort_ocp"], "effort_lp": ocp["torque_effort_lp"],
+            "effort_replay": ocp.get("torque_effort_replay"), "force_ocp": ocp.get("force_ocp"),
+            "force_lp": ocp.get("force_lp"), "force_replay": ocp.get("force_replay"), "path": ocp.get("path", ""),
+            "status": ocp.get("status", ""), "success": bool(ocp.get("success", True))}
+
+
+def _ocp_rule(m, th) -> tuple[bool, bool]:
+    less = bool(m["effort_ocp"] < m["effort_lp"]) and (m["effort_replay"] is None
+                                                       or bool(m["effort_replay"] < m["effort_lp"]))
+    return less and m["success"], less
+
+
+def _ocp_report(m, th) -> str:
+    er = m["effort_replay"]
+    replay = "" if er is None else f"; applied in the MuJoCo replay {er:.4g} N^2 m^2 s, {_fmt(m['force_replay'], 2)} N"
+    return (f"{m['path']}: torque effort {m['effort_ocp']:.4g} vs {m['effort_lp']:.4g} N^2 m^2 s; mean total force "
+            f"{_fmt(m['force_ocp'], 2)} vs {_fmt(m['force_lp'], 2)} N{replay}; OCP status {m['status']}")
+
+
+# --- the grasp-task study ---------------------------------------------------------------
+def _grasp_task(ctx) -> dict[str, Any] | None:
+    """Per path Spearman's ρ of Q_g with the OCP's effort (and with the LP's effort and the
+    smallest friction margin, quoted), the task optimum's saving over the Q_g optimum (the
+    study's ``summary.json``)."""
+    gt = ctx.get("grasp_task")
+    if not gt:
+        return None
+    sp = gt.get("spearman") or {}
+    paths = list(gt.get("paths") or sp)
+    if not paths:
+        return None
+    margin = ("lp" if gt.get("margin_from") == "hand_lp" else "ocp") + "_min_friction_margin_N"
+
+    def rho(p, col):
+        d = sp.get(p, {}).get(col) or {}
+        return float("nan") if d.get("rho") is None else float(d["rho"]), int(d.get("n", 0))
+
+    ov = gt.get("overall") or {}
+    to = ov.get("task_optimum")
+    return {"paths": paths, "rho": {p: rho(p, "ocp_torque_effort_Nm2s") for p in paths},
+            "rho_lp": {p: rho(p, "lp_torque_effort_Nm2s")[0] for p in paths},
+            "rho_margin": {p: rho(p, margin)[0] for p in paths}, "task_optimum": to,
+            "q_g_optimum": ov.get("q_g_optimum"),
+            "saving_pct": float("nan") if not to else float(to.get("saving_percent", float("nan"))),
+            "available": int((gt.get("counts") or {}).get("available", 0)),
+            "min_margin_N": gt.get("min_margin_N", float("nan")),
+            "margin_from": "LP" if gt.get("margin_from", "hand_lp") == "hand_lp" else "OCP"}
+
+
+def _grasp_task_rule(m, th) -> tuple[bool, bool]:
+    predicts = all(m["rho"][p][0] <= th["GRASP_TASK_RHO"] for p in m["paths"])
+    small = (m["task_optimum"] is not None and math.isfinite(m["saving_pct"])
+             and m["saving_pct"] < th["GRASP_TASK_SAVING_PCT"])
+    return predicts and small, predicts or small
+
+
+def _grasp_task_report(m, th) -> str:
+    rho_txt = "; ".join(f"{p} {_fmt(m['rho'][p][0], 2)} (with the hand-mode LP's effort {_fmt(m['rho_lp'][p], 2)}, "
+                        f"with the {m['margin_from']}'s smallest margin {_fmt(m['rho_margin'][p], 2)}; "
+                        f"n = {m['rho'][p][1]})" for p in m["paths"])
+    to, qo = m["task_optimum"], m["q_g_optimum"]
+    if to is None:
+        opt_txt = f"no grasp keeps a friction margin >= {m['min_margin_N']:g} N"
+    elif qo is not None and to["point"] == qo["point"]:
+        opt_txt = "the task optimum is the Q_g optimum"
+    else:
+        opt_txt = (f"task optimum sample {to['sample_id']} (Q_g rank {to['rank']}) needs {_fmt(m['saving_pct'])} % "
+                   f"less OCP effort than the Q_g optimum (sample {qo['sample_id'] if qo else 'n/a'})")
+    return f"{m['available']} holdable grasps; Spearman rho(Q_g, OCP torque effort): {rho_txt}; {opt_txt}"
+
+
+_MUCH = "finger force much smaller with RICH"
+CLAIMS: tuple[Claim, ...] = (
+    Claim("grasp_filter", "grasp samples and collision filter",
+          "64,000 contact samples; about 2,500 kept by the collision filter", "fig5", ("grasp",),
+          ("GRASP_SAMPLES_PAPER", "GRASP_KEPT_PAPER", "GRASP_KEPT_TOL"),
+          _grasp_counts, _grasp_counts_rule, _grasp_counts_report),
+    Claim("q_g", "RICH raises the grasp quality Q_g", "Q_g is higher with RICH than without (Fig. 5 e)", "fig5",
+          ("grasp",), ("Q_G_HIGHER_FRACTION",), _q_g, _q_g_rule, _q_g_report),
+    Claim("total_force", f"{_MUCH}: total force (the paper's LP)",
+          "\"the magnitude of finger force gets much smaller when RICH takes effect\" (Figs. 7-8)",
+          "fig7, fig8, fig_claims", ("sim",), ("much_smaller_pct",),
+          lambda ctx: _default_savings(ctx, "saving_total_pct"), _saving_rule,
+          lambda m, th: f"total force on RICH-active steps: {_listing(m)}"),
+    Claim("manipulation", f"{_MUCH}: manipulation part G_f^# w~",
+          "the same sentence, read as the force that produces the wrench (the internal force excluded)",
+          "fig7, fig8, fig_claims", ("sim",), ("much_smaller_pct",),
+          lambda ctx: _default_savings(ctx, "saving_manipulation_pct"), _saving_rule, _manipulation_report),
+    Claim("second_lp", f"{_MUCH}: total force with the second LP (least force at d >= (1 - eps) d*)",
+          "(not in the paper: sim.force_objective margin_then_min_force)", "fig_claims", ("sensitivity",),
+          ("much_smaller_pct",), _second_lp, _saving_rule, lambda m, th: _listing(m)),
+    Claim("conditions", "conditions for a total saving >= {much_smaller_pct:g} %",
+          "(the claim's scope: the paper states no conditions)", "fig_claims", ("sensitivity",), ("much_smaller_pct",),
+          _sensitivity, _conditions_rule, _conditions_report, best="partly"),
+    Claim("xi", "the internal force behaves as a reaction (measured xi = predicted xi*)",
+          "the palm force follows eq. (6)'s xi* (Sec. III, Figs. 7-8)", "fig7, fig8, fig_claims", ("sim",),
+          ("XI_CORR_MIN",), _xi, _xi_rule, _xi_report),
+    Claim("writing", "the hand writes the triangle and the logo", "stable writing of a triangle and a logo (Figs. 6-8)",
+          "fig6, fig7, fig8", ("sim",), ("TIP_RMS_MAX_MM",), _writing, _writing_rule, _writing_report),
+    Claim("fig2", FIG2_CLAIM, "Fig. 2: one constant active force and a reaction keep equilibrium under a disturbance "
+          "up to the active force's magnitude; two constant active forces do not", "fig2", ("hypothesis",),
+          ("FIG2_RAMP_TOL", "FIG2_RAMP_FLOOR", "FIG2_PULSE_TOL", "FIG2_SWEEP_AGREE"), _fig2, _fig2_rule, _fig2_report),
+    # two controllers under the same physics (the pen rests on the palm in both runs), not the
+    # paper's Fig. 2 (one active force and a reaction against two active forces: the row above)
+    Claim("closed_loop", CLOSED_LOOP_CLAIM,
+          "(not the paper's experiment: Fig. 2 argues with constant forces; here both controllers feed back, the "
+          "palm's reaction acts in both runs, and RICH only changes what the LP plans for)", "fig_disturbance",
+          ("disturbance",), ("DISTURBANCE_MARGIN_RESOLUTIONS", "DISTURBANCE_BETTER_SHARE"),
+          _closed_loop, _closed_loop_rule, _closed_loop_report),
+    Claim("ocp", "(future work) trajectory optimisation with finger dynamics needs less effort than the per-step LP",
+          "Sec. V: optimise the whole trajectory with the finger and object dynamics", "fig_ocp_{path}", ("ocp",), (),
+          _ocp, _ocp_rule, _ocp_report),
+    Claim("grasp_task", "(beyond the paper) does Q_g predict the cost of writing?",
+          "(not in the paper: the grasp is chosen by the static Q_g, Sec. III-B)", "fig_grasp_task", ("grasp_task",),
+          ("GRASP_TASK_RHO", "GRASP_TASK_SAVING_PCT"), _grasp_task, _grasp_task_rule, _grasp_task_report),
+)
+"""The claims in the paper's order: the rows of ``claims.csv`` and the cases of tests/test_claims.py."""
+CLAIMS_BY_KEY = {c.key: c for c in CLAIMS}
+
+
+def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
+    """The rows of :data:`CLAIMS` whose inputs ``ctx`` holds (:func:`gather`), in their order;
+    "much smaller" is a saving of at least ``much`` per cent."""
+    ctx = {**ctx, "much_smaller_pct": much}
+    return [r for r in (c.row(ctx) for c in CLAIMS) if r is not None]
+
+
+def _read_hypothesis(hypothesis_dir: Path) -> dict[str, Any]:
+    """The hypothesis stage's three tables the Fig. 2 row reads (docs/data.md)."""
+    d = Path(hypothesis_dir)
+    return {"minimal_table": _read_csv(d / "minimal_table.csv", "hypothesis minimal table",
+                                       ["case", "ramp_break_measured", "ramp_break_predicted", "pulse_held_measured",
+                                        "pulse_held_predicted"]),
+            "sweep": _read_csv(d / "sweep.csv", "hypothesis sweep", ["mode", "variant", "direction", "ratio", "held",
+                                                                      "predicted_held"]),
+            "table": _read_csv(d / "table.csv", "hypothesis table", ["mode", "variant", "direction", "max_pulse_N"])}
+
+
+def fig2_row(hypothesis_dir: Path | None = None) -> dict[str, str] | None:
     """The paper's Fig. 2 row (Sec. I: "unlike two constant active forces, one constant active force
     and one reaction force can make equilibrium in spite of external disturbance unless its
     magnitude is greater than that of the active force"), judged on the hypothesis stage's outputs
@@ -415,233 +893,16 @@ def fig2_row(hypothesis_dir: Path | None = None, resolution_N: float = 0.05) -> 
     reproduced: neither. The frozen grips' pulse table (``table.csv``) is quoted beside them."""
     if hypothesis_dir is None:
         return None
-    d = Path(hypothesis_dir)
-    mt = _read_csv(d / "minimal_table.csv", "hypothesis minimal table",
-                   ["case", "ramp_break_measured", "ramp_break_predicted", "pulse_held_measured",
-                    "pulse_held_predicted"])
-    sw = _read_csv(d / "sweep.csv", "hypothesis sweep", ["mode", "variant", "direction", "ratio", "held",
-                                                          "predicted_held"])
-    tb = _read_csv(d / "table.csv", "hypothesis table", ["mode", "variant", "direction", "max_pulse_N"])
-    ok_min, cells = True, []
-    for _, r in mt.iterrows():
-        meas, pred = float(r.ramp_break_measured), float(r.ramp_break_predicted)
-        ramp_ok = (math.isnan(meas) and math.isnan(pred)) or (
-            math.isfinite(meas) and math.isfinite(pred) and abs(meas - pred) <= FIG2_RAMP_TOL * max(pred, 0.05))
-        pulse_ok = abs(float(r.pulse_held_measured) - float(r.pulse_held_predicted)) <= 1e-9
-        ok_min &= bool(ramp_ok and pulse_ok)
-        br = "never" if math.isnan(meas) else f"{meas:.3f}"
-        brp = "never" if math.isnan(pred) else f"{pred:.3f}"
-        cells.append(f"{r.case} breaks at {br} (predicted {brp})")
-    held = sw["held"].astype(str).str.lower() == "true"
-    pred = sw["predicted_held"].astype(str).str.lower() == "true"
-    agree = float((held == pred).mean()) if len(sw) else float("nan")
-    hand_ok = math.isfinite(agree) and agree >= FIG2_SWEEP_AGREE
-    pulses = []
-    for mode, g in tb[tb.variant.astype(str).str.startswith("frozen")].groupby("mode", sort=False):
-        piv = g.pivot_table(index="direction", columns="variant", values="max_pulse_N", aggfunc="first")
-        pulses.append(f"{mode}: " + ", ".join(
-            f"{k} {piv.loc[k].get('frozen_palm', float('nan')):.2f}/{piv.loc[k].get('frozen_nopalm', float('nan')):.2f}"
-            for k in piv.index))
-    verdict = "reproduced" if (ok_min and hand_ok) else "partly" if ok_min else "not reproduced"
-    return {"claim": FIG2_CLAIM,
-            "paper": "Fig. 2: one constant active force and a reaction keep equilibrium under a disturbance up to "
-                     "the active force's magnitude; two constant active forces do not",
-            "reproduced": f"minimal model, |f_e|/|f_f|: {'; '.join(cells)}; writing hand, frozen forces, constant "
-                          f"disturbance on the palm's line: {agree:.0%} of {len(sw)} cells as predicted; frozen grips' "
-                          f"largest pulse at the tip, palm/no palm [N]: {' | '.join(pulses)}",
-            "verdict": verdict, "figure": "fig2"}
-
-
-def claims_table(ctx: Mapping[str, Any], much: float) -> list[dict[str, str]]:
-    """The claims, in the paper's order, from the gathered results ``ctx`` (see :func:`run`)."""
-    rows: list[dict[str, str]] = []
-
-    def add(claim, paper, reproduced, verdict, figure):
-        assert verdict in VERDICTS, verdict
-        rows.append({"claim": claim, "paper": paper, "reproduced": reproduced, "verdict": verdict, "figure": figure})
-
-    g = ctx.get("grasp")
-    if g:
-        c = g["counts"]
-        total, kept = int(c["total"]), int(c["kept"])
-        # reproduced: 64,000 samples and the kept count within 20 % of the paper's ~2,500
-        close = abs(kept - 2500) / 2500 <= 0.2
-        add("grasp samples and collision filter", "64,000 contact samples; about 2,500 kept by the collision filter",
-            f"{total:,} samples; {kept:,} kept ({100 * kept / total:.1f} %); {int(c.get('holdable', 0))} holdable",
-            _verdict(total == 64000 and close, total == 64000), "fig5")
-        cmp = g["comparison"]
-        qn, qr, n_both = cmp["mean_q_g_norich_both"], cmp["mean_q_g_both"], int(cmp["n_both"])
-        frac = float(cmp["fraction_rich_higher"])
-        # reproduced: RICH's Q_g is higher on >= 90 % of the samples non-degenerate both ways
-        add("RICH raises the grasp quality Q_g", "Q_g is higher with RICH than without (Fig. 5 e)",
-            f"mean Q_g {qn:.3f} -> {qr:.3f} over the {n_both} samples non-degenerate both ways; higher on "
-            f"{100 * frac:.0f} %; non-degenerate {cmp['n_nondegenerate_norich']} -> {cmp['n_nondegenerate']}",
-            _verdict(frac >= 0.9 and qr > qn, qr > qn), "fig5")
-
-    sv = ctx.get("savings")
-    default = sv[(sv.setting == "default") & (sv.objective == "margin")] if sv is not None and len(sv) else None
-    if default is not None and len(default):
-        def listing(col):
-            return "; ".join(f"{r.path} {r['mode']} {-r[col]:+.1f} %" for _, r in default.iterrows())
-
-        tot = default.saving_total_pct.to_numpy()
-        # "much smaller": saving >= much_smaller_pct; reproduced on every run, partly on some
-        add("finger force much smaller with RICH: total force (the paper's LP)",
-            "\"the magnitude of finger force gets much smaller when RICH takes effect\" (Figs. 7-8)",
-            f"total force on RICH-active steps: {listing('saving_total_pct')}",
-            _verdict(bool(np.all(tot >= much)), bool(np.any(tot >= much))), "fig7, fig8, fig_claims")
-        man = default.saving_manipulation_pct.to_numpy()
-        wt = default.w_tilde_vs_w_d_pct.to_numpy()
-        add("finger force much smaller with RICH: manipulation part G_f^# w~",
-            "the same sentence, read as the force that produces the wrench (the internal force excluded)",
-            f"manipulation part: {listing('saving_manipulation_pct')}; ||w~|| vs ||w_d||: "
-            f"{np.nanmin(wt):+.0f} to {np.nanmax(wt):+.0f} % (the palm's moment arm replaces finger moments)",
-            _verdict(bool(np.all(man >= much)), bool(np.any(man >= much))), "fig7, fig8, fig_claims")
-    ss = ctx.get("sensitivity_savings")
-    if ss is not None and len(ss):
-        mf = ss[(ss.setting == "default") & (ss.objective != "margin")]
-        if len(mf):
-            v = mf.saving_total_pct.to_numpy()
-            add("finger force much smaller with RICH: total force with the second LP (least force at "
-                "d >= (1 - eps) d*)", "(not in the paper: sim.force_objective margin_then_min_force)",
-                "; ".join(f"{r.objective} {r['mode']} {-r.saving_total_pct:+.1f} %" for _, r in mf.iterrows()),
-                _verdict(bool(np.all(v >= much)), bool(np.any(v >= much))), "fig_claims")
-        big = ss[ss.saving_total_pct >= much]
-        ok = ss[(ss.status_rich == "ok") & (ss.status_norich == "ok")]
-        best = ok.loc[ok.saving_total_pct.idxmax()] if len(ok) else None
-        where = ("; ".join(sorted({f"{r.setting} ({r.objective})" for _, r in big.iterrows()}))
-                 if len(big) else "no setting")
-        never = sorted({r.setting for _, r in ss.iterrows() if r.active_fraction == 0})
-        add(f"conditions for a total saving >= {much:g} %",
-            "(the claim's scope: the paper states no conditions)",
-            (f"{where}; largest: {_fmt(best.saving_total_pct)} % at {best.setting} ({best.objective})"
-             if best is not None else "no run succeeded")
-            + (f"; RICH never active (x_o F_d <= 0 on every step) at {', '.join(never)}" if never else ""),
-            _verdict(False, len(big) > 0), "fig_claims")
-
-    sims = ctx.get("sim_summaries") or {}
-    xi = {(p, m): s.get("xi_corr", float("nan")) for (p, m, v), s in sims.items() if v == "rich"}
-    if xi:
-        obj = [c for (p, m), c in xi.items() if m == "object"]
-        # reproduced: corr >= XI_CORR_MIN on every run; partly: on the object-mode runs
-        add("the internal force behaves as a reaction (measured xi = predicted xi*)",
-            "the palm force follows eq. (6)'s xi* (Sec. III, Figs. 7-8)",
-            "corr(xi_meas, xi*): " + "; ".join(f"{p} {m} {_fmt(c, 2)}" for (p, m), c in sorted(xi.items()))
-            + _xi_cause(ctx.get("xi_decomposition")),
-            _verdict(all(c >= XI_CORR_MIN for c in xi.values()), bool(obj) and all(c >= XI_CORR_MIN for c in obj)),
-            "fig7, fig8, fig_claims")
-    if sims:
-        runs = sorted(sims.items())
-        rms = [s.get("rms_tip_error_mm", float("nan")) for _, s in runs]
-        oks = [s.get("status") == "ok" for _, s in runs]
-        # reproduced: every run ok with RMS tip error <= 0.3 mm
-        add("the hand writes the triangle and the logo", "stable writing of a triangle and a logo (Figs. 6-8)",
-            f"{sum(oks)}/{len(oks)} runs ok; RMS tip error {min(rms):.3f}-{max(rms):.3f} mm",
-            _verdict(all(oks) and max(rms) <= 0.3, any(oks)), "fig6, fig7, fig8")
-
-    fig2 = ctx.get("fig2_row")
-    if fig2 is not None:
-        add(**fig2)
-
-    dist = ctx.get("disturbance")
-    if dist is not None and len(dist):
-        res = float(ctx.get("disturbance_resolution_N", 0.05))
-        parts, better, worse, n = [], 0, 0, 0
-        for (mode, direction), g2 in dist.groupby(["mode", "direction"], sort=False):
-            r = g2[g2.variant == "rich"].max_pulse_N
-            nr = g2[g2.variant == "norich"].max_pulse_N
-            if r.empty or nr.empty:
-                continue
-            a, b = float(r.iloc[0]), float(nr.iloc[0])
-            n += 1
-            better += a > b + 2 * res
-            worse += a < b - 2 * res
-        for mode, g2 in dist.groupby("mode", sort=False):
-            r = g2[g2.variant == "rich"].set_index("direction").max_pulse_N
-            nr = g2[g2.variant == "norich"].set_index("direction").max_pulse_N
-            parts.append(f"{mode}: " + ", ".join(f"{d} {r[d]:.2f}/{nr[d]:.2f}" for d in r.index if d in nr.index))
-        # a comparison of two controllers under the same physics (the pen rests on the palm in
-        # both runs), not the paper's Fig. 2 (one active force and a reaction against two active
-        # forces: fig2_row). reproduced: RICH survives a larger pulse (by > 2 resolutions) in at
-        # least half of the (mode, direction) pairs and a smaller one in none; partly: larger in
-        # more pairs than smaller
-        add(CLOSED_LOOP_CLAIM,
-            "(not the paper's experiment: Fig. 2 argues with constant forces; here both controllers feed back, the "
-            "palm's reaction acts in both runs, and RICH only changes what the LP plans for)",
-            f"largest survivable pulse, RICH/no RICH [N]: {' | '.join(parts)}; RICH larger in {better}/{n}, "
-            f"smaller in {worse}/{n}", _verdict(better >= n / 2 and worse == 0, better > worse), "fig_disturbance")
-
-    ocp = ctx.get("ocp")
-    if ocp:
-        eo, el = ocp.get("torque_effort_ocp"), ocp.get("torque_effort_lp")
-        fo, fl = ocp.get("force_ocp"), ocp.get("force_lp")
-        if eo is not None and el is not None:
-            # reproduced: the OCP's integrated squared torque is below the LP controller's (planned,
-            # and as applied in the MuJoCo replay when the comparison has that row)
-            er = ocp.get("torque_effort_replay")
-            less = bool(eo < el) and (er is None or bool(er < el))
-            replay_txt = ("" if er is None else f"; applied in the MuJoCo replay {er:.4g} N^2 m^2 s, "
-                          f"{_fmt(ocp.get('force_replay'), 2)} N")
-            add("(future work) trajectory optimisation with finger dynamics needs less effort than the per-step LP",
-                "Sec. V: optimise the whole trajectory with the finger and object dynamics",
-                f"{ocp.get('path', '')}: torque effort {eo:.4g} vs {el:.4g} N^2 m^2 s; mean total force "
-                f"{_fmt(fo, 2)} vs {_fmt(fl, 2)} N{replay_txt}; OCP status {ocp.get('status', '')}",
-                _verdict(less and bool(ocp.get("success", True)), less), f"fig_ocp_{ocp.get('path', '')}")
-
-    gt = ctx.get("grasp_task")
-    if gt:
-        row = grasp_task_claim(gt)
-        if row is not None:
-            add(*row)
-    return rows
-
-
-GRASP_TASK_RHO = -0.5
-"""Q_g "predicts" a cost when Spearman's ρ(Q_g, OCP torque effort) is at most this (a higher Q_g
-goes with a lower effort)."""
-GRASP_TASK_SAVING_PCT = 10.0
-"""... and the task optimum saves less than this over the Q_g optimum."""
+    return CLAIMS_BY_KEY["fig2"].row({"hypothesis": _read_hypothesis(hypothesis_dir)})
 
 
 def grasp_task_claim(gt: Mapping[str, Any]) -> tuple[str, str, str, str, str] | None:
-    """The claims row of the grasp-task study (its ``summary.json``): ``reproduced`` when
-    ρ(Q_g, OCP effort) ≤ :data:`GRASP_TASK_RHO` on every path and the task optimum saves less
-    than :data:`GRASP_TASK_SAVING_PCT` % over the Q_g optimum; ``partly`` when one of the two
-    holds; ``not reproduced`` otherwise."""
-    sp = gt.get("spearman") or {}
-    paths = list(gt.get("paths") or sp)
-    if not paths:
-        return None
-    rhos = {p: (sp.get(p, {}).get("ocp_torque_effort_Nm2s") or {}) for p in paths}
-    lp = {p: (sp.get(p, {}).get("lp_torque_effort_Nm2s") or {}) for p in paths}
-    mg = {p: (sp.get(p, {}).get(("lp" if gt.get("margin_from") == "hand_lp" else "ocp") + "_min_friction_margin_N")
-              or {}) for p in paths}
-
-    def val(d):
-        v = d.get("rho")
-        return float("nan") if v is None else float(v)
-
-    predicts = all(val(rhos[p]) <= GRASP_TASK_RHO for p in paths)
-    ov = gt.get("overall") or {}
-    to, qo = ov.get("task_optimum"), ov.get("q_g_optimum")
-    sav = float("nan") if not to else float(to.get("saving_percent", float("nan")))
-    small = to is not None and math.isfinite(sav) and sav < GRASP_TASK_SAVING_PCT
-    where = "LP" if gt.get("margin_from", "hand_lp") == "hand_lp" else "OCP"
-    rho_txt = "; ".join(f"{p} {_fmt(val(rhos[p]), 2)} (with the hand-mode LP's effort {_fmt(val(lp[p]), 2)}, with the "
-                        f"{where}'s smallest margin {_fmt(val(mg[p]), 2)}; n = {int(rhos[p].get('n', 0))})"
-                        for p in paths)
-    if to is None:
-        opt_txt = f"no grasp keeps a friction margin >= {gt.get('min_margin_N', float('nan')):g} N"
-    elif qo is not None and to["point"] == qo["point"]:
-        opt_txt = "the task optimum is the Q_g optimum"
-    else:
-        opt_txt = (f"task optimum sample {to['sample_id']} (Q_g rank {to['rank']}) needs {_fmt(sav)} % less OCP "
-                   f"effort than the Q_g optimum (sample {qo['sample_id'] if qo else 'n/a'})")
-    n = int((gt.get("counts") or {}).get("available", 0))
-    return ("(beyond the paper) does Q_g predict the cost of writing?",
-            "(not in the paper: the grasp is chosen by the static Q_g, Sec. III-B)",
-            f"{n} holdable grasps; Spearman rho(Q_g, OCP torque effort): {rho_txt}; {opt_txt}",
-            _verdict(predicts and small, predicts or small), "fig_grasp_task")
+    """The claims row of the grasp-task study (its ``summary.json``) as a tuple of
+    :data:`CLAIMS_COLUMNS`: ``reproduced`` when ρ(Q_g, OCP effort) ≤ :data:`GRASP_TASK_RHO` on
+    every path and the task optimum saves less than :data:`GRASP_TASK_SAVING_PCT` % over the Q_g
+    optimum; ``partly`` when one of the two holds; ``not reproduced`` otherwise."""
+    row = CLAIMS_BY_KEY["grasp_task"].row({"grasp_task": gt})
+    return None if row is None else tuple(row[k] for k in CLAIMS_COLUMNS)
 
 
 # --------------------------------------------------------------------------------------
@@ -699,70 +960,188 @@ def _ocp_record(ocp_dir: Path) -> dict | None:
     return rec
 
 
-def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """The report's headline numbers: ``quantity, value, unit, source``."""
-    out: list[dict[str, Any]] = []
+def _head(quantity: str, value: Any, unit: str, source: str) -> dict[str, Any]:
+    return {"quantity": quantity, "value": value, "unit": unit, "source": source}
 
-    def add(q, v, unit, src):
-        out.append({"quantity": q, "value": v, "unit": unit, "source": src})
 
+def _grasp_headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
     g = ctx.get("grasp")
-    if g:
-        c, cmp = g["counts"], g["comparison"]
-        add("grasp samples", int(c["total"]), "", "results/grasp/summary.json")
-        add("kept by the collision filter", int(c["kept"]), "", "results/grasp/summary.json")
-        add("holdable", int(c.get("holdable", 0)), "", "results/grasp/summary.json")
-        add("mean Q_g without RICH (non-degenerate both ways)", cmp["mean_q_g_norich_both"], "",
-            "results/grasp/summary.json")
-        add("mean Q_g with RICH (non-degenerate both ways)", cmp["mean_q_g_both"], "", "results/grasp/summary.json")
-        opt = g.get("optimal", {})
-        if "q_g" in opt:
-            add("Q_g of the optimum (RICH)", opt["q_g"], "", "results/grasp/summary.json")
+    if not g:
+        return []
+    c, cmp, src = g["counts"], g["comparison"], "results/grasp/summary.json"
+    out = [_head("grasp samples", int(c["total"]), "", src),
+           _head("kept by the collision filter", int(c["kept"]), "", src),
+           _head("holdable", int(c.get("holdable", 0)), "", src),
+           _head("mean Q_g without RICH (non-degenerate both ways)", cmp["mean_q_g_norich_both"], "", src),
+           _head("mean Q_g with RICH (non-degenerate both ways)", cmp["mean_q_g_both"], "", src)]
+    opt = g.get("optimal", {})
+    if "q_g" in opt:
+        out.append(_head("Q_g of the optimum (RICH)", opt["q_g"], "", src))
+    return out
+
+
+def _sim_headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
+    out = []
     for (p, m, v), s in sorted((ctx.get("sim_summaries") or {}).items()):
         src = f"results/sim/{p}/{m}_{v}_summary.json"
-        add(f"{p} {m} {v}: RMS tip error", s.get("rms_tip_error_mm"), "mm", src)
-        add(f"{p} {m} {v}: mean total force (RICH-active steps)", s.get("mean_total_force_rich_active_N"), "N", src)
+        out += [_head(f"{p} {m} {v}: RMS tip error", s.get("rms_tip_error_mm"), "mm", src),
+                _head(f"{p} {m} {v}: mean total force (RICH-active steps)", s.get("mean_total_force_rich_active_N"),
+                      "N", src)]
     sv = ctx.get("savings")
     if sv is not None:
+        src = "results/claims/force_decomposition.csv"
         for _, r in sv[sv.setting == "default"].iterrows():
-            add(f"{r.path} {r['mode']}: RICH's saving of the total force", r.saving_total_pct, "%",
-                "results/claims/force_decomposition.csv")
-            add(f"{r.path} {r['mode']}: RICH's saving of the manipulation part", r.saving_manipulation_pct, "%",
-                "results/claims/force_decomposition.csv")
+            out += [_head(f"{r.path} {r['mode']}: RICH's saving of the total force", r.saving_total_pct, "%", src),
+                    _head(f"{r.path} {r['mode']}: RICH's saving of the manipulation part", r.saving_manipulation_pct,
+                          "%", src)]
     xd = ctx.get("xi_decomposition")
     if xd is not None:
         labels = {"rich_active": "RICH-active steps", "quasi_static": "quasi-static steps"}
         for _, r in xd.iterrows():
             which = labels.get(r.subset, f"RICH-active steps low-passed to {r.cutoff_hz:g} Hz")
-            add(f"{r.path} {r['mode']}: corr(xi_meas, xi*), {which}", r["corr"], "",
-                "results/claims/xi_decomposition.csv")
-    dist = ctx.get("disturbance")
-    if dist is not None:
-        for _, r in dist.iterrows():
-            add(f"disturbance {r['mode']} {r.variant} {r.direction}: largest survivable pulse", r.max_pulse_N, "N",
-                ctx.get("disturbance_source", "results/disturbance"))
-    ocp = ctx.get("ocp")
-    if ocp and "torque_effort_ocp" in ocp:
-        src = f"results/ocp/{ocp['path']}/comparison.csv"
-        add("OCP torque effort", ocp["torque_effort_ocp"], "N^2 m^2 s", src)
-        add(f"LP ({ocp['lp_mode']} mode) torque effort", ocp["torque_effort_lp"], "N^2 m^2 s", src)
-        add("OCP mean total force", ocp["force_ocp"], "N", src)
-        add(f"LP ({ocp['lp_mode']} mode) mean total force", ocp["force_lp"], "N", src)
-        if "torque_effort_replay" in ocp:
-            add("OCP replay torque effort (applied in MuJoCo)", ocp["torque_effort_replay"], "N^2 m^2 s", src)
-        if "tip_rms_ocp_mm" in ocp:
-            add("OCP replay RMS tip error", ocp["tip_rms_ocp_mm"], "mm", src)
-    gt = ctx.get("grasp_task")
-    if gt:
-        src = ctx.get("grasp_task_source", "results/grasp_task/summary.json")
-        for p, d in (gt.get("spearman") or {}).items():
-            add(f"grasp task {p}: Spearman rho(Q_g, OCP torque effort)",
-                (d.get("ocp_torque_effort_Nm2s") or {}).get("rho"), "", src)
-        to = (gt.get("overall") or {}).get("task_optimum")
-        if to:
-            add("grasp task: OCP effort saved by the task optimum over the Q_g optimum", to.get("saving_percent"),
-                "%", src)
+            out.append(_head(f"{r.path} {r['mode']}: corr(xi_meas, xi*), {which}", r["corr"], "",
+                             "results/claims/xi_decomposition.csv"))
     return out
+
+
+def _disturbance_headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
+    dist = ctx.get("disturbance")
+    if dist is None:
+        return []
+    return [_head(f"disturbance {r['mode']} {r.variant} {r.direction}: largest survivable pulse", r.max_pulse_N, "N",
+                  ctx.get("disturbance_source", "results/disturbance")) for _, r in dist.iterrows()]
+
+
+def _ocp_headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
+    ocp = ctx.get("ocp")
+    if not (ocp and "torque_effort_ocp" in ocp):
+        return []
+    src = f"results/ocp/{ocp['path']}/comparison.csv"
+    out = [_head("OCP torque effort", ocp["torque_effort_ocp"], "N^2 m^2 s", src),
+           _head(f"LP ({ocp['lp_mode']} mode) torque effort", ocp["torque_effort_lp"], "N^2 m^2 s", src),
+           _head("OCP mean total force", ocp["force_ocp"], "N", src),
+           _head(f"LP ({ocp['lp_mode']} mode) mean total force", ocp["force_lp"], "N", src)]
+    if "torque_effort_replay" in ocp:
+        out.append(_head("OCP replay torque effort (applied in MuJoCo)", ocp["torque_effort_replay"], "N^2 m^2 s", src))
+    if "tip_rms_ocp_mm" in ocp:
+        out.append(_head("OCP replay RMS tip error", ocp["tip_rms_ocp_mm"], "mm", src))
+    return out
+
+
+def _grasp_task_headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
+    gt = ctx.get("grasp_task")
+    if not gt:
+        return []
+    src = ctx.get("grasp_task_source", "results/grasp_task/summary.json")
+    out = [_head(f"grasp task {p}: Spearman rho(Q_g, OCP torque effort)", (d.get("ocp_torque_effort_Nm2s") or {})
+                 .get("rho"), "", src) for p, d in (gt.get("spearman") or {}).items()]
+    to = (gt.get("overall") or {}).get("task_optimum")
+    if to:
+        out.append(_head("grasp task: OCP effort saved by the task optimum over the Q_g optimum",
+                         to.get("saving_percent"), "%", src))
+    return out
+
+
+def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The report's headline numbers: ``quantity, value, unit, source``."""
+    return [h for part in (_grasp_headline, _sim_headline, _disturbance_headline, _ocp_headline, _grasp_task_headline)
+            for h in part(ctx)]
+
+
+def _gather_sims(cfg, sim_dirs: Sequence[Path], modes: Sequence[str]) -> tuple[list[dict], dict, list[dict]]:
+    """Every simulation's decomposition row (:func:`decomposition_row`), its summary by (path,
+    mode, variant) and the RICH runs' palm force taken apart (:func:`rich_ocp.xi_balance.table`)."""
+    from rich_ocp import xi_balance
+
+    dec_rows, sims, xi_rows = [], {}, []
+    objective = objective_label(cfg.sim.force_objective, cfg.sim.min_force_eps)
+    for d in sim_dirs:
+        d = Path(d)
+        for mode in modes:
+            if mode not in ("object", "hand"):
+                raise UserError(f"--modes: {mode!r} is not allowed; must be among: object, hand")
+            for variant in ("rich", "norich"):
+                csv = d / f"{mode}_{variant}.csv"
+                s = _read_json(d / f"{mode}_{variant}_summary.json", "simulation summary")
+                sims[(d.name, mode, variant)] = s
+                df = _read_csv(csv, "simulation", ["xi_pred", "pr_x", "xo_x", "f1x", "wd0", "com_x", "p1x",
+                                                    *xi_balance.REQUIRED_COLUMNS])
+                dec_rows.append(decomposition_row(df, path=d.name, mode=mode, variant=variant, setting="default",
+                                                  objective=objective, status=s.get("status", "")))
+                if variant == "rich":
+                    try:
+                        xi_rows += xi_balance.table(df, path=d.name, mode=mode, cutoff_hz=float(cfg.wrench.pos_hz))
+                    except ValueError as exc:
+                        raise UserError(f"simulation {csv}: {exc}") from None
+    return dec_rows, sims, xi_rows
+
+
+def _gather_disturbance(disturbance_dir: Path) -> dict[str, Any]:
+    d = Path(disturbance_dir)
+    out: dict[str, Any] = {"disturbance": _read_csv(d / "table.csv", "disturbance table",
+                                                     ["mode", "variant", "direction", "max_pulse_N"]),
+                           "disturbance_source": str(d / "table.csv")}
+    if (d / "summary.json").is_file():
+        out["disturbance_resolution_N"] = float(_read_json(d / "summary.json", "disturbance summary")
+                                                .get("resolution_N", 0.05))
+    return out
+
+
+def gather(cfg, *, sim_dirs: Sequence[Path] = (), modes: Sequence[str] = ("object", "hand"),
+           grasp_dir: Path | None = None, disturbance_dir: Path | None = None, ocp_dir: Path | None = None,
+           sensitivity_dir: Path | None = None, hypothesis_dir: Path | None = None,
+           grasp_task_dir: Path | None = None) -> dict[str, Any]:
+    """The claims stage's inputs (see :func:`run`) read into the gathered results the claims
+    measure (:data:`CLAIMS`): ``much_smaller_pct``, ``grasp``, ``sim_summaries``,
+    ``xi_decomposition``, ``hypothesis``, ``decomposition`` (the default runs' and the sensitivity
+    runs' rows), ``savings``, ``sensitivity_savings``, ``disturbance``, ``ocp``, ``grasp_task``;
+    an input not given leaves its keys out."""
+    import pandas as pd
+
+    from rich_ocp import xi_balance
+
+    ctx: dict[str, Any] = {"much_smaller_pct": float(cfg.claims.much_smaller_pct)}
+    if grasp_dir is not None:
+        ctx["grasp"] = _read_json(Path(grasp_dir) / "summary.json", "grasp summary")
+    if hypothesis_dir is not None and not (Path(hypothesis_dir) / "table.csv").is_file():
+        raise UserError(f"hypothesis table: {Path(hypothesis_dir) / 'table.csv'} does not exist (run its stage first)")
+    dec_rows, ctx["sim_summaries"], xi_rows = _gather_sims(cfg, sim_dirs, modes)
+    ctx["xi_decomposition"] = pd.DataFrame(xi_rows, columns=list(xi_balance.COLUMNS))
+    if hypothesis_dir is not None:
+        ctx["hypothesis"] = _read_hypothesis(hypothesis_dir)
+    dec = pd.DataFrame(dec_rows, columns=list(DECOMPOSITION_COLUMNS))
+    if sensitivity_dir is not None:
+        sens = _read_csv(Path(sensitivity_dir) / "sensitivity.csv", "claims sensitivity", DECOMPOSITION_COLUMNS)
+        sens = sens.astype({"setting": str, "objective": str})
+        dec = pd.concat([dec, sens[list(DECOMPOSITION_COLUMNS)].assign(
+            setting=lambda t: "sensitivity: " + t.setting)], ignore_index=True)
+        ctx["sensitivity_savings"] = savings(sens)
+    ctx["decomposition"] = dec
+    ctx["savings"] = savings(dec[dec.setting == "default"])
+    if disturbance_dir is not None:
+        ctx.update(_gather_disturbance(disturbance_dir))
+    if ocp_dir is not None:
+        ctx["ocp"] = _ocp_record(Path(ocp_dir))
+    if grasp_task_dir is not None:
+        ctx["grasp_task"] = _read_json(Path(grasp_task_dir) / "summary.json", "grasp-task summary")
+        ctx["grasp_task_source"] = str(Path(grasp_task_dir) / "summary.json")
+    return ctx
+
+
+def _write_tables(out_dir: Path, ctx: Mapping[str, Any], claims: Sequence[Mapping[str, str]]) -> None:
+    """``claims.csv``, ``force_decomposition.csv``, ``xi_decomposition.csv``, ``savings.csv`` (the
+    default runs', then the sensitivity runs' with their setting prefixed) and ``headline.csv``."""
+    import pandas as pd
+
+    pd.DataFrame(claims, columns=list(CLAIMS_COLUMNS)).to_csv(out_dir / "claims.csv", index=False)
+    ctx["decomposition"].to_csv(out_dir / "force_decomposition.csv", index=False, float_format="%.6g")
+    ctx["xi_decomposition"].to_csv(out_dir / "xi_decomposition.csv", index=False, float_format="%.6g")
+    all_sav = ctx["savings"] if "sensitivity_savings" not in ctx else pd.concat(
+        [ctx["savings"], ctx["sensitivity_savings"].assign(setting=lambda t: "sensitivity: " + t.setting)],
+        ignore_index=True)
+    all_sav.to_csv(out_dir / "savings.csv", index=False, float_format="%.6g")
+    pd.DataFrame(headline(ctx), columns=["quantity", "value", "unit", "source"]).to_csv(
+        out_dir / "headline.csv", index=False, float_format="%.6g")
 
 
 def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = ("object", "hand"),
@@ -776,72 +1155,14 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
     ``force_decomposition.csv``, ``savings.csv``, ``xi_decomposition.csv`` (the palm force taken
     apart, :mod:`rich_ocp.xi_balance`, one row per RICH run and subset), ``headline.csv``,
     ``summary.json`` and ``report.rst`` (the report's first page)."""
-    import pandas as pd
-
-    from rich_ocp import xi_balance
     from rich_ocp.io import write_json
 
-    much = float(cfg.claims.much_smaller_pct)
-    ctx: dict[str, Any] = {}
-    if grasp_dir is not None:
-        ctx["grasp"] = _read_json(Path(grasp_dir) / "summary.json", "grasp summary")
-    if hypothesis_dir is not None and not (Path(hypothesis_dir) / "table.csv").is_file():
-        raise UserError(f"hypothesis table: {Path(hypothesis_dir) / 'table.csv'} does not exist (run its stage first)")
-    dec_rows, sims, xi_rows = [], {}, []
-    for d in sim_dirs:
-        d = Path(d)
-        for mode in modes:
-            if mode not in ("object", "hand"):
-                raise UserError(f"--modes: {mode!r} is not allowed; must be among: object, hand")
-            for variant in ("rich", "norich"):
-                csv = d / f"{mode}_{variant}.csv"
-                s = _read_json(d / f"{mode}_{variant}_summary.json", "simulation summary")
-                sims[(d.name, mode, variant)] = s
-                df = _read_csv(csv, "simulation", ["xi_pred", "pr_x", "xo_x", "f1x", "wd0", "com_x", "p1x",
-                                                    *xi_balance.REQUIRED_COLUMNS])
-                dec_rows.append(decomposition_row(df, path=d.name, mode=mode, variant=variant, setting="default",
-                                                  objective=objective_label(cfg.sim.force_objective,
-                                                                            cfg.sim.min_force_eps),
-                                                  status=s.get("status", "")))
-                if variant == "rich":
-                    try:
-                        xi_rows += xi_balance.table(df, path=d.name, mode=mode, cutoff_hz=float(cfg.wrench.pos_hz))
-                    except ValueError as exc:
-                        raise UserError(f"simulation {csv}: {exc}") from None
-    ctx["sim_summaries"] = sims
-    ctx["xi_decomposition"] = pd.DataFrame(xi_rows, columns=list(xi_balance.COLUMNS))
-    ctx["fig2_row"] = fig2_row(hypothesis_dir)
-    dec = pd.DataFrame(dec_rows, columns=list(DECOMPOSITION_COLUMNS))
-    sens = None
-    if sensitivity_dir is not None:
-        sens = _read_csv(Path(sensitivity_dir) / "sensitivity.csv", "claims sensitivity", DECOMPOSITION_COLUMNS)
-        sens = sens.astype({"setting": str, "objective": str})
-        dec = pd.concat([dec, sens[list(DECOMPOSITION_COLUMNS)].assign(
-            setting=lambda t: "sensitivity: " + t.setting)], ignore_index=True)
-        ctx["sensitivity_savings"] = savings(sens)
-    ctx["savings"] = savings(dec[dec.setting == "default"])
-    if disturbance_dir is not None:
-        ctx["disturbance"] = _read_csv(Path(disturbance_dir) / "table.csv", "disturbance table",
-                                       ["mode", "variant", "direction", "max_pulse_N"])
-        ctx["disturbance_source"] = str(Path(disturbance_dir) / "table.csv")
-        js = Path(disturbance_dir) / "summary.json"
-        if js.is_file():
-            ctx["disturbance_resolution_N"] = float(_read_json(js, "disturbance summary").get("resolution_N", 0.05))
-    if ocp_dir is not None:
-        ctx["ocp"] = _ocp_record(Path(ocp_dir))
-    if grasp_task_dir is not None:
-        ctx["grasp_task"] = _read_json(Path(grasp_task_dir) / "summary.json", "grasp-task summary")
-        ctx["grasp_task_source"] = str(Path(grasp_task_dir) / "summary.json")
+    ctx = gather(cfg, sim_dirs=sim_dirs, modes=modes, grasp_dir=grasp_dir, disturbance_dir=disturbance_dir,
+                 ocp_dir=ocp_dir, sensitivity_dir=sensitivity_dir, hypothesis_dir=hypothesis_dir,
+                 grasp_task_dir=grasp_task_dir)
+    much = ctx["much_smaller_pct"]
     claims = claims_table(ctx, much)
-    pd.DataFrame(claims, columns=list(CLAIMS_COLUMNS)).to_csv(out_dir / "claims.csv", index=False)
-    dec.to_csv(out_dir / "force_decomposition.csv", index=False, float_format="%.6g")
-    ctx["xi_decomposition"].to_csv(out_dir / "xi_decomposition.csv", index=False, float_format="%.6g")
-    all_sav = ctx["savings"] if sens is None else pd.concat(
-        [ctx["savings"], ctx["sensitivity_savings"].assign(setting=lambda t: "sensitivity: " + t.setting)],
-        ignore_index=True)
-    all_sav.to_csv(out_dir / "savings.csv", index=False, float_format="%.6g")
-    pd.DataFrame(headline(ctx), columns=["quantity", "value", "unit", "source"]).to_csv(
-        out_dir / "headline.csv", index=False, float_format="%.6g")
+    _write_tables(out_dir, ctx, claims)
     summary = {
         "much_smaller_pct": much,
         "verdicts": {r["claim"]: r["verdict"] for r in claims},
