@@ -432,9 +432,11 @@ FIG2_PULSE_TOL = 1e-9
 (both are grid values of the same pulse sequence; the tolerance is round-off)."""
 
 GRASP_SAMPLES_PAPER = 64000
-"""The paper's number of fingertip-contact samples (Sec. III-B: 20 × 20 × 20 × 8 per finger pair)."""
+"""The paper's number of fingertip-contact samples (Sec. III-B: 8 radial × 5 axial contact points
+per finger, (8 · 5)³ for three fingers)."""
 GRASP_KEPT_PAPER = 2500
-"""The paper's "about 2,500" samples kept by the collision filter (Sec. III-B)."""
+"""The paper's samples kept by the collision filter (Sec. III-B: "reduces the number of samples to
+2,500")."""
 GRASP_KEPT_TOL = 0.2
 """The kept count reproduces "about 2,500" when within this fraction of it."""
 
