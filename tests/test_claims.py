@@ -1,6 +1,9 @@
-"""The paper's claims as tests, on quick-sized runs, each with its measured margin
-beside it; a claim that does not hold here is an ``xfail(strict=True)`` carrying its measured
-number (it turns into a failure the day it starts to hold, so the verdict is revisited).
+"""The paper's claims as tests: one case per entry of rich_ocp/claims.py's ``CLAIMS`` (the entries
+the claims table is built from), measured on quick-sized runs of the stages it reads and judged
+by its rule against its named thresholds; a claim that does not hold here is an
+``xfail(strict=True)`` carrying its measured numbers (it turns into a failure the day it starts
+to hold, so the verdict is revisited). Beside them, tests with their own margins (Q_g, the total
+force where RICH is active, the palm force in object mode).
 
 Also: the force decomposition of rich_ocp/claims.py against physics (``G_f f_m = w̃``,
 ``G_f f_i = 0``, ``‖f‖² = ‖f_m‖² + ‖f_i‖²``, ``f_m`` against numpy's pseudo-inverse), the palm
@@ -23,7 +26,7 @@ from rich_ocp import rich
 from rich_ocp.sim import stage
 from tests.conftest import QUICK
 
-MUCH = 25.0  # claims.much_smaller_pct's default: "much smaller" = a saving of at least 25 %
+MUCH = C.Config().claims.much_smaller_pct  # "much smaller": a saving of at least this (25 %)
 
 
 def _with_claims(**claims_block):
@@ -313,7 +316,7 @@ def test_xi_row_names_the_cause(cfg, sim_run, tmp_path):
     for words in ("triangle hand: corr", "quasi-static", f"filtered to {cfg.wrench.pos_hz:g} Hz", "cause:",
                   "fingertips", "paper", "inertia", "other contacts"):
         assert words in txt, (words, txt)
-    assert row["verdict"] == "partly", row       # measured: object 0.9995, hand 0.78 (quick triangle)
+    assert row["verdict"] == "partly", row       # measured: object 1.00, hand 0.53 (quick triangle)
     fig = tmp_path / "fig"
     fig.mkdir()
     fig_claims.make(out, fig, cfg)
@@ -323,15 +326,16 @@ def test_xi_row_names_the_cause(cfg, sim_run, tmp_path):
 
 
 # --------------------------------------------------------------------------------------
-# The claims
+# The claims: one test per entry of claims.CLAIMS
 # --------------------------------------------------------------------------------------
 def test_rich_raises_grasp_quality(quick_grasp):
-    """Fig. 5: Q_g with RICH above Q_g without. Quick grid measured: 4 samples non-degenerate
-    both ways, all higher, mean 0.032 -> 0.200 (x6); margins: >= 90 % of them higher, mean
-    x1.5 (the default grid: 72 samples, 0.030 -> 0.159)."""
+    """Fig. 5: Q_g with RICH above Q_g without, by more than the claim's rule asks (the q_g entry
+    below). Quick grid measured: 3 samples non-degenerate both ways, all higher, mean 0.030 ->
+    0.186 (x6); margins: at least 3 samples, mean x1.5 (the default grid: 72 samples, 0.030 ->
+    0.159)."""
     cmp = quick_grasp["comparison"]
     assert cmp["n_both"] >= 3, cmp
-    assert cmp["fraction_rich_higher"] >= 0.9, cmp
+    assert cmp["fraction_rich_higher"] >= claims.Q_G_HIGHER_FRACTION, cmp
     assert cmp["mean_q_g_both"] > 1.5 * cmp["mean_q_g_norich_both"], cmp
     assert cmp["n_nondegenerate"] >= cmp["n_nondegenerate_norich"], cmp
 
@@ -347,24 +351,6 @@ def test_rich_lowers_the_total_force_where_active(table, mode):
     assert r.saving_total_pct > 1.0, r
 
 
-@pytest.mark.parametrize("mode", ["object", "hand"])
-def test_rich_makes_the_manipulation_part_much_smaller(table, mode):
-    """The reading of "much smaller" that reproduces: the manipulation part G_f^# w~ falls by
-    36.0 % (object) on the quick triangle with the unique LP optimum (it does not depend on the
-    LP's tie-break: a function of w~ and the contacts; hand mode measured 35 % before; default
-    triangle: 36 %); margin: >= 25 %, the claims stage's threshold."""
-    assert table.loc[mode].saving_manipulation_pct >= MUCH, table.loc[mode]
-
-
-@pytest.mark.xfail(strict=True, reason="not reproduced: with the paper's margin LP (unique optimum) RICH saves 3.5 % "
-                   "(object) of the total force on the quick triangle (default: 4.3 %, 4.7 % before the "
-                   "tie-break), < 25 %: the LP's internal force (~70 % of the force norm) hardly depends on RICH")
-@pytest.mark.parametrize("mode", ["object", "hand"])
-def test_rich_makes_the_total_force_much_smaller(table, mode):
-    s = table.loc[mode].saving_total_pct
-    assert s >= MUCH, f"total-force saving {s:.1f} % < {MUCH} %"
-
-
 def test_measured_reaction_follows_xi_star_in_object_mode(sim_run):
     """Figs. 7-8 (d): the palm's measured force follows eq. (6)'s xi*. Measured corr 0.9995 and
     RMS difference 2.6 mN on a ~60 mN force (quick triangle); margins: corr >= 0.95,
@@ -374,19 +360,26 @@ def test_measured_reaction_follows_xi_star_in_object_mode(sim_run):
     assert s["xi_rms_diff_N"] <= 0.01, s
 
 
-@pytest.mark.xfail(strict=True, reason="partly reproduced: in hand mode corr(xi_meas, xi*) is 0.78 on the quick "
-                   "triangle (0.75 at quasi-static steps, 0.89 low-passed to 15 Hz; quick logo 0.32, 0.42, 0.58), "
-                   "below 0.9. Measured cause (xi_decomposition.csv): the fingertips' measured forces differ "
-                   "from the LP's (variance share +243 %), the paper's reaction takes most of it up (-237 %), "
-                   "the pen's inertia the rest (+94 %); 96 % of the squared mismatch falls in 10 % of the steps, "
-                   "the grip's transient at the start; no other hand contact touches the pen")
-def test_measured_reaction_follows_xi_star_in_hand_mode(sim_run):
-    s = json.loads((sim_run("hand", "rich") / "hand_rich_summary.json").read_text())
-    assert s["xi_corr"] >= 0.9, f"hand-mode corr {s['xi_corr']:.2f}"
+HYPOTHESIS_SETS = ["hypothesis.modes=[object,hand]", "hypothesis.variants=[frozen_palm,frozen_nopalm]",
+                   "hypothesis.directions=[off_palm]", "hypothesis.sweep_to=0.5", "hypothesis.sweep_points=5",
+                   "hypothesis.window_s=0.15", "hypothesis.minimal.pulse_points=4", "hypothesis.minimal.ramp_s=0.5"]
+"""The hypothesis stage trimmed as tests/test_hypothesis.py trims it (the Fig. 2 row reads the
+minimal model, the frozen grips' sweep and their pulse table)."""
 
 
 @pytest.fixture(scope="module")
-def disturbance_table(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
+def sensitivity_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """claims-sensitivity at quick size: c_max 2 and 10 N (10 N is the configured value: the
+    default run itself), the paper's LP and the second LP at eps 0.5, the plan's first 0.4 s."""
+    out = tmp_path_factory.mktemp("sensitivity")
+    c = _with_claims(sensitivity={"friction.c_max": [2.0, 10.0]}, min_force_eps=[0.5], max_plan_s=0.4)
+    claims.run_sensitivity(c, out, registration=quick_reg_file, grasp=quick_grasp_file)
+    return out
+
+
+@pytest.fixture(scope="module")
+def disturbance_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """The disturbance stage on the quick triangle: object mode, three directions, 0.1 N resolution."""
     from rich_ocp import disturbance
 
     c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"disturbance": {
@@ -394,17 +387,139 @@ def disturbance_table(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
         "window_s": 0.3, "resolution_N": 0.1}}))
     out = tmp_path_factory.mktemp("dist")
     disturbance.run(c, out, registration=quick_reg_file, grasp=quick_grasp_file)
-    return pd.read_csv(out / "table.csv")
+    return out
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced (the closed-loop row, not the paper's Fig. 2): the largest "
-                   "survivable pulse is the same for the LP with and without RICH (quick triangle, object mode, "
-                   "unique LP optimum: into_palm 1.41 N, off_palm 0.78 N, lateral 0.55 N both ways): the palm's "
-                   "reaction acts in both runs, and xi* ~ 0.06 N of pre-load changes nothing measurable")
-def test_closed_loop_rich_survives_larger_pushes(disturbance_table):
-    t = disturbance_table.pivot(index="direction", columns="variant", values="max_pulse_N")
-    better = (t["rich"] > t["norich"] + 0.2).sum()
-    assert better >= len(t) / 2, f"RICH survives a larger pulse in {better}/{len(t)} directions:\n{t}"
+@pytest.fixture(scope="module")
+def disturbance_table(disturbance_dir):
+    return pd.read_csv(disturbance_dir / "table.csv")
+
+
+@pytest.fixture(scope="module")
+def ocp_dir(cfg, runs, quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """The OCP stage on the quick triangle (N = 10), compared with the quick runs (hand mode)."""
+    from rich_ocp.ocp import stage as ocp_stage
+
+    out = tmp_path_factory.mktemp("ocp")
+    s = ocp_stage.run(cfg, out, path="triangle", registration=quick_reg_file, grasp=quick_grasp_file, sim_dir=runs)
+    assert s["success"], s["status"]
+    return out
+
+
+@pytest.fixture(scope="module")
+def hypothesis_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
+    from rich_ocp.cli import main
+
+    out = tmp_path_factory.mktemp("hypothesis") / "triangle"
+    args = ["hypothesis", "-q", "--config", str(QUICK[0]), "--config", str(QUICK[1]), "--registration",
+            str(quick_reg_file), "--grasp", str(quick_grasp_file), "--out", str(out)]
+    assert main([*args, *(a for s in HYPOTHESIS_SETS for a in ("--set", s))]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def grasp_task_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """The grasp-task study at quick size on the triangle (2 grasps of largest Q_g, 2 random; as
+    tests/test_grasp_task.py runs it)."""
+    from rich_ocp.cli import main
+
+    conf = ["--config", str(QUICK[0]), "--config", str(QUICK[1]), "--set", "grasp_task.paths=[triangle]", "-q"]
+    out = tmp_path_factory.mktemp("grasp_task") / "study"
+    assert main(["grasp-task-select", *conf, "--grasp", str(quick_grasp_file.parent), "--out", str(out)]) == 0
+    for pid in pd.read_csv(out / "selection.csv").point:
+        assert main(["grasp-task", *conf, "--point", pid, "--grasp", str(out / "grasps" / f"{pid}.json"),
+                     "--registration", str(quick_reg_file), "--out", str(out / "points" / pid)]) == 0
+    assert main(["grasp-task-summary", *conf, "--study", str(out), "--out", str(out)]) == 0
+    return out
+
+
+def _gathered(request, cfg, stages) -> dict:
+    """The claims stage's gathered results (claims.gather) of the quick runs of ``stages``: the
+    triangle in object and hand mode, the quick grasp stage, and the fixtures above."""
+    kw: dict = {}
+    for s in stages:
+        if s == "sim":
+            kw["sim_dirs"] = [request.getfixturevalue("runs")]
+        elif s == "grasp":
+            kw["grasp_dir"] = request.getfixturevalue("quick_grasp_file").parent
+        else:
+            kw[f"{s}_dir"] = request.getfixturevalue(f"{s}_dir")
+    return claims.gather(cfg, **kw)
+
+
+NOT_REPRODUCED = {
+    "grasp_filter": "not reproduced at quick size: the quick grid (configs/quick.yaml: 5 angles x 4 axial offsets per "
+                    "finger) has 8,000 samples, not the paper's 64,000, and the collision filter keeps 69 (0.9 %), not "
+                    "about 2,500",
+    "total_force": "not reproduced: with the paper's margin LP (unique optimum) RICH saves 3.3 % (object) and 4.2 % "
+                   "(hand) of the total force on the quick triangle (default: 4.3 %, 4.7 % before the tie-break), "
+                   "< 25 %: the LP's internal force (~70 % of the force norm) hardly depends on RICH",
+    "second_lp": "not reproduced: with the second LP (least force at d >= 0.5 d*) RICH saves 15.3 % of the total force "
+                 "on the quick triangle's first 0.4 s (object mode; the quick workflow's 1.5 s: 13.1 %), < 25 %",
+    "xi": "partly reproduced: in hand mode corr(xi_meas, xi*) is 0.53 on the quick triangle (0.53 at quasi-static "
+          "steps, 0.55 low-passed to 15 Hz; quick logo 0.32, 0.42, 0.57), below 0.9 (object mode: 1.00). Measured "
+          "cause (xi_decomposition.csv): the paper's measured force differs from eq. (17)'s (variance share +78 %), "
+          "the fingertips' measured forces from the LP's (+37 %), the pen's acceleration takes up part (-15 %); 51 % "
+          "of the squared mismatch falls in 10 % of the steps; no other hand contact touches the pen",
+    "closed_loop": "not reproduced (the closed-loop row, not the paper's Fig. 2): the largest survivable pulse is the "
+                   "same for the LP with and without RICH (quick triangle, object mode, unique LP optimum: into_palm "
+                   "1.41 N, off_palm 0.78 N, lateral 0.55 N both ways): the palm's reaction acts in both runs, and "
+                   "xi* ~ 0.06 N of pre-load changes nothing measurable",
+    "grasp_task": "partly reproduced: over the 3 holdable grasps of the quick grid Spearman's rho(Q_g, OCP torque "
+                  "effort) on the quick triangle is +0.50 (n = 3), above -0.5: a higher Q_g does not go with less "
+                  "writing effort; the task optimum (Q_g rank 3) needs 5.7 % less OCP effort than the Q_g optimum, "
+                  "< 10 %",
+}
+"""The claims that do not hold on the quick results, each with its measured numbers: strict xfails
+(a claim that starts to hold fails its test, so that its verdict is revisited)."""
+
+
+def _claim_case(c):
+    marks = [pytest.mark.xfail(strict=True, reason=NOT_REPRODUCED[c.key])] if c.key in NOT_REPRODUCED else []
+    return pytest.param(c, id=c.key, marks=marks)
+
+
+@pytest.mark.parametrize("claim", [pytest.param(c, id=c.key) for c in claims.CLAIMS])
+def test_claims_row_is_the_entry_s_verdict(claim, cfg, request):
+    """On the quick results of the stages it reads, every entry measures something, its named
+    thresholds have values, and the claims table's row carries the verdict its rule gives."""
+    ctx = _gathered(request, cfg, claim.stages)
+    m = claim.measure(ctx)
+    assert m is not None, f"{claim.key}: the quick results of {claim.stages} give no measurement"
+    th = claim.limits(ctx)
+    assert set(th) == set(claim.thresholds) and all(np.isfinite(v) for v in th.values()), th
+    rows = [r for r in claims.claims_table(ctx, ctx["much_smaller_pct"]) if r == claim.row(ctx)]
+    assert len(rows) == 1 and rows[0]["verdict"] == claim.verdict(m, th), rows
+
+
+@pytest.mark.parametrize("claim", [_claim_case(c) for c in claims.CLAIMS])
+def test_claim(claim, cfg, request):
+    """Each entry of claims.CLAIMS on the quick results of the stages it reads: the verdict its
+    rule gives on its measurement against its named thresholds; the claim holds when that verdict
+    is the best its rule gives (the claims that do not are :data:`NOT_REPRODUCED`). Measured where
+    it holds (quick): Q_g 0.030 -> 0.186 on 3 samples, higher on all; manipulation part -36.0 %
+    (object), -34.8 % (hand); a total saving >= 25 % at c_max = 2 N (30.7 % with the second LP);
+    4/4 runs ok, RMS tip error <= 0.061 mm; Fig. 2: every minimal-model case within 5 % of its
+    predicted break, 40/40 sweep cells as predicted; OCP effort 0.0107 (replayed 0.0148) vs the
+    LP's 0.376 N^2 m^2 s."""
+    ctx = _gathered(request, cfg, claim.stages)
+    m, th = claim.measure(ctx), claim.limits(ctx)
+    verdict = claim.verdict(m, th)
+    assert verdict == claim.best, f"{claim.key}: {verdict} ({claim.report(m, th)}; thresholds {th})"
+
+
+def test_claims_are_entries_with_named_thresholds():
+    """One entry per claim: unique keys, the stages among the claims stage's inputs, every
+    threshold a number of rich_ocp/claims.py (or a configured one), the best verdict a verdict."""
+    keys = [c.key for c in claims.CLAIMS]
+    assert len(set(keys)) == len(keys) and set(claims.CLAIMS_BY_KEY) == set(keys)
+    inputs = {"sim", "grasp", "sensitivity", "hypothesis", "disturbance", "ocp", "grasp_task"}
+    for c in claims.CLAIMS:
+        assert c.stages and set(c.stages) <= inputs, c.key
+        assert c.best in claims.VERDICTS, c.key
+        for n in c.thresholds:
+            assert n in claims.CONFIGURED_THRESHOLDS or isinstance(getattr(claims, n), (int, float)), (c.key, n)
+    assert set(NOT_REPRODUCED) <= set(keys)
 
 
 def test_disturbance_limits_are_finite_and_ordered(disturbance_table):
@@ -418,15 +533,14 @@ def test_disturbance_limits_are_finite_and_ordered(disturbance_table):
 # --------------------------------------------------------------------------------------
 # The stages
 # --------------------------------------------------------------------------------------
-def test_sensitivity_lower_c_max_raises_the_saving(cfg, quick_reg_file, quick_grasp_file, tmp_path):
+def test_sensitivity_lower_c_max_raises_the_saving(sensitivity_dir):
     """With c_max 10 -> 2 N the margin LP's internal force shrinks (normal forces ~ c_max/2),
     so the same manipulation saving is a larger share: measured 4 % -> 24 % (default triangle);
     margin: at least 3x. The manipulation part's saving does not depend on c_max or on the LP
     objective (it is a function of w~ and the contacts): equal to 1e-6 relative."""
-    c = _with_claims(sensitivity={"friction.c_max": [2.0, 10.0]}, min_force_eps=[0.5], max_plan_s=0.4)
-    summ = claims.run_sensitivity(c, tmp_path, registration=quick_reg_file, grasp=quick_grasp_file)
+    summ = json.loads((sensitivity_dir / "sensitivity.json").read_text())
     assert summ["failed_runs"] == 0, summ
-    t = pd.read_csv(tmp_path / "sensitivity.csv")
+    t = pd.read_csv(sensitivity_dir / "sensitivity.csv")
     assert list(t.columns[:len(claims.DECOMPOSITION_COLUMNS)]) == list(claims.DECOMPOSITION_COLUMNS)
     assert len(t) == 3 * 2 * 2            # default, c_max=2, c_max=10 x 2 objectives x 2 variants
     sv = claims.savings(t).set_index(["setting", "objective"])
@@ -522,18 +636,13 @@ def test_pen_mass_setting_uses_the_registration(cfg, quick_reg, quick_reg_file, 
     assert (heavy.active_steps.to_numpy() < dflt.active_steps.to_numpy()).all(), t
 
 
-def test_the_ocp_uses_less_torque_than_the_lp(cfg, runs, quick_reg_file, quick_grasp_file, tmp_path):
+def test_the_ocp_uses_less_torque_than_the_lp(cfg, runs, quick_grasp_file, ocp_dir, tmp_path):
     """Sec. V's future work at quick size (triangle, N = 10): the OCP's planned torque effort
     ``∫‖τ‖² dt`` and the effort the hand applies when replaying it in MuJoCo (feedforward plus
     the replay's feedback) are both far below the hand-mode RICH-LP's, and the claims table
     reads "reproduced". Measured: planned 0.036, applied 0.061 vs LP 2.07 N² m² s at the
     default size (57x, 34x); at quick size see the assertion's message."""
-    from rich_ocp.ocp import stage as ocp_stage
-
-    out = tmp_path / "ocp"
-    out.mkdir()
-    s = ocp_stage.run(cfg, out, path="triangle", registration=quick_reg_file, grasp=quick_grasp_file, sim_dir=runs)
-    assert s["success"], s["status"]
+    out = ocp_dir
     rec = claims._ocp_record(out)
     eo, er, el = rec["torque_effort_ocp"], rec["torque_effort_replay"], rec["torque_effort_lp"]
     msg = f"OCP {eo:.4g}, replay {er:.4g}, LP ({rec['lp_mode']}) {el:.4g} N^2 m^2 s"
