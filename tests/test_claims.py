@@ -344,8 +344,8 @@ def test_rich_raises_grasp_quality(quick_grasp):
 def test_rich_lowers_the_total_force_where_active(table, mode):
     """Figs. 7-8, read literally: RICH lowers the total fingertip force on the RICH-active
     steps. Measured on the quick triangle with the LP's unique (tie-broken) optimum: object
-    3.5 % (before the tie-break: object 3.2 %, hand 3.5 %; default triangle 4.3 %, 4.7 %);
-    margin: > 1 %."""
+    3.3 %, hand 4.2 % (before the tie-break: object 3.2 %, hand 3.5 %; default triangle 4.3 %,
+    4.7 %); margin: > 1 %."""
     r = table.loc[mode]
     assert r.active_fraction > 0.5, r
     assert r.saving_total_pct > 1.0, r
