@@ -56,6 +56,11 @@ __all__ = [
     "json_schema",
     "schema_text",
     "load_yaml",
+    "type_hints",
+    "is_block",
+    "strip_optional",
+    "block_fields",
+    "parse_value",
     "SCHEMA_PATH",
     "DEFAULT_CONFIG_PATH",
 ]
@@ -569,7 +574,7 @@ def _path_blocks():
     """`writing` and `paths` blocks generated from `rich_ocp.paths.WritingConfig` / `PathSpec`
     (one source of truth: names, defaults, docs, units and ranges come from their field
     metadata)."""
-    from rich_ocp import paths as _paths
+    from rich_ocp import paths as writing_paths
 
     def tp_of(name: str, f: dataclasses.Field) -> Any:
         t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
@@ -581,7 +586,7 @@ def _path_blocks():
         if t.startswith("tuple[float"):
             return tuple[float, ...]
         if name == "kind":
-            return Literal[tuple(_paths.KINDS)]  # type: ignore[misc]
+            return Literal[tuple(writing_paths.KINDS)]  # type: ignore[misc]
         return table[t]
 
     def make(dc: type, cls_name: str, doc: str, defaults: bool) -> type:
@@ -602,9 +607,9 @@ def _path_blocks():
                                          namespace={"__doc__": doc, "__module__": __name__})
         return cls
 
-    writing = make(_paths.WritingConfig, "WritingBlock",
+    writing = make(writing_paths.WritingConfig, "WritingBlock",
                    "Timing and limits of all writing paths (rich_ocp/paths.py WritingConfig).", True)
-    entry = make(_paths.PathSpec, "PathEntry",
+    entry = make(writing_paths.PathSpec, "PathEntry",
                  "One writing path (rich_ocp/paths.py PathSpec): name, kind and the kind's keys.", False)
 
     def check(self) -> None:
@@ -612,14 +617,14 @@ def _path_blocks():
         # names: the simulate stage checks the whole entry, font included, before simulating
         # (rich_ocp.sim.make_plan -> paths.parse_path_spec)
         name, kind = self.name, self.kind
-        if not _paths._NAME_RE.match(name):
+        if not writing_paths.NAME_RE.match(name):
             raise ConfigError(f"path {name!r}: invalid name (use letters, digits, '_' and '-' only)")
-        allowed = set(_paths._COMMON_KEYS) | set(_paths._KIND_KEYS[kind])
+        allowed = set(writing_paths.COMMON_KEYS) | set(writing_paths.KIND_KEYS[kind])
         for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm"):
             if getattr(self, key) is not None and key not in allowed:
                 raise ConfigError(f"path {name!r}: key {key!r} does not apply to kind {kind!r}; "
                                   f"allowed keys: {', '.join(sorted(allowed))}")
-        for key in _paths._REQUIRED[kind]:
+        for key in writing_paths.REQUIRED_KEYS[kind]:
             if getattr(self, key) is None:
                 raise ConfigError(f"path {name!r}: missing required key {key!r} for kind {kind!r}")
         if self.duration_s is not None and self.speed_mm_s is not None:
@@ -980,7 +985,8 @@ class Config:
 # --------------------------------------------------------------------------------------
 # Type introspection
 # --------------------------------------------------------------------------------------
-def _hints(cls: type) -> dict[str, Any]:
+def type_hints(cls: type) -> dict[str, Any]:
+    """The resolved type annotations of a config block's fields."""
     return typing.get_type_hints(cls)
 
 
@@ -991,11 +997,13 @@ def _info(f: dataclasses.Field) -> FieldInfo:
     return info
 
 
-def _is_block(tp: Any) -> bool:
+def is_block(tp: Any) -> bool:
+    """Whether a field's type is a nested config block (a dataclass)."""
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
-def _strip_optional(tp: Any) -> tuple[Any, bool]:
+def strip_optional(tp: Any) -> tuple[Any, bool]:
+    """``(T, True)`` for ``T | None``, ``(tp, False)`` otherwise."""
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
@@ -1024,8 +1032,9 @@ def _mapping_elem(tp: Any) -> Any | None:
     return None
 
 
-def _fields(cls: type) -> list[tuple[dataclasses.Field, Any, FieldInfo]]:
-    hints = _hints(cls)
+def block_fields(cls: type) -> list[tuple[dataclasses.Field, Any, FieldInfo]]:
+    """A config block's fields with their resolved types and :func:`param` metadata."""
+    hints = type_hints(cls)
     return [(f, hints[f.name], _info(f)) for f in dataclasses.fields(cls)]
 
 
@@ -1104,13 +1113,15 @@ def _scalar(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
     return out
 
 
-def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
-    tp, optional = _strip_optional(tp)
+def parse_value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
+    """``value`` (from YAML/JSON) checked and converted to the field type ``tp`` with the
+    field's metadata ``info``; a :class:`ConfigError` naming ``key`` when it does not fit."""
+    tp, optional = strip_optional(tp)
     if value is None:
         if optional:
             return None
         raise ConfigError(f"{key} must not be empty (null); must be {_describe(tp, info)}")
-    if _is_block(tp):
+    if is_block(tp):
         return _build(tp, value, key)
     if (velem := _mapping_elem(tp)) is not None:
         if not isinstance(value, Mapping):
@@ -1119,7 +1130,7 @@ def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
         for k, v in value.items():
             if not isinstance(k, str) or not k.strip():
                 raise ConfigError(f"{key}: key {_show(k)} must be a non-empty string")
-            out_map[k] = _value(velem, info, v, f"{key}[{k}]")
+            out_map[k] = parse_value(velem, info, v, f"{key}[{k}]")
         return FrozenMap(out_map)
     elem = _tuple_elem(tp)
     if elem is None:
@@ -1136,7 +1147,7 @@ def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
     if info.max_length is not None and n > info.max_length:
         raise ConfigError(f"{key} has {n} elements; must have at most {info.max_length}")
     elem_info = dataclasses.replace(info, length=None, min_length=None, max_length=None, distinct=False, nonzero=False)
-    out = tuple(_value(elem, elem_info, v, f"{key}[{i}]") for i, v in enumerate(value))
+    out = tuple(parse_value(elem, elem_info, v, f"{key}[{i}]") for i, v in enumerate(value))
     if info.distinct and len(set(out)) != len(out):
         raise ConfigError(f"{key} = {_show(value)} has repeated elements; they must be distinct")
     if info.nonzero and all(v == 0 for v in out):
@@ -1146,9 +1157,9 @@ def _value(tp: Any, info: FieldInfo, value: Any, key: str) -> Any:
 
 def _describe_list(elem: Any, info: FieldInfo) -> str:
     count = f"{info.length} " if info.length is not None else ""
-    if _is_block(elem):
+    if is_block(elem):
         return f"a list of {count}{elem.__name__} mappings"
-    return f"a list of {count}elements, each {_describe(_strip_optional(elem)[0], info)}"
+    return f"a list of {count}elements, each {_describe(strip_optional(elem)[0], info)}"
 
 
 def _build(cls: type, data: Any, prefix: str) -> Any:
@@ -1156,7 +1167,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{prefix or 'config'} = {_show(data)} has the wrong type; must be a mapping (keys: "
                           f"{', '.join(f.name for f in dataclasses.fields(cls))})")
-    fields = _fields(cls)
+    fields = block_fields(cls)
     names = [f.name for f, _, _ in fields]
     for k in data:
         if k not in names:
@@ -1166,7 +1177,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
     for f, tp, info in fields:
         key = f"{prefix}.{f.name}" if prefix else f.name
         if f.name in data:
-            kwargs[f.name] = _value(tp, info, data[f.name], key)
+            kwargs[f.name] = parse_value(tp, info, data[f.name], key)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"missing required key '{key}' ({info.doc})")
     obj = cls(**kwargs)
@@ -1217,9 +1228,9 @@ def coerce_scalars(data: Any, cls: type = Config) -> Any:
     """
 
     def walk(tp: Any, value: Any) -> Any:
-        tp, _ = _strip_optional(tp)
-        if _is_block(tp) and isinstance(value, Mapping):
-            hints = _hints(tp)
+        tp, _ = strip_optional(tp)
+        if is_block(tp) and isinstance(value, Mapping):
+            hints = type_hints(tp)
             return {k: walk(hints[k], v) if k in hints else v for k, v in value.items()}
         velem = _mapping_elem(tp)
         if velem is not None and isinstance(value, Mapping):
@@ -1409,8 +1420,8 @@ def _scalar_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
 
 
 def _type_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
-    tp, optional = _strip_optional(tp)
-    if _is_block(tp):
+    tp, optional = strip_optional(tp)
+    if is_block(tp):
         s = _block_schema(tp)
     elif (velem := _mapping_elem(tp)) is not None:
         s = {"type": "object", "additionalProperties": _type_schema(velem, info)}
@@ -1437,7 +1448,7 @@ def _type_schema(tp: Any, info: FieldInfo) -> dict[str, Any]:
 def _block_schema(cls: type) -> dict[str, Any]:
     props: dict[str, Any] = {}
     required = []
-    for f, tp, info in _fields(cls):
+    for f, tp, info in block_fields(cls):
         s = _type_schema(tp, info)
         desc = info.doc + (f" [{info.unit}]" if info.unit else "")
         s = {"description": desc, **s}

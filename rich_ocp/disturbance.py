@@ -37,7 +37,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DIRECTIONS", "directions", "pulse_table", "search", "run"]
+__all__ = ["DIRECTIONS", "directions", "pulse_table", "search", "run", "window_plan"]
 
 DIRECTIONS = ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper")
 
@@ -50,7 +50,7 @@ def directions(reg) -> dict[str, np.ndarray]:
             "off_paper": n}
 
 
-def _window_plan(plan, t_end: float):
+def window_plan(plan, t_end: float):
     """The plan cut at ``t_end`` (the trials simulate up to there)."""
     n = min(len(plan.t), int(np.floor(t_end / plan.dt + 1e-9)) + 1)
     return dataclasses.replace(plan, t=plan.t[:n], pos=plan.pos[:n], vel=plan.vel[:n], acc=plan.acc[:n],
@@ -138,7 +138,7 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
     dc = cfg.disturbance
     inputs = load_inputs(cfg, registration, grasp, dc.path, base_dir)
     t_end = float(dc.t_pulse_s + dc.duration_s + dc.window_s)
-    plan = _window_plan(inputs.plan, t_end)
+    plan = window_plan(inputs.plan, t_end)
     if plan.t[-1] < dc.t_pulse_s + dc.duration_s:
         from rich_ocp.errors import UserError
 

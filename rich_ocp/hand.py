@@ -8,10 +8,13 @@ format and the frame conventions). :func:`load_hand_description` turns it into a
   hand): a fixed palm body, four 4-joint finger chains, joint-torque actuators, capsule
   collision geoms for the links, sphere geoms for the fingertips, the internal-link sphere
   (the paper's ``p_r`` lies on its surface) and, optionally, a free pen and the paper;
+* each finger's kinematic chain (:meth:`HandDescription.chain`, a :class:`rich_ocp.kinematics.Chain`),
+  on which :mod:`rich_ocp.kinematics` evaluates frames, points, Jacobians, ``J̇ q̇`` and
+  recursive Newton–Euler with numpy or CasADi;
 * CasADi functions (:class:`HandKinematics`) for each finger's fingertip forward kinematics,
   any point fixed on the distal link, the 3x4 translational Jacobian, the joint-space mass
-  matrix ``M(q)``, gravity ``g(q)`` and Coriolis/centrifugal terms ``C(q, dq) dq``, derived by
-  composing the same kinematic chain and differentiating the Lagrangian;
+  matrix ``M(q)``, gravity ``g(q)`` and Coriolis/centrifugal terms ``C(q, dq) dq``, derived from
+  that chain by differentiating the Lagrangian;
 * vectorised numpy forward kinematics and Jacobians (:func:`fk_tip_batch`,
   :func:`jac_tip_np`) and bounded inverse kinematics (:func:`ik_tip`).
 
@@ -30,6 +33,7 @@ is the force the fingertip applies to the pen.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +42,9 @@ from typing import Sequence
 import numpy as np
 import yaml
 
+from rich_ocp import kinematics
 from rich_ocp.errors import UserError
+from rich_ocp.kinematics import link_inertia
 
 FINGER_NAMES = ("thumb", "index", "middle", "ring")
 N_JOINTS = 4
@@ -75,6 +81,16 @@ class FingerDesc:
         """(4, 2) joint limits [rad]."""
         return np.array([j.limits for j in self.joints], dtype=float)
 
+    @functools.cached_property
+    def chain(self) -> kinematics.Chain:
+        """The finger's kinematic chain (:mod:`rich_ocp.kinematics`; no link inertias: those
+        need the hand's link radius, :meth:`HandDescription.chain`)."""
+        return kinematics.Chain(
+            name=self.name, base_R=quat_to_mat(self.base_quat), base_p=np.asarray(self.base_pos, dtype=float),
+            axes=np.array([j.axis for j in self.joints], dtype=float),
+            lengths=np.array([j.length for j in self.joints], dtype=float),
+            masses=np.array([j.mass for j in self.joints], dtype=float))
+
 
 @dataclass(frozen=True)
 class HandDescription:
@@ -108,6 +124,12 @@ class HandDescription:
     def joint_names(self) -> tuple[str, ...]:
         """All joint names in MuJoCo model order."""
         return tuple(n for f in self.fingers for n in f.joint_names)
+
+    def chain(self, name: str) -> kinematics.Chain:
+        """Finger ``name``'s chain with its links' inertias (solid cylinders of ``link_radius``)."""
+        c = self.finger(name).chain
+        inertias = np.array([link_inertia(m, L, self.link_radius) for m, L in zip(c.masses, c.lengths)])
+        return dataclasses.replace(c, inertias=inertias)
 
     @property
     def internal_center(self) -> np.ndarray:
@@ -291,80 +313,42 @@ def load_hand_description(path: str | Path) -> HandDescription:
 
 
 # --------------------------------------------------------------------------------------
-# Link inertia (shared by both models)
+# Numpy kinematics (vectorised over a batch of configurations; rich_ocp.kinematics)
 # --------------------------------------------------------------------------------------
-
-
-def link_inertia(mass: float, length: float, radius: float) -> np.ndarray:
-    """Principal inertia (about the COM, body axes) of a solid cylinder along z."""
-    ixx = mass * (3 * radius**2 + length**2) / 12.0
-    izz = mass * radius**2 / 2.0
-    return np.array([ixx, ixx, izz])
-
-
-# --------------------------------------------------------------------------------------
-# Numpy kinematics (vectorised over a batch of configurations)
-# --------------------------------------------------------------------------------------
-
-
-def _rot_axis_batch(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation matrices (N,3,3) about a fixed unit axis by angles q (N,)."""
-    k = np.array(
-        [[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]], dtype=float
-    )
-    s = np.sin(q)[:, None, None]
-    c = np.cos(q)[:, None, None]
-    return np.eye(3)[None] + s * k[None] + (1 - c) * (k @ k)[None]
 
 
 def chain_frames_np(finger: FingerDesc, Q: np.ndarray):
     """World frames of the 4 bodies for configurations Q (N,4).
 
     Returns (R (N,4,3,3), p (N,4,3)) with body k's orientation and origin (= joint k)."""
-    Q = np.atleast_2d(np.asarray(Q, dtype=float))
-    n = Q.shape[0]
-    R = np.broadcast_to(quat_to_mat(finger.base_quat), (n, 3, 3)).copy()
-    p = np.broadcast_to(np.asarray(finger.base_pos, dtype=float), (n, 3)).copy()
-    Rs = np.empty((n, N_JOINTS, 3, 3))
-    ps = np.empty((n, N_JOINTS, 3))
-    for k, j in enumerate(finger.joints):
-        if k > 0:
-            prev = finger.joints[k - 1]
-            p = p + R[:, :, 2] * prev.length
-        R = R @ _rot_axis_batch(np.asarray(j.axis), Q[:, k])
-        Rs[:, k] = R
-        ps[:, k] = p
-    return Rs, ps
+    fr = kinematics.frames(kinematics.NUMPY, finger.chain, Q)
+    return np.stack(fr.R, axis=1), np.stack(fr.o, axis=1)
 
 
 def fk_point_batch(finger: FingerDesc, Q: np.ndarray, p_local: Sequence[float]) -> np.ndarray:
     """World position (N,3) of a point fixed in the distal link's (body 4) frame."""
-    Rs, ps = chain_frames_np(finger, Q)
-    return ps[:, -1] + Rs[:, -1] @ np.asarray(p_local, dtype=float)
+    fr = kinematics.frames(kinematics.NUMPY, finger.chain, Q)
+    return kinematics.point(kinematics.NUMPY, fr, np.asarray(p_local, dtype=float))
 
 
 def fk_tip_batch(desc: HandDescription, finger: str, Q: np.ndarray) -> np.ndarray:
     """Fingertip sphere centres (N,3) for configurations Q (N,4)."""
     f = desc.finger(finger)
-    return fk_point_batch(f, Q, (0.0, 0.0, f.joints[-1].length))
+    return fk_point_batch(f, Q, f.chain.tip_local)
 
 
 def jac_point_batch(finger: FingerDesc, Q: np.ndarray, p_local: Sequence[float]) -> np.ndarray:
     """Translational Jacobians (N,3,4) of a point fixed on the distal link."""
-    Rs, ps = chain_frames_np(finger, Q)
-    pt = ps[:, -1] + Rs[:, -1] @ np.asarray(p_local, dtype=float)
-    J = np.empty((Rs.shape[0], 3, N_JOINTS))
-    for k, j in enumerate(finger.joints):
-        w = Rs[:, k] @ np.asarray(j.axis)  # world axis of joint k
-        J[:, :, k] = np.cross(w, pt - ps[:, k])
-    return J
+    K = kinematics
+    fr = K.frames(K.NUMPY, finger.chain, Q)
+    return K.point_jacobian(K.NUMPY, fr, K.point(K.NUMPY, fr, np.asarray(p_local, dtype=float)))
 
 
 def jac_tip_np(desc: HandDescription, finger: str, q: np.ndarray) -> np.ndarray:
     """Translational Jacobian (3,4) of the fingertip centre (or (N,3,4) for a batch)."""
     f = desc.finger(finger)
     q = np.asarray(q, dtype=float)
-    J = jac_point_batch(f, np.atleast_2d(q), (0.0, 0.0, f.joints[-1].length))
+    J = jac_point_batch(f, np.atleast_2d(q), f.chain.tip_local)
     return J[0] if q.ndim == 1 else J
 
 
@@ -447,63 +431,42 @@ class HandKinematics:
 
         self.desc = desc
         self.gravity_vec = np.asarray(gravity_vec, dtype=float)
+        self.chain = {f.name: desc.chain(f.name) for f in desc.fingers}
         self.fk_tip, self.fk_point, self.jac_tip, self.jac_point = {}, {}, {}, {}
         self.rot_distal, self.mass, self.gravity, self.coriolis, self.bias = {}, {}, {}, {}, {}
         for f in desc.fingers:
-            self._build(ca, f)
+            self._build(ca, self.chain[f.name])
 
-    def _frames(self, ca, f: FingerDesc, q):
-        """Symbolic body frames: lists of (R_k, p_k) for k = 1..4."""
-        R = ca.SX(quat_to_mat(f.base_quat))
-        p = ca.SX(np.asarray(f.base_pos, dtype=float))
-        frames = []
-        for k, j in enumerate(f.joints):
-            if k > 0:
-                p = p + R[:, 2] * f.joints[k - 1].length
-            a = np.asarray(j.axis, dtype=float)
-            K = ca.SX(np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]))
-            Rj = ca.SX.eye(3) + ca.sin(q[k]) * K + (1 - ca.cos(q[k])) * (K @ K)
-            R = R @ Rj
-            frames.append((R, p))
-        return frames
-
-    def _build(self, ca, f: FingerDesc) -> None:
-        n = f.name
+    def _build(self, ca, chain: kinematics.Chain) -> None:
+        K = kinematics
+        n = chain.name
         q = ca.SX.sym("q", N_JOINTS)
         dq = ca.SX.sym("dq", N_JOINTS)
         pl = ca.SX.sym("p_local", 3)
-        frames = self._frames(ca, f, q)
-        R4, p4 = frames[-1]
-        tip = p4 + R4 @ ca.SX(np.array([0.0, 0.0, f.joints[-1].length]))
-        pt = p4 + R4 @ pl
+        fr = K.frames(K.CASADI, chain, q)
+        tip = K.point(K.CASADI, fr, chain.tip_local)
+        pt = K.point(K.CASADI, fr, pl)
         self.fk_tip[n] = ca.Function(f"fk_tip_{n}", [q], [tip], ["q"], ["p"])
         self.fk_point[n] = ca.Function(f"fk_point_{n}", [q, pl], [pt], ["q", "p_local"], ["p"])
         self.jac_tip[n] = ca.Function(f"jac_tip_{n}", [q], [ca.jacobian(tip, q)], ["q"], ["J"])
         self.jac_point[n] = ca.Function(
             f"jac_point_{n}", [q, pl], [ca.jacobian(pt, q)], ["q", "p_local"], ["J"]
         )
-        self.rot_distal[n] = ca.Function(f"rot_distal_{n}", [q], [R4], ["q"], ["R"])
+        self.rot_distal[n] = ca.Function(f"rot_distal_{n}", [q], [fr.R[-1]], ["q"], ["R"])
 
         # Lagrangian dynamics: M = sum m Jv^T Jv + Jw^T R I R^T Jw, V = -sum m g^T p_com.
         M = ca.SX.zeros(N_JOINTS, N_JOINTS)
         V = ca.SX(0)
         gvec = ca.SX(self.gravity_vec)
-        for k, (Rk, pk) in enumerate(frames):
-            j = f.joints[k]
-            com = pk + Rk[:, 2] * (j.length / 2.0)
+        for k, (Rk, pk) in enumerate(zip(fr.R, fr.o)):
+            mass, length = float(chain.masses[k]), float(chain.lengths[k])
+            com = pk + Rk[:, 2] * (length / 2.0)
             Jv = ca.jacobian(com, q)
             # angular Jacobian: world axes of joints 1..k
-            cols = []
-            for i in range(N_JOINTS):
-                if i <= k:
-                    Ri = frames[i][0]
-                    cols.append(Ri @ ca.SX(np.asarray(f.joints[i].axis, dtype=float)))
-                else:
-                    cols.append(ca.SX.zeros(3))
-            Jw = ca.horzcat(*cols)
-            I_body = ca.diag(ca.SX(link_inertia(j.mass, j.length, self.desc.link_radius)))
-            M = M + j.mass * (Jv.T @ Jv) + Jw.T @ (Rk @ I_body @ Rk.T) @ Jw
-            V = V - j.mass * ca.dot(gvec, com)
+            Jw = ca.horzcat(*[fr.u[i] if i <= k else ca.SX.zeros(3) for i in range(N_JOINTS)])
+            I_body = ca.diag(ca.SX(chain.inertias[k]))
+            M = M + mass * (Jv.T @ Jv) + Jw.T @ (Rk @ I_body @ Rk.T) @ Jw
+            V = V - mass * ca.dot(gvec, com)
         M = M + self.desc.armature * ca.SX.eye(N_JOINTS)
         M = 0.5 * (M + M.T)
         g = ca.gradient(V, q)

@@ -95,7 +95,7 @@ VARIANTS = {
 def hold_plan(plan, t_s: float, t_end: float):
     """``plan`` up to ``t_end``, holding its point at ``t_s`` at rest from then on (the pen
     held still; its pen-down flag kept)."""
-    from rich_ocp.disturbance import _window_plan
+    from rich_ocp.disturbance import window_plan
     from rich_ocp.errors import UserError
 
     if t_s > plan.t[-1] + 1e-12:
@@ -103,7 +103,7 @@ def hold_plan(plan, t_s: float, t_end: float):
                         f"allowed: [0, {plan.t[-1]:.2f}]")
     k = int(round(t_s / plan.dt))
     n = int(np.floor(t_end / plan.dt + 1e-9)) + 1
-    p = _window_plan(plan, min(t_end, plan.t[-1]))
+    p = window_plan(plan, min(t_end, plan.t[-1]))
     if len(p.t) < n:                                   # the path ends first: extend its grid
         m = n - len(p.t)
         t = np.concatenate([p.t, p.t[-1] + plan.dt * (np.arange(m) + 1)])

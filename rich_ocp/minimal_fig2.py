@@ -92,7 +92,7 @@ def build_model(mc, *, wall: bool, cone: str | None = None, impratio: float | No
     force on the body, world frame). No gravity."""
     import mujoco
 
-    from rich_ocp.sim.scene import SOLIMP, _contact_sensor
+    from rich_ocp.sim.scene import SOLIMP, contact_sensor
 
     cone = mc.cone if cone is None else cone
     spec = mujoco.MjSpec()
@@ -125,7 +125,7 @@ def build_model(mc, *, wall: bool, cone: str | None = None, impratio: float | No
         geom.solimp = list(SOLIMP)
     if not wall:
         w.contype, w.conaffinity = 0, 0
-    _contact_sensor(spec, "wall", ("geom", "wall"), ("geom", "ball"), "force", "netforce")
+    contact_sensor(spec, "wall", ("geom", "wall"), ("geom", "ball"), "force", "netforce")
     return spec.compile()
 
 

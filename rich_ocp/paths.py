@@ -103,6 +103,10 @@ __all__ = [
     "MERGE_TOL_MM",
     "DEDUP_MM",
     "PASS_DS_MM",
+    "COMMON_KEYS",
+    "KIND_KEYS",
+    "REQUIRED_KEYS",
+    "NAME_RE",
 ]
 
 SVG_QUANTIZATION_MM = 0.1
@@ -123,21 +127,25 @@ class PathError(UserError, ValueError):
 
 KINDS = ("triangle", "logo", "text", "svg")
 log = logging.getLogger(__name__)
-_COMMON_KEYS = ("name", "kind", "duration_s", "speed_mm_s", "fit")
-_KIND_KEYS = {
+COMMON_KEYS = ("name", "kind", "duration_s", "speed_mm_s", "fit")
+"""Keys every path entry may have."""
+KIND_KEYS = {
     "triangle": ("side_mm",),
     "logo": ("height_mm", "font"),
     "text": ("text", "font", "height_mm"),
     "svg": ("file", "width_mm"),
 }
+"""The further keys of each kind."""
 _DEFAULTS = {
     "triangle": {"side_mm": 20.0},
     "logo": {"height_mm": 15.0, "font": "futural"},
     "text": {"font": "futural", "height_mm": 8.0},
     "svg": {"width_mm": 20.0},
 }
-_REQUIRED = {"triangle": (), "logo": (), "text": ("text",), "svg": ("file",)}
-_NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+REQUIRED_KEYS = {"triangle": (), "logo": (), "text": ("text",), "svg": ("file",)}
+"""The keys each kind must have."""
+NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+"""A valid path name."""
 LOGO_TEXT = "RI"
 
 
@@ -207,7 +215,7 @@ class PathSpec:
 
     def __post_init__(self) -> None:
         name = self.name
-        if not isinstance(name, str) or not _NAME_RE.match(name):
+        if not isinstance(name, str) or not NAME_RE.match(name):
             raise PathError(
                 f"path {name!r}: invalid name (use letters, digits, '_' and '-' only)"
             )
@@ -215,7 +223,7 @@ class PathSpec:
             raise PathError(
                 f"path {name!r}: unknown kind {self.kind!r}; allowed kinds: {', '.join(KINDS)}"
             )
-        allowed = set(_COMMON_KEYS) | set(_KIND_KEYS[self.kind])
+        allowed = set(COMMON_KEYS) | set(KIND_KEYS[self.kind])
         for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm"):
             val = getattr(self, key)
             if key not in allowed and val is not None:
@@ -225,7 +233,7 @@ class PathSpec:
                 )
             if key in allowed and key != "file" and key != "text" and val is None:
                 raise PathError(f"path {name!r}: missing {key!r} for kind {self.kind!r}")
-        for key in _REQUIRED[self.kind]:
+        for key in REQUIRED_KEYS[self.kind]:
             if getattr(self, key) is None:
                 raise PathError(f"path {name!r}: missing required key {key!r} for kind {self.kind!r}")
         for key in ("side_mm", "height_mm", "width_mm", "duration_s", "speed_mm_s"):
@@ -277,7 +285,7 @@ def parse_path_spec(d: dict, base_dir: str | Path | None = None) -> PathSpec:
         raise PathError(f"path {label}: missing key 'kind'; allowed kinds: {', '.join(KINDS)}")
     if kind not in KINDS:
         raise PathError(f"path {label}: unknown kind {kind!r}; allowed kinds: {', '.join(KINDS)}")
-    allowed = _COMMON_KEYS + _KIND_KEYS[kind]
+    allowed = COMMON_KEYS + KIND_KEYS[kind]
     for key in d:
         if key not in allowed:
             raise PathError(

@@ -134,17 +134,17 @@ def _read_blocks(simulate: bool, stage_blocks: StageBlocks) -> set[str]:
 
 
 def _is_scalar_type(tp: Any) -> bool:
-    tp, _ = C._strip_optional(tp)
+    tp, _ = C.strip_optional(tp)
     return tp in (bool, int, float, str, Path) or typing.get_origin(tp) is Literal
 
 
 def _scalar_keys(cls: type, prefix: str) -> list[str]:
     """Dotted names of every scalar field of block `cls` (nested blocks included)."""
     out = []
-    for f, tp, _ in C._fields(cls):
+    for f, tp, _ in C.block_fields(cls):
         name = f"{prefix}.{f.name}" if prefix else f.name
-        inner, _ = C._strip_optional(tp)
-        if C._is_block(inner):
+        inner, _ = C.strip_optional(tp)
+        if C.is_block(inner):
             out += _scalar_keys(inner, name)
         elif _is_scalar_type(tp):
             out.append(name)
@@ -153,11 +153,11 @@ def _scalar_keys(cls: type, prefix: str) -> list[str]:
 
 def sweepable_keys(simulate: bool, stage_blocks: StageBlocks) -> list[str]:
     """Every dotted key a sweep may set."""
-    hints = C._hints(C.Config)
+    hints = C.type_hints(C.Config)
     out: list[str] = []
     for b in sweepable_blocks(simulate, stage_blocks):
-        tp, _ = C._strip_optional(hints[b])
-        out += _scalar_keys(tp, b) if C._is_block(tp) else ([b] if _is_scalar_type(tp) else [])
+        tp, _ = C.strip_optional(hints[b])
+        out += _scalar_keys(tp, b) if C.is_block(tp) else ([b] if _is_scalar_type(tp) else [])
     return out
 
 
@@ -185,13 +185,13 @@ def check_key(key: str, simulate: bool, stage_blocks: StageBlocks) -> None:
     # walk down to say exactly what is wrong
     cls: Any = C.Config
     for i, part in enumerate(parts):
-        hints = C._hints(cls)
+        hints = C.type_hints(cls)
         here = ".".join(parts[:i])
         if part not in hints:
             scal = [k for k in _scalar_keys(cls, here)]
             raise ConfigError(f"{where}: unknown key '{key}'; sweepable keys in '{here}': {', '.join(scal)}")
-        tp, _ = C._strip_optional(hints[part])
-        if C._is_block(tp):
+        tp, _ = C.strip_optional(hints[part])
+        if C.is_block(tp):
             if i == len(parts) - 1:
                 raise ConfigError(f"{where}: '{key}' is a block, not a value; sweepable keys in it: "
                                   f"{', '.join(_scalar_keys(tp, key))}")
@@ -256,7 +256,7 @@ def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any]
     """`base_cfg` with the dotted keys of `assign` set. Only the top-level entries they touch
     are rebuilt, through the ordinary checks (`check()` of every block included); `cache`
     holds the rebuilt entries, so that a block is built once per distinct set of its values."""
-    fields = {f.name: (tp, info) for f, tp, info in C._fields(C.Config)}
+    fields = {f.name: (tp, info) for f, tp, info in C.block_fields(C.Config)}
     by_top: dict[str, list[tuple[str, Any]]] = {}
     for k, v in assign.items():
         by_top.setdefault(k.split(".")[0], []).append((k, _plain(v)))
@@ -268,7 +268,7 @@ def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any]
             for k, v in items:
                 _set(data, k, v)
             tp, info = fields[top]
-            cache[ck] = C._value(tp, info, data[top], top)
+            cache[ck] = C.parse_value(tp, info, data[top], top)
         changes[top] = cache[ck]
     out = dataclasses.replace(base_cfg, **changes)
     out.check()  # the cross-block checks of Config (its sweep block is the default: no recursion)
@@ -287,11 +287,11 @@ def assign(cfg: C.Config, values: Mapping[str, Any], keys: Sequence[str] | None 
 
 def scalar_keys(blocks: Sequence[str]) -> list[str]:
     """Every dotted scalar key of the top-level config entries `blocks`."""
-    hints = C._hints(C.Config)
+    hints = C.type_hints(C.Config)
     out: list[str] = []
     for b in blocks:
-        tp, _ = C._strip_optional(hints[b])
-        out += _scalar_keys(tp, b) if C._is_block(tp) else ([b] if _is_scalar_type(tp) else [])
+        tp, _ = C.strip_optional(hints[b])
+        out += _scalar_keys(tp, b) if C.is_block(tp) else ([b] if _is_scalar_type(tp) else [])
     return out
 
 

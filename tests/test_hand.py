@@ -1,4 +1,5 @@
-"""The MuJoCo model and the CasADi functions are built from one description: they must agree."""
+"""The hand description, the MuJoCo model built from it, the Lagrangian model's properties and the
+IK (the kinematics' and dynamics' agreement with MuJoCo: tests/test_kinematics.py)."""
 
 import copy
 
@@ -13,12 +14,8 @@ from rich_ocp.hand import (
     HandKinematics,
     SceneOptions,
     build_spec,
-    fk_point_batch,
     fk_tip_batch,
     ik_tip,
-    jac_point_batch,
-    joint_dof_adr,
-    joint_qpos_adr,
     load_hand_description,
     parse_hand_description,
 )
@@ -54,71 +51,6 @@ def test_table_one_limits(desc, model):
     lim = np.vstack([desc.finger(f).limits for f in FINGER_NAMES])
     np.testing.assert_allclose(model.jnt_range, lim, atol=1e-12)
     assert model.nu == 16 and all(model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT)
-
-
-def _set(model, data, desc, finger, q, dq):
-    data.qpos[:] = 0
-    data.qvel[:] = 0
-    data.qpos[joint_qpos_adr(model, desc, [finger])] = q
-    data.qvel[joint_dof_adr(model, desc, [finger])] = dq
-
-
-@pytest.mark.parametrize("finger", FINGER_NAMES)
-def test_mujoco_casadi_agree(desc, model, kin, finger):
-    """200 random configurations within limits: positions/Jacobians to 1e-9, M, C dq + g to 1e-8."""
-    data = mujoco.MjData(model)
-    rng = np.random.default_rng(42)
-    lim = desc.finger(finger).limits
-    dadr = joint_dof_adr(model, desc, [finger])
-    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{finger}_tip")
-    bid = model.geom_bodyid[gid]
-    M = np.zeros((model.nv, model.nv))
-    for _ in range(200):
-        q = rng.uniform(lim[:, 0], lim[:, 1])
-        dq = rng.normal(scale=2.0, size=4)
-        p_local = rng.normal(scale=0.02, size=3)
-        _set(model, data, desc, finger, q, dq)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        p_mj = data.geom_xpos[gid].copy()
-        np.testing.assert_allclose(np.array(kin.fk_tip[finger](q)).ravel(), p_mj, atol=1e-9, rtol=0)
-        # any point fixed on the distal link
-        pt_mj = data.xpos[bid] + data.xmat[bid].reshape(3, 3) @ p_local
-        np.testing.assert_allclose(np.array(kin.fk_point[finger](q, p_local)).ravel(), pt_mj, atol=1e-9, rtol=0)
-        jacp = np.zeros((3, model.nv))
-        mujoco.mj_jac(model, data, jacp, None, p_mj, bid)
-        np.testing.assert_allclose(np.array(kin.jac_tip[finger](q)), jacp[:, dadr], atol=1e-9, rtol=0)
-        mujoco.mj_jac(model, data, jacp, None, pt_mj, bid)
-        np.testing.assert_allclose(np.array(kin.jac_point[finger](q, p_local)), jacp[:, dadr], atol=1e-9, rtol=0)
-        # dynamics: full forward pass (mass matrix and RNE bias)
-        mujoco.mj_forward(model, data)
-        mujoco.mj_fullM(model, data, M)
-        np.testing.assert_allclose(np.array(kin.mass[finger](q)), M[np.ix_(dadr, dadr)], atol=1e-8, rtol=0)
-        rne = np.zeros(model.nv)
-        mujoco.mj_rne(model, data, 0, rne)  # flg_acc = 0: C(q, dq) dq + g(q)
-        b = np.array(kin.bias[finger](q, dq)).ravel()
-        np.testing.assert_allclose(b, rne[dadr], atol=1e-8, rtol=0)
-        np.testing.assert_allclose(b, data.qfrc_bias[dadr], atol=1e-8, rtol=0)
-        # gravity alone: zero velocity
-        _set(model, data, desc, finger, q, np.zeros(4))
-        mujoco.mj_forward(model, data)
-        np.testing.assert_allclose(np.array(kin.gravity[finger](q)).ravel(), data.qfrc_bias[dadr], atol=1e-8, rtol=0)
-        c = np.array(kin.coriolis[finger](q, dq)).ravel()
-        np.testing.assert_allclose(c + np.array(kin.gravity[finger](q)).ravel(), b, atol=1e-12, rtol=0)
-
-
-def test_numpy_kinematics_match_casadi(desc, kin):
-    rng = np.random.default_rng(1)
-    for f in desc.fingers:
-        Q = rng.uniform(f.limits[:, 0], f.limits[:, 1], size=(50, 4))
-        P = fk_tip_batch(desc, f.name, Q)
-        pl = np.array([0.003, -0.002, 0.01])
-        Pp = fk_point_batch(f, Q, pl)
-        J = jac_point_batch(f, Q, pl)
-        for i in range(len(Q)):
-            np.testing.assert_allclose(P[i], np.array(kin.fk_tip[f.name](Q[i])).ravel(), atol=1e-12)
-            np.testing.assert_allclose(Pp[i], np.array(kin.fk_point[f.name](Q[i], pl)).ravel(), atol=1e-12)
-            np.testing.assert_allclose(J[i], np.array(kin.jac_point[f.name](Q[i], pl)), atol=1e-12)
 
 
 def test_mass_matrix_properties(desc, kin):

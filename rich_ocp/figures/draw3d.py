@@ -13,7 +13,8 @@ import numpy as np
 MM = 1000.0
 
 
-def _sphere(ax, c, r, color, alpha, n=10):
+def sphere(ax, c, r, color, alpha, n=10):
+    """A sphere of radius ``r`` [m] at ``c`` [m] (``n`` meridians)."""
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(0, np.pi, n // 2 + 1))
     x = c[0] + r * np.cos(u) * np.sin(v)
     y = c[1] + r * np.sin(u) * np.sin(v)
@@ -21,7 +22,8 @@ def _sphere(ax, c, r, color, alpha, n=10):
     ax.plot_surface(x * MM, y * MM, z * MM, color=color, alpha=alpha, linewidth=0, shade=True)
 
 
-def _cylinder(ax, a, b, r, color, alpha, n=14):
+def cylinder(ax, a, b, r, color, alpha, n=14):
+    """The side of a cylinder of radius ``r`` [m] from ``a`` to ``b`` [m] (``n`` facets)."""
     axis = b - a
     L = np.linalg.norm(axis)
     if L < 1e-12:
@@ -61,13 +63,13 @@ def draw_geoms(ax, model, data, names: Iterable[str] | None = None, skip: Iterab
         color = color_override if color_override is not None else model.geom_rgba[g][:3]
         t = int(model.geom_type[g])
         if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-            _sphere(ax, c, size[0], color, alpha)
+            sphere(ax, c, size[0], color, alpha)
         elif t in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
             a = c - R[:, 2] * size[1]
             b = c + R[:, 2] * size[1]
-            _cylinder(ax, a, b, size[0], color, alpha)
+            cylinder(ax, a, b, size[0], color, alpha)
             if t == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
-                _sphere(ax, b, size[0], color, alpha, n=8)
+                sphere(ax, b, size[0], color, alpha, n=8)
         elif t == mujoco.mjtGeom.mjGEOM_BOX:
             _box(ax, c, R, size, color, alpha * 0.5)
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rich_ocp.figures.draw3d import MM, _cylinder, _sphere, set_equal
+from rich_ocp.figures.draw3d import MM, cylinder, sphere, set_equal
 
 FINGER_COLOURS = {"thumb": "tab:red", "index": "tab:green", "middle": "tab:blue", "ring": "tab:gray"}
 RICH_C = "tab:blue"
@@ -165,12 +165,12 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
             col = FINGER_COLOURS.get(f, "k")
             for k in range(4):
                 a, b = pr.start[0, k], pr.end[0, k]
-                _cylinder(ax, a, b, pr.radius[k], col, 0.30)
-                _sphere(ax, a, pr.radius[k], col, 0.30, n=10)
+                cylinder(ax, a, b, pr.radius[k], col, 0.30)
+                sphere(ax, a, pr.radius[k], col, 0.30, n=10)
                 pts += [a, b]
-            _sphere(ax, pr.start[0, 4], pr.radius[4], col, 0.45, n=16)
-        _cylinder(ax, tip, back, float(reg.pen_radius), "goldenrod", 0.8, n=24)
-        _sphere(ax, np.asarray(reg.internal_link_center), float(reg.internal_link_radius), "orange", 0.35, n=16)
+            sphere(ax, pr.start[0, 4], pr.radius[4], col, 0.45, n=16)
+        cylinder(ax, tip, back, float(reg.pen_radius), "goldenrod", 0.8, n=24)
+        sphere(ax, np.asarray(reg.internal_link_center), float(reg.internal_link_radius), "orange", 0.35, n=16)
         P = np.asarray(opt["contacts"])
         for f, p, ctr in zip(fingers, P, opt["fingertip_centres"]):
             col = FINGER_COLOURS.get(f, "k")

@@ -60,6 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rich_ocp import kinematics
 from rich_ocp.errors import UserError
 
 __all__ = ["OCPError", "PenPath", "PenStates", "Problem", "build_problem", "quintic_hermite"]
@@ -189,6 +190,7 @@ class Problem:
         self.tau_max = float(desc.torque_limit)
         self.r_tip = float(desc.tip_radius)
         self.kin = HandKinematics(desc, self.g_vec)
+        self.chains = [self.kin.chain[f] for f in self.fingers]
         self.pen = W.PenModel.from_registration(reg)
         self.pm = W.PoseMap(self.pen, W.Pivot.from_registration(reg, "point"), "exact")
         self.p_r = np.array(reg.p_r, float)
@@ -300,27 +302,26 @@ class Problem:
 
     def _weld_points(self, q) -> np.ndarray:
         """The contacts at the start, in each distal link's frame (3, 3)."""
-        from rich_ocp.hand import chain_frames_np
-
         p0, _, _, _ = self.plan.sample(np.array([self.plan.t[0]]))
         out = np.asarray(self._f_pose(p0[0], np.zeros(3), np.zeros(3))).ravel()
         R = out[:9].reshape(3, 3, order="F")
         C = out[9:12] + self.c_body @ R.T
         pl = np.zeros((3, 3))
-        for i, f in enumerate(self.fingers):
-            Rs, ps = chain_frames_np(self.desc.finger(f), q.reshape(3, 4)[i][None])
-            pl[i] = Rs[0, -1].T @ (C[i] - ps[0, -1])
+        for i in range(len(self.fingers)):
+            R4, o4 = kinematics.frames(kinematics.NUMPY, self.chains[i], q.reshape(3, 4)[i]).distal
+            pl[i] = R4[0].T @ (C[i] - o4[0])
         return pl
 
-    # ---- finger dynamics (SX)
-    def rnea(self, ca, finger: str, q, dq, ddq):
-        """``M(q) q̈ + C(q, q̇) q̇ + g(q)`` of one finger by recursive Newton–Euler (world frame,
-        SX; gravity as a base acceleration ``−g``), and the joint axes, joint origins and the
-        distal link's frame ``(R_4, o_4)`` in the world frame. ``M`` here is the links' own
-        (no armature)."""
-        fd, Rs, us, os_ = self._chain(ca, self.fingers.index(finger), q)
-        tau = self._rnea_pass(ca, fd, Rs, us, os_, dq, ddq, ca.SX(-self.g_vec))
-        return tau, us, os_, (Rs[3], os_[3])
+    # ---- finger dynamics (SX, rich_ocp.kinematics)
+    def _frames(self, i: int, q) -> kinematics.Frames:
+        """Body frames of finger ``i`` at ``q`` (SX)."""
+        return kinematics.frames(kinematics.CASADI, self.chains[i], q)
+
+    def rnea(self, ca, i: int, q, dq, ddq):
+        """``M(q) q̈ + C(q, q̇) q̇ + g(q)`` of finger ``i`` by recursive Newton–Euler
+        (:func:`rich_ocp.kinematics.rnea`, world frame, SX; gravity as a base acceleration
+        ``−g``). ``M`` here is the links' own (no armature)."""
+        return kinematics.rnea(kinematics.CASADI, self.chains[i], self._frames(i, q), dq, ddq, ca.SX(-self.g_vec))
 
     def finger_node(self, ca, i: int, r: int, q, dqr, ddqr, f, Cd, Cdd):
         """Finger ``i`` at one node with sticking resolved through its redundant joint ``r``:
@@ -330,11 +331,12 @@ class Problem:
         joints' velocities and accelerations (``J_a q̇_a = Ċ − J_r q̇_r``, ``J_a q̈_a = C̈ − J̇q̇
         − J_r q̈_r``), the inverse-dynamics torque ``τ`` (RNEA, armature, damping, ``+ Jᵀ f``)
         and the fingertip-sphere centre. Returns a dict of SX."""
+        K = kinematics
         a_idx = [m for m in range(4) if m != r]
-        fd, Rs, us, os_ = self._chain(ca, i, q)
-        c = os_[3] + Rs[3] @ ca.DM(self.p_local[i])
-        tip = os_[3] + Rs[3][:, 2] * fd.joints[3].length
-        J = ca.horzcat(*[ca.cross(us[k], c - os_[k]) for k in range(4)])
+        fr = self._frames(i, q)
+        c = K.point(K.CASADI, fr, self.p_local[i])
+        tip = K.point(K.CASADI, fr, self.chains[i].tip_local)
+        J = K.point_jacobian(K.CASADI, fr, c)
         Ja, Jr = J[:, a_idx], J[:, r]
         dqa = ca.solve(Ja, Cd - Jr * dqr)
         dq = [None] * 4
@@ -342,86 +344,16 @@ class Problem:
         for m, jj in enumerate(a_idx):
             dq[jj] = dqa[m]
 
-        a0 = self._jdot_qdot(ca, us, os_, dq, c)
+        a0 = K.jdot_qdot(K.CASADI, fr, dq, c)
         ddqa = ca.solve(Ja, Cdd - a0 - Jr * ddqr)
         ddq = [None] * 4
         ddq[r] = ddqr
         for m, jj in enumerate(a_idx):
             ddq[jj] = ddqa[m]
-        rnea = self._rnea_pass(ca, fd, Rs, us, os_, dq, ddq, ca.SX(-self.g_vec))
+        rnea = K.rnea(K.CASADI, self.chains[i], fr, dq, ddq, ca.SX(-self.g_vec))
         dq, ddq = ca.vertcat(*dq), ca.vertcat(*ddq)
         tau = rnea + self.armature * ddq + self.damping * dq + J.T @ f
         return {"c": c, "J": J, "dq": dq, "ddq": ddq, "tau": tau, "tip": tip}
-
-    def _chain(self, ca, i: int, q):
-        """Link rotations, world joint axes and joint origins of finger ``i`` (SX)."""
-        from rich_ocp.hand import quat_to_mat
-
-        fd = self.desc.finger(self.fingers[i])
-        R = ca.SX(quat_to_mat(fd.base_quat))
-        o = ca.SX(np.asarray(fd.base_pos, float))
-        Rs, us, os_ = [], [], []
-        for k, j in enumerate(fd.joints):
-            if k > 0:
-                o = o + R[:, 2] * fd.joints[k - 1].length
-            ax = np.asarray(j.axis, float)
-            us.append(R @ ca.SX(ax))
-            K = ca.SX(np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]))
-            R = R @ (ca.SX.eye(3) + ca.sin(q[k]) * K + (1 - ca.cos(q[k])) * (K @ K))
-            Rs.append(R)
-            os_.append(o)
-        return fd, Rs, us, os_
-
-    @staticmethod
-    def _jdot_qdot(ca, us, os_, dq, c):
-        """``J̇ q̇``: the acceleration of the point ``c`` of the distal link with ``q̈ = 0`` and no
-        gravity (world joint axes ``us``, joint origins ``os_``, joint velocities ``dq``)."""
-        w = ca.SX.zeros(3)
-        al = ca.SX.zeros(3)
-        ao = ca.SX.zeros(3)
-        for k in range(4):
-            if k > 0:
-                rr = os_[k] - os_[k - 1]
-                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
-            al = al + ca.cross(w, us[k] * dq[k])
-            w = w + us[k] * dq[k]
-        rc = c - os_[3]
-        return ao + ca.cross(al, rc) + ca.cross(w, ca.cross(w, rc))
-
-    def _rnea_pass(self, ca, fd, Rs, us, os_, dq, ddq, a_base):
-        """Recursive Newton–Euler on given kinematics: joint torques of the links' inertia for
-        joint velocities ``dq`` (or None), accelerations ``ddq`` and base acceleration."""
-        from rich_ocp.hand import link_inertia
-
-        w = ca.SX.zeros(3)
-        al = ca.SX.zeros(3)
-        ao = a_base
-        F, Nm, coms = [], [], []
-        for k, j in enumerate(fd.joints):
-            if k > 0:
-                rr = os_[k] - os_[k - 1]
-                ao = ao + ca.cross(al, rr) + ca.cross(w, ca.cross(w, rr))
-            if dq is not None:
-                al = al + ca.cross(w, us[k] * dq[k])
-                w = w + us[k] * dq[k]
-            al = al + us[k] * ddq[k]
-            rcm = Rs[k][:, 2] * (j.length / 2.0)
-            ac = ao + ca.cross(al, rcm) + ca.cross(w, ca.cross(w, rcm))
-            Iw = Rs[k] @ ca.diag(ca.SX(link_inertia(j.mass, j.length, self.desc.link_radius))) @ Rs[k].T
-            F.append(j.mass * ac)
-            Nm.append(Iw @ al + ca.cross(w, Iw @ w))
-            coms.append(os_[k] + rcm)
-        tau = [None] * 4
-        f_next = ca.SX.zeros(3)
-        n_next = ca.SX.zeros(3)
-        for k in range(3, -1, -1):
-            f_k = F[k] + f_next
-            n_k = Nm[k] + n_next + ca.cross(coms[k] - os_[k], F[k])
-            if k < 3:
-                n_k = n_k + ca.cross(os_[k + 1] - os_[k], f_next)
-            tau[k] = ca.dot(us[k], n_k)
-            f_next, n_next = f_k, n_k
-        return ca.vertcat(*tau)
 
     def finger_fd(self, ca, i: int, q, dq, un, f, C, Cd, Cdd, beta: float):
         """Forward dynamics of finger ``i`` keeping its material contact on the pen (full
@@ -430,10 +362,12 @@ class Problem:
         dynamics along the null direction ``n`` of ``J``, ``nᵀ (M q̈ + b + J_cᵀ f) = u_n``; the
         torque ``τ = M q̈ + b + J_cᵀ f`` (``b`` = Coriolis, gravity, damping). ``M v`` by
         inertia-only RNEA passes (plus the armature); returns ``(q̈, τ)``."""
-        fd, Rs, us, os_ = self._chain(ca, i, q)
-        c = os_[3] + Rs[3] @ ca.DM(self.p_local[i])
-        J = ca.horzcat(*[ca.cross(us[k], c - os_[k]) for k in range(4)])
-        a0 = self._jdot_qdot(ca, us, os_, dq, c)
+        K = kinematics
+        chain = self.chains[i]
+        fr = self._frames(i, q)
+        c = K.point(K.CASADI, fr, self.p_local[i])
+        J = K.point_jacobian(K.CASADI, fr, c)
+        a0 = K.jdot_qdot(K.CASADI, fr, dq, c)
         a_des = Cdd - 2 * beta * (J @ dq - Cd) - beta ** 2 * (c - C)
         qp = J.T @ ca.solve(J @ J.T, a_des - a0)
         mins = []
@@ -443,9 +377,9 @@ class Problem:
         nv = ca.vertcat(*mins)
         nv = nv / ca.norm_2(nv)
         zero = ca.SX.zeros(3)
-        Mqp = self._rnea_pass(ca, fd, Rs, us, os_, None, qp, zero) + self.armature * qp
-        Mn = self._rnea_pass(ca, fd, Rs, us, os_, None, nv, zero) + self.armature * nv
-        b = self._rnea_pass(ca, fd, Rs, us, os_, dq, ca.SX.zeros(4), ca.SX(-self.g_vec)) + self.damping * dq
+        Mqp = K.rnea(K.CASADI, chain, fr, None, qp, zero) + self.armature * qp
+        Mn = K.rnea(K.CASADI, chain, fr, None, nv, zero) + self.armature * nv
+        b = K.rnea(K.CASADI, chain, fr, dq, ca.SX.zeros(4), ca.SX(-self.g_vec)) + self.damping * dq
         JTf = J.T @ f
         alpha = (un - ca.dot(nv, Mqp + b + JTf)) / ca.dot(nv, Mn)
         ddq = qp + alpha * nv
@@ -455,12 +389,13 @@ class Problem:
     def _finger_terms(self, ca, i: int, q, dq, ddq, f):
         """Finger ``i``: inverse-dynamics torque (with armature, damping and ``J_cᵀ f``), the
         material contact point, and ``J_cᵀ`` (4x3) there."""
-        fg = self.fingers[i]
-        tau, axes, origins, (R4, o4) = self.rnea(ca, fg, q, dq, ddq)
-        c = o4 + R4 @ ca.DM(self.p_local[i])
-        JT = ca.vertcat(*[ca.cross(axes[k], c - origins[k]).T for k in range(4)])
+        K = kinematics
+        fr = self._frames(i, q)
+        tau = K.rnea(K.CASADI, self.chains[i], fr, dq, ddq, ca.SX(-self.g_vec))
+        c = K.point(K.CASADI, fr, self.p_local[i])
+        JT = K.point_jacobian(K.CASADI, fr, c).T
         tau = tau + self.armature * ddq + self.damping * dq + JT @ f
-        return tau, c, JT, R4
+        return tau, c, JT, fr.R[-1]
 
     def _build_dynamics(self) -> None:
         import casadi as ca
@@ -482,7 +417,7 @@ class Problem:
                 mins.append((-1) ** k * ca.det(J[:, cols]))
             nv = ca.vertcat(*mins)
             nulls.append(nv / ca.norm_2(nv))
-            b0, _, _, _ = self.rnea(ca, fg, q[sl], dq[sl], ca.SX.zeros(4))
+            b0 = self.rnea(ca, i, q[sl], dq[sl], ca.SX.zeros(4))
             bias.append(b0 + self.damping * dq[sl])
             JTs.append(JT)
             Ms.append(self.kin.mass[fg](q[sl]) + (self.armature - float(self.desc.armature)) * ca.SX.eye(4))
@@ -504,12 +439,11 @@ class Problem:
         self.f_point, self.f_bias, self.f_M = [], [], []
         for i, fg in enumerate(self.fingers):
             qi, dqi = ca.SX.sym("q", 4), ca.SX.sym("dq", 4)
-            _, _, _, (R4, o4) = self.rnea(ca, fg, qi, dqi, ca.SX.zeros(4))
-            c = o4 + R4 @ ca.DM(self.p_local[i])
+            c = kinematics.point(kinematics.CASADI, self._frames(i, qi), self.p_local[i])
             J = ca.jacobian(c, qi)
             a0 = ca.jtimes(J @ dqi, qi, dqi)
             self.f_point.append(ca.Function(f"point_{fg}", [qi, dqi], [c, J, a0], ["q", "dq"], ["c", "J", "Jd_dq"]))
-            b0, _, _, _ = self.rnea(ca, fg, qi, dqi, ca.SX.zeros(4))
+            b0 = self.rnea(ca, i, qi, dqi, ca.SX.zeros(4))
             self.f_bias.append(ca.Function(f"bias_{fg}", [qi, dqi], [b0 + self.damping * dqi]))
             self.f_M.append(ca.Function(f"M_{fg}", [qi], [self.kin.mass[fg](qi)
                                                           + (self.armature - float(self.desc.armature)) * ca.SX.eye(4)]))
@@ -519,26 +453,23 @@ class Problem:
         """Joint angles (n, 12) whose material contact points follow ``C_traj`` (n, 3, 3),
         minimum-norm Newton steps from the previous sample (from ``q0``, default the start
         posture): the IK part of the initial guess."""
-        from rich_ocp.hand import chain_frames_np
-
+        K = kinematics
         C_traj = np.asarray(C_traj, float)
         q = (self.q_start if q0 is None else np.asarray(q0, float)).reshape(3, 4).copy()
         out = np.zeros((len(C_traj), NQ))
         worst = 0.0
         for k in range(len(C_traj)):
-            for i, fg in enumerate(self.fingers):
-                fdsc = self.desc.finger(fg)
+            for i, chain in enumerate(self.chains):
                 for _ in range(iters):
-                    Rs, ps = chain_frames_np(fdsc, q[i][None])
-                    c = ps[0, -1] + Rs[0, -1] @ self.p_local[i]
+                    fr = K.frames(K.NUMPY, chain, q[i])
+                    c = K.point(K.NUMPY, fr, self.p_local[i])[0]
                     e = C_traj[k, i] - c
                     if np.linalg.norm(e) < 1e-12:
                         break
-                    J = np.stack([np.cross(Rs[0, m] @ np.asarray(fdsc.joints[m].axis), c - ps[0, m])
-                                  for m in range(4)], axis=1)
+                    J = K.point_jacobian(K.NUMPY, fr, c)[0]
                     q[i] = q[i] + J.T @ np.linalg.solve(J @ J.T, e)
-                Rs, ps = chain_frames_np(fdsc, q[i][None])
-                worst = max(worst, float(np.linalg.norm(C_traj[k, i] - ps[0, -1] - Rs[0, -1] @ self.p_local[i])))
+                c = K.point(K.NUMPY, K.frames(K.NUMPY, chain, q[i]), self.p_local[i])[0]
+                worst = max(worst, float(np.linalg.norm(C_traj[k, i] - c)))
             out[k] = q.reshape(-1)
         if worst > 1e-5:
             raise OCPError(f"the path is out of reach of the grasp: contact-tracking residual {worst * 1e3:.2f} mm "
@@ -551,13 +482,13 @@ def redundant_joints(pb: Problem, Q) -> tuple[np.ndarray, np.ndarray]:
     leaves the best-conditioned 3x3 contact Jacobian of the other three joints along the
     joint trajectory ``Q`` (n, 12) (worst case over the samples). Returns the indices and
     those worst smallest singular values [m/rad]."""
-    from rich_ocp.hand import jac_point_batch
-
+    K = kinematics
     Q = np.atleast_2d(np.asarray(Q, float))
     red = np.zeros(3, int)
     smin = np.zeros(3)
-    for i, fg in enumerate(pb.fingers):
-        J = jac_point_batch(pb.desc.finger(fg), Q[:, 4 * i:4 * i + 4], pb.p_local[i])      # (n, 3, 4)
+    for i, chain in enumerate(pb.chains):
+        fr = K.frames(K.NUMPY, chain, Q[:, 4 * i:4 * i + 4])
+        J = K.point_jacobian(K.NUMPY, fr, K.point(K.NUMPY, fr, pb.p_local[i]))      # (n, 3, 4)
         best = (-1.0, 0)
         for r in range(4):
             cols = [m for m in range(4) if m != r]

@@ -62,6 +62,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rich_ocp import kinematics
 from rich_ocp.ocp.nlp import StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 
@@ -710,8 +711,7 @@ class Collocation(Transcription):
         sticking equations (Newton from the node values' Lagrange interpolation), velocities
         and accelerations from sticking, torques by inverse dynamics, forces from ``z``
         (:meth:`dense_z`) and the pen's Newton–Euler solution at ``t``."""
-        from rich_ocp.hand import chain_frames_np
-
+        K = kinematics
         pb, sch, h = self.pb, self.sch, self.h
         t = np.atleast_1d(np.asarray(t, float))
         n = len(t)
@@ -730,25 +730,24 @@ class Collocation(Transcription):
         dq = np.zeros((n, NQ))
         ddq = np.zeros((n, NQ))
         worst = 0.0
-        for i, fg in enumerate(pb.fingers):
-            fd = pb.desc.finger(fg)
+        for i, chain in enumerate(pb.chains):
             r = int(self.red[i])
             ai = [m for m in range(4) if m != r]
             qi = q[:, 4 * i:4 * i + 4].copy()
             for _ in range(30):
-                Rs, ps = chain_frames_np(fd, qi)
-                c = ps[:, -1] + np.einsum("nij,j->ni", Rs[:, -1], pb.p_local[i])
+                fr = K.frames(K.NUMPY, chain, qi)
+                c = K.point(K.NUMPY, fr, pb.p_local[i])
                 e = st.C[:, i] - c
                 err = float(np.abs(e).max()) if n else 0.0
                 if err < 1e-14:
                     break
-                J = _jac(fd, Rs, ps, c)
+                J = K.point_jacobian(K.NUMPY, fr, c)
                 qi[:, ai] += np.linalg.solve(J[:, :, ai], e[..., None])[..., 0]
             worst = max(worst, err)
             q[:, 4 * i:4 * i + 4] = qi
-            Rs, ps = chain_frames_np(fd, qi)
-            c = ps[:, -1] + np.einsum("nij,j->ni", Rs[:, -1], pb.p_local[i])
-            J = _jac(fd, Rs, ps, c)
+            fr = K.frames(K.NUMPY, chain, qi)
+            c = K.point(K.NUMPY, fr, pb.p_local[i])
+            J = K.point_jacobian(K.NUMPY, fr, c)
             dqi = np.zeros((n, 4))
             dqi[:, r] = dqr[:, i]
             dqi[:, ai] = np.linalg.solve(J[:, :, ai], (st.Cd[:, i] - J[:, :, r] * dqr[:, i:i + 1])[..., None])[..., 0]
@@ -767,15 +766,6 @@ class Collocation(Transcription):
 def _dm(ca, e):
     """An SX expression without symbols as a (sparse) DM."""
     return ca.DM(ca.Function("c", [], [e])()["o0"])
-
-
-def _jac(fd, Rs, ps, c):
-    """Translational Jacobians (n, 3, 4) of the points ``c`` (n, 3) on the distal link."""
-    J = np.empty((len(c), 3, 4))
-    for m, j in enumerate(fd.joints):
-        w = Rs[:, m] @ np.asarray(j.axis, float)
-        J[:, :, m] = np.cross(w, c - ps[:, m])
-    return J
 
 
 # --------------------------------------------------------------------------------------

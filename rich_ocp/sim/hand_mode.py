@@ -70,6 +70,7 @@ import math
 
 import numpy as np
 
+from rich_ocp import kinematics
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
@@ -82,19 +83,6 @@ N_STATE = 98      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, s
 #                   frozen flag, frozen joint torques (12), frozen f (9), the paper friction (3) applied over
 #                   the last control period
 N_PAR = 14        # grasp posture (12), zero grip (1), palm_free enabled (1)
-
-
-def _joint_frames(ca, kin, finger_desc, q):
-    """World axes and origins of a finger's four joints at ``q`` (CasADi)."""
-    frames = kin._frames(ca, finger_desc, q)
-    axes = [frames[k][0] @ ca.DM(np.asarray(finger_desc.joints[k].axis, float)) for k in range(4)]
-    origins = [frames[k][1] for k in range(4)]
-    return axes, origins
-
-
-def _contact_jacobian(ca, axes, origins, p):
-    """3x4 translational Jacobian of the distal link's material point at world point ``p``."""
-    return ca.horzcat(*[ca.cross(axes[k], p - origins[k]) for k in range(4)])
 
 
 def palm_push_torque(ca, tau_pd, Jc, pts, x, tip, p_r, x_o):
@@ -287,8 +275,8 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
         qi = q[4 * i:4 * i + 4]
         Mi = kin.mass[fg](qi) + d_arm * ca.DM.eye(4)
         Macc.append(Mi @ ddq_new[4 * i:4 * i + 4])
-        axes, origins = _joint_frames(ca, kin, fd, qi)
-        Ji = _contact_jacobian(ca, axes, origins, pts[i])
+        Ji = kinematics.point_jacobian(kinematics.CASADI, kinematics.frames(kinematics.CASADI, kin.chain[fg], qi),
+                                       pts[i])
         Jc.append(Ji)
         JcTf.append(Ji.T @ F[i])
     tau_pd = hc.kp * (q_new - q) + hc.kd * (dq_f - dq)

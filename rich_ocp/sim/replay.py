@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rich_ocp import kinematics
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
@@ -93,8 +94,7 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     import casadi as ca
 
     from rich_ocp.controller import fused_graph
-    from rich_ocp.hand import HandKinematics
-    from rich_ocp.sim.hand_mode import _contact_jacobian, _joint_frames, sensing
+    from rich_ocp.sim.hand_mode import sensing
 
     if law not in LAWS:
         raise ValueError(f"replay law {law!r} is not one of: {', '.join(LAWS)}")
@@ -136,11 +136,10 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
                 nin.append(-squeeze * r / ca.sqrt(ca.dot(r, r) + 1e-12))
             v = ca.vertcat(*nin)
             f_fb = f_fb + v - G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), G @ v)
-        kin = HandKinematics(desc, -cfg.paper.gravity * n_paper)
         parts = []
         for i, fg in enumerate(scene.fingers):
-            axes, origins = _joint_frames(ca, kin, desc.finger(fg), q[4 * i:4 * i + 4])
-            Jc = _contact_jacobian(ca, axes, origins, pts[i])
+            fr = kinematics.frames(kinematics.CASADI, desc.finger(fg).chain, q[4 * i:4 * i + 4])
+            Jc = kinematics.point_jacobian(kinematics.CASADI, fr, pts[i])
             parts.append(have[i] * (Jc.T @ f_fb[3 * i:3 * i + 3]))
         tau_obj = ca.vertcat(*parts) * ref[11]          # while the trajectory runs (not while settling)
         tau_fb = tau_fb + tau_obj

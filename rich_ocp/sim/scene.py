@@ -48,7 +48,7 @@ import numpy as np
 
 from rich_ocp.registration import Registration
 
-__all__ = ["Scene", "build_scene", "CONTACT_DATA", "SOLIMP"]
+__all__ = ["Scene", "build_scene", "contact_sensor", "CONTACT_DATA", "SOLIMP"]
 
 SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 CONTACT_DATA = {"found": 1, "force": 2, "torque": 4, "dist": 8, "pos": 16, "normal": 32, "tangent": 64,
@@ -91,7 +91,7 @@ class Scene:
         return self.sensors[name]
 
 
-def _contact_sensor(spec, name: str, obj: tuple[str, str] | None, ref: tuple[str, str], data: str, reduce: str,
+def contact_sensor(spec, name: str, obj: tuple[str, str] | None, ref: tuple[str, str], data: str, reduce: str,
                     num: int = 1) -> None:
     """A contact sensor of the contacts between ``obj`` (None: anything) and ``ref``; its forces
     are those on ``ref``."""
@@ -195,24 +195,24 @@ def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> S
         if not palm:
             spec.geom("internal_link").contype, spec.geom("internal_link").conaffinity = 0, 0
     # sensors
-    _contact_sensor(spec, "palm", ("geom", "internal_link"), ("geom", "pen_body"), "force", "netforce")
-    _contact_sensor(spec, "paper", ("geom", "paper"), ("geom", "pen_tip_geom"), "force", "netforce")
+    contact_sensor(spec, "palm", ("geom", "internal_link"), ("geom", "pen_body"), "force", "netforce")
+    contact_sensor(spec, "paper", ("geom", "paper"), ("geom", "pen_tip_geom"), "force", "netforce")
     # the pen's COM acceleration minus gravity (MuJoCo's, at the physics step of the contact sensors)
     _frame_sensor(spec, "pen_acc", mujoco.mjtSensor.mjSENS_FRAMELINACC, mujoco.mjtObj.mjOBJ_BODY, "pen")
     fingers = tuple(reg.fingers)
     links: list[str] = []
     if hand:
         # every contact on the pen body (its cylinder and its tip sphere) with anything
-        _contact_sensor(spec, "pen_all", None, ("body", "pen"), "force", "netforce")
+        contact_sensor(spec, "pen_all", None, ("body", "pen"), "force", "netforce")
         for i, f in enumerate(fingers):
-            _contact_sensor(spec, f"tip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
+            contact_sensor(spec, f"tip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
                             "found force torque pos", "netforce")
-            _contact_sensor(spec, f"slip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
+            contact_sensor(spec, f"slip{i}", ("body", f"{f}_link4"), ("geom", "pen_body"),
                             "found pos normal tangent linvel", "maxforce")
         for f in FINGER_NAMES:
             for k in range(1, 5):
                 gname = f"{f}_link{k}_geom"
-                _contact_sensor(spec, f"link_{gname}", ("geom", gname), ("geom", "pen_body"), "found force",
+                contact_sensor(spec, f"link_{gname}", ("geom", gname), ("geom", "pen_body"), "found force",
                                 "maxforce")
                 links.append(f"link_{gname}")
         T, O = mujoco.mjtSensor, mujoco.mjtObj
