@@ -69,7 +69,7 @@ def physics_only(run) -> float:
 
 
 def controller_call_us(run, n: int = 3000) -> float:
-    """Median µs of the controller (cmd1 + LP) called from Python on the run's final state."""
+    """Median µs of the controller (lp_rows + LP) called from Python on the run's final state."""
     st = run.stepper
     k0 = st.act.k0
     ks = [k0 + (i % len(run.log)) for i in range(n)]

@@ -157,9 +157,9 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
                 base = ses.act.ref.copy()
                 n_settle = ses.info["n_settle"]
 
-                def mode_ref(W, base=base, n_settle=n_settle):
+                def mode_ref(W, base=base, n_settle=n_settle, layout=ses.act.ref_layout):
                     ref = base.copy()
-                    ref[n_settle:n_settle + len(W), 18:24] = W       # the external wrench columns
+                    layout.view(ref[n_settle:n_settle + len(W)])["f_ext"] = W       # the external wrench
                     return ref
 
                 pm = ses.info["pm"]

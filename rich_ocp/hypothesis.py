@@ -202,11 +202,10 @@ def _pair(mod, inputs, cfg, palm: bool, rich: bool, k_s: int) -> _Pair:
 def _ref(pair: _Pair, W: np.ndarray, k_s: int, frozen: bool) -> np.ndarray:
     """The reference from the freeze step with the external wrench ``W`` (plan rows) and the
     freeze flag."""
-    from rich_ocp.sim.object_mode import FREEZE
-
     ref = pair.base.copy()
-    ref[:, 18:24] = W[k_s:k_s + len(ref)]
-    ref[:, FREEZE] = 1.0 if frozen else 0.0
+    row = pair.ses.act.ref_layout.view(ref)
+    row["f_ext"] = W[k_s:k_s + len(ref)]
+    row["freeze"] = 1.0 if frozen else 0.0
     return ref
 
 

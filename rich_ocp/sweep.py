@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from rich_ocp import config as C
+from rich_ocp import config
 from rich_ocp.errors import ConfigError, UserError
 
 SWEPT_STAGES = ("workspace", "grasp")  # plus "simulate" with sweep.simulate
@@ -76,7 +76,7 @@ class Point:
 
     id: str
     values: tuple[tuple[str, Any], ...]  # (dotted key, value as the config holds it), grid order
-    cfg: C.Config
+    cfg: config.Config
     workspace: str | None  # None: the base workspace; else the key of its own workspace job
 
     def value(self, key: str) -> Any:
@@ -97,9 +97,9 @@ class Sweep:
     stage_blocks: dict[str, tuple[str, ...]]  # the blocks of each stage a sweep may run
 
     @property
-    def workspaces(self) -> dict[str, C.Config]:
+    def workspaces(self) -> dict[str, config.Config]:
         """Key -> config of each workspace job of the sweep's own (grid order)."""
-        out: dict[str, C.Config] = {}
+        out: dict[str, config.Config] = {}
         for p in self.points:
             if p.workspace is not None and p.workspace not in out:
                 out[p.workspace] = p.cfg
@@ -134,17 +134,17 @@ def _read_blocks(simulate: bool, stage_blocks: StageBlocks) -> set[str]:
 
 
 def _is_scalar_type(tp: Any) -> bool:
-    tp, _ = C.strip_optional(tp)
+    tp, _ = config.strip_optional(tp)
     return tp in (bool, int, float, str, Path) or typing.get_origin(tp) is Literal
 
 
 def _scalar_keys(cls: type, prefix: str) -> list[str]:
     """Dotted names of every scalar field of block `cls` (nested blocks included)."""
     out = []
-    for f, tp, _ in C.block_fields(cls):
+    for f, tp, _ in config.block_fields(cls):
         name = f"{prefix}.{f.name}" if prefix else f.name
-        inner, _ = C.strip_optional(tp)
-        if C.is_block(inner):
+        inner, _ = config.strip_optional(tp)
+        if config.is_block(inner):
             out += _scalar_keys(inner, name)
         elif _is_scalar_type(tp):
             out.append(name)
@@ -153,11 +153,11 @@ def _scalar_keys(cls: type, prefix: str) -> list[str]:
 
 def sweepable_keys(simulate: bool, stage_blocks: StageBlocks) -> list[str]:
     """Every dotted key a sweep may set."""
-    hints = C.type_hints(C.Config)
+    hints = config.type_hints(config.Config)
     out: list[str] = []
     for b in sweepable_blocks(simulate, stage_blocks):
-        tp, _ = C.strip_optional(hints[b])
-        out += _scalar_keys(tp, b) if C.is_block(tp) else ([b] if _is_scalar_type(tp) else [])
+        tp, _ = config.strip_optional(hints[b])
+        out += _scalar_keys(tp, b) if config.is_block(tp) else ([b] if _is_scalar_type(tp) else [])
     return out
 
 
@@ -167,7 +167,7 @@ def check_key(key: str, simulate: bool, stage_blocks: StageBlocks) -> None:
     stages = ", ".join(swept_stages(simulate))
     allowed_blocks = sweepable_blocks(simulate, stage_blocks)
     parts = key.split(".")
-    top = [f.name for f in dataclasses.fields(C.Config)]
+    top = [f.name for f in dataclasses.fields(config.Config)]
     if any(not p for p in parts):
         raise ConfigError(f"{where}: bad key '{key}'; write a dotted config key such as friction.mu")
     if parts[0] not in top:
@@ -183,15 +183,15 @@ def check_key(key: str, simulate: bool, stage_blocks: StageBlocks) -> None:
     if key in sweepable_keys(simulate, stage_blocks):
         return
     # walk down to say exactly what is wrong
-    cls: Any = C.Config
+    cls: Any = config.Config
     for i, part in enumerate(parts):
-        hints = C.type_hints(cls)
+        hints = config.type_hints(cls)
         here = ".".join(parts[:i])
         if part not in hints:
             scal = [k for k in _scalar_keys(cls, here)]
             raise ConfigError(f"{where}: unknown key '{key}'; sweepable keys in '{here}': {', '.join(scal)}")
-        tp, _ = C.strip_optional(hints[part])
-        if C.is_block(tp):
+        tp, _ = config.strip_optional(hints[part])
+        if config.is_block(tp):
             if i == len(parts) - 1:
                 raise ConfigError(f"{where}: '{key}' is a block, not a value; sweepable keys in it: "
                                   f"{', '.join(_scalar_keys(tp, key))}")
@@ -243,20 +243,20 @@ def _digest(obj: Any, n: int = HASH_LENGTH) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:n]
 
 
-def stage_data(cfg: C.Config, blocks: Sequence[str], path: str | None = None) -> dict[str, Any]:
+def stage_data(cfg: config.Config, blocks: Sequence[str], path: str | None = None) -> dict[str, Any]:
     """The config `blocks` (those a stage reads) as plain data; `paths` cut down to `path` if given."""
-    data = C.select_blocks(cfg, blocks)
+    data = config.select_blocks(cfg, blocks)
     if path is not None and "paths" in data:
         data["paths"] = [p for p in data["paths"] if p["name"] == path]
     return data
 
 
-def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any],
-             cache: dict[Any, Any]) -> C.Config:
+def _rebuild(base_cfg: config.Config, base: dict[str, Any], assign: Mapping[str, Any],
+             cache: dict[Any, Any]) -> config.Config:
     """`base_cfg` with the dotted keys of `assign` set. Only the top-level entries they touch
     are rebuilt, through the ordinary checks (`check()` of every block included); `cache`
     holds the rebuilt entries, so that a block is built once per distinct set of its values."""
-    fields = {f.name: (tp, info) for f, tp, info in C.block_fields(C.Config)}
+    fields = {f.name: (tp, info) for f, tp, info in config.block_fields(config.Config)}
     by_top: dict[str, list[tuple[str, Any]]] = {}
     for k, v in assign.items():
         by_top.setdefault(k.split(".")[0], []).append((k, _plain(v)))
@@ -268,14 +268,14 @@ def _rebuild(base_cfg: C.Config, base: dict[str, Any], assign: Mapping[str, Any]
             for k, v in items:
                 _set(data, k, v)
             tp, info = fields[top]
-            cache[ck] = C.parse_value(tp, info, data[top], top)
+            cache[ck] = config.parse_value(tp, info, data[top], top)
         changes[top] = cache[ck]
     out = dataclasses.replace(base_cfg, **changes)
     out.check()  # the cross-block checks of Config (its sweep block is the default: no recursion)
     return out
 
 
-def assign(cfg: C.Config, values: Mapping[str, Any], keys: Sequence[str] | None = None) -> C.Config:
+def assign(cfg: config.Config, values: Mapping[str, Any], keys: Sequence[str] | None = None) -> config.Config:
     """`cfg` with the dotted keys of `values` set, through the ordinary config checks (a bad
     value is a one-line `ConfigError` naming the key). `keys`, when given, are the keys allowed
     (anything else is a `ConfigError` listing them)."""
@@ -287,15 +287,15 @@ def assign(cfg: C.Config, values: Mapping[str, Any], keys: Sequence[str] | None 
 
 def scalar_keys(blocks: Sequence[str]) -> list[str]:
     """Every dotted scalar key of the top-level config entries `blocks`."""
-    hints = C.type_hints(C.Config)
+    hints = config.type_hints(config.Config)
     out: list[str] = []
     for b in blocks:
-        tp, _ = C.strip_optional(hints[b])
-        out += _scalar_keys(tp, b) if C.is_block(tp) else ([b] if _is_scalar_type(tp) else [])
+        tp, _ = config.strip_optional(hints[b])
+        out += _scalar_keys(tp, b) if config.is_block(tp) else ([b] if _is_scalar_type(tp) else [])
     return out
 
 
-def plan(cfg: C.Config, stage_blocks: StageBlocks) -> Sweep | None:
+def plan(cfg: config.Config, stage_blocks: StageBlocks) -> Sweep | None:
     """Expand and check the config's sweep; None when `sweep.grid` is empty. `stage_blocks`
     maps each stage of `ALL_SWEPT_STAGES` to the blocks it reads (``{st:
     rich_ocp.cli.stage_blocks(st) for st in ALL_SWEPT_STAGES}``).
@@ -313,11 +313,11 @@ def plan(cfg: C.Config, stage_blocks: StageBlocks) -> Sweep | None:
 
 
 @functools.lru_cache(maxsize=4)
-def _plan_cached(cfg: C.Config, blocks: tuple[tuple[str, tuple[str, ...]], ...]) -> Sweep | None:
+def _plan_cached(cfg: config.Config, blocks: tuple[tuple[str, tuple[str, ...]], ...]) -> Sweep | None:
     return _plan(cfg, dict(blocks))
 
 
-def _plan(cfg: C.Config, stage_blocks: dict[str, tuple[str, ...]]) -> Sweep | None:
+def _plan(cfg: config.Config, stage_blocks: dict[str, tuple[str, ...]]) -> Sweep | None:
     sw = cfg.sweep
     if not sw.grid:
         return None
@@ -334,7 +334,7 @@ def _plan(cfg: C.Config, stage_blocks: dict[str, tuple[str, ...]]) -> Sweep | No
                           f"sweep.max_points = {sw.max_points}")
     base = cfg.to_dict()
     base.pop("sweep")
-    base_cfg = C.from_dict(base)
+    base_cfg = config.from_dict(base)
     cache: dict[Any, Any] = {}
     # each value checked on its own first, so that the error names it
     axes: list[tuple[Any, ...]] = []
@@ -377,7 +377,7 @@ def _plan(cfg: C.Config, stage_blocks: dict[str, tuple[str, ...]]) -> Sweep | No
         "grid": [[k, [_plain(v) for v in vals]] for k, vals in zip(keys, axes)],  # a list: order matters
         "simulate": sw.simulate,
         **({"path": sw.path, "mode": sw.mode} if sw.simulate else {}),
-        "base": {b: v for b, v in C.select_blocks(base_cfg, blocks).items() if b != "paths"},
+        "base": {b: v for b, v in config.select_blocks(base_cfg, blocks).items() if b != "paths"},
     }
     if sw.simulate:
         spec["base"]["paths"] = stage_data(base_cfg, stage_blocks["simulate"], sw.path)["paths"]
@@ -394,13 +394,13 @@ def _sorted_keys(obj: Any, keep_order: bool = False) -> Any:
     return obj
 
 
-def stage_json(cfg: C.Config, blocks: Sequence[str]) -> str:
+def stage_json(cfg: config.Config, blocks: Sequence[str]) -> str:
     """`--config-json` of a stage that reads `blocks`, like ``stage_config`` in
     workflow/rules/common.smk (keys sorted), except that ``sweep.grid`` keeps its order, which
     orders the points."""
-    data = _sorted_keys(C.select_blocks(cfg, blocks))
+    data = _sorted_keys(config.select_blocks(cfg, blocks))
     if "sweep" in data:
-        data["sweep"]["grid"] = _sorted_keys(C.to_dict(cfg.sweep.grid), keep_order=True)
+        data["sweep"]["grid"] = _sorted_keys(config.to_dict(cfg.sweep.grid), keep_order=True)
     return json.dumps(data)
 
 
@@ -497,7 +497,7 @@ def sweep_record(sweep: Sweep) -> dict[str, Any]:
     }
 
 
-def run_summary(cfg: C.Config, out_dir: Path, points_dir: Path, stage_blocks: StageBlocks,
+def run_summary(cfg: config.Config, out_dir: Path, points_dir: Path, stage_blocks: StageBlocks,
                 expect_hash: str | None = None) -> dict[str, Any]:
     """`rich-ocp sweep-summary`: summary.csv, sweep.json and the summary figure into `out_dir`."""
     from rich_ocp.figures import sweep as fig

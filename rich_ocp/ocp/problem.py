@@ -167,8 +167,7 @@ class Problem:
     dynamics and the contact geometry. ``oc`` is the config's ``ocp`` block."""
 
     def __init__(self, cfg, desc, reg, plan, contacts, q_grasp):
-        from rich_ocp import rich as R_
-        from rich_ocp import wrench as W
+        from rich_ocp import rich, wrench
         from rich_ocp.hand import HandKinematics
 
         self.cfg, self.oc = cfg, cfg.ocp
@@ -191,8 +190,8 @@ class Problem:
         self.r_tip = float(desc.tip_radius)
         self.kin = HandKinematics(desc, self.g_vec)
         self.chains = [self.kin.chain[f] for f in self.fingers]
-        self.pen = W.PenModel.from_registration(reg)
-        self.pm = W.PoseMap(self.pen, W.Pivot.from_registration(reg, "point"), "exact")
+        self.pen = wrench.PenModel.from_registration(reg)
+        self.pm = wrench.PoseMap(self.pen, wrench.Pivot.from_registration(reg, "point"), "exact")
         self.p_r = np.array(reg.p_r, float)
         self.q_grasp = np.asarray(q_grasp, float).reshape(3, 4)
         lim = np.vstack([desc.finger(f).limits for f in self.fingers])
@@ -200,7 +199,7 @@ class Problem:
         R0 = np.asarray(self.pen.R0, float)
         com = np.array(reg.pen_com, float)
         contacts = np.asarray(contacts, float).reshape(3, 3)
-        e_r, _, _ = R_.contact_frames(contacts, com, R0[:, 2])
+        e_r, _, _ = rich.contact_frames(contacts, com, R0[:, 2])
         self.c_body = (contacts - com) @ R0           # contacts in the pen (body) frame
         self.er_body = e_r @ R0
         self.s_body = self.c_body + self.r_tip * self.er_body   # sphere centres, pen frame
@@ -219,7 +218,7 @@ class Problem:
 
     def pen_states(self, t, path: PenPath) -> PenStates:
         """:class:`PenStates` at the times ``t`` on ``path``."""
-        from rich_ocp import rich as R_
+        from rich_ocp import rich
 
         t = np.atleast_1d(np.asarray(t, float))
         p, v, a = path.eval(t)
@@ -230,14 +229,14 @@ class Problem:
         R = out[:, :9].reshape(n_t, 3, 3).transpose(0, 2, 1)                # column-major vec(R)
         p_o, v_o, a_o, om, al = (out[:, 9 + 3 * i:12 + 3 * i] for i in range(5))
         z = R[:, :, 2]
-        x_o = R_.object_frame(z, p_o, self.p_r)[0]
+        x_o = rich.object_frame(z, p_o, self.p_r)[0]
         C = p_o[:, None, :] + np.einsum("nij,kj->nki", R, self.c_body)
         S = p_o[:, None, :] + np.einsum("nij,kj->nki", R, self.s_body)
         r = C - p_o[:, None, :]
         Cd = v_o[:, None, :] + np.cross(om[:, None, :], r)
         Cdd = (a_o[:, None, :] + np.cross(al[:, None, :], r)
                + np.cross(om[:, None, :], np.cross(om[:, None, :], r)))
-        ER, ETH, EZ = R_.contact_frames(C, p_o, z)
+        ER, ETH, EZ = rich.contact_frames(C, p_o, z)
         Ib = np.asarray(self.pen.inertia, float)
         Iw = np.einsum("nij,j,nkj->nik", R, Ib, R)
         Iom = np.einsum("nij,nj->ni", Iw, om)
@@ -249,8 +248,8 @@ class Problem:
         b_xi = np.concatenate([x_o, np.cross(self.p_r - p_o, x_o)], axis=1)
         Ge_n = np.concatenate([np.broadcast_to(self.n, p.shape), np.cross(p - p_o, self.n)], axis=1)
         b_fn = -dn[:, None] * Ge_n
-        Gp = R_.pinv_grasp(C, p_o)                                          # (n, 9, 6)
-        Nf = R_.null_space(C)                                               # (n, 9, 3)
+        Gp = rich.pinv_grasp(C, p_o)                                          # (n, 9, 6)
+        Nf = rich.null_space(C)                                               # (n, 9, 3)
         f0 = np.einsum("nij,nj->ni", Gp, b0)
         B = np.concatenate([Nf, np.einsum("nij,nj->ni", Gp, b_xi)[:, :, None],
                             np.einsum("nij,nj->ni", Gp, b_fn)[:, :, None]], axis=2)

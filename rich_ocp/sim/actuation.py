@@ -3,21 +3,27 @@
 An :class:`Actuation` is what a mode (object, hand, OCP replay) does in one control step,
 expressed as CasADi functions with fixed signatures, plus its data:
 
-* ``cmd1(qpos, qvel, qfrc_bias, sensordata, state, ref, par) -> (rows, aux)``: the per-step
-  force LP's rows ``M`` (n x 3, row-major) and ``b`` (optional: modes without a force LP);
+* ``lp_rows(qpos, qvel, qfrc_bias, sensordata, state, ref, par) -> (rows, aux)``: the per-step
+  force LP's rows (:data:`rich_ocp.sim.schema.LP_ROWS`: ``M`` (n x 3, row-major), then ``b``)
+  and what the command needs of the controller (optional: modes without a force LP);
 * the LP ``max d s.t. M λ − W d ≥ b`` (:mod:`rich_ocp.sim.lp`), with the fallback weights when
   it is infeasible (and, with ``sim.force_objective: margin_then_min_force``, its second stage:
-  the least total normal force that keeps ``d ≥ d* − ε |d*|``);
-* ``cmd2(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp, code) -> (ctrl, xfrc,
-  state', row)``: the controls (``ctrl`` of the actuators ``act``, ``xfrc_applied`` of the pen),
-  the next internal state and the log row;
+  the least total normal force that keeps ``d ≥ d* − ε |d*|``); its solution ``lp``
+  (:data:`rich_ocp.sim.schema.LP_SOLUTION`) and status ``code``;
+* ``command(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp, code) -> (ctrl, xfrc,
+  state', row)``: the controls (``ctrl`` of the actuators ``act``, ``xfrc_applied`` of the pen,
+  :data:`rich_ocp.sim.schema.WRENCH`), the next internal state and the log row;
 * ``post(state, acc, row) -> (state', row')`` after the physics steps, with ``acc`` the sums of
   the sensordata entries ``acc_idx`` over them (optional).
 
 ``ref`` is row ``k − k0`` of the actuation's reference table (the plan and whatever else the
 mode needs per step), ``par`` its constant parameters, ``state`` its internal state (filters,
 latched contact points, ...). Nothing else is hidden in the law, so a step is a pure function
-of MuJoCo's data and these arrays.
+of MuJoCo's data and these arrays. Each of them has a named layout
+(:class:`rich_ocp.sim.schema.Layout`: ``state_layout``, ``ref_layout``, ``par_layout``,
+``aux_layout``), through which the law reads and writes them; the steppers check the arrays
+against them (:meth:`Actuation.check`), so a table of the wrong width fails loudly instead of
+being read at the wrong places by the compiled step.
 
 Steppers run one control step — command, ``n_sub`` physics steps, post — and log its row:
 :class:`NativeStepper` (the default) compiles the three functions with the glue in
@@ -38,15 +44,19 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rich_ocp.sim import lp as LP
-from rich_ocp.sim.schema import LP_STATUSES, log_columns
+from rich_ocp.sim import lp as simplex
+from rich_ocp.sim.schema import LP_ROWS, LP_SOLUTION, LP_STATUSES, N_LP_ROWS, WRENCH, Layout, LayoutError, log_columns
 
 log = logging.getLogger(__name__)
 
 __all__ = ["Actuation", "Symbols", "row_vector", "NativeStepper", "PyStepper", "make_stepper"]
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
-N_ROWS = 18
+
+
+def _padded(n: int) -> int:
+    """The length of an input vector of ``n`` entries: the native glue takes no empty arrays."""
+    return max(1, int(n))
 
 
 @dataclass
@@ -55,58 +65,79 @@ class Actuation:
 
     name: str
     mode: str
-    cmd2: Any
+    command: Any
+    state_layout: Layout
+    ref_layout: Layout
+    par_layout: Layout
     state0: np.ndarray
     par: np.ndarray
     ref: np.ndarray
     k0: int
-    cmd1: Any = None
+    lp_rows: Any = None
     post: Any = None
+    aux_layout: Layout | None = None
     act: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     pen_body: int = -1
     acc_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
-    W: np.ndarray = field(default_factory=lambda: np.zeros(N_ROWS))
-    W_fb: np.ndarray = field(default_factory=lambda: np.zeros(N_ROWS))
-    n_aux: int = 0
+    W: np.ndarray = field(default_factory=lambda: np.zeros(N_LP_ROWS))
+    W_fb: np.ndarray = field(default_factory=lambda: np.zeros(N_LP_ROWS))
     hook: Callable[[int, Any, np.ndarray], None] | None = None
     hook_every: int = 0
     min_force_eps: float | None = None     # sim.force_objective: margin_then_min_force (its epsilon)
     tie_delta: float | None = None         # sim.lp_tie_break: least_norm (its delta); None: the LP's vertex
+    mu: float | None = None                # the friction coefficient of the LP's weights W (rich.lp_weights)
 
     @property
     def n_steps(self) -> int:
         return int(self.ref.shape[0])
 
+    @property
+    def n_aux(self) -> int:
+        return self.aux_layout.size if self.aux_layout is not None else 0
+
+    def check(self, ref=None, state0=None) -> None:
+        """Raise :class:`rich_ocp.sim.schema.LayoutError` unless the initial state, the parameters
+        and the reference table (or the given ones) fit the actuation's layouts."""
+        ref = self.ref if ref is None else ref
+        state0 = self.state0 if state0 is None else state0
+        for arr, lay, what in ((state0, self.state_layout, "initial state"), (self.par, self.par_layout, "parameters")):
+            lay.check(np.asarray(arr, float).reshape(-1), f"{self.name}: the {what}")
+        ref = np.asarray(ref, float)
+        if ref.ndim != 2:
+            raise LayoutError(f"{self.name}: the reference table must be 2-D (rows x {self.ref_layout.size}), "
+                              f"got shape {ref.shape}")
+        self.ref_layout.check(ref, f"{self.name}: a reference row")
+
 
 class Symbols:
-    """The symbolic inputs of ``cmd1``/``cmd2`` for a model and an actuation's sizes."""
+    """The symbolic inputs of ``lp_rows``/``command`` for a model and an actuation's layouts."""
 
-    def __init__(self, model, n_state: int, n_ref: int, n_par: int, n_aux: int = 0):
+    def __init__(self, model, state: Layout, ref: Layout, par: Layout):
         import casadi as ca
 
         self.qpos = ca.SX.sym("qpos", model.nq)
         self.qvel = ca.SX.sym("qvel", model.nv)
         self.bias = ca.SX.sym("qfrc_bias", model.nv)
-        self.sens = ca.SX.sym("sensordata", max(1, model.nsensordata))
-        self.state = ca.SX.sym("state", max(1, n_state))
-        self.ref = ca.SX.sym("ref", max(1, n_ref))
-        self.par = ca.SX.sym("par", max(1, n_par))
-        self.aux = ca.SX.sym("aux", max(1, n_aux))
-        self.lp = ca.SX.sym("lp", 4)
+        self.sens = ca.SX.sym("sensordata", _padded(model.nsensordata))
+        self.state = ca.SX.sym("state", _padded(state.size))
+        self.ref = ca.SX.sym("ref", _padded(ref.size))
+        self.par = ca.SX.sym("par", _padded(par.size))
+        self.aux = ca.SX.sym("aux", 1)
+        self.lp = ca.SX.sym("lp", LP_SOLUTION.size)
         self.code = ca.SX.sym("code")
 
-    def set_aux(self, n: int):
-        """The ``aux`` input sized to ``cmd1``'s second output; returns it."""
+    def set_aux(self, layout: Layout):
+        """The ``aux`` input of ``command`` with ``layout`` (that of ``lp_rows``' second output); returns it."""
         import casadi as ca
 
-        self.aux = ca.SX.sym("aux", max(1, int(n)))
+        self.aux = ca.SX.sym("aux", _padded(layout.size))
         return self.aux
 
-    def cmd1_inputs(self):
+    def lp_rows_inputs(self):
         return [self.qpos, self.qvel, self.bias, self.sens, self.state, self.ref, self.par]
 
-    def cmd2_inputs(self):
-        return self.cmd1_inputs() + [self.aux, self.lp, self.code]
+    def command_inputs(self):
+        return self.lp_rows_inputs() + [self.aux, self.lp, self.code]
 
 
 def row_vector(mode: str, values: dict):
@@ -164,8 +195,8 @@ def build_library(act: Actuation) -> Path:
 
     from rich_ocp import codegen
 
-    fns = [f for f in (act.cmd1, act.cmd2, act.post) if f is not None]
-    for f, want in ((act.cmd1, "rich_cmd1"), (act.cmd2, "rich_cmd2"), (act.post, "rich_post")):
+    fns = [f for f in (act.lp_rows, act.command, act.post) if f is not None]
+    for f, want in ((act.lp_rows, "rich_lp_rows"), (act.command, "rich_command"), (act.post, "rich_post")):
         if f is not None and f.name() != want:
             raise ValueError(f"actuation function named {f.name()!r}, expected {want!r}")
     gen = codegen.casadi_source(fns, f"rich_{act.name}_gen")
@@ -173,7 +204,7 @@ def build_library(act: Actuation) -> Path:
     sources = {"gen.c": f"/* casadi {ca.__version__}, mujoco {mj_version} */\n{gen}",
                "step.c": (NATIVE_DIR / "step.c").read_text(), "lp.c": (NATIVE_DIR / "lp.c").read_text(),
                "lp.h": (NATIVE_DIR / "lp.h").read_text()}
-    flags = (*codegen.DEFAULT_FLAGS, f"-DRICH_HAS_LP={int(act.cmd1 is not None)}",
+    flags = (*codegen.DEFAULT_FLAGS, f"-DRICH_HAS_LP={int(act.lp_rows is not None)}",
              f"-DRICH_HAS_POST={int(act.post is not None)}")
     return codegen.build_shared(f"rich_sim_{act.name}", sources, include_dirs=[inc, "."], libs=[str(lib)],
                                 rpath=[lib.parent], flags=flags)
@@ -190,6 +221,7 @@ class NativeStepper:
 
     def __init__(self, model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, record: bool = False):
         self.model, self.data, self.act = model, data, act
+        act.check()
         path = build_library(act)
         self.lib = ctypes.CDLL(str(path))
         self.lib.rich_step.argtypes = [ctypes.POINTER(_Ctx), ctypes.c_int]
@@ -201,10 +233,10 @@ class NativeStepper:
         self.lib.rich_init.argtypes = [ctypes.POINTER(_Ctx)]
         self.lib.rich_free.argtypes = [ctypes.POINTER(_Ctx)]
         # the arrays the context points at (kept alive here)
-        self.state = np.ascontiguousarray(act.state0, dtype=np.float64).copy()
-        if self.state.size == 0:
-            self.state = np.zeros(1)
-        self.par = np.ascontiguousarray(act.par, dtype=np.float64)
+        self.state = np.zeros(_padded(act.state_layout.size))
+        self.state[:act.state_layout.size] = act.state0
+        self.par = np.zeros(_padded(act.par_layout.size))
+        self.par[:act.par_layout.size] = act.par
         self.ref = np.ascontiguousarray(act.ref, dtype=np.float64).copy()      # capacity: the log's rows
         self.actv = np.ascontiguousarray(act.act, dtype=np.int32)
         self.acc_idx = np.ascontiguousarray(act.acc_idx, dtype=np.int32)
@@ -215,7 +247,7 @@ class NativeStepper:
         flat = log_arr.view(np.float64).reshape(len(log_arr), -1)
         cols = log_columns(act.mode)
         n_rec = act.n_steps if record else 0
-        self.rec = np.zeros((max(1, n_rec), len(self.actv) + 6))
+        self.rec = np.zeros((max(1, n_rec), len(self.actv) + WRENCH.size))
         c = _Ctx()
         c.m, c.d, c.n_sub, c.pen_body = model._address, data._address, int(n_sub), int(act.pen_body)
         c.nu, c.act = len(self.actv), _ptr(self.actv)
@@ -223,7 +255,7 @@ class NativeStepper:
         c.ref, c.n_ref, c.k0 = _ptr(self.ref), self.ref.shape[1], int(act.k0)
         c.log, c.n_col, c.n_log_rows = _ptr(flat), flat.shape[1], flat.shape[0]
         c.n_acc, c.acc_idx, c.acc = len(self.acc_idx), _ptr(self.acc_idx), _ptr(self.acc)
-        c.nrow, c.W, c.W_fb, c.n_aux = N_ROWS, _ptr(self.W), _ptr(self.W_fb), max(1, int(act.n_aux))
+        c.nrow, c.W, c.W_fb, c.n_aux = N_LP_ROWS, _ptr(self.W), _ptr(self.W_fb), _padded(act.n_aux)
         c.rec, c.n_rec_rows = (_ptr(self.rec) if record else None), n_rec
         c.col_ctrl_us, c.col_cmd_us, c.col_phys_us = (cols.index("ctrl_us"), cols.index("cmd_us"),
                                                        cols.index("phys_us"))
@@ -236,7 +268,7 @@ class NativeStepper:
         self._c = c
         self._cref = ctypes.byref(c)
         self.step = self._step
-        self._x = np.zeros(4)
+        self._x = LP_SOLUTION.zeros()
 
     def _step(self, k: int) -> int:
         return self.lib.rich_step(self._cref, k)
@@ -244,8 +276,9 @@ class NativeStepper:
     def reset(self, ref: np.ndarray, state0: np.ndarray, k0: int) -> None:
         """A new run on the same law: the reference table (at most the log's rows), the initial
         internal state and the first step's index (the caller resets MuJoCo's data)."""
+        self.act.check(ref, state0)
         n = len(ref)
-        if n > len(self.ref) or ref.shape[1] != self.ref.shape[1]:
+        if n > len(self.ref):
             raise ValueError(f"reference table {ref.shape} does not fit the stepper's {self.ref.shape}")
         self.ref[:n] = ref
         self.state[:len(state0)] = state0
@@ -283,18 +316,20 @@ class PyStepper:
 
         self.mj = mujoco
         self.model, self.data, self.act, self.n_sub = model, data, act, int(n_sub)
-        fns = [f for f in (act.cmd1, act.cmd2, act.post) if f is not None]
+        act.check()
+        fns = [f for f in (act.lp_rows, act.command, act.post) if f is not None]
         self.f = codegen.compiled_functions(fns, f"rich_py_{act.name}") if compiled else {f.name(): f for f in fns}
-        self.state = np.asarray(act.state0, float).copy()
-        if self.state.size == 0:
-            self.state = np.zeros(1)
+        self.state = np.zeros(_padded(act.state_layout.size))
+        self.state[:act.state_layout.size] = act.state0
+        self.par = np.zeros(_padded(act.par_layout.size))
+        self.par[:act.par_layout.size] = act.par
         self.flat = log_arr.view(np.float64).reshape(len(log_arr), -1)
         self.cols = log_columns(act.mode)
-        self.lp_solver = lp_solver or (lambda M, b: LP.solve_with_fallback(M, b, act.W, act.W_fb, act.min_force_eps,
+        self.lp_solver = lp_solver or (lambda M, b: simplex.solve_with_fallback(M, b, act.W, act.W_fb, act.min_force_eps,
                                                                               act.tie_delta))
-        self.rec = np.zeros((act.n_steps if record else 0, len(act.act) + 6))
+        self.rec = np.zeros((act.n_steps if record else 0, len(act.act) + WRENCH.size))
         self.acc = np.zeros(len(act.acc_idx))
-        self._x = np.zeros(4)
+        self._x = LP_SOLUTION.zeros()
         self.step = self._step
         self._i_ctrl, self._i_cmd, self._i_phys = (self.cols.index("ctrl_us"), self.cols.index("cmd_us"),
                                                    self.cols.index("phys_us"))
@@ -304,6 +339,7 @@ class PyStepper:
 
     def reset(self, ref: np.ndarray, state0: np.ndarray, k0: int) -> None:
         """A new run on the same law (see :meth:`NativeStepper.reset`)."""
+        self.act.check(ref, state0)
         self.act.ref = np.asarray(ref, float)
         self.act.k0 = int(k0)
         self.state[:len(state0)] = state0
@@ -312,16 +348,14 @@ class PyStepper:
         d, a = self.data, self.act
         ref = a.ref[k - a.k0]
         sens = d.sensordata if self.model.nsensordata else np.zeros(1)
-        return [d.qpos, d.qvel, d.qfrc_bias, sens, self.state, ref, a.par]
+        return [d.qpos, d.qvel, d.qfrc_bias, sens, self.state, ref, self.par]
 
     def controller(self, k: int) -> tuple[int, np.ndarray]:
-        a = self.act
-        rows, aux = self.f["rich_cmd1"](*self._inputs(k))
-        r = np.asarray(rows).reshape(-1)
-        M, b = r[:3 * N_ROWS].reshape(N_ROWS, 3), r[3 * N_ROWS:]
-        x, code = self.lp_solver(M, b)
+        rows, aux = self.f["rich_lp_rows"](*self._inputs(k))
+        lp_rows = LP_ROWS.view(np.asarray(rows).reshape(-1))
+        x, code = self.lp_solver(lp_rows["M"], lp_rows["b"])
         if x is None:
-            x, code = np.array([0.0, 0.0, 0.0, np.nan]), 3
+            x, code = LP_SOLUTION.pack({"lam": np.zeros(3), "d": np.nan}), 3
         self._aux = np.asarray(aux).reshape(-1)
         self._x[:] = x
         return int(code), self._x
@@ -332,13 +366,13 @@ class PyStepper:
         if i < 0 or i >= len(self.flat):
             return 4
         t0 = time.perf_counter()
-        if a.cmd1 is not None:
+        if a.lp_rows is not None:
             code, x = self.controller(k)
             aux = self._aux
         else:
-            code, x, aux = 0, self._x, np.zeros(max(1, a.n_aux))
+            code, x, aux = 0, self._x, np.zeros(_padded(a.n_aux))
         t1 = time.perf_counter()
-        ctrl, xfrc, st, row = self.f["rich_cmd2"](*self._inputs(k), aux, x, float(code))
+        ctrl, xfrc, st, row = self.f["rich_command"](*self._inputs(k), aux, x, float(code))
         self.state[:] = np.asarray(st).reshape(-1)
         self.flat[i] = np.asarray(row).reshape(-1)
         ctrl = np.asarray(ctrl).reshape(-1)
@@ -415,7 +449,8 @@ def _lp_solver(kind: str, act: Actuation):
     if kind == "direct":
         from rich_ocp import rich
 
-        F = rich.ForceLP(1.0 / float(act.W[1]), 1.0, act.tie_delta)   # the weights depend on mu only
+        # the weights depend on mu only; mu as the weights hold it (1 / (1 / mu)), the LP of the simplex's rows
+        F = rich.ForceLP(1.0 / (1.0 / float(act.mu)), 1.0, act.tie_delta)
 
         def solve(M, b):
             try:
@@ -427,27 +462,28 @@ def _lp_solver(kind: str, act: Actuation):
         return solve
     import cvxpy as cp
 
-    Mp, bp, Wp = cp.Parameter((N_ROWS, 3)), cp.Parameter(N_ROWS), cp.Parameter(N_ROWS)
+    Mp, bp, Wp = cp.Parameter(LP_ROWS.shape("M")), cp.Parameter(N_LP_ROWS), cp.Parameter(N_LP_ROWS)
     lam, dv = cp.Variable(3), cp.Variable()
     prob = cp.Problem(cp.Maximize(dv), [Mp @ lam - cp.multiply(Wp, dv) >= bp, dv <= 1e6])
 
-    cp_, lam2 = cp.Parameter(N_ROWS), cp.Variable(3)      # the tie-break's rows M λ >= b + W d_floor
-    tie = cp.Problem(cp.Minimize(cp.sum_squares(lam2)), [Mp @ lam2 >= cp_])
+    floor, lam2 = cp.Parameter(N_LP_ROWS), cp.Variable(3)      # the tie-break's rows M λ >= b + W d_floor
+    tie = cp.Problem(cp.Minimize(cp.sum_squares(lam2)), [Mp @ lam2 >= floor])
 
     def solve(M, b):
         Mp.value, bp.value = M, b
-        for W, ok in ((act.W, (0, 1)), (act.W_fb, (2, 2))):
+        for W, (ok_code, relaxed_code) in ((act.W, (0, 1)), (act.W_fb, (2, 2))):
             Wp.value = W
             prob.solve(solver=cp.HIGHS)
             if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                x = np.concatenate([lam.value, [dv.value]])
-                code = (ok[0] if x[3] >= 0 else ok[1]) if ok[0] == 0 else 2
+                x = LP_SOLUTION.pack({"lam": lam.value, "d": dv.value})
+                d = LP_SOLUTION.get(x, "d")
+                code = (ok_code if d >= 0 else relaxed_code) if ok_code == 0 else 2
                 if act.tie_delta is not None:
-                    cp_.value = b + W * (x[3] - act.tie_delta)
+                    floor.value = b + W * (d - act.tie_delta)
                     tie.solve(solver=cp.CLARABEL)
                     if tie.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                        return x, LP.TIE_FAILED
-                    x = np.concatenate([lam2.value, [LP.margin(M, W, b, lam2.value)]])
+                        return x, simplex.TIE_FAILED
+                    x = LP_SOLUTION.pack({"lam": lam2.value, "d": simplex.margin(M, W, b, lam2.value)})
                 return x, code
         return None, 3
 

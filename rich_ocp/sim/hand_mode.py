@@ -43,7 +43,7 @@ on the pose map there, tip on the paper. For ``sim.hand.settle_s`` the controlle
 point while the LP's forces ramp up over ``grip_ramp_s``; then the plan runs.
 
 Frozen torques (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
-from the first row whose freeze flag (reference column 25) is set, the writing joints' commands
+from the first row whose freeze flag (reference field ``freeze``) is set, the writing joints' commands
 of that row are held — the whole ``τ`` above, ``J_cᵀ f`` with the bias, inertia and PD terms of
 that instant — so the three fingers become constant-torque sources with no feedback (the ring
 finger stays curled away under its hold); the logged ``tau*`` and ``f1x..f3z`` are the held ones. ``palm`` false
@@ -74,15 +74,41 @@ from rich_ocp import kinematics
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
+from rich_ocp.sim.schema import (
+    CONTACT_FRAME,
+    CONTROLLER_AUX,
+    LP_ROWS,
+    LP_SOLUTION,
+    PLAN_REF,
+    WRENCH,
+    Layout,
+    finger_force,
+    finger_joints,
+)
 
 __all__ = ["build", "monitors", "palm_push_torque", "reference", "sensing", "session", "simulate",
-           "summarize_run", "N_REF", "N_STATE"]
+           "summarize_run", "AUX", "PAR", "REF", "STATE"]
 
-N_REF = 26        # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), ramp, freeze flag
-N_STATE = 98      # q_ref, dq_ref, ddq_ref (12 each), cent_pen, last_cont_pen, slide, drift_ref (9 each), drift_on,
-#                   frozen flag, frozen joint torques (12), frozen f (9), the paper friction (3) applied over
-#                   the last control period
-N_PAR = 14        # grasp posture (12), zero grip (1), palm_free enabled (1)
+REF = PLAN_REF.extend("hand reference", [("grip_ramp", ()), ("freeze", ())])
+"""A reference row: the plan's (:data:`rich_ocp.sim.schema.PLAN_REF`), the grip ramp (the LP's
+forces are scaled by it while settling) and the freeze flag."""
+STATE = Layout("hand state", [
+    ("q_ref", 12), ("dq_ref", 12), ("ddq_ref", 12),  # the writing joints' posture reference, filtered
+    ("cent_pen", (3, 3)),      # per finger (rows): its fingertip-sphere centre in the pen frame, low-passed
+    ("last_pen", (3, 3)),      # per finger: its last contact point in the pen frame
+    ("slide", (3, 3)),         # per finger: its sliding velocity integrated in the pen frame
+    ("drift_ref", (3, 3)),     # per finger: its contact point in the pen frame when the plan started
+    ("drift_on", ()),          # 1 once the plan has started
+    ("frozen", ()), ("tau_frozen", 12), ("f_frozen", 9),   # the freeze flag seen, the held torques and forces
+    ("paper_friction", 3),     # the paper friction applied over the last control period
+])
+"""Hand mode's internal state."""
+PAR = Layout("hand parameters", [("q_grasp", 12), ("zero_grip", ()), ("palm", ())])
+"""Hand mode's parameters: the grasp posture (the IK's null-space pull), 1 to zero the LP's
+forces (tests of the failure detection), 1 when the scene has the palm contact."""
+AUX = CONTROLLER_AUX.extend("hand aux", [("R_des", (3, 3), "F"), ("f_e", 3)])
+"""What hand mode's ``lp_rows`` hands to its ``command``: :data:`rich_ocp.sim.schema.CONTROLLER_AUX`,
+the desired pen orientation and the paper force ``f_e`` that ``w_d`` assumes."""
 
 
 def palm_push_torque(ca, tau_pd, Jc, pts, x, tip, p_r, x_o):
@@ -99,7 +125,7 @@ def palm_push_torque(ca, tau_pd, Jc, pts, x, tip, p_r, x_o):
     for i in range(3):
         J = Jc[i]
         JJ = J @ J.T + 1e-9 * ca.DM.eye(3)
-        f_pd.append(ca.solve(JJ, J @ tau_pd[4 * i:4 * i + 4]))
+        f_pd.append(ca.solve(JJ, J @ tau_pd[finger_joints(i)]))
     u = p_r - tip
     om = ca.cross(u, x_o) / ca.dot(u, u)
     r = [pts[i] - x for i in range(3)]
@@ -132,54 +158,54 @@ def sensing(ca, scene, sens, last_pen):
     ``paper_fn`` and the largest finger-capsule normal force ``link_n``; for the pen's force
     balance the paper contact's force ``paper_F``, the net force ``pen_all`` of every contact on
     the pen and the pen's acceleration minus gravity ``acc`` (``a − g``)."""
-    def sv(name, off, n):
-        a, _ = scene.sensor(name)
-        return sens[a + off:a + off + n]
+    def read(name, field=None):
+        return scene.read(sens, name, field)
 
-    x = sv("pen_pos", 0, 3)
-    R = env.quat_to_mat(ca, sv("pen_quat", 0, 4))
-    out = {"x": x, "R": R, "v": sv("pen_linvel", 0, 3), "omega": sv("pen_angvel", 0, 3),
+    x = read("pen_pos")
+    R = env.quat_to_mat(ca, read("pen_quat"))
+    out = {"x": x, "R": R, "v": read("pen_linvel"), "omega": read("pen_angvel"),
            "have": [], "pts": [], "fm": [], "c_local": [], "v_slide": []}
     for i in range(3):
-        found = sv(f"tip{i}", 0, 1) > 0
-        F = sv(f"tip{i}", 1, 3)
+        tip, slip = f"tip{i}", f"slip{i}"
+        found = read(tip, "found") > 0
+        F = read(tip, "force")
         # the force-weighted centroid, or (no force yet: MuJoCo then reports the origin) the
         # position of the touching contact itself; a finger that touches nothing keeps its point
-        p_touch = ca.if_else(ca.dot(F, F) > 1e-18, sv(f"tip{i}", 7, 3), sv(f"slip{i}", 1, 3))
+        p_touch = ca.if_else(ca.dot(F, F) > 1e-18, read(tip, "pos"), read(slip, "pos"))
         p_i = ca.if_else(found, p_touch, x + R @ last_pen[i, :].T)
         out["have"].append(found)
         out["pts"].append(p_i)
         out["fm"].append(ca.if_else(found, F, ca.SX.zeros(3)))
         out["c_local"].append(R.T @ (p_i - x))
-        nrm, tng, lv = sv(f"slip{i}", 4, 3), sv(f"slip{i}", 7, 3), sv(f"slip{i}", 10, 3)
+        nrm, tng = read(slip, "normal"), read(slip, "tangent")
+        lv = CONTACT_FRAME.view(read(slip, "linvel"))
         t2 = ca.cross(nrm, tng)
         # linvel: the pen (second body) relative to the finger (first), contact frame [n, t1, t2]
-        out["v_slide"].append(ca.if_else(sv(f"slip{i}", 0, 1) > 0, -(lv[1] * tng + lv[2] * t2), ca.SX.zeros(3)))
-    out["palm"] = sv("palm", 0, 3)
-    out["paper_F"] = sv("paper", 0, 3)
+        out["v_slide"].append(ca.if_else(read(slip, "found") > 0, -(lv["tangent1"] * tng + lv["tangent2"] * t2),
+                                         ca.SX.zeros(3)))
+    out["palm"] = read("palm", "force")
+    out["paper_F"] = read("paper", "force")
     out["paper_fn"] = ca.dot(out["paper_F"], ca.DM(scene.paper_normal))
-    out["pen_all"] = sv("pen_all", 0, 3)
-    out["acc"] = sv("pen_acc", 0, 3)
+    out["pen_all"] = read("pen_all", "force")
+    out["acc"] = read("pen_acc")
     link_n = ca.SX(0)
     for name in scene.link_sensors:
-        link_n = ca.fmax(link_n, ca.if_else(sv(name, 0, 1) > 0, sv(name, 1, 1), 0))
+        normal = CONTACT_FRAME.view(read(name, "force"))["normal"]   # maxforce: in the contact frame
+        link_n = ca.fmax(link_n, ca.if_else(read(name, "found") > 0, normal, 0))
     out["link_n"] = link_n
     return out
 
 
 def reference(plan, n_settle: int, n_ramp: int, w_extra=None, f_ext=None) -> np.ndarray:
-    """Rows ``k = −n_settle .. N−1``: the plan (held at its first point while settling), plan
-    time, writing flag, an extra demand added to ``w_d`` (tests), an external wrench on the pen
-    (disturbances), the grip ramp and the freeze flag (column ``FREEZE`` of object mode, 0
-    here)."""
-    from rich_ocp.sim.object_mode import reference as object_reference
+    """The reference table (:data:`REF`, rows ``k = −n_settle .. N−1``): the plan's
+    (:func:`rich_ocp.sim.object_mode.plan_reference`; the pen-down flag while settling is the
+    plan's first), the grip ramp and the freeze flag (0 here)."""
+    from rich_ocp.sim.object_mode import plan_reference
 
-    base = object_reference(plan, n_settle, w_extra, f_ext)
-    ref = np.zeros((base.shape[0], N_REF))
-    ref[:, :base.shape[1]] = base
-    ref[:n_settle, 9] = float(plan.pen_down[0])
-    ref[:, 24] = np.minimum(1.0, (np.arange(base.shape[0]) + 1) / max(1, n_ramp))
-    return ref
+    table = plan_reference(REF, plan, n_settle, w_extra, f_ext)
+    REF.view(table[:n_settle])["pen_down"] = float(plan.pen_down[0])
+    REF.view(table)["grip_ramp"] = np.minimum(1.0, (np.arange(len(table)) + 1) / max(1, n_ramp))
+    return table
 
 
 def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
@@ -193,7 +219,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     m = scene.model
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
-    desc, reg = inputs.desc, inputs.reg
+    desc = inputs.desc
     pm = dw.pm
     l_c = pm.pen.l_c
     n_paper = scene.paper_normal
@@ -206,75 +232,69 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     alpha_g = 1.0 - math.exp(-2 * math.pi * hc.follow_grasp_hz * dt) if hc.follow_grasp_hz > 0 else 0.0
     alpha_f = 1.0 - math.exp(-2 * math.pi * hc.ref_filter_hz * dt)
     tau_lim = float(scene.tau_limit)
-    S = Symbols(m, n_state=N_STATE, n_ref=N_REF, n_par=N_PAR)
-    st, ref, par = S.state, S.ref, S.par
-    q_ref, dq_ref, ddq_ref = st[0:12], st[12:24], st[24:36]
-    cent_pen = ca.reshape(st[36:45], 3, 3).T        # rows: finger
-    last_pen = ca.reshape(st[45:54], 3, 3).T
-    slide = ca.reshape(st[54:63], 3, 3).T
-    drift_ref = ca.reshape(st[63:72], 3, 3).T
-    drift_on = st[72]
-    sn = sensing(ca, scene, S.sens, last_pen)
+    sym = Symbols(m, state=STATE, ref=REF, par=PAR)
+    state, ref, par = STATE.view(sym.state), REF.view(sym.ref), PAR.view(sym.par)
+    q_ref, dq_ref, ddq_ref = state["q_ref"], state["dq_ref"], state["ddq_ref"]
+    cent_pen, last_pen, slide, drift_ref = state["cent_pen"], state["last_pen"], state["slide"], state["drift_ref"]
+    drift_on = state["drift_on"]
+    sn = sensing(ca, scene, sym.sens, last_pen)
     x, R, v_s, om_s = sn["x"], sn["R"], sn["v"], sn["omega"]
-    have, pts, fm, c_loc, v_slide = sn["have"], sn["pts"], sn["fm"], sn["c_local"], sn["v_slide"]
+    have, pts, f_meas, c_loc, v_slide = sn["have"], sn["pts"], sn["fm"], sn["c_local"], sn["v_slide"]
     have_v = ca.vertcat(*have)
     c_local = ca.vertcat(*[c.T for c in c_loc])      # (3, 3) rows
     palm, paper_fn, link_n = sn["palm"], sn["paper_fn"], sn["link_n"]
 
-    def sv(name, off, n):
-        a, _ = scene.sensor(name)
-        return S.sens[a + off:a + off + n]
-
     # ---- controller
-    g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich, ref[0:3], ref[3:6], ref[6:9], ref[9],
-                    x, R, v_s, om_s, ref[12:18])
-    rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])
-    aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
-                     g["p_r"], g["x_o"], g["s"], ca.reshape(g["Rd"], 9, 1), g["f_e"])
-    cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
-    a = S.set_aux(aux.numel())
-    f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
-    w_d, xi, tip = a[36:42], a[42], a[43:46]
-    C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
-    p_r, x_o, sgn = a[55:58], a[58:61], a[61]
-    R_des = ca.reshape(a[62:71], 3, 3)
-    f_e = a[71:74]
-    failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
-    f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
-    f = f_lp * ref[24] * (1 - par[12])
-    F = [f[3 * i:3 * i + 3] for i in range(3)]
-    writing = ref[11]
+    g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich, ref["p"], ref["v"], ref["a"],
+                    ref["pen_down"], x, R, v_s, om_s, ref["w_add"])
+    rows = LP_ROWS.pack({"M": g["M"], "b": g["b"]})
+    aux_out = AUX.pack({"f0": g["f0"], "Nf": g["Nf"], "w_d": g["w_d"], "xi": g["xi"], "tip": g["tip"], "C": g["C"],
+                        "p_r": g["p_r"], "x_o": g["x_o"], "rich_sign": g["s"], "R_des": g["Rd"], "f_e": g["f_e"]})
+    lp_rows = ca.Function("rich_lp_rows", sym.lp_rows_inputs(), [rows, aux_out])
+    aux = AUX.view(sym.set_aux(AUX))
+    f0, Nf = aux["f0"], aux["Nf"]
+    w_d, xi, tip = aux["w_d"], aux["xi"], aux["tip"]
+    C = aux.rows("C")
+    p_r, x_o, rich_sign = aux["p_r"], aux["x_o"], aux["rich_sign"]
+    R_des = aux["R_des"]
+    f_e = aux["f_e"]
+    lp = LP_SOLUTION.view(sym.lp)
+    failed = ca.logic_and(sym.code >= 2.5, sym.code <= 3.5)   # code 3 (code 4 keeps a solution)
+    f_lp = ca.if_else(failed, f0, f0 + Nf @ lp["lam"])
+    f = f_lp * ref["grip_ramp"] * (1 - par["zero_grip"])
+    F = [f[finger_force(i)] for i in range(3)]
+    writing = ref["writing"]
     # ---- posture reference: the sphere centres, where they are on the pen, carried with the desired pose
-    c_des = ref[0:3] + l_c * R_des[:, 2]
+    c_des = ref["p"] + l_c * R_des[:, 2]
     cent_new = []
     for i, fg in enumerate(fingers):
-        cent_act = R.T @ (sv(f"site_{fg}", 0, 3) - x)
+        cent_act = R.T @ (scene.read(sym.sens, f"site_{fg}") - x)
         upd = writing * alpha_g * have[i]
         cent_new.append(cent_pen[i, :].T + upd * (cent_act - cent_pen[i, :].T))
-    q = S.qpos[scene.qadr.tolist()]
-    dq = S.qvel[scene.dadr.tolist()]
-    q_grasp = par[0:12]
+    q = sym.qpos[scene.qadr.tolist()]
+    dq = sym.qvel[scene.dadr.tolist()]
+    q_grasp = par["q_grasp"]
     dq_ik = []
     for i, fg in enumerate(fingers):
-        qi = q_ref[4 * i:4 * i + 4]
+        qi = q_ref[finger_joints(i)]
         target = c_des + R_des @ cent_new[i]
         e = target - kin.fk_tip[fg](qi)
         J = kin.jac_tip[fg](qi)
         X = ca.solve(J @ J.T + 1e-6 * ca.DM.eye(3), ca.horzcat(e, J))
         JtX = J.T @ X
-        u = hc.null_gain * (q_grasp[4 * i:4 * i + 4] - qi)
+        u = hc.null_gain * (q_grasp[finger_joints(i)] - qi)
         dq_ik.append(JtX[:, 0] + (u - JtX[:, 1:] @ u) if hc.null_gain > 0 else JtX[:, 0])
     q_new = ca.fmin(ca.fmax(q_ref + ca.vertcat(*dq_ik), ca.DM(lo)), ca.DM(hi))
     dq_new = (q_new - q_ref) / dt
     dq_f = dq_ref + alpha_f * (dq_new - dq_ref)
     ddq_new = ddq_ref + alpha_f * ((dq_f - dq_ref) / dt - ddq_ref)
     # ---- torques
-    bias = S.bias[scene.dadr.tolist()]
+    bias = sym.bias[scene.dadr.tolist()]
     Macc, JcTf, Jc = [], [], []
-    for i, (fg, fd) in enumerate(zip(fingers, fdesc)):
-        qi = q[4 * i:4 * i + 4]
+    for i, fg in enumerate(fingers):
+        qi = q[finger_joints(i)]
         Mi = kin.mass[fg](qi) + d_arm * ca.DM.eye(4)
-        Macc.append(Mi @ ddq_new[4 * i:4 * i + 4])
+        Macc.append(Mi @ ddq_new[finger_joints(i)])
         Ji = kinematics.point_jacobian(kinematics.CASADI, kinematics.frames(kinematics.CASADI, kin.chain[fg], qi),
                                        pts[i])
         Jc.append(Ji)
@@ -283,34 +303,33 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     tip_now = x - l_c * R[:, 2]
     if hc.palm_free:
         # the PD's forces act at the contact points only where the fingertips touch: the
-        # projection applies while RICH is active and all three do (and the scene has a palm:
-        # par[13])
+        # projection applies while RICH is active and all three do (and the scene has a palm)
         push = palm_push_torque(ca, tau_pd, Jc, pts, x, tip_now, p_r, x_o)
         all_touch = have[0] * have[1] * have[2]
-        tau_pd = tau_pd - ca.if_else((sgn > 0) * all_touch * (par[13] > 0.5), push, ca.SX.zeros(12))
+        tau_pd = tau_pd - ca.if_else((rich_sign > 0) * all_touch * (par["palm"] > 0.5), push, ca.SX.zeros(12))
     tau = bias + ca.vertcat(*Macc) + ca.vertcat(*JcTf) + tau_pd + float(hc.damping) * dq_f
     tau_c = ca.fmin(ca.fmax(tau, -tau_lim), tau_lim)
     clipped = ca.mmax(ca.fabs(tau_c - tau)) > 0
-    ring = env.ring_hold(S.bias[scene.ring_dadr.tolist()], S.qpos[scene.ring_qadr.tolist()],
-                         S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
+    ring = env.ring_hold(sym.bias[scene.ring_dadr.tolist()], sym.qpos[scene.ring_qadr.tolist()],
+                         sym.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
     ring = ca.fmin(ca.fmax(ring, -tau_lim), tau_lim)
     # frozen torques (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
     # flag is set, the writing joints' commands of that row (tau = J_c^T f + bias + inertia + PD)
     # are held, and so is the logged f; the ring finger stays curled away under its PD
-    frozen = st[73] > 0.5
-    tau_used = ca.if_else(frozen, st[74:86], tau_c)
-    f_log = ca.if_else(frozen, st[86:95], f)
-    frozen_next = ca.fmax(st[73], ref[25] > 0.5)
+    frozen = state["frozen"] > 0.5
+    tau_used = ca.if_else(frozen, state["tau_frozen"], tau_c)
+    f_log = ca.if_else(frozen, state["f_frozen"], f)
+    frozen_next = ca.fmax(state["frozen"], ref["freeze"] > 0.5)
     # ---- paper friction at the tip (the pen's latest velocity)
-    pq, pv = scene.pen_qadr, scene.pen_dadr
-    v_o = S.qvel[pv:pv + 3]
-    om_q = R @ S.qvel[pv + 3:pv + 6]
+    pen_vel = scene.pen_qvel(sym.qvel)
+    v_o = pen_vel["linvel"]
+    om_q = R @ pen_vel["angvel"]
     if s.paper_friction == "model":
-        fr = env.paper_friction_wrench(ca, x, v_o, om_q, tip_now, n_paper, cfg.paper.c0, cfg.paper.cv,
-                                       cfg.paper.eps_v, paper_fn > 0)
+        paper_wrench = env.paper_friction_wrench(ca, x, v_o, om_q, tip_now, n_paper, cfg.paper.c0, cfg.paper.cv,
+                                                 cfg.paper.eps_v, paper_fn > 0)
     else:
-        fr = ca.SX.zeros(6)
-    xfrc = fr + ref[18:24]
+        paper_wrench = ca.SX.zeros(WRENCH.size)
+    xfrc = paper_wrench + ref["f_ext"]
     # ---- slip (net sliding in the pen frame) and drift since the plan started
     start = writing * (1 - drift_on)
     slide_new, slip, drift, drift_new = [], [], [], []
@@ -321,34 +340,37 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
         slide_new.append(sl)
         slip.append(ca.norm_2(sl) * 1e3)
         drift.append(ca.norm_2(c_loc[i] - dr) * 1e3)
-    last_new = ca.vertcat(*c_loc)
-    state_new = ca.vertcat(q_new, dq_f, ddq_new, ca.vertcat(*cent_new), last_new, ca.vertcat(*slide_new),
-                           ca.vertcat(*drift_new), ca.fmax(drift_on, writing), frozen_next, tau_used, f_log,
-                           fr[0:3])
+    state_new = STATE.pack({
+        "q_ref": q_new, "dq_ref": dq_f, "ddq_ref": ddq_new, "cent_pen": cent_new, "last_pen": c_loc,
+        "slide": slide_new, "drift_ref": drift_new, "drift_on": ca.fmax(drift_on, writing), "frozen": frozen_next,
+        "tau_frozen": tau_used, "f_frozen": f_log, "paper_friction": WRENCH.get(paper_wrench, "force"),
+    })
     # the pen's force balance at the physics step the sensors read: the paper (its contact and the
-    # friction applied over the last period, st[95:98]), the hand's other contacts (every contact
-    # on the pen less the palm, the paper and the writing fingers' distal links), m (a − g)
-    tip_F = [sv(f"tip{i}", 1, 3) for i in range(3)]
+    # friction applied over the last period), the hand's other contacts (every contact on the pen
+    # less the palm, the paper and the writing fingers' distal links), m (a − g)
+    tip_F = [scene.read(sym.sens, f"tip{i}", "force") for i in range(3)]
     other = sn["pen_all"] - palm - sn["paper_F"] - (tip_F[0] + tip_F[1] + tip_F[2])
     mass = float(m.body_mass[scene.pen_body])
-    fn = ca.vertcat(*[ca.norm_2(f_log[3 * i:3 * i + 3]) for i in range(3)])
-    fmn = ca.vertcat(*[ca.norm_2(v) for v in fm])
+    fn = ca.vertcat(*[ca.norm_2(f_log[finger_force(i)]) for i in range(3)])
+    fmn = ca.vertcat(*[ca.norm_2(v) for v in f_meas])
     row = row_vector("hand", {
-        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9], "p1x": ca.vertcat(*C),
+        "t": ref["t"], "tip_des_x": ref["p"], "tip_x": tip, "pen_down": ref["pen_down"], "p1x": ca.vertcat(*C),
         "com_x": x, "wd0": w_d, "xi_pred": xi, "xi_meas": -ca.dot(x_o, palm), "f1x": f_log, "f1": fn,
-        "fm1x": ca.vertcat(*fm), "fm1": fmn, "d": ca.if_else(failed, np.nan, S.lp[3]), "lp_status": S.code,
+        "fm1x": ca.vertcat(*f_meas), "fm1": fmn, "d": ca.if_else(failed, np.nan, lp["d"]), "lp_status": sym.code,
         "tau0": tau_used, "pr_x": p_r, "xo_x": x_o, "slip1": ca.vertcat(*slip), "drift1": ca.vertcat(*drift),
-        "n_contacts": ca.sum1(have_v), "link_force": link_n, "writing": writing, "rich_active": sgn > 0,
-        "clipped": clipped, "flags": ca.SX(0),
-        "paper_model_x": f_e, "paper_x": sn["paper_F"] + st[95:98], "other_x": other, "inertial_x": mass * sn["acc"],
+        "n_contacts": ca.sum1(have_v), "link_force": link_n, "writing": writing, "rich_active": rich_sign > 0,
+        "clipped": clipped, "flags": ca.SX(0), "paper_model_x": f_e, "paper_x": sn["paper_F"] + state["paper_friction"],
+        "other_x": other, "inertial_x": mass * sn["acc"],
     })
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.vertcat(tau_used, ring), xfrc, state_new, row])
-    act = Actuation(name=f"hand_{'rich' if rich else 'norich'}", mode="hand", cmd1=cmd1, cmd2=cmd2,
-                    state0=np.zeros(N_STATE), par=np.concatenate([q0, [0.0, 1.0]]), ref=np.zeros((0, N_REF)), k0=0,
+    command = ca.Function("rich_command", sym.command_inputs(), [ca.vertcat(tau_used, ring), xfrc, state_new, row])
+    act = Actuation(name=f"hand_{'rich' if rich else 'norich'}", mode="hand", lp_rows=lp_rows, command=command,
+                    state_layout=STATE, ref_layout=REF, par_layout=PAR, aux_layout=AUX,
+                    state0=STATE.zeros(), par=PAR.pack({"q_grasp": q0, "zero_grip": 0.0, "palm": 1.0}),
+                    ref=REF.zeros(0), k0=0,
                     act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body,
-                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
+                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True),
                     min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
-                    tie_delta=tie_delta(cfg.sim))
+                    tie_delta=tie_delta(cfg.sim), mu=float(cfg.friction.mu))
     return act, {"n_sub": int(round(dt / s.physics_dt))}
 
 
@@ -403,8 +425,8 @@ def initial_state(scene, data, inputs, pm, hc):
                               depth=-hc.initial_gap_mm * 1e-3)   # a gap: no contact decided by rounding
     data.qpos[scene.qadr] = q0
     data.qpos[scene.ring_qadr] = np.asarray(hc.ring_q, float)
-    data.qpos[scene.pen_qadr:scene.pen_qadr + 3] = com_start
-    data.qpos[scene.pen_qadr + 3:scene.pen_qadr + 7] = quat
+    pen = scene.pen_qpos(data.qpos)
+    pen["pos"], pen["quat"] = com_start, quat
     mujoco.mj_forward(scene.model, data)
     # the fingers start gravity-compensated (as the first control step holds them): the first
     # sensed contacts are the grasp's, not the fingers' weight on the pen
@@ -413,10 +435,11 @@ def initial_state(scene, data, inputs, pm, hc):
     mujoco.mj_forward(scene.model, data)
     x = data.xpos[scene.pen_body].copy()
     Rm = data.xmat[scene.pen_body].reshape(3, 3).copy()
-    state0 = np.zeros(N_STATE)
-    state0[0:12] = q0
-    state0[36:45] = ((centres0 - x) @ Rm).reshape(-1)
-    state0[45:54] = ((contacts0 - x) @ Rm).reshape(-1)
+    state0 = STATE.zeros()
+    state = STATE.view(state0)
+    state["q_ref"] = q0
+    state["cent_pen"] = (centres0 - x) @ Rm
+    state["last_pen"] = (contacts0 - x) @ Rm
     return q0, state0
 
 
@@ -428,14 +451,15 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     import mujoco
 
     from rich_ocp.controller import desired_wrench
-    from rich_ocp.sim import loop, scene as S
+    from rich_ocp.sim import loop
+    from rich_ocp.sim.scene import build_scene
 
     s, hc = cfg.sim, cfg.sim.hand
     plan, reg = inputs.plan, inputs.reg
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
-    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "hand", palm=palm)
+    sc = scene if scene is not None else build_scene(inputs.desc, reg, cfg, "hand", palm=palm)
     m = sc.model
     d = mujoco.MjData(m)
     dw = desired_wrench(reg, cfg)
@@ -446,7 +470,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     act, info = build(sc, inputs, cfg, rich=rich, dw=dw, q0=q0)
     n_settle = int(round(hc.settle_s / dt))
     act.state0 = state0
-    act.par = np.concatenate([q0, [1.0 if zero_grip else 0.0, 1.0 if palm else 0.0]])
+    act.par = PAR.pack({"q_grasp": q0, "zero_grip": 1.0 if zero_grip else 0.0, "palm": 1.0 if palm else 0.0})
     act.ref = reference(plan, n_settle, int(round(hc.grip_ramp_s / dt)), w_extra, f_ext)
     act.k0 = -n_settle
     ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=hc.record_hz,

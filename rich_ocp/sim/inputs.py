@@ -85,15 +85,14 @@ def load_inputs(cfg, registration: str | Path, grasp: str | Path | None, path: s
 
 def path_spec(cfg, name: str, base_dir: str | Path = "."):
     """The ``paths:`` entry ``name`` as a checked :class:`rich_ocp.paths.PathSpec`."""
-    from rich_ocp import config as C
-    from rich_ocp import paths as P
+    from rich_ocp import config, paths
 
     names = [p.name for p in cfg.paths]
     if name not in names:
         raise UserError(f"path {name!r} is not in the config's paths; configured: {', '.join(names)}")
     entry = cfg.paths[names.index(name)]
-    d = {k: v for k, v in C.to_dict(entry).items() if v is not None}
-    return P.parse_path_spec(d, base_dir=base_dir)
+    d = {k: v for k, v in config.to_dict(entry).items() if v is not None}
+    return paths.parse_path_spec(d, base_dir=base_dir)
 
 
 def paper_frame(reg: Registration, cfg):
@@ -109,12 +108,11 @@ def make_plan(cfg, reg: Registration, name: str, base_dir: str | Path = "."):
     """Path ``name`` planned on the paper through the registered tip at the control period.
     Bad entries (unknown font, missing SVG, empty path, outside the writing area) raise a
     one-line ``UserError`` naming the path."""
-    from rich_ocp import config as C
-    from rich_ocp import paths as P
+    from rich_ocp import config, paths
 
     spec = path_spec(cfg, name, base_dir)
-    writing = P.WritingConfig(**C.to_dict(cfg.writing))
-    return P.plan(spec, writing, paper_frame(reg, cfg), 1.0 / cfg.sim.control_hz, base_dir=base_dir)
+    writing = paths.WritingConfig(**config.to_dict(cfg.writing))
+    return paths.plan(spec, writing, paper_frame(reg, cfg), 1.0 / cfg.sim.control_hz, base_dir=base_dir)
 
 
 def grasp_sample(reg: Registration, grasp_dir: str | Path, sample_id: int) -> Grasp:

@@ -28,7 +28,7 @@ start posture is :class:`IKTracker`'s (50 steps, MuJoCo). ``zero`` logs zeros. W
 (non-colliding, gravity-compensated) hand, posed at the IK posture (for renders).
 
 Frozen forces (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
-from the first row whose freeze flag (reference column :data:`FREEZE`) is set, the LP's
+from the first row whose freeze flag (reference field ``freeze``) is set, the LP's
 fingertip forces of that row are held, with their moment about the COM of that row: a constant
 wrench whose forces translate with the pen but do not turn with it (the LP still runs but is
 not applied). World-fixed forces at the contact points that turn with the pen would be a
@@ -50,17 +50,43 @@ import numpy as np
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
+from rich_ocp.sim.schema import (
+    CONTROLLER_AUX,
+    LP_ROWS,
+    LP_SOLUTION,
+    PLAN_REF,
+    WRENCH,
+    Layout,
+    LayoutError,
+    finger_force,
+    finger_joints,
+    log_columns,
+    xyz,
+)
 
-__all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "N_REF", "reference", "session", "simulate",
-           "summarize_run"]
+__all__ = ["IK_EVERY", "build", "monitors", "IKTracker", "plan_reference", "reference", "session", "simulate",
+           "summarize_run", "ACC", "AUX", "PAR", "REF", "STATE"]
 
 IK_EVERY = 50
 """The IK posture (for the logged torques) is updated every this many control steps."""
 
-N_REF = 26   # p, v, a, pen_down, t, writing, w_add (6), f_ext (6), IK update flag, freeze flag
-N_STATE = 62  # paper touching, IK posture (12), its fingertip Jacobians (3 x 3 x 4), frozen flag, frozen f (9),
-#               frozen moment about the COM (3)
-FREEZE = 25   # the reference column of the freeze flag (both modes)
+REF = PLAN_REF.extend("object reference", [("ik_update", ()), ("freeze", ())])
+"""A reference row: the plan's (:data:`rich_ocp.sim.schema.PLAN_REF`), the IK posture's update flag
+and the freeze flag."""
+STATE = Layout("object state", [
+    ("paper_touching", ()),                                  # the tip touched the paper over the last period
+    ("q_ik", 12), ("jac1", (3, 4)), ("jac2", (3, 4)), ("jac3", (3, 4)),   # the IK posture, its fingertip Jacobians
+    ("frozen", ()), ("f_frozen", 9), ("moment_frozen", 3),  # the freeze flag seen, the held forces and moment
+])
+"""Object mode's internal state."""
+PAR = Layout("object parameters", [("c_local", (3, 3))])
+"""Object mode's parameters: the contact points in the pen frame (rows)."""
+AUX = CONTROLLER_AUX.extend("object aux", [("p_o", 3), ("f_e", 3)])
+"""What object mode's ``lp_rows`` hands to its ``command``: :data:`rich_ocp.sim.schema.CONTROLLER_AUX`,
+the pen's COM and the paper force ``f_e`` that ``w_d`` assumes."""
+ACC = Layout("object physics sums", [("palm", 3), ("paper", 3), ("pen_acc", 3)])
+"""``post``'s ``acc``: the sums over the physics steps of the sensors of these names (their force
+or value)."""
 
 
 class IKTracker:
@@ -109,29 +135,35 @@ class IKTracker:
         return J
 
 
-def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
-    """The reference table (rows ``k = −n_settle .. N−1``): desired tip position, velocity,
-    acceleration, pen-down, plan time, writing flag, an extra demand added to ``w_d``
-    (``w_extra(t)``, tests), an external wrench on the pen (``f_ext(t)``, disturbances),
-    the IK posture's update flag (every :data:`IK_EVERY` steps from the first) and the freeze
-    flag (column :data:`FREEZE`, 0 here; see :func:`build`)."""
+def plan_reference(layout: Layout, plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
+    """A reference table of ``layout`` (an extension of :data:`rich_ocp.sim.schema.PLAN_REF`; its
+    other fields 0), rows ``k = −n_settle .. N−1``: the desired tip position, velocity,
+    acceleration and pen-down flag (held at the plan's first point, pen down, while settling),
+    plan time, the writing flag, an extra demand added to ``w_d`` (``w_extra(t)``, tests) and
+    an external wrench on the pen (``f_ext(t)``, disturbances)."""
     N = len(plan.t)
     dt = float(plan.dt)
-    ref = np.zeros((n_settle + N, N_REF))
-    ref[:n_settle, 0:3] = plan.pos[0]
-    ref[:n_settle, 9] = 1.0
-    ref[:n_settle, 10] = (np.arange(n_settle) - n_settle) * dt
-    ref[n_settle:, 0:3] = plan.pos
-    ref[n_settle:, 3:6] = plan.vel
-    ref[n_settle:, 6:9] = plan.acc
-    ref[n_settle:, 9] = plan.pen_down.astype(float)
-    ref[n_settle:, 10] = plan.t
-    ref[n_settle:, 11] = 1.0
-    for col, fn in ((12, w_extra), (18, f_ext)):
+    table = layout.zeros(n_settle + N)
+    settle, run = layout.view(table[:n_settle]), layout.view(table[n_settle:])
+    settle["p"] = plan.pos[0]
+    settle["pen_down"] = 1.0
+    settle["t"] = (np.arange(n_settle) - n_settle) * dt
+    run["p"], run["v"], run["a"] = plan.pos, plan.vel, plan.acc
+    run["pen_down"] = plan.pen_down.astype(float)
+    run["t"] = plan.t
+    run["writing"] = 1.0
+    for name, fn in (("w_add", w_extra), ("f_ext", f_ext)):
         if fn is not None:
-            ref[n_settle:, col:col + 6] = np.array([fn(t) for t in plan.t]).reshape(N, 6)
-    ref[::IK_EVERY, 24] = 1.0                          # the IK posture is updated on these steps
-    return ref
+            run[name] = np.array([fn(t) for t in plan.t]).reshape(N, layout.width(name))
+    return table
+
+
+def reference(plan, n_settle: int, w_extra=None, f_ext=None) -> np.ndarray:
+    """The reference table (:data:`REF`): :func:`plan_reference`, the IK posture's update flag
+    (every :data:`IK_EVERY` steps from the first) and the freeze flag (0 here; see :func:`build`)."""
+    table = plan_reference(REF, plan, n_settle, w_extra, f_ext)
+    REF.view(table[::IK_EVERY])["ik_update"] = 1.0        # the IK posture is updated on these steps
+    return table
 
 
 def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
@@ -145,8 +177,7 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     s = cfg.sim
     n_sub = int(round(1.0 / (s.control_hz * s.physics_dt)))
     pm = dw.pm
-    pq, pv = scene.pen_qadr, scene.pen_dadr
-    S = Symbols(m, n_state=N_STATE, n_ref=N_REF, n_par=9)
+    sym = Symbols(m, state=STATE, ref=REF, par=PAR)
     from rich_ocp.hand import HandKinematics
 
     kin = HandKinematics(inputs.desc)
@@ -154,58 +185,61 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     fdesc = [inputs.desc.finger(f) for f in inputs.reg.fingers]
     lim_lo = np.concatenate([fd.limits[:, 0] for fd in fdesc])
     lim_hi = np.concatenate([fd.limits[:, 1] for fd in fdesc])
-    p_o = S.qpos[pq:pq + 3]
-    R = env.quat_to_mat(ca, S.qpos[pq + 3:pq + 7])
-    v_o = S.qvel[pv:pv + 3]
-    om = R @ S.qvel[pv + 3:pv + 6]                     # free joint: local angular velocity
-    ref = S.ref
-    c_local = ca.reshape(S.par[0:9], 3, 3).T           # rows: contacts in the pen frame
-    g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich, ref[0:3], ref[3:6], ref[6:9],
-                    ref[9], p_o, R, v_o, om, ref[12:18])
-    rows = ca.vertcat(ca.reshape(g["M"].T, 54, 1), g["b"])          # M row-major, then b
-    aux = ca.vertcat(g["f0"], ca.reshape(g["Nf"], 27, 1), g["w_d"], g["xi"], g["tip"], ca.vertcat(*g["C"]),
-                     g["p_r"], g["x_o"], g["s"], p_o, g["f_e"])
-    cmd1 = ca.Function("rich_cmd1", S.cmd1_inputs(), [rows, aux])
-    # cmd2 from aux
-    a = S.set_aux(aux.numel())
-    f0, Nf = a[0:9], ca.reshape(a[9:36], 9, 3)
-    w_d, xi, tip = a[36:42], a[42], a[43:46]
-    C = [a[46 + 3 * i:49 + 3 * i] for i in range(3)]
-    p_r, x_o, sgn, po, f_e = a[55:58], a[58:61], a[61], a[62:65], a[65:68]
-    failed = ca.logic_and(S.code >= 2.5, S.code <= 3.5)   # code 3 (code 4 keeps a solution)
-    f_lp = ca.if_else(failed, f0, f0 + Nf @ S.lp[0:3])
+    pen_pos, pen_vel = scene.pen_qpos(sym.qpos), scene.pen_qvel(sym.qvel)
+    p_o = pen_pos["pos"]
+    R = env.quat_to_mat(ca, pen_pos["quat"])
+    v_o = pen_vel["linvel"]
+    om = R @ pen_vel["angvel"]                         # free joint: local angular velocity
+    state, ref, par = STATE.view(sym.state), REF.view(sym.ref), PAR.view(sym.par)
+    c_local = par["c_local"]                           # rows: contacts in the pen frame
+    g = fused_graph(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich, ref["p"], ref["v"], ref["a"],
+                    ref["pen_down"], p_o, R, v_o, om, ref["w_add"])
+    rows = LP_ROWS.pack({"M": g["M"], "b": g["b"]})
+    aux_out = AUX.pack({"f0": g["f0"], "Nf": g["Nf"], "w_d": g["w_d"], "xi": g["xi"], "tip": g["tip"], "C": g["C"],
+                        "p_r": g["p_r"], "x_o": g["x_o"], "rich_sign": g["s"], "p_o": p_o, "f_e": g["f_e"]})
+    lp_rows = ca.Function("rich_lp_rows", sym.lp_rows_inputs(), [rows, aux_out])
+    # the command, from the controller's aux
+    aux = AUX.view(sym.set_aux(AUX))
+    f0, Nf = aux["f0"], aux["Nf"]
+    w_d, xi, tip = aux["w_d"], aux["xi"], aux["tip"]
+    C = aux.rows("C")
+    p_r, x_o, rich_sign, po, f_e = aux["p_r"], aux["x_o"], aux["rich_sign"], aux["p_o"], aux["f_e"]
+    lp = LP_SOLUTION.view(sym.lp)
+    failed = ca.logic_and(sym.code >= 2.5, sym.code <= 3.5)   # code 3 (code 4 keeps a solution)
+    f_lp = ca.if_else(failed, f0, f0 + Nf @ lp["lam"])
     # frozen forces (constant active forces, Sec. I, Fig. 2): from the first row whose freeze
     # flag is set, the LP's forces of that row and their moment about the COM at that row
-    frozen = S.state[49] > 0.5
-    f = ca.if_else(frozen, S.state[50:59], f_lp)
-    frozen_next = ca.fmax(S.state[49], ref[FREEZE] > 0.5)
-    dmargin = ca.if_else(failed, np.nan, S.lp[3])
-    F = [f[3 * i:3 * i + 3] for i in range(3)]
+    frozen = state["frozen"] > 0.5
+    f = ca.if_else(frozen, state["f_frozen"], f_lp)
+    frozen_next = ca.fmax(state["frozen"], ref["freeze"] > 0.5)
+    dmargin = ca.if_else(failed, np.nan, lp["d"])
+    F = [f[finger_force(i)] for i in range(3)]
     Ftot = F[0] + F[1] + F[2]
-    Mtot = ca.if_else(frozen, S.state[59:62], sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3)))
-    touching = S.state[0]
+    Mtot = ca.if_else(frozen, state["moment_frozen"],
+                      sum((ca.cross(C[i] - po, F[i]) for i in range(3)), ca.SX.zeros(3)))
+    touching = state["paper_touching"]
     if s.paper_friction == "model":
-        fr = env.paper_friction_wrench(ca, po, v_o, om, tip, scene.paper_normal, cfg.paper.c0, cfg.paper.cv,
-                                       cfg.paper.eps_v, touching)
+        paper_wrench = env.paper_friction_wrench(ca, po, v_o, om, tip, scene.paper_normal, cfg.paper.c0, cfg.paper.cv,
+                                                 cfg.paper.eps_v, touching)
     else:
-        fr = ca.SX.zeros(6)
-    xfrc = ca.vertcat(Ftot, Mtot) + fr + ref[18:24]
+        paper_wrench = ca.SX.zeros(WRENCH.size)
+    xfrc = WRENCH.pack({"force": Ftot, "torque": Mtot}) + paper_wrench + ref["f_ext"]
     # the IK posture for the logged torques: one damped Gauss-Newton step on the update steps
     # (the fingertip-sphere centres at p_i + r_tip e_r), Jacobians at that posture
-    q_ik = S.state[1:13]
-    J_old = [ca.reshape(S.state[13 + 12 * i:25 + 12 * i], 4, 3).T for i in range(3)]     # (3, 4)
-    upd = ref[24]
+    q_ik = state["q_ik"]
+    J_old = [state[f"jac{i + 1}"] for i in range(3)]     # (3, 4)
+    upd = ref["ik_update"]
     q_new, J_new, res = [], [], ca.SX(0)
     zax = R[:, 2]
     for i, fg in enumerate(inputs.reg.fingers):
         v = C[i] - po
         v = v - ca.dot(v, zax) * zax
         target = C[i] + kin_r_tip * v / ca.norm_2(v)
-        qi = q_ik[4 * i:4 * i + 4]
+        qi = q_ik[finger_joints(i)]
         Ji = kin.jac_tip[fg](qi)
         e = target - kin.fk_tip[fg](qi)
         dq = Ji.T @ ca.solve(Ji @ Ji.T + 1e-6 * ca.DM.eye(3), e)
-        qn = ca.fmin(ca.fmax(qi + dq, ca.DM(lim_lo[4 * i:4 * i + 4])), ca.DM(lim_hi[4 * i:4 * i + 4]))
+        qn = ca.fmin(ca.fmax(qi + dq, ca.DM(lim_lo[finger_joints(i)])), ca.DM(lim_hi[finger_joints(i)]))
         q_new.append(qn)
         J_new.append(kin.jac_tip[fg](qn))
         res = ca.fmax(res, ca.norm_2(target - kin.fk_tip[fg](qn)))
@@ -216,13 +250,13 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     else:
         J, q_ik_next, ik_res = J_old, q_ik, ca.SX(np.nan)
     tau = ca.vertcat(*[J[i].T @ F[i] for i in range(3)])
-    state_next = ca.vertcat(S.state[0], q_ik_next, *[ca.reshape(J[i].T, 12, 1) for i in range(3)], frozen_next, f,
-                            Mtot)
+    state_next = STATE.pack({"paper_touching": touching, "q_ik": q_ik_next, "jac1": J[0], "jac2": J[1], "jac3": J[2],
+                             "frozen": frozen_next, "f_frozen": f, "moment_frozen": Mtot})
     z = R[:, 2]
     link_c = np.asarray(inputs.reg.internal_link_center, float)
     lc = ca.DM(link_c) - po
-    lp_ = lc - ca.dot(lc, z) * z
-    dist_c = ca.norm_2(lp_)
+    lc_perp = lc - ca.dot(lc, z) * z
+    dist_c = ca.norm_2(lc_perp)
     piv = pm.pivot
     if piv.radius == 0.0:
         ax = ca.DM(piv.center) - po
@@ -233,46 +267,47 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     gap = dist_c - float(inputs.reg.internal_link_radius) - float(inputs.reg.pen_radius)
     fn = ca.vertcat(*[ca.norm_2(Fi) for Fi in F])
     row = row_vector("object", {
-        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9],
+        "t": ref["t"], "tip_des_x": ref["p"], "tip_x": tip, "pen_down": ref["pen_down"],
         "p1x": ca.vertcat(*C), "com_x": po, "wd0": w_d, "xi_pred": xi, "f1x": f, "f1": fn,
-        "d": dmargin, "lp_status": S.code, "tau0": tau, "pr_x": p_r, "xo_x": x_o,
-        "writing": ref[11], "rich_active": sgn > 0, "clipped": ca.SX(0), "flags": ca.SX(0),
+        "d": dmargin, "lp_status": sym.code, "tau0": tau, "pr_x": p_r, "xo_x": x_o,
+        "writing": ref["writing"], "rich_active": rich_sign > 0, "clipped": ca.SX(0), "flags": ca.SX(0),
         "axis_err": axis_err, "palm_gap": gap, "ik_residual": ik_res,
         # the pen's force balance over the period (post adds the paper contact and the acceleration)
-        "paper_model_x": f_e, "paper_x": fr[0:3], "other_x": ca.SX.zeros(3), "inertial_x": ca.SX.zeros(3),
+        "paper_model_x": f_e, "paper_x": WRENCH.get(paper_wrench, "force"), "other_x": ca.SX.zeros(3),
+        "inertial_x": ca.SX.zeros(3),
     })
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.SX.zeros(1), xfrc, state_next, row])
+    command = ca.Function("rich_command", sym.command_inputs(), [ca.SX.zeros(1), xfrc, state_next, row])
     # post: the palm's reaction over the control period, the paper contact for the next step, and
     # the pen's force balance over the period (means over its physics steps: the paper contact,
     # m (a − g) from MuJoCo's acceleration)
-    st, acc, r = ca.SX.sym("state", N_STATE), ca.SX.sym("acc", 9), ca.SX.sym("row", row.numel())
-    from rich_ocp.sim.schema import log_columns
-
-    cols = log_columns("object")
-    ix = cols.index("xo_x")
-    xo = r[ix:ix + 3]
+    st, acc, r = ca.SX.sym("state", STATE.size), ca.SX.sym("acc", ACC.size), ca.SX.sym("row", row.numel())
+    sums = ACC.view(acc)
+    col = {c: i for i, c in enumerate(log_columns("object"))}
+    xo = ca.vertcat(*[r[col[c]] for c in xyz("xo_")])
     mass = float(m.body_mass[scene.pen_body])
     r2 = ca.vertsplit(r)
-    r2[cols.index("xi_meas")] = -ca.dot(acc[0:3] / n_sub, xo)
-    for k in range(3):
-        ip, ii = cols.index("paper_x") + k, cols.index("inertial_x") + k
-        r2[ip] = r[ip] + acc[3 + k] / n_sub
-        r2[ii] = mass * acc[6 + k] / n_sub
+    r2[col["xi_meas"]] = -ca.dot(sums["palm"] / n_sub, xo)
+    for k, (cp, ci) in enumerate(zip(xyz("paper_"), xyz("inertial_"))):
+        r2[col[cp]] = r[col[cp]] + sums["paper"][k] / n_sub
+        r2[col[ci]] = mass * sums["pen_acc"][k] / n_sub
     r2 = ca.vertcat(*r2)
-    touch = ca.dot(acc[3:6], ca.DM(scene.paper_normal)) > 0
-    post = ca.Function("rich_post", [st, acc, r], [ca.vertcat(touch, st[1:]), r2])
-    pa, _ = scene.sensor("palm")
-    pp, _ = scene.sensor("paper")
-    pc, _ = scene.sensor("pen_acc")
-    state0 = np.zeros(N_STATE)
-    state0[0] = 1.0                                    # the tip starts on the paper
-    act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", cmd1=cmd1, cmd2=cmd2, post=post,
-                    state0=state0, par=np.zeros(9), ref=np.zeros((0, N_REF)), k0=0, act=np.zeros(0, np.int32),
-                    pen_body=scene.pen_body,
-                    acc_idx=np.array([pa, pa + 1, pa + 2, pp, pp + 1, pp + 2, pc, pc + 1, pc + 2], np.int32),
-                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True), n_aux=aux.numel(),
+    touch = ca.dot(sums["paper"], ca.DM(scene.paper_normal)) > 0
+    post = ca.Function("rich_post", [st, acc, r], [STATE.replace(st, {"paper_touching": touch}), r2])
+    acc_idx = []
+    for name in ACC.names:
+        adr, dim = scene.sensor(name)
+        if dim != ACC.width(name):
+            raise LayoutError(f"sensor {name!r} has {dim} entries, layout {ACC.name!r} sums {ACC.width(name)}")
+        acc_idx.append(adr + np.arange(dim))
+    state0 = STATE.zeros()
+    STATE.view(state0)["paper_touching"] = 1.0          # the tip starts on the paper
+    act = Actuation(name=f"object_{'rich' if rich else 'norich'}", mode="object", lp_rows=lp_rows, command=command,
+                    post=post, state_layout=STATE, ref_layout=REF, par_layout=PAR, aux_layout=AUX,
+                    state0=state0, par=PAR.zeros(), ref=REF.zeros(0), k0=0, act=np.zeros(0, np.int32),
+                    pen_body=scene.pen_body, acc_idx=np.concatenate(acc_idx).astype(np.int32),
+                    W=lp_weights(cfg.friction.mu), W_fb=lp_weights(cfg.friction.mu, fallback=True),
                     min_force_eps=cfg.sim.min_force_eps if cfg.sim.force_objective == "margin_then_min_force" else None,
-                    tie_delta=tie_delta(cfg.sim))
+                    tie_delta=tie_delta(cfg.sim), mu=float(cfg.friction.mu))
     return act, {"n_sub": n_sub}
 
 
@@ -304,14 +339,15 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     import mujoco
 
     from rich_ocp.controller import Controller, desired_wrench
-    from rich_ocp.sim import loop, scene as S
+    from rich_ocp.sim import loop
+    from rich_ocp.sim.scene import build_scene
 
     s = cfg.sim
     plan, reg, grasp = inputs.plan, inputs.reg, inputs.grasp
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
-    sc = scene if scene is not None else S.build_scene(inputs.desc, reg, cfg, "object", palm=palm)
+    sc = scene if scene is not None else build_scene(inputs.desc, reg, cfg, "object", palm=palm)
     m = sc.model
     d = mujoco.MjData(m)
     inertia = m.body_inertia[sc.pen_body].copy()
@@ -320,7 +356,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     c_local = Controller.to_pen_frame(grasp.contacts, pm.pen.R0, np.asarray(reg.pen_com, float))
     act, info = build(sc, inputs, cfg, rich=rich, dw=dw)
     n_settle = int(round(s.settle_s / dt))
-    act.par = c_local.reshape(-1).copy()
+    act.par = PAR.pack({"c_local": c_local})
     act.ref = reference(plan, n_settle, w_extra, f_ext)
     act.k0 = -n_settle
     mujoco.mj_forward(m, d)
@@ -328,19 +364,19 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     if np.abs(R0 - pm.pen.R0).max() > 1e-9:
         raise RuntimeError("sim: MuJoCo's registered pen orientation differs from the pose map's R0")
     R_start, p_start, quat = env.start_pose(pm, plan.pos[0])
-    d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = p_start
-    d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
+    pen = sc.pen_qpos(d.qpos)
+    pen["pos"], pen["quat"] = p_start, quat
     if s.object_torques == "ik":
         q0, _ = env.grasp_posture(inputs.desc, reg.fingers, grasp.contacts, reg.pen_com, reg.z_o, grasp.q,
                                   tol=np.inf)
         ik = IKTracker(inputs.desc, reg.fingers, q0)
         ik(p_start + c_local @ R_start.T, p_start, R_start[:, 2], iters=50)
-        act.state0[1:13] = ik.q
+        STATE.view(act.state0)["q_ik"] = ik.q
         if sc.qadr.size:                               # renders: the drawn fingers follow the IK
             d.qpos[sc.qadr] = ik.q
 
             def hook(k, data, state):
-                data.qpos[sc.qadr] = state[1:13]
+                data.qpos[sc.qadr] = STATE.view(state)["q_ik"]
                 data.qvel[sc.dadr] = 0.0
 
             act.hook, act.hook_every = hook, IK_EVERY

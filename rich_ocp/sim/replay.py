@@ -37,10 +37,17 @@ from rich_ocp import kinematics
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
+from rich_ocp.sim.schema import TIP_REF, WRENCH, Layout, finger_force, finger_joints
 
-__all__ = ["Trajectory", "replay", "N_REF"]
+__all__ = ["Trajectory", "replay", "PAR", "REF", "STATE"]
 
-N_REF = 57   # p, v, a, pen_down, t, writing (12), q_ref, dq_ref, tau_ff (12 each), f_ref (9)
+REF = TIP_REF.extend("replay reference", [("q_ref", 12), ("dq_ref", 12), ("tau_ff", 12), ("f_ref", 9)])
+"""A reference row: the tip's (:data:`rich_ocp.sim.schema.TIP_REF`), the trajectory's joint angles and
+velocities, its feed-forward torques and the fingertip forces it expects (logged)."""
+STATE = Layout("replay state", [("last_pen", (3, 3))])
+"""The replay's internal state: per finger (rows) its last contact point in the pen frame."""
+PAR = Layout("replay parameters", [])
+"""The replay has no parameters."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,31 +65,32 @@ class Trajectory:
 
 
 def reference(traj: Trajectory, plan, n_settle: int, dt: float) -> np.ndarray:
-    """Rows ``k = −n_settle .. K−1`` at the control period over the trajectory's span."""
+    """The reference table (:data:`REF`), rows ``k = −n_settle .. K−1`` at the control period over
+    the trajectory's span."""
     T = float(traj.t[-1])
     n = int(np.floor(T / dt + 1e-9)) + 1
     t = np.arange(n) * dt
-    ref = np.zeros((n_settle + n, N_REF))
-    ref[:n_settle, 0:3] = plan.pos[0]
-    ref[:n_settle, 9] = float(plan.pen_down[0])
-    ref[:n_settle, 10] = (np.arange(n_settle) - n_settle) * dt
-    ref[:n_settle, 12:24] = traj.q[0]
-    ref[:n_settle, 36:48] = traj.tau[0]
-    w = slice(n_settle, None)
-    ref[w, 0:3] = np.column_stack([np.interp(t, plan.t, plan.pos[:, i]) for i in range(3)])
-    ref[w, 3:6] = np.column_stack([np.interp(t, plan.t, plan.vel[:, i]) for i in range(3)])
-    ref[w, 6:9] = np.column_stack([np.interp(t, plan.t, plan.acc[:, i]) for i in range(3)])
-    ref[w, 9] = plan.pen_down[np.minimum(np.round(t / plan.dt).astype(int), len(plan.t) - 1)].astype(float)
-    ref[w, 10] = t
-    ref[w, 11] = 1.0
-    ref[w, 12:24] = np.column_stack([np.interp(t, traj.t, traj.q[:, j]) for j in range(12)])
-    ref[w, 24:36] = np.column_stack([np.interp(t, traj.t, traj.dq[:, j]) for j in range(12)])
+    table = REF.zeros(n_settle + n)
+    settle, run = REF.view(table[:n_settle]), REF.view(table[n_settle:])
+    settle["p"] = plan.pos[0]
+    settle["pen_down"] = float(plan.pen_down[0])
+    settle["t"] = (np.arange(n_settle) - n_settle) * dt
+    settle["q_ref"] = traj.q[0]
+    settle["tau_ff"] = traj.tau[0]
+    run["p"] = np.column_stack([np.interp(t, plan.t, plan.pos[:, i]) for i in range(3)])
+    run["v"] = np.column_stack([np.interp(t, plan.t, plan.vel[:, i]) for i in range(3)])
+    run["a"] = np.column_stack([np.interp(t, plan.t, plan.acc[:, i]) for i in range(3)])
+    run["pen_down"] = plan.pen_down[np.minimum(np.round(t / plan.dt).astype(int), len(plan.t) - 1)].astype(float)
+    run["t"] = t
+    run["writing"] = 1.0
+    run["q_ref"] = np.column_stack([np.interp(t, traj.t, traj.q[:, j]) for j in range(traj.q.shape[1])])
+    run["dq_ref"] = np.column_stack([np.interp(t, traj.t, traj.dq[:, j]) for j in range(traj.dq.shape[1])])
     k = np.clip(np.searchsorted(traj.t, t + 1e-9, side="right") - 1, 0, len(traj.t) - 1)
-    ref[w, 36:48] = traj.tau[k]
+    run["tau_ff"] = traj.tau[k]
     if traj.f is not None:
-        ref[:n_settle, 48:57] = traj.f[0]
-        ref[w, 48:57] = traj.f[k]
-    return ref
+        settle["f_ref"] = traj.f[0]
+        run["f_ref"] = traj.f[k]
+    return table
 
 
 LAWS = ("object_fb", "pd")
@@ -104,20 +112,19 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     pm = dw.pm
     l_c = pm.pen.l_c
     n_paper = scene.paper_normal
-    S = Symbols(m, n_state=9, n_ref=N_REF, n_par=1)
-    ref, st = S.ref, S.state
-    last_pen = ca.reshape(st[0:9], 3, 3).T
-    sn = sensing(ca, scene, S.sens, last_pen)
+    sym = Symbols(m, state=STATE, ref=REF, par=PAR)
+    ref, state = REF.view(sym.ref), STATE.view(sym.state)
+    sn = sensing(ca, scene, sym.sens, state["last_pen"])
     x, R, v_s, om_s = sn["x"], sn["R"], sn["v"], sn["omega"]
-    have, pts, fm = sn["have"], sn["pts"], sn["fm"]
+    have, pts, f_meas = sn["have"], sn["pts"], sn["fm"]
     tip = x - l_c * R[:, 2]
-    q = S.qpos[scene.qadr.tolist()]
-    dq = S.qvel[scene.dadr.tolist()]
-    tau_ff = ref[36:48]
-    tau_fb = kp * (ref[12:24] - q) + kd * (ref[24:36] - dq)
+    q = sym.qpos[scene.qadr.tolist()]
+    dq = sym.qvel[scene.dadr.tolist()]
+    tau_ff = ref["tau_ff"]
+    tau_fb = kp * (ref["q_ref"] - q) + kd * (ref["dq_ref"] - dq)
     # the palm's measured normal force (hand mode's xi_meas: along the internal link's normal)
     g0 = fused_graph(dw, ca.vertcat(*[c.T for c in sn["c_local"]]), cfg.friction.mu, cfg.friction.c_max, False,
-                     ref[0:3], ref[3:6], ref[6:9], ref[9], x, R, v_s, om_s)
+                     ref["p"], ref["v"], ref["a"], ref["pen_down"], x, R, v_s, om_s)
     xi_meas = -ca.dot(g0["x_o"], sn["palm"])
     if law == "object_fb":
         # the object-level PD wrench of the LP controller (wrench.pos_hz, rot_hz) on the pen's
@@ -138,39 +145,40 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
             f_fb = f_fb + v - G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), G @ v)
         parts = []
         for i, fg in enumerate(scene.fingers):
-            fr = kinematics.frames(kinematics.CASADI, desc.finger(fg).chain, q[4 * i:4 * i + 4])
-            Jc = kinematics.point_jacobian(kinematics.CASADI, fr, pts[i])
-            parts.append(have[i] * (Jc.T @ f_fb[3 * i:3 * i + 3]))
-        tau_obj = ca.vertcat(*parts) * ref[11]          # while the trajectory runs (not while settling)
+            frames = kinematics.frames(kinematics.CASADI, desc.finger(fg).chain, q[finger_joints(i)])
+            Jc = kinematics.point_jacobian(kinematics.CASADI, frames, pts[i])
+            parts.append(have[i] * (Jc.T @ f_fb[finger_force(i)]))
+        tau_obj = ca.vertcat(*parts) * ref["writing"]   # while the trajectory runs (not while settling)
         tau_fb = tau_fb + tau_obj
     tau = tau_ff + tau_fb
     lim = float(scene.tau_limit)
     tau_c = ca.fmin(ca.fmax(tau, -lim), lim)
-    ring = env.ring_hold(S.bias[scene.ring_dadr.tolist()], S.qpos[scene.ring_qadr.tolist()],
-                         S.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
+    ring = env.ring_hold(sym.bias[scene.ring_dadr.tolist()], sym.qpos[scene.ring_qadr.tolist()],
+                         sym.qvel[scene.ring_dadr.tolist()], ca.DM(np.asarray(hc.ring_q, float)), hc.kp, hc.kd)
     ring = ca.fmin(ca.fmax(ring, -lim), lim)
-    pv = scene.pen_dadr
+    pen_vel = scene.pen_qvel(sym.qvel)
     paper_fn = sn["paper_fn"]
     if s.paper_friction == "model":
-        xfrc = env.paper_friction_wrench(ca, x, S.qvel[pv:pv + 3], R @ S.qvel[pv + 3:pv + 6], tip, n_paper,
+        xfrc = env.paper_friction_wrench(ca, x, pen_vel["linvel"], R @ pen_vel["angvel"], tip, n_paper,
                                          cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v, paper_fn > 0)
     else:
-        xfrc = ca.SX.zeros(6)
-    f = ref[48:57]
-    state_new = ca.vertcat(*sn["c_local"])
+        xfrc = ca.SX.zeros(WRENCH.size)
+    f = ref["f_ref"]
+    state_new = STATE.pack({"last_pen": sn["c_local"]})
     row = row_vector("replay", {
-        "t": ref[10], "tip_des_x": ref[0:3], "tip_x": tip, "pen_down": ref[9],
+        "t": ref["t"], "tip_des_x": ref["p"], "tip_x": tip, "pen_down": ref["pen_down"],
         "p1x": ca.vertcat(*[ca.if_else(have[i], pts[i], ca.DM(np.full(3, np.nan))) for i in range(3)]),
-        "com_x": x, "xi_meas": xi_meas, "f1x": f, "f1": ca.vertcat(*[ca.norm_2(f[3 * i:3 * i + 3]) for i in range(3)]),
-        "fm1x": ca.vertcat(*fm), "fm1": ca.vertcat(*[ca.norm_2(v) for v in fm]), "tau0": tau_c,
+        "com_x": x, "xi_meas": xi_meas, "f1x": f,
+        "f1": ca.vertcat(*[ca.norm_2(f[finger_force(i)]) for i in range(3)]),
+        "fm1x": ca.vertcat(*f_meas), "fm1": ca.vertcat(*[ca.norm_2(v) for v in f_meas]), "tau0": tau_c,
         "n_contacts": ca.sum1(ca.vertcat(*have)), "link_force": sn["link_n"], "tau_ff_norm": ca.norm_2(tau_ff),
-        "tau_fb_norm": ca.norm_2(tau_fb), "writing": ref[11], "rich_active": ca.SX(0),
+        "tau_fb_norm": ca.norm_2(tau_fb), "writing": ref["writing"], "rich_active": ca.SX(0),
         "clipped": ca.mmax(ca.fabs(tau_c - tau)) > 0, "flags": ca.SX(0), "lp_status": ca.SX(0),
     })
-    cmd2 = ca.Function("rich_cmd2", S.cmd2_inputs(), [ca.vertcat(tau_c, ring), xfrc, state_new, row])
-    act = Actuation(name=f"replay_{law}", mode="replay", cmd2=cmd2, state0=np.zeros(9), par=np.zeros(1),
-                    ref=np.zeros((0, N_REF)), k0=0, act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32),
-                    pen_body=scene.pen_body)
+    command = ca.Function("rich_command", sym.command_inputs(), [ca.vertcat(tau_c, ring), xfrc, state_new, row])
+    act = Actuation(name=f"replay_{law}", mode="replay", command=command, state_layout=STATE, ref_layout=REF,
+                    par_layout=PAR, state0=STATE.zeros(), par=PAR.zeros(), ref=REF.zeros(0), k0=0,
+                    act=np.concatenate([scene.act, scene.ring_act]).astype(np.int32), pen_body=scene.pen_body)
     return act, int(round(dt / s.physics_dt))
 
 
@@ -180,12 +188,13 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
     import mujoco
 
-    from rich_ocp.sim import loop, scene as S
+    from rich_ocp.sim import loop
+    from rich_ocp.sim.scene import build_scene
     from rich_ocp.sim.schema import to_frame
 
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
-    sc = S.build_scene(desc, reg, cfg, "hand")
+    sc = build_scene(desc, reg, cfg, "hand")
     m = sc.model
     d = mujoco.MjData(m)
     from rich_ocp.controller import desired_wrench
@@ -196,8 +205,8 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     d.qvel[sc.dadr] = traj.dq[0]
     d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
     R_start, com0, quat = env.start_pose(pm, plan.pos[0])
-    d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
-    d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
+    pen = sc.pen_qpos(d.qpos)
+    pen["pos"], pen["quat"] = com0, quat
     mujoco.mj_forward(m, d)
     if hc.initial_gap_mm != 0:
         # the fingertips sim.hand.initial_gap_mm off the pen, as in hand mode: at exactly zero
@@ -213,9 +222,9 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
         d.qpos[sc.qadr] = q_in
         mujoco.mj_forward(m, d)
     act, n_sub = build(sc, desc, cfg, dw, kp=kp, kd=kd, law=law, squeeze=squeeze)
-    c0 = np.array([d.sensordata[sc.sensor(f"tip{i}")[0] + 7:sc.sensor(f"tip{i}")[0] + 10] for i in range(3)])
+    c0 = np.array([sc.read(d.sensordata, f"tip{i}", "pos") for i in range(3)])
     R0 = d.xmat[sc.pen_body].reshape(3, 3)
-    act.state0 = ((c0 - d.xpos[sc.pen_body]) @ R0).ravel()   # the contact points in the pen frame
+    act.state0 = STATE.pack({"last_pen": (c0 - d.xpos[sc.pen_body]) @ R0})   # the contact points in the pen frame
     n_settle = int(round(settle_s / dt))
     act.ref = reference(traj, plan, n_settle, dt)
     act.k0 = -n_settle

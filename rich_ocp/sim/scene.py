@@ -23,8 +23,10 @@ config's doc), ``noslip_iterations``, the joints' armature and damping; the palm
 contacts are explicit pairs with ``condim`` 1 (MuJoCo combines two geoms' condim by max and
 the pen needs friction for the fingertips).
 
-Sensors (``Scene.sensor(name)`` -> (address, dim) in ``sensordata``; MuJoCo's contact
-sensors, ``data`` and ``reduce`` as named; forces on the pen, world frame):
+Sensors (``Scene.sensor(name)`` -> (address, dim) in ``sensordata``, ``Scene.read(sensordata,
+name, field)`` a sensor's entries by name: a contact sensor's fields are its ``data`` in
+MuJoCo's order, :data:`CONTACT_FIELDS`; MuJoCo's contact sensors, ``data`` and ``reduce`` as
+named; forces on the pen, world frame):
 
 * both modes: ``palm`` (internal link on the pen body: net force), ``paper`` (paper on the pen's
   tip sphere: net force), ``pen_acc`` (the pen's centre-of-mass acceleration minus gravity,
@@ -47,12 +49,18 @@ from typing import Any
 import numpy as np
 
 from rich_ocp.registration import Registration
+from rich_ocp.sim.schema import FREE_QPOS, FREE_QVEL, Layout, LayoutError, LayoutView
 
-__all__ = ["Scene", "build_scene", "contact_sensor", "CONTACT_DATA", "SOLIMP"]
+__all__ = ["Scene", "build_scene", "contact_sensor", "sensor_layout", "CONTACT_DATA", "CONTACT_FIELDS", "SOLIMP"]
 
 SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 CONTACT_DATA = {"found": 1, "force": 2, "torque": 4, "dist": 8, "pos": 16, "normal": 32, "tangent": 64,
                 "linvel": 128, "angvel": 256}
+"""The bits of a contact sensor's ``data`` (``intprm[0]``)."""
+CONTACT_FIELDS = {"found": (), "force": 3, "torque": 3, "dist": (), "pos": 3, "normal": 3, "tangent": 3,
+                  "linvel": 3, "angvel": 3}
+"""The entries of each ``data`` field of a contact sensor, in MuJoCo's order (that of the bits):
+per contact, the fields that are on, one after the other."""
 _REDUCE = {"none": 0, "mindist": 1, "maxforce": 2, "netforce": 3}
 
 
@@ -86,15 +94,58 @@ class Scene:
     tau_limit: float = 0.0
     link_sensors: tuple[str, ...] = ()
     sensors: dict = field(default_factory=dict)
+    sensor_layouts: dict = field(default_factory=dict)
 
     def sensor(self, name: str) -> tuple[int, int]:
-        return self.sensors[name]
+        """``(address, dim)`` of sensor ``name`` in ``sensordata``."""
+        try:
+            return self.sensors[name]
+        except KeyError:
+            raise LayoutError(f"scene ({self.mode} mode) has no sensor {name!r}; its sensors: "
+                              f"{', '.join(self.sensors)}") from None
+
+    def read(self, sensordata, name: str, field: str | None = None):
+        """Sensor ``name``'s entries of ``sensordata`` (numpy or CasADi): all of them, or its
+        field ``field`` (a contact sensor's ``data``, :data:`CONTACT_FIELDS`)."""
+        adr, dim = self.sensor(name)
+        if field is None:
+            return sensordata[adr:adr + dim]
+        return self.sensor_layouts[name].get(sensordata, field, offset=adr)
+
+    def pen_qpos(self, qpos) -> LayoutView:
+        """The pen's free joint in ``qpos`` by name (:data:`rich_ocp.sim.schema.FREE_QPOS`)."""
+        return FREE_QPOS.view(qpos, self.pen_qadr)
+
+    def pen_qvel(self, qvel) -> LayoutView:
+        """The pen's free joint in ``qvel`` by name (:data:`rich_ocp.sim.schema.FREE_QVEL`)."""
+        return FREE_QVEL.view(qvel, self.pen_dadr)
 
 
-def contact_sensor(spec, name: str, obj: tuple[str, str] | None, ref: tuple[str, str], data: str, reduce: str,
-                    num: int = 1) -> None:
-    """A contact sensor of the contacts between ``obj`` (None: anything) and ``ref``; its forces
-    are those on ``ref``."""
+def sensor_layout(model, i: int) -> Layout:
+    """The layout of sensor ``i``'s entries of ``sensordata``: a contact sensor's ``data`` fields
+    (per contact, suffixed with the contact's number when there are several), else one field
+    ``value``; raises :class:`rich_ocp.sim.schema.LayoutError` when it does not fill the sensor."""
+    import mujoco
+
+    name, dim = model.sensor(i).name, int(model.sensor_dim[i])
+    if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_CONTACT:
+        bits, _, num = (int(v) for v in model.sensor_intprm[i][:3])
+        fields = [(f, CONTACT_FIELDS[f]) for f, bit in CONTACT_DATA.items() if bits & bit]
+        lay = Layout(f"sensor {name}", fields if num == 1 else
+                     [(f"{f}{j + 1}", shape) for j in range(num) for f, shape in fields])
+    else:
+        lay = Layout(f"sensor {name}", [("value", dim)])
+    if lay.size != dim:
+        raise LayoutError(f"sensor {name!r}: MuJoCo gives it {dim} entries, its layout {lay.size} "
+                          f"({', '.join(lay.names)})")
+    return lay
+
+
+def contact_sensor(spec, name: str, obj: tuple[str, str] | None, target: tuple[str, str], data: str, reduce: str,
+                   num: int = 1) -> None:
+    """A contact sensor of the contacts between ``obj`` (None: anything) and ``target`` (each a
+    ``(kind, name)``, kind ``body`` or ``geom``; MuJoCo's ``obj`` and ``ref``); its forces are those
+    on ``target``; ``data``: the :data:`CONTACT_DATA` fields it reports, space-separated."""
     import mujoco
 
     kinds = {"body": mujoco.mjtObj.mjOBJ_BODY, "geom": mujoco.mjtObj.mjOBJ_GEOM}
@@ -102,8 +153,10 @@ def contact_sensor(spec, name: str, obj: tuple[str, str] | None, ref: tuple[str,
     s.name = name
     s.type = mujoco.mjtSensor.mjSENS_CONTACT
     if obj is not None:
-        s.objtype, s.objname = kinds[obj[0]], obj[1]
-    s.reftype, s.refname = kinds[ref[0]], ref[1]
+        obj_kind, obj_name = obj
+        s.objtype, s.objname = kinds[obj_kind], obj_name
+    target_kind, target_name = target
+    s.reftype, s.refname = kinds[target_kind], target_name
     s.intprm = [sum(CONTACT_DATA[w] for w in data.split()), _REDUCE[reduce], num]
 
 
@@ -224,13 +277,14 @@ def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> S
             _frame_sensor(spec, f"site_{f}", T.mjSENS_FRAMEPOS, O.mjOBJ_SITE, f"{f}_tip_site")
     m = spec.compile()
     sensors = {m.sensor(i).name: (int(m.sensor_adr[i]), int(m.sensor_dim[i])) for i in range(m.nsensor)}
+    layouts = {m.sensor(i).name: sensor_layout(m, i) for i in range(m.nsensor)}
     sc = Scene(
         mode=mode, model=m, spec=spec, fingers=fingers, pen_body=m.body("pen").id,
         pen_qadr=int(m.jnt_qposadr[m.joint("pen_free").id]), pen_dadr=int(m.jnt_dofadr[m.joint("pen_free").id]),
         pen_geom=m.geom("pen_body").id, pen_tip_geom=m.geom("pen_tip_geom").id, pen_tip_site=m.site("pen_tip").id,
         internal_geom=m.geom("internal_link").id, paper_geom=m.geom("paper").id,
         paper_origin=origin, paper_normal=n, tip_radius=pen.tip_radius, link_sensors=tuple(links),
-        sensors=sensors)
+        sensors=sensors, sensor_layouts=layouts)
     if hand or s.object_hand:
         sc.qadr = joint_qpos_adr(m, desc, fingers)
         sc.dadr = joint_dof_adr(m, desc, fingers)

@@ -11,6 +11,12 @@
 #ifndef RICH_LP_H
 #define RICH_LP_H
 
+/* the layout of the solution x = (lambda, d) and of M's rows (rich_ocp/sim/schema.py
+   LP_SOLUTION, LP_ROWS; tests/test_sim_layout.py checks they agree) */
+#define RICH_LP_NLAM 3      /* entries of lambda = columns of M */
+#define RICH_LP_D 3         /* x[RICH_LP_D] is the margin d */
+#define RICH_LP_NX 4        /* entries of x */
+
 #define RICH_LP_MAXROWS 32
 #define RICH_LP_OPTIMAL 1
 #define RICH_LP_INFEASIBLE 0

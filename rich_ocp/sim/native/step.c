@@ -3,14 +3,17 @@
  * An actuation (object mode, hand mode, OCP replay) is three CasADi functions generated into
  * the same library as this file (rich_ocp/sim/actuation.py builds them):
  *
- *   rich_cmd1(qpos, qvel, qfrc_bias, sensordata, state, ref, par) -> (rows[4*NROW], aux)
- *       the per-step force LP's rows: M (NROW x 3, row-major) then b (NROW)   [RICH_HAS_LP]
- *   rich_cmd2(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp[4], code[1])
+ *   rich_lp_rows(qpos, qvel, qfrc_bias, sensordata, state, ref, par) -> (rows, aux)
+ *       the per-step force LP's rows: M (NROW x RICH_LP_NLAM, row-major) then b (NROW)  [RICH_HAS_LP]
+ *   rich_command(qpos, qvel, qfrc_bias, sensordata, state, ref, par, aux, lp[RICH_LP_NX], code[1])
  *       -> (ctrl[nu], xfrc[6], state', row[ncol])
  *   rich_post(state, acc, row) -> (state', row')                                [RICH_HAS_POST]
  *
- * rich_step(ctx, k): cmd1, the LP (lp.c, with the fallback weights when the LP with the
- * paper's weights is infeasible), cmd2; the controls go to mjData (d->ctrl of the listed
+ * (the layouts of rows and lp: rich_ocp/sim/schema.py LP_ROWS, LP_SOLUTION; their sizes are
+ * lp.h's RICH_LP_NLAM, RICH_LP_NX, RICH_LP_D, which a test checks against them)
+ *
+ * rich_step(ctx, k): lp_rows, the LP (lp.c, with the fallback weights when the LP with the
+ * paper's weights is infeasible), command; the controls go to mjData (d->ctrl of the listed
  * actuators, d->xfrc_applied of the pen body), the row to the log; then n_sub mj_step calls,
  * summing the listed sensordata entries over them into acc; then post. Returns a bit set:
  * 1 = a MuJoCo instability warning was raised during the step, 2 = non-finite qpos/qvel,
@@ -32,9 +35,9 @@ typedef long long int casadi_int;
   int name##_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 
 #if RICH_HAS_LP
-CASADI_FN(rich_cmd1)
+CASADI_FN(rich_lp_rows)
 #endif
-CASADI_FN(rich_cmd2)
+CASADI_FN(rich_command)
 #if RICH_HAS_POST
 CASADI_FN(rich_post)
 #endif
@@ -44,8 +47,8 @@ typedef struct {
   mjModel* m;
   mjData* d;
   int n_sub;           /* physics steps per control step */
-  int pen_body;        /* body whose xfrc_applied cmd2 sets (-1: none) */
-  int nu;              /* controls cmd2 writes into d->ctrl[act[i]] */
+  int pen_body;        /* body whose xfrc_applied the command sets (-1: none) */
+  int nu;              /* controls the command writes into d->ctrl[act[i]] */
   const int* act;
   int n_state;
   double* state;
@@ -96,10 +99,10 @@ static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
 int rich_init(rich_ctx* c) {
   casadi_int na = 0, nr = 0, ni = 0, nw = 0, a, r, i, w;
 #if RICH_HAS_LP
-  rich_cmd1_work(&a, &r, &i, &w);
+  rich_lp_rows_work(&a, &r, &i, &w);
   grow(&na, &nr, &ni, &nw, a, r, i, w);
 #endif
-  rich_cmd2_work(&a, &r, &i, &w);
+  rich_command_work(&a, &r, &i, &w);
   grow(&na, &nr, &ni, &nw, a, r, i, w);
 #if RICH_HAS_POST
   rich_post_work(&a, &r, &i, &w);
@@ -109,7 +112,7 @@ int rich_init(rich_ctx* c) {
   c->res = (double**)calloc((size_t)nr + 1, sizeof(double*));
   c->iw = (casadi_int*)calloc((size_t)ni + 1, sizeof(casadi_int));
   c->w = (double*)calloc((size_t)nw + 1, sizeof(double));
-  c->rows = (double*)calloc(4 * (size_t)c->nrow + 1, sizeof(double));
+  c->rows = (double*)calloc((RICH_LP_NLAM + 1) * (size_t)c->nrow + 1, sizeof(double));
   c->aux = (double*)calloc((size_t)c->n_aux + 1, sizeof(double));
   c->state_new = (double*)calloc((size_t)c->n_state + 1, sizeof(double));
   c->ctrl = (double*)calloc((size_t)c->nu + 1, sizeof(double));
@@ -130,20 +133,20 @@ void rich_free(rich_ctx* c) {
    else with the fallback weights; code 0 optimal (d >= 0), 1 relaxed (d < 0), 2 fallback,
    3 failed (x = 0, d = NaN), 4 the tie-break failed (the LP's own vertex kept). With tie_break,
    the solution is the least-norm one among those within tie_delta of the last stage's optimum
-   (lp.h, rich_lp_tie_break), and x[3] its margin. */
+   (lp.h, rich_lp_tie_break), and x[RICH_LP_D] its margin. */
 static int force_lp(rich_ctx* c, const double* rows, double* x) {
   const double* M = rows;
-  const double* b = rows + 3 * c->nrow;
+  const double* b = rows + RICH_LP_NLAM * c->nrow;
   int st = rich_lp4(c->nrow, M, c->W, b, x);
   if (st == RICH_LP_OPTIMAL) {
-    int code = x[3] >= 0.0 ? 0 : 1;
-    double d_star = x[3];
+    int code = x[RICH_LP_D] >= 0.0 ? 0 : 1;
+    double d_star = x[RICH_LP_D];
     int tb = RICH_LP_OPTIMAL;
     if (c->force_objective == 1 &&
         rich_lp_min_force(c->nrow, M, c->W, b, c->min_force_eps, x) == RICH_LP_OPTIMAL) {
       if (c->tie_break) {
-        double g[3] = {0.0, 0.0, 0.0};          /* the total normal force's gradient in lambda */
-        for (int j = 0; j < c->nrow; j += 6) { g[0] += M[3 * j]; g[1] += M[3 * j + 1]; g[2] += M[3 * j + 2]; }
+        double g[RICH_LP_NLAM] = {0.0};          /* the total normal force's gradient in lambda */
+        for (int j = 0; j < c->nrow; j += 6) for (int l = 0; l < RICH_LP_NLAM; ++l) g[l] += M[RICH_LP_NLAM * j + l];
         double h = g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + c->tie_delta;
         tb = rich_lp_tie_break(c->nrow, M, c->W, b, d_star - c->min_force_eps * fabs(d_star), g, h, x);
       }
@@ -154,12 +157,12 @@ static int force_lp(rich_ctx* c, const double* rows, double* x) {
   }
   st = rich_lp4(c->nrow, M, c->W_fb, b, x);
   if (st == RICH_LP_OPTIMAL) {
-    if (c->tie_break && rich_lp_tie_break(c->nrow, M, c->W_fb, b, x[3] - c->tie_delta, 0, 0.0, x) != RICH_LP_OPTIMAL)
+    if (c->tie_break && rich_lp_tie_break(c->nrow, M, c->W_fb, b, x[RICH_LP_D] - c->tie_delta, 0, 0.0, x) != RICH_LP_OPTIMAL)
       return 4;
     return 2;
   }
-  x[0] = x[1] = x[2] = 0.0;
-  x[3] = NAN;
+  for (int l = 0; l < RICH_LP_NLAM; ++l) x[l] = 0.0;
+  x[RICH_LP_D] = NAN;
   return 3;
 }
 
@@ -194,14 +197,14 @@ int rich_step(rich_ctx* c, int k) {
   const double* ref = c->ref + (size_t)(k - c->k0) * c->n_ref;
   if (k - c->k0 < 0 || k - c->k0 >= c->n_log_rows) return 4;
   double* row = c->log + (size_t)(k - c->k0) * c->n_col;
-  double x[4] = {0.0, 0.0, 0.0, 0.0};
+  double x[RICH_LP_NX] = {0.0};
   double code = 0.0;
   double t0 = now_us();
 #if RICH_HAS_LP
   c->arg[0] = d->qpos; c->arg[1] = d->qvel; c->arg[2] = d->qfrc_bias; c->arg[3] = d->sensordata;
   c->arg[4] = c->state; c->arg[5] = ref; c->arg[6] = c->par;
   c->res[0] = c->rows; c->res[1] = c->aux;
-  rich_cmd1(c->arg, c->res, c->iw, c->w, 0);
+  rich_lp_rows(c->arg, c->res, c->iw, c->w, 0);
   code = (double)force_lp(c, c->rows, x);
 #endif
   double t1 = now_us();
@@ -209,7 +212,7 @@ int rich_step(rich_ctx* c, int k) {
   c->arg[4] = c->state; c->arg[5] = ref; c->arg[6] = c->par; c->arg[7] = c->aux;
   c->arg[8] = x; c->arg[9] = &code;
   c->res[0] = c->ctrl; c->res[1] = c->xfrc; c->res[2] = c->state_new; c->res[3] = row;
-  rich_cmd2(c->arg, c->res, c->iw, c->w, 0);
+  rich_command(c->arg, c->res, c->iw, c->w, 0);
   memcpy(c->state, c->state_new, sizeof(double) * (size_t)c->n_state);
   for (int i = 0; i < c->nu; ++i) d->ctrl[c->act[i]] = c->ctrl[i];
   if (c->pen_body >= 0) memcpy(d->xfrc_applied + 6 * c->pen_body, c->xfrc, 6 * sizeof(double));
@@ -243,7 +246,7 @@ int rich_replay_physics(rich_ctx* c, int k) {
   return physics(c);
 }
 
-/* the controller alone (cmd1 + LP) on the current mjData, for timing; returns the LP code */
+/* the controller alone (lp_rows + LP) on the current mjData, for timing; returns the LP code */
 int rich_controller(rich_ctx* c, int k, double* x) {
 #if RICH_HAS_LP
   mjData* d = c->d;
@@ -251,7 +254,7 @@ int rich_controller(rich_ctx* c, int k, double* x) {
   c->arg[0] = d->qpos; c->arg[1] = d->qvel; c->arg[2] = d->qfrc_bias; c->arg[3] = d->sensordata;
   c->arg[4] = c->state; c->arg[5] = ref; c->arg[6] = c->par;
   c->res[0] = c->rows; c->res[1] = c->aux;
-  rich_cmd1(c->arg, c->res, c->iw, c->w, 0);
+  rich_lp_rows(c->arg, c->res, c->iw, c->w, 0);
   return force_lp(c, c->rows, x);
 #else
   (void)c; (void)k; (void)x;
