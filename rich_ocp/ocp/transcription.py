@@ -62,6 +62,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rich_ocp import kinematics
 from rich_ocp.ocp.nlp import StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 
@@ -160,10 +161,11 @@ def n_friction_rows(pb: Problem) -> int:
 
 def _cone_expr(ca, pb: Problem, c_r, c_t, c_z):
     """The friction rows of one contact (each ``>= 0``, with the row ``c_r,min ≤ c_r ≤
-    c_max``, ``c_r ≥ 0``): ``friction.model: pyramid`` (the project's default, NOTES.md) the
-    linearised pyramid ``μ_d c_r ∓ c_θ``, ``μ_d c_r ∓ c_z`` (linear in the forces, so in
-    ``z``); ``cone`` the exact cone ``μ_d² c_r² − c_θ² − c_z²`` [N²]. The pyramid with the
-    design coefficient ``μ_d = 0.5 μ`` lies inside the true cone (``√2 μ_d < μ``). Measured:
+    c_max``, ``c_r ≥ 0``; docs/conventions.md, "Friction constraints"): ``friction.model:
+    pyramid`` (the default, as in the paper, A.3–A.4) the linearised pyramid
+    ``μ_d c_r ∓ c_θ``, ``μ_d c_r ∓ c_z`` (linear in the forces, so in ``z``); ``cone`` the
+    exact cone ``μ_d² c_r² − c_θ² − c_z²`` [N²]. The pyramid with the design coefficient
+    ``μ_d = 0.5 μ`` lies inside the true cone (``√2 μ_d < μ``). Measured:
     the smoothed cone ``μ_d c_r − sqrt(c_θ² + c_z² + ε²)`` (curvature ~1/ε at zero tangential
     force) stalled FATROP (no convergence in 1000 iterations at N = 20); the squared cone
     converged there but lost IPOPT on the logo at N = 400 (its gradient vanishes with the
@@ -710,8 +712,7 @@ class Collocation(Transcription):
         sticking equations (Newton from the node values' Lagrange interpolation), velocities
         and accelerations from sticking, torques by inverse dynamics, forces from ``z``
         (:meth:`dense_z`) and the pen's Newton–Euler solution at ``t``."""
-        from rich_ocp.hand import chain_frames_np
-
+        K = kinematics
         pb, sch, h = self.pb, self.sch, self.h
         t = np.atleast_1d(np.asarray(t, float))
         n = len(t)
@@ -730,25 +731,24 @@ class Collocation(Transcription):
         dq = np.zeros((n, NQ))
         ddq = np.zeros((n, NQ))
         worst = 0.0
-        for i, fg in enumerate(pb.fingers):
-            fd = pb.desc.finger(fg)
+        for i, chain in enumerate(pb.chains):
             r = int(self.red[i])
             ai = [m for m in range(4) if m != r]
             qi = q[:, 4 * i:4 * i + 4].copy()
             for _ in range(30):
-                Rs, ps = chain_frames_np(fd, qi)
-                c = ps[:, -1] + np.einsum("nij,j->ni", Rs[:, -1], pb.p_local[i])
+                fr = K.frames(K.NUMPY, chain, qi)
+                c = K.point(K.NUMPY, fr, pb.p_local[i])
                 e = st.C[:, i] - c
                 err = float(np.abs(e).max()) if n else 0.0
                 if err < 1e-14:
                     break
-                J = _jac(fd, Rs, ps, c)
+                J = K.point_jacobian(K.NUMPY, fr, c)
                 qi[:, ai] += np.linalg.solve(J[:, :, ai], e[..., None])[..., 0]
             worst = max(worst, err)
             q[:, 4 * i:4 * i + 4] = qi
-            Rs, ps = chain_frames_np(fd, qi)
-            c = ps[:, -1] + np.einsum("nij,j->ni", Rs[:, -1], pb.p_local[i])
-            J = _jac(fd, Rs, ps, c)
+            fr = K.frames(K.NUMPY, chain, qi)
+            c = K.point(K.NUMPY, fr, pb.p_local[i])
+            J = K.point_jacobian(K.NUMPY, fr, c)
             dqi = np.zeros((n, 4))
             dqi[:, r] = dqr[:, i]
             dqi[:, ai] = np.linalg.solve(J[:, :, ai], (st.Cd[:, i] - J[:, :, r] * dqr[:, i:i + 1])[..., None])[..., 0]
@@ -767,15 +767,6 @@ class Collocation(Transcription):
 def _dm(ca, e):
     """An SX expression without symbols as a (sparse) DM."""
     return ca.DM(ca.Function("c", [], [e])()["o0"])
-
-
-def _jac(fd, Rs, ps, c):
-    """Translational Jacobians (n, 3, 4) of the points ``c`` (n, 3) on the distal link."""
-    J = np.empty((len(c), 3, 4))
-    for m, j in enumerate(fd.joints):
-        w = Rs[:, m] @ np.asarray(j.axis, float)
-        J[:, :, m] = np.cross(w, c - ps[:, m])
-    return J
 
 
 # --------------------------------------------------------------------------------------
