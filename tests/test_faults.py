@@ -15,6 +15,7 @@ import pytest
 
 from rich_ocp.cli import main
 from tests.conftest import QUICK
+from tests.test_paths import ENTITY_BOMB_SVG
 
 CFG = ["--config", str(QUICK[0]), "--config", str(QUICK[1])]
 
@@ -74,8 +75,28 @@ TRUNCATED_SVG = '<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10">
 NO_STROKES_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10">'
                   '<rect x="0" y="0" width="0" height="0"/><text x="1" y="5">hi</text></svg>')
 
+
+def _polyline_svg(n: int) -> str:
+    """One polyline of `n` segments between random points of a 10 x 10 square."""
+    import numpy as np
+
+    p = np.random.default_rng(0).uniform(0.0, 10.0, (n + 1, 2))
+    pts = " ".join(f"{x:.4f},{y:.4f}" for x, y in p)
+    return (f'<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10">'
+            f'<polyline fill="none" stroke="#000" points="{pts}"/></svg>')
+
+
 CASES = {
     "truncated_svg": ("{name: art, kind: svg, file: art.svg}", TRUNCATED_SVG, ["'art'", "art.svg"]),
+    "entity_expansion_svg": ("{name: art, kind: svg, file: art.svg}", ENTITY_BOMB_SVG, ["'art'", "art.svg"]),
+    # writing.max_duration_s (600 s): ~870 s of writing at the quick limits (3,000 segments of
+    # ~5 mm, most of them rest to rest)
+    "too_long_polyline": ("{name: art, kind: svg, file: art.svg, width_mm: 10}", _polyline_svg(3000),
+                          ["'art'", "at least", "writing.max_duration_s = 600 s"]),
+    "too_long_fit_polyline": ("{name: art, kind: svg, file: art.svg, width_mm: 10, fit: true}",
+                              _polyline_svg(3000), ["'art'", "at least", "writing.max_duration_s = 600 s"]),
+    "too_long_duration": ("{name: art, kind: triangle, duration_s: 700}", None,
+                          ["'art'", "duration_s 700 s", "writing.max_duration_s = 600 s"]),
     "svg_without_strokes": ("{name: art, kind: svg, file: art.svg}", NO_STROKES_SVG, ["'art'", "no"]),
     "non_ascii_text": ("{name: art, kind: text, text: 'grüß'}", None, ["'art'", "printable ASCII", "ü"]),
     "missing_font": ("{name: art, kind: text, text: hi, font: nosuchfont}", None,

@@ -536,3 +536,233 @@ def test_example_house_svg_in_the_repository():
                  key=lambda s: np.ptp(s[:, 0]))
     np.testing.assert_allclose(circle.mean(axis=0), [0.0, 1.0], atol=0.03)
     np.testing.assert_allclose(np.linalg.norm(circle - [0.0, 1.0], axis=1), 7.0 / 3.0, atol=0.02)
+
+
+# --------------------------------------------------------------------------------------
+# Long paths: the fast pieces against their references, a long polyline, the duration limit
+# --------------------------------------------------------------------------------------
+def polyline_svg(path: Path, n: int, seed: int = 0, size: float = 10.0) -> Path:
+    """An SVG of one polyline of `n` segments between random points of a `size` square."""
+    p = np.random.default_rng(seed).uniform(0.0, size, (n + 1, 2))
+    pts = " ".join(f"{x:.6f},{y:.6f}" for x, y in p)
+    path.write_text(f'<svg xmlns="http://www.w3.org/2000/svg" width="{size:g}" height="{size:g}">'
+                    f'<polyline fill="none" stroke="#000" points="{pts}"/></svg>')
+    return path
+
+
+ENTITY_BOMB_SVG = (  # "billion laughs": nine levels of tenfold entities, 3·10^10 characters if expanded
+    '<?xml version="1.0"?>\n<!DOCTYPE svg [\n<!ENTITY a0 "lollollollollollollollollollol">\n'
+    + "".join(f'<!ENTITY a{i} "{("&a%d;" % (i - 1)) * 10}">\n' for i in range(1, 10))
+    + ']>\n<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10"><title>&a9;</title>'
+    '<path d="M1 1 L8 8"/></svg>\n'
+)
+
+
+def test_light_cubic_splines_are_scipys_bit_for_bit():
+    """`_cubic_spline` and `_straight_splines` skip CubicSpline's checks, not its arithmetic:
+    the same coefficients and values, bit for bit, on random knots and data of all scales."""
+    from scipy.interpolate import CubicSpline
+
+    from rich_ocp.paths import _cubic_spline, _straight_splines
+
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        n = (2, 3, 4, 5, 17, 60)[trial % 6]
+        x = np.concatenate([[0.0], np.cumsum(rng.uniform(1e-3, 3.0, n - 1) ** rng.uniform(0.5, 2.0))])
+        y = rng.normal(size=(n, 2)) * 10 ** rng.uniform(-3, 2)
+        natural = n == 2
+        ref = CubicSpline(x, y, bc_type="natural" if natural else "not-a-knot")
+        got = _cubic_spline(x, y, natural=natural)
+        q = np.concatenate([rng.uniform(-1.0, x[-1] + 1.0, 50), x])
+        assert np.array_equal(got.c, ref.c) and np.array_equal(got.x, ref.x)
+        for nu in (0, 1, 2):
+            assert np.array_equal(got(q, nu), ref(q, nu))
+    P0, P1 = rng.normal(size=(40, 2)) * 5, rng.normal(size=(40, 2)) * 5
+    L, splines = _straight_splines(P0, P1)
+    for k in range(40):
+        ref = CubicSpline([0.0, float(np.linalg.norm(P1[k] - P0[k]))], np.vstack([P0[k], P1[k]]), bc_type="natural")
+        assert L[k] == ref.x[-1] and np.array_equal(splines[k].c, ref.c) and np.array_equal(splines[k].x, ref.x)
+
+
+def test_min_plus_scan_is_the_pass_loop():
+    """The batched speed pass gives the floats of the loop ``w[j+1] = min(w[j+1], w[j] + c)``
+    run over each profile, whatever the runs and limits (ties and plateaus included)."""
+    from rich_ocp.paths import _min_plus_scan
+
+    rng = np.random.default_rng(4)
+    for trial in range(200):
+        lens = rng.integers(2, 80, size=rng.integers(1, 8))
+        ws = [np.minimum(rng.choice([400.0, 25.0, 1e9]), rng.uniform(0, 500, k) ** rng.uniform(0.5, 2)) for k in lens]
+        cs = rng.uniform(0.01, 50.0, len(lens))
+        for w in ws:
+            w[0] = w[-1] = 0.0
+        ref = []
+        for w, c in zip(ws, cs):
+            w = w.copy()
+            for j in range(len(w) - 1):
+                w[j + 1] = min(w[j + 1], w[j] + c)
+            ref.append(w)
+        last = np.zeros(int(lens.sum()), dtype=bool)
+        last[np.cumsum(lens) - 1] = True
+        got = _min_plus_scan(np.concatenate(ws), np.repeat(cs, lens), last)
+        assert np.array_equal(got, np.concatenate(ref))
+
+
+def test_linspaces_are_numpys():
+    from rich_ocp.paths import _linspaces
+
+    rng = np.random.default_rng(5)
+    stops = rng.uniform(0.0, 50.0, 30) ** rng.uniform(0.2, 3.0, 30)
+    nums = rng.integers(2, 900, 30)
+    ref = np.concatenate([np.linspace(0.0, s, k) for s, k in zip(stops, nums)])
+    assert np.array_equal(_linspaces(stops, nums), ref)
+
+
+def _dedup_loop(s, tol):
+    keep = [0]
+    for i in range(1, len(s)):
+        if np.linalg.norm(s[i] - s[keep[-1]]) >= tol:
+            keep.append(i)
+    if len(keep) > 1 and keep[-1] != len(s) - 1:
+        keep[-1] = len(s) - 1
+    return s[keep]
+
+
+def _merge_loop(strokes, tol):
+    remaining, out = list(strokes), []
+    close = lambda a, b: float(np.linalg.norm(a - b)) <= tol  # noqa: E731
+    while remaining:
+        chain, changed = remaining.pop(0), True
+        while changed:
+            changed = False
+            for i, s in enumerate(remaining):
+                if close(chain[-1], s[0]):
+                    chain = np.vstack([chain, s[1:]])
+                elif close(chain[-1], s[-1]):
+                    chain = np.vstack([chain, s[::-1][1:]])
+                elif close(chain[0], s[-1]):
+                    chain = np.vstack([s[:-1], chain])
+                elif close(chain[0], s[0]):
+                    chain = np.vstack([s[::-1][:-1], chain])
+                else:
+                    continue
+                remaining.pop(i)
+                changed = True
+                break
+        out.append(chain)
+    return out
+
+
+def test_dedup_and_merge_are_the_pairwise_loops():
+    """Stroke cleaning skips clear cases and finds touching ends on a grid; it keeps and joins
+    exactly what the point-by-point and stroke-by-stroke loops do (distances at the tolerance
+    included)."""
+    from rich_ocp.paths import DEDUP_MM, MERGE_TOL_MM, _dedup, _merge_touching
+
+    rng = np.random.default_rng(6)
+    for trial in range(400):
+        n = int(rng.integers(1, 60))
+        s = np.cumsum(rng.normal(size=(n, 2)) * rng.choice([0.001, 0.01, 0.02, 1.0]), axis=0)
+        if n > 3 and trial % 4 == 0:
+            s[2] = s[1] + [DEDUP_MM, 0.0]  # exactly at the tolerance
+        a, b = _dedup_loop(s, DEDUP_MM), _dedup(s, DEDUP_MM)
+        assert a.shape == b.shape and np.array_equal(a, b)
+    merged = 0
+    for trial in range(300):
+        k = int(rng.integers(1, 25))
+        ends = rng.integers(0, 4, size=(2 * k, 2)) * rng.choice([1.0, 0.5 * MERGE_TOL_MM, MERGE_TOL_MM])
+        strokes = [np.vstack([ends[2 * i], rng.normal(size=(int(rng.integers(0, 3)), 2)), ends[2 * i + 1]])
+                   for i in range(k)]
+        a, b = _merge_loop(strokes, MERGE_TOL_MM), _merge_touching(strokes, MERGE_TOL_MM)
+        assert len(a) == len(b) and all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a, b))
+        merged += len(b) < k
+    assert merged > 100  # the cases do join strokes
+
+
+def test_long_polyline_plan_shape(tmp_path):
+    """A polyline of 5,000 segments is planned (a few seconds): it starts and ends at rest at
+    the polyline's ends, the time grid is uniform, the tip moves continuously within the speed
+    limit, stops at every corner and passes through every other vertex, and the pen stays down
+    on the one stroke."""
+    from scipy.spatial import cKDTree
+
+    svg = polyline_svg(tmp_path / "poly.svg", 5000)
+    spec = parse_path_spec({"name": "poly", "kind": "svg", "file": str(svg), "width_mm": 1.0, "fit": True})
+    w, dt = WritingConfig(max_duration_s=3600.0), 0.01  # segments of ~0.5 mm, ~0.15 s each
+    pl = plan(spec, w, PAPER, dt)
+    [stroke] = pl.strokes
+    assert len(stroke) > 4990  # consecutive points closer than DEDUP_MM are merged
+    N = len(pl.t)
+    assert np.array_equal(pl.t, np.arange(N) * dt) and pl.t[-1] >= pl.duration > pl.t[-2]
+    assert np.all(pl.pen_down) and np.all(pl.stroke == 0) and np.all(pl.height_mm == 0.0)
+    np.testing.assert_array_equal(pl.paper_xy[0], stroke[0])
+    np.testing.assert_allclose(pl.paper_xy[-1], stroke[-1], atol=1e-9)
+    for a in (pl.vel[0], pl.vel[-1], pl.acc[0], pl.acc[-1]):
+        np.testing.assert_array_equal(a, 0.0)
+    step = np.linalg.norm(np.diff(pl.paper_xy, axis=0), axis=1)
+    assert step.max() <= w.max_speed_mm_s * dt * (1 + 1e-6)  # continuous, within the speed cap
+    from rich_ocp.paths import _stop_indices
+
+    gap, _ = cKDTree(pl.paper_xy).query(stroke)
+    stops = _stop_indices(stroke, w.corner_deg)
+    # the corners are stops: the tip slows to rest there (within jerk · dt³ of the vertex)
+    assert len(stops) > 3000 and gap[stops].max() < 1e-4
+    assert gap.max() < w.max_speed_mm_s * dt  # the others are passed through
+    assert _dist_to_polyline(pl.paper_xy[::100], stroke).max() < 0.01  # the ink follows the polyline
+
+
+def _too_long(excinfo, *words):
+    return one_line_error(excinfo, "writing.max_duration_s", *words)
+
+
+def test_max_duration_refuses_long_paths(tmp_path, monkeypatch):
+    """writing.max_duration_s: a path whose writing would take longer is refused with one line
+    naming the key, the duration and the limit, as early as it is known: duration_s before the
+    strokes are read, a polyline's length bound before any curve is built, the profiles (fit
+    paths) before the limits are checked and anything is sampled."""
+    import rich_ocp.paths as P
+
+    tri = parse_path_spec({"name": "tri", "kind": "triangle", "duration_s": 120.0})
+    assert plan(tri, WritingConfig(max_duration_s=120.0), PAPER, DT).duration == 120.0
+    monkeypatch.setattr(P, "strokes_for", lambda *a, **k: pytest.fail("the strokes were read"))
+    with pytest.raises(PathError) as e:
+        plan(tri, WritingConfig(max_duration_s=100.0), PAPER, DT)
+    _too_long(e, "'tri'", "duration_s 120 s", "= 100 s")
+    monkeypatch.undo()
+
+    svg = polyline_svg(tmp_path / "poly.svg", 2000)
+    pl = plan(parse_path_spec({"name": "ok", "kind": "svg", "file": str(svg), "width_mm": 10.0}),
+              WritingConfig(max_duration_s=3600.0), PAPER, 0.01)
+    T = pl.duration  # ~800 s: 2,000 segments of ~5 mm, each from rest to rest
+    assert 700 < T < 900
+    monkeypatch.setattr(P, "_Curve", lambda *a, **k: pytest.fail("a curve was built"))
+    monkeypatch.setattr(P, "_straight_splines", lambda *a, **k: pytest.fail("a curve was built"))
+    with pytest.raises(PathError) as e:
+        plan(parse_path_spec({"name": "long", "kind": "svg", "file": str(svg), "width_mm": 10.0}),
+             WritingConfig(), PAPER, DT)
+    msg = _too_long(e, "'long'", "at least", "= 600 s")
+    floor = float(msg.split("at least ")[1].split(" s")[0])
+    assert 0.9 * T < floor <= T
+    monkeypatch.undo()
+
+    sampled = []
+    monkeypatch.setattr(P, "_eval_pieces", lambda *a, **k: sampled.append(1))
+    with pytest.raises(PathError) as e:  # fit: the strokes may shrink, the profiles tell
+        plan(parse_path_spec({"name": "fit", "kind": "svg", "file": str(svg), "width_mm": 10.0, "fit": True}),
+             WritingConfig(), PAPER, DT)
+    _too_long(e, "'fit'", "at least", "= 600 s")
+    with pytest.raises(PathError) as e:  # the exact duration, between the bound and the plan
+        plan(parse_path_spec({"name": "ok", "kind": "svg", "file": str(svg), "width_mm": 10.0}),
+             WritingConfig(max_duration_s=T - 1e-3), PAPER, 0.01)
+    _too_long(e, "'ok'", f"{T:.4g} s")
+    assert not sampled
+
+
+def test_entity_expansion_svg_is_refused(tmp_path):
+    """An SVG whose entities expand exponentially ("billion laughs") is refused by the XML
+    parser's amplification limit: one line naming the path, nothing expanded."""
+    (tmp_path / "lol.svg").write_text(ENTITY_BOMB_SVG)
+    with pytest.raises(PathError) as e:
+        strokes_for(parse_path_spec({"name": "lol", "kind": "svg", "file": "lol.svg"}), tmp_path)
+    one_line_error(e, "'lol'", "lol.svg")
+
