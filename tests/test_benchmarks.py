@@ -32,6 +32,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "hand_creep": (r"^defaults +status \w+ +sliding mm/s", r"^impratio 1 +status \w+"),
     "hand_grasps": (r"q_g +[\d.]+: \w+ +rms", r"^held \d+ of \d+; \d+ with RMS"),
     "ocp": (r"^ +path +N +h_ms", r"^ +triangle +10 .* ipopt ", r"^check build_cold_s: [\d.]+ s"),
+    "paths": (r"^ +n +plan_wall_s +plan_cpu_s +ms/seg_wall", r"^ +200 +[\d.]+ +[\d.]+ +[\d.]+ +[\d.]+ +[\d.]+ +\d+",
+              r"^growth ratio .*: [\d.]+ \(linear: ~1\)$"),
 }
 
 
