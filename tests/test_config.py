@@ -393,6 +393,34 @@ def test_progress_tty_bar_and_disabled():
     assert s.getvalue() == ""
 
 
+def test_progress_delay_shows_only_slow_work():
+    """With `delay`, work that ends sooner prints nothing; slower work reports from the delay
+    on (a first line, then the usual ones; on a terminal the bar) and its end."""
+    for tty in (False, True):
+        s, clock = io.StringIO(), _Clock()
+        with Progress(100, "plan", stream=s, enabled=True, tty=tty, clock=clock, delay=2.0) as p:
+            for _ in range(100):
+                clock.t += 0.019
+                p.update()
+        assert s.getvalue() == "", tty
+    s, clock = io.StringIO(), _Clock()
+    with Progress(100, "plan", stream=s, enabled=True, tty=False, clock=clock, delay=2.0) as p:
+        for _ in range(100):
+            clock.t += 0.05
+            p.update()
+    lines = s.getvalue().splitlines()
+    assert lines[0].startswith("plan: 40/100 (40%)"), lines  # the first update at or past 2 s
+    assert lines[-1].startswith("plan: 100/100 (100%)") and 5 <= len(lines) <= 8, lines
+    s, clock = io.StringIO(), _Clock()
+    with Progress(100, "plan", stream=s, enabled=True, tty=True, clock=clock, delay=2.0) as p:
+        for _ in range(100):
+            clock.t += 0.05
+            p.update()
+    out = s.getvalue()
+    assert out.startswith("\rplan |") and " 40/100 " in out.split("\r")[1] and "100/100 100%" in out
+    assert out.endswith("\n")
+
+
 def test_second_lp_needs_the_simplex():
     from rich_ocp.config import load_config
 
