@@ -1,6 +1,6 @@
 # rich_ocp workflow: `uv run snakemake` reproduces everything into results/.
 # Config: configs/config.yaml (defaults), overridden by --configfile / --config; validated
-# against configs/schema.json (generated from rich_ocp/config.py), then by the dataclasses.
+# against configs/schema.json (generated from rich_ocp/config/), then by the dataclasses.
 # Each rule calls the `rich-ocp` CLI with only the config blocks its stage reads, so that
 # Snakemake's params rerun trigger reruns exactly the stages whose config changed.
 

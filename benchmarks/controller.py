@@ -51,8 +51,8 @@ def main(argv=None) -> int:
 
     from rich_ocp import config as C
     from rich_ocp import sim
-    from rich_ocp.controller import Controller, TipJacobians
-    from rich_ocp.hand import build_spec, joint_qpos_adr
+    from rich_ocp.sim.controller import Controller, TipJacobians
+    from rich_ocp.model.hand import build_spec, joint_qpos_adr
     from rich_ocp.sim.inputs import load_inputs
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -37,8 +37,8 @@ sys.path.insert(0, str(ROOT))
 from rich_ocp import grasp as G  # noqa: E402
 from rich_ocp import rich  # noqa: E402
 from rich_ocp.config import load_config  # noqa: E402
-from rich_ocp.hand import hand_description  # noqa: E402
-from rich_ocp.registration import Registration  # noqa: E402
+from rich_ocp.model.hand import hand_description  # noqa: E402
+from rich_ocp.model.registration import Registration  # noqa: E402
 
 import _common  # noqa: E402
 

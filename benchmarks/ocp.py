@@ -158,8 +158,8 @@ def main() -> None:
 
 
 def run_all(args, cfg, results: Path) -> None:
-    from rich_ocp.io import read_json
-    from rich_ocp.registration import Registration
+    from rich_ocp.core.io import read_json
+    from rich_ocp.model.registration import Registration
 
     reg_p, gr_p = results / "workspace" / "registration.json", results / "grasp" / "summary.json"
     _common.require(reg_p, gr_p)

@@ -1,5 +1,5 @@
 # rich_ocp configuration: every key with its default (SI units unless the key says _deg/_mm).
-# The JSON schema configs/schema.json is generated from rich_ocp/config.py (the single
+# The JSON schema configs/schema.json is generated from rich_ocp/config/ (the single
 # source of truth for types, ranges and defaults); a test checks this file equals the defaults.
 # Override: `snakemake --configfile configs/quick.yaml`, `snakemake --config friction='{mu: 0.8}'`,
 # or per stage `rich-ocp <stage> --set friction.mu=0.8`.
@@ -60,7 +60,7 @@ grasp:
   min_hold_margin_N: 2.0  # N, [0, 100]: holdability filter: the LP margin d holding the pen still on the paper
   solver: auto          # auto | fast | cvxpy | daqp (auto: fast for pyramid, cvxpy for cone)
 
-wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedback (rich_ocp/wrench.py)
+wrench:                 # desired wrench (eqs. 2, 15-17) and object-level feedback (rich_ocp/model/wrench.py)
   model: exact          # exact (derivatives of the pose map) | paper15 (eq. 15 lever approximation of a_obj)
   gravity: true         # include the pen's weight in w_obj
   pivot: point          # point (axis through axis_point_r, docs/conventions.md) | sphere (tangent to the internal-link sphere)
@@ -116,7 +116,7 @@ sim:                    # writing simulation in MuJoCo (rich_ocp/sim/)
     paper_height_tol_mm: 0.15  # mm: |tip height| counted as on the paper (summary)
     palm_contact_N: 0.001      # N: palm force counted as palm contact (summary)
 
-writing:                # timing and limits of all paths (rich_ocp/paths.py WritingConfig)
+writing:                # timing and limits of all paths (rich_ocp/paths/ WritingConfig)
   max_speed_mm_s: 20.0  # mm/s: maximum tip speed while writing
   max_acc_mm_s2: 200.0  # mm/s^2: maximum tangential and normal tip acceleration
   lift_mm: 3.0          # mm: pen lift between strokes
@@ -156,7 +156,7 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   print_level: 0        # int, [0, 12]: solver print level (progress is logged at INFO either way)
 
-render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/render.py)
+render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/sim/render.py)
   fps: 20.0             # 1/s, [1, 120]: video frame rate
   width: 640            # px: video width
   height: 480           # px: video height
@@ -165,7 +165,7 @@ render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/
   geom_slices: 12       # [4, 64]: tessellation of round geoms (MuJoCo's default 28 costs about 2x)
   figure_shadows: true  # Fig. 6's stills: shadows and reflections
 
-disturbance:            # external force pulses on the writing pen (rich_ocp/disturbance.py, Fig. 2's claim)
+disturbance:            # external force pulses on the writing pen (rich_ocp/study/disturbance.py, Fig. 2's claim)
   path: triangle        # the paths: entry written while the pulses are applied
   modes: [object, hand]
   directions: [into_palm, off_palm, lateral_pos, lateral_neg, into_paper, off_paper]   # object frame at the registered pose
@@ -177,8 +177,8 @@ disturbance:            # external force pulses on the writing pen (rich_ocp/dis
   resolution_N: 0.05    # N: bisection resolution
   recovery_mm: 0.3      # mm: tip error counted as recovered
 
-hypothesis:             # the hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/hypothesis.py)
-  minimal:              # the minimal model (rich_ocp/minimal_fig2.py): one active force + a wall vs two active forces
+hypothesis:             # the hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/study/hypothesis.py)
+  minimal:              # the minimal model (rich_ocp/study/minimal_fig2.py): one active force + a wall vs two active forces
     force_N: 1.0        # N: |f_f|
     mass: 0.02          # kg: the body (the pen's mass)
     radius: 0.005       # m: the spherical body, point contact with the wall
@@ -215,7 +215,7 @@ hypothesis:             # the hypothesis as the paper states it (Sec. I, Fig. 2;
   sweep_directions: [into_palm, off_palm]
   sweep_variants: [frozen_palm, frozen_nopalm]
 
-claims:                 # the paper's claims one by one (rich_ocp/claims.py): the force saving's sensitivity
+claims:                 # the paper's claims one by one (rich_ocp/study/claims.py): the force saving's sensitivity
   path: triangle        # the paths: entry of the sensitivity runs
   modes: [object]       # object | hand: modes of the sensitivity runs
   sensitivity:          # one change at a time, each with and without RICH (keys of friction, paper, wrench, writing, sim; pen.mass); [] drops a key
@@ -227,7 +227,7 @@ claims:                 # the paper's claims one by one (rich_ocp/claims.py): th
   much_smaller_pct: 25.0       # %: a saving at least this large counts as "much smaller"
   max_plan_s: null      # s: cut the sensitivity runs' plan here (null: the whole path)
 
-grasp_task:             # the grasp chosen for the writing task (rich_ocp/grasp_task.py, docs/sweep.md): one job per grasp
+grasp_task:             # the grasp chosen for the writing task (rich_ocp/study/grasp_task.py, docs/sweep.md): one job per grasp
   k_top: 3              # int, [1, 1000]: holdable grasps with the largest Q_g (the first is the grasp stage's optimum)
   k_random: 3           # int, [0, 1000]: random holdable grasps among the others (seeded by seed)
   paths: [triangle, logo]   # entries of paths: that every grasp writes

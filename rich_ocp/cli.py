@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from rich_ocp import config as C
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 log = logging.getLogger("rich_ocp")
 
@@ -140,7 +140,7 @@ def _hand_args(p: argparse.ArgumentParser) -> None:
     arguments=_hand_args,
 )
 def _hand(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import hand
+    from rich_ocp.model import hand
 
     return hand.export_models(cfg, out_dir, args.workspace)
 
@@ -271,7 +271,7 @@ def _stage_inputs_args(p: argparse.ArgumentParser) -> None:
     arguments=_stage_inputs_args,
 )
 def _disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import disturbance
+    from rich_ocp.study import disturbance
 
     return disturbance.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
 
@@ -299,7 +299,7 @@ def _fig_disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> 
     arguments=_stage_inputs_args,
 )
 def _hypothesis(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import hypothesis
+    from rich_ocp.study import hypothesis
 
     return hypothesis.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
 
@@ -327,7 +327,7 @@ def _fig2(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
     arguments=_stage_inputs_args,
 )
 def _claims_sensitivity(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import claims
+    from rich_ocp.study import claims
 
     return claims.run_sensitivity(cfg, out_dir, registration=args.registration, grasp=args.grasp)
 
@@ -361,7 +361,7 @@ def _claims_args(p: argparse.ArgumentParser) -> None:
     arguments=_claims_args,
 )
 def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import claims
+    from rich_ocp.study import claims
 
     return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
                       ocp_dir=args.ocp, sensitivity_dir=args.sensitivity, hypothesis_dir=args.hypothesis,
@@ -448,7 +448,7 @@ def _grasp_task_select_args(p: argparse.ArgumentParser) -> None:
        "random holdable ones (selection.csv, grasps/<point>.json)", blocks=("seed", "grasp_task"),
        default_out="results/grasp_task", arguments=_grasp_task_select_args)
 def _grasp_task_select(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import grasp_task
+    from rich_ocp.study import grasp_task
 
     return grasp_task.run_select(cfg, out_dir, grasp_dir=args.grasp)
 
@@ -467,7 +467,7 @@ def _grasp_task_args(p: argparse.ArgumentParser) -> None:
        blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp", "grasp_task"),
        default_out="results/grasp_task/points/{point}", arguments=_grasp_task_args)
 def _grasp_task(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import grasp_task
+    from rich_ocp.study import grasp_task
 
     grasp = args.grasp or Path("results/grasp_task/grasps") / f"{args.point}.json"
     return grasp_task.run_point(cfg, out_dir, point=args.point, grasp=grasp, registration=args.registration)
@@ -482,7 +482,7 @@ def _grasp_task_summary_args(p: argparse.ArgumentParser) -> None:
        "writing, and the task optimum (table.csv, spearman.csv, summary.json)", blocks=("seed", "ocp", "grasp_task"),
        default_out="results/grasp_task", arguments=_grasp_task_summary_args)
 def _grasp_task_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import grasp_task
+    from rich_ocp.study import grasp_task
 
     return grasp_task.run_summary(cfg, out_dir, study_dir=args.study)
 
@@ -509,15 +509,16 @@ def _sweep_summary_args(p: argparse.ArgumentParser) -> None:
 
 
 @stage("sweep-summary", help="summary table (summary.csv) and figure of a parameter sweep (the sweep: block)",
-       # the blocks of every stage a sweep may run (rich_ocp.sweep.ALL_SWEPT_STAGES), and the sweep
+       # the blocks of every stage a sweep may run (rich_ocp.study.sweep.ALL_SWEPT_STAGES), and the sweep
        blocks=tuple(dict.fromkeys(b for st in ("workspace", "grasp", "simulate") for b in STAGES[st].blocks))
        + ("sweep",),
        default_out="results/sweep", arguments=_sweep_summary_args)
 def _sweep_summary(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
-    from rich_ocp import sweep
+    from rich_ocp.figures import sweep as sweep_figure
+    from rich_ocp.study import sweep
 
     blocks = {st: stage_blocks(st) for st in sweep.ALL_SWEPT_STAGES}
-    return sweep.run_summary(cfg, out_dir, args.points, blocks, expect_hash=args.hash)
+    return sweep.run_summary(cfg, out_dir, args.points, blocks, expect_hash=args.hash, plot=sweep_figure.make)
 
 
 # --------------------------------------------------------------------------------------
@@ -557,10 +558,10 @@ def _common_options() -> argparse.ArgumentParser:
 
 
 class _VersionAction(argparse.Action):
-    """``--version``: the provenance record (rich_ocp/provenance.py), computed only when asked."""
+    """``--version``: the provenance record (rich_ocp/core/provenance.py), computed only when asked."""
 
     def __call__(self, parser, namespace, values, option_string=None):  # noqa: D102
-        from rich_ocp import provenance
+        from rich_ocp.core import provenance
 
         rec = provenance.record()
         dirty = {True: " (dirty)", False: "", None: " (dirty: unknown)"}[rec["dirty"]]
@@ -647,7 +648,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
     if args.check is not None:
         current = args.check.read_text(encoding="utf-8") if args.check.exists() else ""
         if current != text:
-            print(f"{args.check} differs from the schema generated from rich_ocp/config.py; "
+            print(f"{args.check} differs from the schema generated from rich_ocp/config/; "
                   f"run: rich-ocp schema --out {args.check}", file=sys.stderr)
             return 1
         return 0
@@ -669,7 +670,7 @@ def _cmd_show_config(args: argparse.Namespace) -> int:
 
 
 def _run_stage(args: argparse.Namespace) -> int:
-    from rich_ocp.io import atomic_outputs
+    from rich_ocp.core.io import atomic_outputs
 
     st: Stage = args.stage
     cfg = C.restrict(config_from_args(args), st.blocks, st.name)
@@ -681,7 +682,7 @@ def _run_stage(args: argparse.Namespace) -> int:
         _stamp_outputs(tmp, st, cfg)
     log.info("%s: done in %.1f s", st.name, time.perf_counter() - t0)
     if summary is not None and not args.quiet:
-        from rich_ocp.io import to_jsonable
+        from rich_ocp.core.io import to_jsonable
 
         print(json.dumps(to_jsonable(summary), sort_keys=True))
     if isinstance(summary, dict) and summary.get("status_code"):
@@ -693,10 +694,10 @@ def _run_stage(args: argparse.Namespace) -> int:
 
 
 def _stamp_outputs(tmp: Path, st: Stage, cfg: C.Config) -> None:
-    """Provenance in the outputs (rich_ocp/provenance.py): every JSON object gets the ``run``
+    """Provenance in the outputs (rich_ocp/core/provenance.py): every JSON object gets the ``run``
     key (provenance, and the timing fields moved there); a figure's CSVs get the comment line."""
-    from rich_ocp import provenance
-    from rich_ocp.io import write_json
+    from rich_ocp.core import provenance
+    from rich_ocp.core.io import write_json
 
     prov = provenance.record(st.name, C.select_blocks(cfg, st.blocks))
     for p in sorted(tmp.rglob("*.json")):

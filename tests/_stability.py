@@ -202,7 +202,7 @@ def compare_json(a, b, where: str) -> tuple[list[str], float]:
 def compare_results(dir_a: Path, dir_b: Path, skip_dirs=("logs", "benchmarks", "video")) -> tuple[list[str], dict]:
     """Compare every CSV and JSON file of two results trees. Returns the problems and, per file,
     the largest difference (CSV: per column)."""
-    from rich_ocp.io import strip_run
+    from rich_ocp.core.io import strip_run
 
     problems: list[str] = []
     report: dict[str, object] = {}

@@ -29,7 +29,7 @@ def quick_reg_file(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def quick_reg(quick_reg_file):
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
 
     return Registration.load(quick_reg_file)
 
@@ -54,7 +54,7 @@ def quick_grasp(quick_grasp_file) -> dict:
 
 def quick_inputs(cfg, reg, grasp_summary=None, path="triangle", plan=None):
     """StageInputs of the quick registration (and the grasp stage's optimum if given)."""
-    from rich_ocp.hand import hand_description
+    from rich_ocp.model.hand import hand_description
     from rich_ocp.sim.inputs import StageInputs, initial_grasp, make_plan
 
     desc = hand_description(cfg)

@@ -1,13 +1,13 @@
-"""The paper's claims as tests: one case per entry of rich_ocp/claims.py's ``CLAIMS`` (the entries
+"""The paper's claims as tests: one case per entry of rich_ocp/study/claims.py's ``CLAIMS`` (the entries
 the claims table is built from), measured on quick-sized runs of the stages it reads and judged
 by its rule against its named thresholds; a claim that does not hold here is an
 ``xfail(strict=True)`` carrying its measured numbers (it turns into a failure the day it starts
 to hold, so the verdict is revisited). Beside them, tests with their own margins (Q_g, the total
 force where RICH is active, the palm force in object mode).
 
-Also: the force decomposition of rich_ocp/claims.py against physics (``G_f f_m = w̃``,
+Also: the force decomposition of rich_ocp/study/claims.py against physics (``G_f f_m = w̃``,
 ``G_f f_i = 0``, ``‖f‖² = ‖f_m‖² + ‖f_i‖²``, ``f_m`` against numpy's pseudo-inverse), the palm
-force taken apart (rich_ocp/xi_balance.py: Newton's law of the pen along x_o with the logged
+force taken apart (rich_ocp/study/xi_balance.py: Newton's law of the pen along x_o with the logged
 forces), the sensitivity stage, and the claims stage's outputs and errors.
 """
 
@@ -20,9 +20,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rich_ocp import claims
+from rich_ocp.study import claims
 from rich_ocp import config as C
-from rich_ocp import rich
+from rich_ocp.core import rich
 from rich_ocp.sim import stage
 from tests.conftest import QUICK
 
@@ -121,7 +121,7 @@ def test_decomposition_detects_a_wrong_reaction(runs):
 
 
 # --------------------------------------------------------------------------------------
-# The palm force taken apart (rich_ocp/xi_balance.py): Newton's law of the pen along x_o
+# The palm force taken apart (rich_ocp/study/xi_balance.py): Newton's law of the pen along x_o
 # --------------------------------------------------------------------------------------
 def _xyz(df, prefix):
     return df[[f"{prefix}{a}" for a in "xyz"]].to_numpy()
@@ -129,7 +129,7 @@ def _xyz(df, prefix):
 
 def _terms_by_hand(df):
     """The terms of xi_meas - xi* recomputed row by row with plain dot products (docs/conventions.md,
-    "The palm force taken apart"), independently of rich_ocp.xi_balance."""
+    "The palm force taken apart"), independently of rich_ocp.study.xi_balance."""
     xo, F_d = _xyz(df, "xo_"), df[["wd0", "wd1", "wd2"]].to_numpy()
     f = sum(_xyz(df, f"f{i}") for i in (1, 2, 3))
     fm = sum(_xyz(df, f"fm{i}") for i in (1, 2, 3))
@@ -154,7 +154,7 @@ def test_xi_decomposition_is_exact_and_newton_closes(sim_run, mode):
     remainder: the LP's forces give xi* = x_o (sum f - F_d) to round-off, and Newton's law with the
     logged forces gives xi_meas to MuJoCo's solver tolerance. Measured (quick triangle): residual
     RMS 2.3e-6 N, max 6e-5 N in hand mode; 1e-14 N in object mode."""
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
 
     df = pd.read_csv(sim_run(mode, "rich") / f"{mode}_rich.csv")
     t = X.terms(df)
@@ -188,7 +188,7 @@ def test_xi_subsets_are_computed_as_documented(cfg, sim_run):
     xi_pred over the whole run, correlated on the RICH-active rows; the variance shares sum to 1."""
     from scipy.signal import butter, filtfilt
 
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
 
     df = pd.read_csv(sim_run("hand", "rich") / "hand_rich.csv")
     hz = float(cfg.wrench.pos_hz)
@@ -216,7 +216,7 @@ def test_xi_subsets_are_computed_as_documented(cfg, sim_run):
 
 
 def test_xi_decomposition_rejects_old_tables(sim_run):
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
 
     df = pd.read_csv(sim_run("object", "rich") / "object_rich.csv").drop(columns=["inertial_x"])
     with pytest.raises(ValueError, match="inertial_x"):
@@ -295,7 +295,7 @@ def test_xi_row_names_the_cause(cfg, sim_run, tmp_path):
     the hand-mode correlations (RICH-active, quasi-static, filtered) and the measured cause, with
     the verdict "partly" (object mode follows xi*, hand mode does not); fig_claims draws them
     (panels d, e)."""
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
     from rich_ocp.figures import fig_claims
 
     d = sim_run("hand", "rich")
@@ -380,7 +380,7 @@ def sensitivity_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
 @pytest.fixture(scope="module")
 def disturbance_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
     """The disturbance stage on the quick triangle: object mode, three directions, 0.1 N resolution."""
-    from rich_ocp import disturbance
+    from rich_ocp.study import disturbance
 
     c = C.from_dict(C.deep_merge(C.merged_dict(QUICK), {"disturbance": {
         "modes": ["object"], "directions": ["into_palm", "off_palm", "lateral_pos"], "t_pulse_s": 0.2,
@@ -510,7 +510,7 @@ def test_claim(claim, cfg, request):
 
 def test_claims_are_entries_with_named_thresholds():
     """One entry per claim: unique keys, the stages among the claims stage's inputs, every
-    threshold a number of rich_ocp/claims.py (or a configured one), the best verdict a verdict."""
+    threshold a number of rich_ocp/study/claims.py (or a configured one), the best verdict a verdict."""
     keys = [c.key for c in claims.CLAIMS]
     assert len(set(keys)) == len(keys) and set(claims.CLAIMS_BY_KEY) == set(keys)
     inputs = {"sim", "grasp", "sensitivity", "hypothesis", "disturbance", "ocp", "grasp_task"}

@@ -161,7 +161,7 @@ def test_stage_sees_only_declared_blocks(tmp_path, monkeypatch, capsys):
     pen = C.Config().to_dict()["pen"] | {"radius": 0.004}
     assert {k: v for k, v in written.items() if k != "run"} == {"pen": pen}
     # the CLI stamps the stage's provenance under one key, with the hash of the blocks it read
-    from rich_ocp import provenance
+    from rich_ocp.core import provenance
 
     prov = written["run"]["provenance"]
     assert prov["stage"] == "fig4" and prov["config_hash"] == provenance.config_hash({"pen": pen})

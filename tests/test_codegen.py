@@ -1,4 +1,4 @@
-"""rich_ocp.codegen: compiled CasADi functions give the interpreted numbers, builds are cached
+"""rich_ocp.core.codegen: compiled CasADi functions give the interpreted numbers, builds are cached
 by content, and a disabled compiler falls back to the interpreted functions."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rich_ocp import codegen
+from rich_ocp.core import codegen
 
 
 def _fns():

@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 from rich_ocp import config as C
 from rich_ocp.config import Config, ConfigError, from_dict, load_config
-from rich_ocp.errors import UserError
-from rich_ocp.io import atomic_outputs, read_json, write_json
-from rich_ocp.progress import Progress
+from rich_ocp.core.errors import UserError
+from rich_ocp.core.io import atomic_outputs, read_json, write_json
+from rich_ocp.core.progress import Progress
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"

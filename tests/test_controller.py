@@ -1,4 +1,4 @@
-"""Per-step controller (rich_ocp/controller.py): equilibrium and friction rows of every
+"""Per-step controller (rich_ocp/sim/controller.py): equilibrium and friction rows of every
 step, fused vs module-by-module path, cvxpy reference vs direct LP, RICH against rich.py,
 infeasible demands recorded, torques = Jᵀ f."""
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import rich
-from rich_ocp.controller import Controller
+from rich_ocp.core import rich
+from rich_ocp.sim.controller import Controller
 
 from _rich_cases import optimal_face_width as _optimal_face_width
 
@@ -131,7 +131,7 @@ def test_infeasible_demand_is_recorded_not_raised(reg):
 
 
 def test_torques_are_jacobian_transpose_forces(reg):
-    from rich_ocp.hand import hand_description, jac_tip_np
+    from rich_ocp.model.hand import hand_description, jac_tip_np
 
     cfg = C.from_dict(TILTED)
     desc = hand_description(cfg)
@@ -144,8 +144,8 @@ def test_torques_are_jacobian_transpose_forces(reg):
     # MuJoCo's Jacobians (TipJacobians) agree with hand.py's
     import mujoco
 
-    from rich_ocp.controller import TipJacobians
-    from rich_ocp.hand import build_spec, joint_qpos_adr
+    from rich_ocp.sim.controller import TipJacobians
+    from rich_ocp.model.hand import build_spec, joint_qpos_adr
 
     m = build_spec(desc).compile()
     d = mujoco.MjData(m)

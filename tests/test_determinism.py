@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from rich_ocp.cli import main
-from rich_ocp.io import strip_run
+from rich_ocp.core.io import strip_run
 from tests.conftest import QUICK
 
 CFG = ["--config", str(QUICK[0]), "--config", str(QUICK[1]), "-q"]
@@ -77,7 +77,7 @@ def test_json_files_are_identical_apart_from_run(two_runs):
 
 
 def test_timing_lives_only_under_run(two_runs):
-    from rich_ocp.provenance import TIMING_KEYS
+    from rich_ocp.core.provenance import TIMING_KEYS
 
     for name, p in _files(two_runs[0]).items():
         if p.suffix == ".json":

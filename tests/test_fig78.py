@@ -21,7 +21,7 @@ from rich_ocp import config as C
 from rich_ocp.sim import stage
 from rich_ocp.sim.inputs import paper_frame
 from rich_ocp.figures import writing
-from rich_ocp.registration import Registration
+from rich_ocp.model.registration import Registration
 
 REF = Path(__file__).parent / "reference"
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
@@ -129,9 +129,9 @@ def test_figure_files_and_invariants(setup, tmp_path, fig, path):
 
 def test_render_shows_ink_at_projected_tips(setup, tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from rich_ocp import render as R
+    from rich_ocp.sim import render as R
     from rich_ocp.figures import fig6
-    from rich_ocp.hand import hand_description
+    from rich_ocp.model.hand import hand_description
 
     cfg, root, dirs = setup
     reg = Registration.load(root / "registration.json")

@@ -16,10 +16,10 @@ import pandas as pd
 import pytest
 
 from rich_ocp import grasp as G
-from rich_ocp import rich
-from rich_ocp.registration import Registration
+from rich_ocp.core import rich
+from rich_ocp.model.registration import Registration
 from rich_ocp.config import load_config
-from rich_ocp.hand import fk_tip_batch, ik_tip, load_hand_description
+from rich_ocp.model.hand import fk_tip_batch, ik_tip, load_hand_description
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICK = [ROOT / "configs" / "config.yaml", ROOT / "configs" / "quick.yaml"]
@@ -498,7 +498,7 @@ def test_holdability_filter_counts_and_optimum(quick_run, quick_ws):
     ones below grasp.min_hold_margin_N are counted as low_margin and never chosen; the
     optimum's margin is recomputed with the cvxpy reference LP (Clarabel), a solver the
     stage does not use."""
-    from rich_ocp.rich import ForceLPReference, reduced_wrench
+    from rich_ocp.core.rich import ForceLPReference, reduced_wrench
 
     cfg, _, reg = quick_ws
     summ = json.loads((quick_run / "summary.json").read_text())

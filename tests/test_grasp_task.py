@@ -1,4 +1,4 @@
-"""The grasp chosen for the writing task (rich_ocp/grasp_task.py, workflow/rules/grasp_task.smk):
+"""The grasp chosen for the writing task (rich_ocp/study/grasp_task.py, workflow/rules/grasp_task.smk):
 the selection of the grasps, the per-grasp summary the simulate and ocp stages take, the
 Spearman numbers and the task optimum recomputed independently from the table, the claims
 row, and a K = 2 study (2 grasps of largest Q_g, 2 random ones) run through the CLI at quick
@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import grasp_task as G
-from rich_ocp import resources as R
-from rich_ocp.errors import UserError
+from rich_ocp.study import grasp_task as G
+from rich_ocp.core import resources as R
+from rich_ocp.core.errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICK = [ROOT / "configs" / "config.yaml", ROOT / "configs" / "quick.yaml"]
@@ -99,7 +99,7 @@ def test_selection_refuses_a_summary_of_another_run():
 def test_grasp_file_of_the_optimum_is_the_grasp_stage_optimum(quick_grasp_file, quick_reg_file, tmp_path):
     """top01's grasp file describes exactly the grasp stage's optimum, and the simulate and ocp
     stages' loader takes it (with its source)."""
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
     from rich_ocp.sim.inputs import initial_grasp, load_grasp_summary
 
     cfg = C.load_config(QUICK)
@@ -250,7 +250,7 @@ def test_summary_on_a_synthetic_table(thr, margin_from):
 
 
 def test_claims_row_verdicts():
-    from rich_ocp.claims import grasp_task_claim
+    from rich_ocp.study.claims import grasp_task_claim
 
     def gt(rho_t, rho_l, saving, same=False):
         sp = {p: {"ocp_torque_effort_Nm2s": {"rho": r, "n": 6}} for p, r in (("triangle", rho_t), ("logo", rho_l))}

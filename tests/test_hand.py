@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rich_ocp.hand import (
+from rich_ocp.model.hand import (
     FINGER_NAMES,
     HandDescriptionError,
     HandKinematics,
@@ -94,7 +94,7 @@ def test_ik_reports_unreachable(desc):
 
 
 def test_model_has_collision_geoms_and_scene(tmp_path, desc):
-    from rich_ocp.hand import PaperPlacement, PenPlacement
+    from rich_ocp.model.hand import PaperPlacement, PenPlacement
 
     opts = SceneOptions(
         pen=PenPlacement(tip=(0.15, 0.0, 0.13), axis=(-0.9, 0.3, -0.2), radius=0.005, length=0.18, mass=0.02),
@@ -136,7 +136,7 @@ def test_bad_descriptions_rejected():
 def test_config_internal_finger_overrides_the_description():
     """hand.internal_finger (null: the YAML's internal_link.finger) moves the internal link."""
     from rich_ocp import config as C
-    from rich_ocp.hand import hand_description
+    from rich_ocp.model.hand import hand_description
 
     base = hand_description(C.Config())
     assert base.internal_finger == load_hand_description(HAND).internal_finger == "index"

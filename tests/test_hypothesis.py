@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import minimal_fig2 as M
+from rich_ocp.study import minimal_fig2 as M
 
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
 FORCE_COLS = [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"]
@@ -242,8 +242,8 @@ def test_cli_stage_outputs_and_figure(hand, tmp_path):
 
 
 def test_bad_t_s_is_a_one_line_error(quick_reg):
-    from rich_ocp.errors import UserError
-    from rich_ocp.hypothesis import hold_plan
+    from rich_ocp.core.errors import UserError
+    from rich_ocp.study.hypothesis import hold_plan
     from rich_ocp.sim.inputs import make_plan
 
     cfg = C.load_config(QUICK)

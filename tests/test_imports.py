@@ -105,6 +105,44 @@ def test_sim_does_not_import_the_ocp():
 
 
 # --------------------------------------------------------------------------------------
+# Layers: data flows one way (docs/design.md, "Layout")
+# --------------------------------------------------------------------------------------
+LAYERS = ("core", "paths", "config", "model", "workspace", "grasp", "sim", "ocp", "study", "figures", "cli")
+"""The package's folders from the bottom up: a module may import its own layer and the layers
+below it, never one above (``core`` below everything, the CLI at the top)."""
+
+
+def layer_of(module: str) -> int:
+    """The index in :data:`LAYERS` of ``rich_ocp.<layer>...``; the package's root counts as the top."""
+    parts = module.split(".")
+    return LAYERS.index(parts[1]) if len(parts) > 1 else len(LAYERS)
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of a module from a layer above the importer's, as ``importer -> imported``."""
+    return sorted(f"{m} -> {t}" for m, ts in graph.items() for t in ts if layer_of(t) > layer_of(m))
+
+
+def test_every_module_sits_in_a_layer():
+    assert {m.split(".")[1] for m in import_graph() if m.count(".") >= 1} <= set(LAYERS)
+
+
+def test_no_import_goes_up_a_layer():
+    """Function-level imports included: a lazy import is still a dependency."""
+    assert upward_imports(import_graph()) == []
+
+
+def test_the_layer_check_finds_an_upward_import():
+    g = import_graph()
+    g["rich_ocp.core.rich"] = set(g["rich_ocp.core.rich"]) | {"rich_ocp.sim.controller"}
+    g["rich_ocp.model.hand"] = set(g["rich_ocp.model.hand"]) | {"rich_ocp.config"}
+    assert upward_imports(g) == ["rich_ocp.core.rich -> rich_ocp.sim.controller"]
+    g["rich_ocp.config"] = set(g["rich_ocp.config"]) | {"rich_ocp.model.hand"}
+    assert upward_imports(g) == ["rich_ocp.config -> rich_ocp.model.hand",
+                                 "rich_ocp.core.rich -> rich_ocp.sim.controller"]
+
+
+# --------------------------------------------------------------------------------------
 # Private names stay in their module
 # --------------------------------------------------------------------------------------
 def _is_private(name: str) -> bool:

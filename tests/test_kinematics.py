@@ -1,4 +1,4 @@
-"""The kinematics and dynamics of rich_ocp.kinematics (numpy and CasADi, and the hand model's
+"""The kinematics and dynamics of rich_ocp.model.kinematics (numpy and CasADi, and the hand model's
 HandKinematics built on them) agree with the MuJoCo model built from the same description.
 
 At 200 random states per finger (joint angles within the limits, velocities, accelerations,
@@ -22,8 +22,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from rich_ocp import kinematics as K
-from rich_ocp.hand import (
+from rich_ocp.model import kinematics as K
+from rich_ocp.model.hand import (
     FINGER_NAMES,
     HandKinematics,
     SceneOptions,

@@ -13,7 +13,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from rich_ocp import codegen, rich
+from rich_ocp.core import codegen, rich
 from rich_ocp.sim import lp as LP
 from rich_ocp.sim.actuation import NATIVE_DIR
 

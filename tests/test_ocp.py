@@ -1,5 +1,5 @@
 """Trajectory optimisation (rich_ocp/ocp/) at quick sizes: the solve and its verification
-against independent re-computations (pen Newton–Euler from rich_ocp.wrench / rich, friction,
+against independent re-computations (pen Newton–Euler from rich_ocp.model.wrench / rich, friction,
 sticking by numpy forward kinematics, the finger dynamics of HandKinematics' Lagrangian, a
 fine re-integration in MuJoCo), the exact assembled derivatives, collocation against
 multiple shooting, IPOPT against FATROP, the rest conditions, an infeasible request through
@@ -82,8 +82,8 @@ def test_pen_newton_euler_on_the_dense_grid(setup, traj, cfg, quick_reg):
     G_e f_e = w_obj from the numpy PoseMap, rich.grasp_matrix and wrench.paper_friction /
     object_wrench (the transcription never writes these equations: its forces satisfy them
     by construction, f = f0 + B z)."""
-    from rich_ocp import rich as R_
-    from rich_ocp import wrench as W
+    from rich_ocp.core import rich as R_
+    from rich_ocp.model import wrench as W
     from rich_ocp.ocp.verify import dense_checks
 
     pb = setup[0]
@@ -116,9 +116,9 @@ def test_sticking_friction_and_torques_by_numpy(setup, solved, traj, cfg, quick_
     against the pen-fixed points) at every dense sample; the pyramid at the nodes (where the
     transcription imposes it) in the frames of rich.contact_frames with the design
     coefficient; torque limits everywhere."""
-    from rich_ocp import rich as R_
-    from rich_ocp import wrench as W
-    from rich_ocp.hand import fk_point_batch
+    from rich_ocp.core import rich as R_
+    from rich_ocp.model import wrench as W
+    from rich_ocp.model.hand import fk_point_batch
     from rich_ocp.ocp.dense import dense_trajectory
 
     pb, tr = setup[0], setup[1]
@@ -200,7 +200,7 @@ def test_rest_conditions(setup, solved, traj):
     start posture (its fingertip spheres on the pen at the plan's first pose, reached from the
     grasp optimum's posture by minimum-norm steps), q̇ = 0 at both ends, q̈ = 0 at both ends,
     and the pen's tip acceleration is zero there (the plan's dwells)."""
-    from rich_ocp.hand import fk_tip_batch
+    from rich_ocp.model.hand import fk_tip_batch
     from rich_ocp.ocp.verify import rest_conditions
 
     pb, tr = setup[0], setup[1]

@@ -1,4 +1,4 @@
-"""Provenance names the arithmetic (rich_ocp/provenance.py): the CPU model, numpy's SIMD
+"""Provenance names the arithmetic (rich_ocp/core/provenance.py): the CPU model, numpy's SIMD
 dispatch targets and the BLAS libraries and kernels are in every stage's ``run`` key, so that
 two runs' differences can be attributed. Checked against independent readings of the same
 facts (``/proc/cpuinfo``, numpy's feature tables, ctypes calls into OpenBLAS)."""
@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rich_ocp import cli, provenance
+from rich_ocp import cli
+
+from rich_ocp.core import provenance
 
 
 def test_record_names_cpu_simd_and_blas():

@@ -1,4 +1,4 @@
-"""rich_ocp.registration: one typed reader of registration.json with one error message for a
+"""rich_ocp.model.registration: one typed reader of registration.json with one error message for a
 missing or malformed file, a lossless round trip of the documented keys, read-only vectors."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rich_ocp.cli import main
-from rich_ocp.registration import Registration, RegistrationError
+from rich_ocp.model.registration import Registration, RegistrationError
 
 
 def test_round_trip_keeps_the_documented_keys(quick_reg_file, tmp_path):

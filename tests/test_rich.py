@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from rich_ocp import rich
+from rich_ocp.core import rich
 from _rich_cases import RADIUS, realistic_grasps
 
 vec = arrays(np.float64, 3, elements=st.floats(-1, 1))

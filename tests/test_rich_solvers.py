@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from rich_ocp import qp, rich
+from rich_ocp.core import qp, rich
 from _rich_cases import RADIUS, optimal_face_width as _optimal_face_width, random_wrenches, realistic_grasps
 
 MU, CMAX = 1.0, 10.0

@@ -20,8 +20,8 @@ import pytest
 from rich_ocp import grasp as G
 from rich_ocp import workspace as W
 from rich_ocp.config import load_config
-from rich_ocp.hand import hand_description
-from rich_ocp.registration import Registration
+from rich_ocp.model.hand import hand_description
+from rich_ocp.model.registration import Registration
 from tests.conftest import QUICK
 
 REL = 1e-12
@@ -126,10 +126,10 @@ def test_grasp_decisions_survive_the_chain_from_a_perturbed_grid(setup):
 
 
 # --------------------------------------------------------------------------------------
-# the rules themselves (rich_ocp.decide, workspace helpers)
+# the rules themselves (rich_ocp.core.decide, workspace helpers)
 # --------------------------------------------------------------------------------------
 def test_threshold_rules_put_the_band_on_the_accepting_side():
-    from rich_ocp.decide import at_least, below
+    from rich_ocp.core.decide import at_least, below
 
     t, b = 1e-3, 1e-9
     off = np.array([-2 * b, -b / 2, -1e-16, 0.0, 1e-16, b / 2, 2 * b, np.nan])
@@ -142,7 +142,7 @@ def test_threshold_rules_put_the_band_on_the_accepting_side():
 
 
 def test_choices_within_the_band_go_to_the_first():
-    from rich_ocp.decide import first_near_max, first_near_min
+    from rich_ocp.core.decide import first_near_max, first_near_min
 
     for tie in ([2.2e-3, 2.2e-3 + 6e-17, -np.inf], [2.2e-3 + 6e-17, 2.2e-3, -np.inf]):
         i, tied = first_near_max(np.array([tie]), 1e-9)
@@ -197,7 +197,7 @@ def test_the_rounding_comparison_of_texts():
 def test_the_xi_reading_prints_no_rounding_noise():
     """The claims' ξ paragraph gives the negligible residual as a bound and a zero share unsigned:
     both are the arithmetic's noise, of either sign and size on another machine."""
-    from rich_ocp import claims, xi_balance
+    from rich_ocp.study import claims, xi_balance
 
     assert claims._residual_text(8.8e-15) == claims._residual_text(6.2e-15)
     assert "mN" in claims._residual_text(2e-6) and "2e-06" not in claims._residual_text(1e-15)

@@ -14,7 +14,7 @@ import pytest
 from rich_ocp import config as C
 from rich_ocp import paths as P
 from rich_ocp import sim
-from rich_ocp.hand import ik_tip
+from rich_ocp.model.hand import ik_tip
 from rich_ocp.sim.schema import STATUS_CODES, csv_columns
 from tests.conftest import QUICK, quick_inputs
 

@@ -84,12 +84,12 @@ def sessions(quick_reg, quick_grasp):
 
 
 def _replay_actuation(cfg, inputs):
-    from rich_ocp.controller import desired_wrench
+    from rich_ocp.model.wrench import build_desired_wrench
     from rich_ocp.sim import replay
     from rich_ocp.sim.scene import build_scene
 
     sc = build_scene(inputs.desc, inputs.reg, cfg, "hand")
-    return replay.build(sc, inputs.desc, cfg, desired_wrench(inputs.reg, cfg), kp=1.0, kd=0.1, law="object_fb")[0]
+    return replay.build(sc, inputs.desc, cfg, build_desired_wrench(inputs.reg, cfg), kp=1.0, kd=0.1, law="object_fb")[0]
 
 
 def test_the_functions_take_and_give_their_layouts(sessions):

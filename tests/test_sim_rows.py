@@ -13,7 +13,8 @@ import pandas as pd
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import rich, sim
+from rich_ocp.core import rich
+from rich_ocp import sim
 from tests.conftest import QUICK, quick_inputs
 
 
@@ -86,7 +87,7 @@ def test_the_check_detects_a_wrong_row(runs):
 def test_native_and_python_steppers_agree(quick_reg, quick_grasp, mode, monkeypatch):
     """The compiled step (C glue, compiled CasADi, C simplex) and the Python step (interpreted
     CasADi functions, the Python simplex) on the same 0.3 s: the same rows."""
-    from rich_ocp import codegen
+    from rich_ocp.core import codegen
 
     if codegen.compiler() is None:
         pytest.skip("no C compiler")

@@ -1,4 +1,4 @@
-"""Parameter sweeps (rich_ocp/sweep.py, workflow/rules/sweep.smk): expansion, key checks,
+"""Parameter sweeps (rich_ocp/study/sweep.py, workflow/rules/sweep.smk): expansion, key checks,
 hashing, the summary table, job resources from benchmark files, and a two-point quick sweep
 run through Snakemake in a temporary copy of the repository."""
 
@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from rich_ocp import config as C
-from rich_ocp import resources as R
-from rich_ocp import sweep as S
+from rich_ocp.core import resources as R
+from rich_ocp.study import sweep as S
 from rich_ocp.cli import stage_blocks
 
 ROOT = Path(__file__).resolve().parent.parent

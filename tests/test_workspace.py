@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial import Delaunay
 
 from rich_ocp.config import load_config
-from rich_ocp.hand import fk_tip_batch, hand_description, load_hand_description
+from rich_ocp.model.hand import fk_tip_batch, hand_description, load_hand_description
 from rich_ocp.workspace import PenGeometry, common_workspace, compute, joint_grid
 
 

@@ -1,4 +1,4 @@
-"""Pose map and desired wrench (rich_ocp/wrench.py): exact derivatives against finite
+"""Pose map and desired wrench (rich_ocp/model/wrench.py): exact derivatives against finite
 differences, geometry of the pivot, Newton–Euler against momentum differences, eq. (15)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rich_ocp import wrench as W
+from rich_ocp.model import wrench as W
 
 @pytest.fixture(scope="module")
 def reg(quick_reg):

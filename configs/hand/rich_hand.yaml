@@ -1,4 +1,4 @@
-# The paper's four-fingered hand, Allegro-sized. One source of truth: rich_ocp.hand builds
+# The paper's four-fingered hand, Allegro-sized. One source of truth: rich_ocp.model.hand builds
 # both the MuJoCo model (MjSpec) and the CasADi kinematics/dynamics from this file.
 #
 # Frames: the world frame is the palm frame. x = palm normal (out of the palm front, the
@@ -6,7 +6,7 @@
 # Each finger is a chain of 4 bodies. Body k carries joint k at its origin (axis in the body
 # frame) and a link (capsule) along its local +z of length `length`; body k+1 sits at the end
 # of link k. The fingertip sphere is centred at the end of link 4. Link inertia: uniform solid
-# cylinder of the link's radius and length (computed by rich_ocp.hand, used by both models).
+# cylinder of the link's radius and length (computed by rich_ocp.model.hand, used by both models).
 # Joint limits are Table I of the paper (degrees only in keys that say so).
 name: rich_hand
 palm:

@@ -1,4 +1,10 @@
-"""One module per figure; each writes ``<fig>.png``, ``<fig>.pdf`` and the plotted data ``<fig>.csv``."""
+"""The figures (the paper's Figs. 2 and 4–8, and the studies beyond it): one module per figure,
+one function per panel.
+
+In: the stages' and studies' outputs under ``results/``. Out: ``<fig>.png``, ``<fig>.pdf`` and
+the plotted data ``<fig>.csv`` (``results/figures/``), which the tests compare with
+``tests/reference/``. Figures sit above every stage and study; nothing below imports them.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +15,7 @@ from typing import Any
 def require(directory: Path, files, fig: str, command: str) -> Path:
     """``directory`` with each of ``files`` present, else a one-line UserError naming the
     missing file and the ``rich-ocp`` command that makes it."""
-    from rich_ocp.errors import UserError
+    from rich_ocp.core.errors import UserError
 
     directory = Path(directory)
     for f in files:
@@ -23,7 +29,7 @@ def save(fig: Any, data: Any, out_dir: Path, name: str, *, dpi: int = 110, float
     and close the figure; returns the PNG's path."""
     import matplotlib.pyplot as plt
 
-    from rich_ocp.io import atomic_outputs
+    from rich_ocp.core.io import atomic_outputs
 
     with atomic_outputs(out_dir) as tmp:
         fig.savefig(tmp / f"{name}.png", dpi=dpi)

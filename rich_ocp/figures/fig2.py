@@ -1,7 +1,7 @@
 """fig2: the paper's Fig. 2 measured — one constant active force and a reaction against two
 constant active forces — in a minimal MuJoCo model and in the writing hand.
 
-Input: the hypothesis stage's directory (:mod:`rich_ocp.hypothesis`, :mod:`rich_ocp.minimal_fig2`).
+Input: the hypothesis stage's directory (:mod:`rich_ocp.study.hypothesis`, :mod:`rich_ocp.study.minimal_fig2`).
 Top row, the minimal model (the prediction dashed over the measurement):
 
 * (a) the slow ramp: the body's displacement against ``|f_e| / |f_f|``, per case (reaction:

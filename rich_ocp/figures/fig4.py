@@ -3,7 +3,7 @@
 (a) the hand at its home configuration (all joints 0), (b) the uniform workspace samples of
 the writing fingers, (c) the registered pen in the common workspace (cells, centroid, p_r),
 (d) the nominal finger configuration on the pen. Geometry is drawn from the compiled MuJoCo
-model (``rich_ocp.hand.build_spec``). Writes ``fig4.png``, ``fig4.pdf`` and ``fig4.csv``
+model (``rich_ocp.model.hand.build_spec``). Writes ``fig4.png``, ``fig4.pdf`` and ``fig4.csv``
 (long format: ``panel, kind, finger, x_mm, y_mm, z_mm``: every point the figure plots,
 with the samples thinned exactly as drawn).
 """
@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
 
 from pathlib import Path
 
@@ -29,7 +29,7 @@ MAX_SAMPLES_DRAWN = 2500  # per finger, deterministic thinning for legibility
 
 def scene_model(desc, reg: Registration):
     """Compile hand + registered pen + paper, exactly as results/hand/scene.xml."""
-    from rich_ocp.hand import build_spec, scene_options_from_registration
+    from rich_ocp.model.hand import build_spec, scene_options_from_registration
 
     spec = build_spec(desc, scene_options_from_registration(reg))
     return spec, spec.compile()
@@ -38,7 +38,7 @@ def scene_model(desc, reg: Registration):
 def _set_q(model, data, desc, fingers, Q):
     import mujoco
 
-    from rich_ocp.hand import joint_qpos_adr
+    from rich_ocp.model.hand import joint_qpos_adr
 
     for f, q in zip(fingers, Q):
         data.qpos[joint_qpos_adr(model, desc, [f])] = q
@@ -148,8 +148,8 @@ def make(workspace_dir: Path, out_dir: Path, cfg) -> dict:
     import mujoco
     import pandas as pd
 
-    from rich_ocp.hand import hand_description
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.hand import hand_description
+    from rich_ocp.model.registration import Registration
 
     workspace_dir = Path(workspace_dir)
     reg = Registration.load(workspace_dir / "registration.json")

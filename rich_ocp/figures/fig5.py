@@ -266,10 +266,10 @@ def make(grasp_dir: Path, workspace_dir: Path, out_dir: Path, cfg) -> dict:
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp.errors import UserError
-    from rich_ocp.hand import hand_description
-    from rich_ocp.io import atomic_outputs, read_json
-    from rich_ocp.registration import Registration
+    from rich_ocp.core.errors import UserError
+    from rich_ocp.model.hand import hand_description
+    from rich_ocp.core.io import atomic_outputs, read_json
+    from rich_ocp.model.registration import Registration
 
     grasp_dir, workspace_dir = Path(grasp_dir), Path(workspace_dir)
     reg = Registration.load(workspace_dir / "registration.json")

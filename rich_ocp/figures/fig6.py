@@ -1,7 +1,7 @@
 """Fig. 6: the simulated hand writing (a) the triangle and (b) the logo (offscreen MuJoCo).
 
 For each path the last recorded pose of the run (``<mode>_<variant>_frames.npz``, by default
-hand mode with RICH) is rendered with the whole ink trace (:mod:`rich_ocp.render`): top, an
+hand mode with RICH) is rendered with the whole ink trace (:mod:`rich_ocp.sim.render`): top, an
 overview from the pen's side of the paper (hand, pen and paper); bottom, a close-up of the
 paper around the registered tip with the hand and pen drawn translucent so that the ink
 is not hidden. Writes ``fig6.png``, ``fig6.pdf`` and ``fig6.csv`` (the ink points drawn:
@@ -15,7 +15,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 OVERVIEW = dict(normal_w=0.8, lateral_w=-1.0, up_w=0.0, distance=0.27)
 CLOSEUP = dict(normal_w=1.0, lateral_w=-0.25, up_w=0.25, distance=0.075)
@@ -24,14 +24,14 @@ LABELS = {"triangle": "(a) Drawing a simple triangle", "logo": "(b) Drawing the 
 
 
 def overview_camera(reg):
-    from rich_ocp.render import writing_camera
+    from rich_ocp.sim.render import writing_camera
 
     mid = 0.5 * (np.asarray(reg.pen_tip, float) + np.asarray(reg.p_r, float))
     return writing_camera(reg, lookat=mid, **OVERVIEW)
 
 
 def closeup_camera(reg):
-    from rich_ocp.render import writing_camera
+    from rich_ocp.sim.render import writing_camera
 
     return writing_camera(reg, **CLOSEUP)
 
@@ -66,7 +66,7 @@ def _path_panels(ax_overview, ax_closeup, name: str, sim_dir: Path, reg, desc, f
     the whole ink trace; returns the ink points drawn (fig6.csv's rows) and the column's numbers."""
     import pandas as pd
 
-    from rich_ocp import render as R
+    from rich_ocp.sim import render as R
 
     ft, fq, df = load_frames(sim_dir, mode, variant)
     model = R.scene_model(mode, desc, reg, cfg)
@@ -101,8 +101,8 @@ def make(sim_dirs: dict[str, Path], workspace_dir: Path, out_dir: Path, cfg, mod
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp.hand import hand_description
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.hand import hand_description
+    from rich_ocp.model.registration import Registration
     from rich_ocp.sim.inputs import paper_frame
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")
@@ -131,9 +131,9 @@ def video(sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg, mode: str, var
     config's ``render`` frame rate, size and quality."""
     rc = cfg.render
     fps, size = float(rc.fps), (int(rc.width), int(rc.height))
-    from rich_ocp import render as R
-    from rich_ocp.hand import hand_description
-    from rich_ocp.registration import Registration
+    from rich_ocp.sim import render as R
+    from rich_ocp.model.hand import hand_description
+    from rich_ocp.model.registration import Registration
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")
     desc = hand_description(cfg)

@@ -1,6 +1,6 @@
 """fig_claims: why RICH's force saving is small, and when it is large.
 
-Input: the claims stage's ``force_decomposition.csv`` and ``savings.csv`` (:mod:`rich_ocp.claims`).
+Input: the claims stage's ``force_decomposition.csv`` and ``savings.csv`` (:mod:`rich_ocp.study.claims`).
 
 (a) The default runs (every path and mode): the mean fingertip force's manipulation part
     ``‖G_f^# w̃‖`` and internal part ``‖N_f λ‖`` (bars; they add in squares to ``‖f‖``), with and
@@ -13,7 +13,7 @@ Input: the claims stage's ``force_decomposition.csv`` and ``savings.csv`` (:mod:
     the same for every objective, it depends only on ``w̃`` and the contacts), and the
     "much smaller" line (``claims.much_smaller_pct``). A setting where RICH is never active is
     marked "RICH inactive".
-(d) The palm force against eq. (6) (``xi_decomposition.csv``, :mod:`rich_ocp.xi_balance`):
+(d) The palm force against eq. (6) (``xi_decomposition.csv``, :mod:`rich_ocp.study.xi_balance`):
     ``corr(xi_meas, xi*)`` per RICH run on the RICH-active steps, the quasi-static ones and after
     the zero-phase low-pass to ``wrench.pos_hz``, with the claims stage's 0.9 line.
 (e) What makes ``xi_meas − xi*`` in hand mode: each term's share of its variance (fingertips,
@@ -214,9 +214,9 @@ def _no_xi(ax) -> list[tuple]:
 
 def _corr_panel(ax, xd) -> list[tuple]:
     """(d) ``corr(xi_meas, xi*)`` per RICH run and subset (``xi_decomposition.csv``; None: not
-    given), with the claims stage's line (:data:`rich_ocp.claims.XI_CORR_MIN`)."""
-    from rich_ocp import xi_balance as X
-    from rich_ocp.claims import XI_CORR_MIN
+    given), with the claims stage's line (:data:`rich_ocp.study.claims.XI_CORR_MIN`)."""
+    from rich_ocp.study import xi_balance as X
+    from rich_ocp.study.claims import XI_CORR_MIN
 
     if xd is None or not len(xd):
         return _no_xi(ax)
@@ -250,7 +250,7 @@ def _corr_panel(ax, xd) -> list[tuple]:
 def _share_panel(ax, xd) -> list[tuple]:
     """(e) each term's share of var(xi_meas − xi*) per hand-mode run (every run without one),
     RICH-active steps and low-passed."""
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
 
     if xd is None or not len(xd):
         return _no_xi(ax)

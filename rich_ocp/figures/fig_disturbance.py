@@ -1,6 +1,6 @@
 """fig_disturbance: the largest external pulse the writing pen survives, with and without RICH.
 
-Input: the disturbance stage's ``table.csv`` and ``trials.csv`` (:mod:`rich_ocp.disturbance`).
+Input: the disturbance stage's ``table.csv`` and ``trials.csv`` (:mod:`rich_ocp.study.disturbance`).
 Top row, one panel per mode: the largest survivable pulse [N] per direction, RICH vs no RICH
 (bars; a hatched bar reached the search's upper end ``max_N``). Bottom row: each trial's peak
 tip deviation after the pulse against its magnitude, survived (filled) and lost (open), per

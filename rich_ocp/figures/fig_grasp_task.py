@@ -1,6 +1,6 @@
 """fig_grasp_task: does the static grasp quality Q_g predict the cost of writing?
 
-Input: the grasp-task study's ``table.csv`` and ``summary.json`` (:mod:`rich_ocp.grasp_task`).
+Input: the grasp-task study's ``table.csv`` and ``summary.json`` (:mod:`rich_ocp.study.grasp_task`).
 One column per path of ``grasp_task.paths``. Top row (a, b, ...): ``Q_g`` (eq. 14) of each
 studied grasp against the OCP's torque effort ``∫‖τ‖²dt``; bottom row: against the hand-mode
 RICH LP's. Circles: the grasps of largest ``Q_g``; triangles: the random holdable ones; open markers:
@@ -131,7 +131,7 @@ def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp.io import read_json
+    from rich_ocp.core.io import read_json
 
     study_dir = require(study_dir, ("table.csv", "summary.json"), "fig_grasp_task", "grasp-task-summary")
     table = pd.read_csv(study_dir / "table.csv").astype({"lp_status": str, "ocp_status": str})

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 THIN_S = 0.01
 COLOURS = ["C0", "C1", "C2"]
@@ -210,8 +210,8 @@ def make(ocp_dir: Path, sim_dir: Path, workspace_dir: Path, out_dir: Path, cfg) 
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from rich_ocp.io import read_json
-    from rich_ocp.registration import Registration
+    from rich_ocp.core.io import read_json
+    from rich_ocp.model.registration import Registration
     from rich_ocp.sim.inputs import paper_frame
 
     ocp_dir, sim_dir = Path(ocp_dir), Path(sim_dir)

@@ -1,4 +1,4 @@
-"""The summary figure of a parameter sweep (rich_ocp/sweep.py).
+"""The summary figure of a parameter sweep (rich_ocp/study/sweep.py).
 
 One swept key: four line panels over its values: (a) the optimal ``Q_g`` with and without
 RICH, (b) the mean ``Q_g`` over the samples non-degenerate both ways, with and without

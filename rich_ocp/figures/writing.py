@@ -12,7 +12,7 @@ fast; then hand mode when asked for), four panels as in the paper:
 (d) the palm's reaction force with RICH: predicted ``ξ*`` (``xi_pred``) and measured
     (``xi_meas``, MuJoCo's internal-link contact force along ``−x_o``);
 (e) the manipulation part of the fingertip forces, ``‖G_f^# w̃‖`` (the least-norm forces that
-    produce the wrench the fingers owe, :func:`rich_ocp.claims.decompose`), without and with
+    produce the wrench the fingers owe, :func:`rich_ocp.study.claims.decompose`), without and with
     RICH: the part RICH changes; the rest of (b)-(c) is the internal force the LP adds for
     its margin.
 
@@ -37,8 +37,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rich_ocp.claims import decompose
-from rich_ocp.errors import UserError
+from rich_ocp.study.claims import decompose
+from rich_ocp.core.errors import UserError
 
 __all__ = ["TOUCH_MM", "COLUMNS", "figure_data", "stats", "make"]
 
@@ -247,7 +247,7 @@ def make(fig_name: str, title: str, sim_dir: Path, workspace_dir: Path, out_dir:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
     from rich_ocp.sim.inputs import paper_frame
 
     reg = Registration.load(Path(workspace_dir) / "registration.json")

@@ -9,7 +9,7 @@ instead of the per-step quasi-static LP. Layers, one module each:
   dynamics, Legendre/Radau) and multiple shooting (forward dynamics, RK4) into a
   stage-structured NLP;
 * :mod:`.nlp` — the stage-structured NLP with exact derivatives assembled from per-stage
-  functions, compiled into one cached library (:mod:`rich_ocp.codegen`);
+  functions, compiled into one cached library (:mod:`rich_ocp.core.codegen`);
 * :mod:`.guess` — initial guesses (the RICH-LP run, or the per-node force LP);
 * :mod:`.solver` — IPOPT (reference) and FATROP, progress logging;
 * :mod:`.dense` — the optimum sampled on a fine grid (a replay's feedforward and reference);

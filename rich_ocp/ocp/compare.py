@@ -36,7 +36,7 @@ __all__ = ["comparison", "friction_margin", "lp_row", "ocp_row"]
 def friction_margin(F, C, com, tip, mu: float) -> float:
     """Smallest pyramid margin ``min(μ c_r − |c_θ|, μ c_r − |c_z|)`` [N] of forces ``F``
     (n, 3, 3) on the pen at contacts ``C`` (n, 3, 3), pen axis from ``tip`` to ``com`` (n, 3)."""
-    from rich_ocp import rich as R_
+    from rich_ocp.core import rich as R_
 
     z = com - tip
     z = z / np.linalg.norm(z, axis=1, keepdims=True)
@@ -111,7 +111,7 @@ def comparison(summary: dict, traj, sim_dir: Path, mu: float, replay_rows=None):
     ``replay_rows`` the replay's log (adds the ``ocp_replay`` row)."""
     import pandas as pd
 
-    from rich_ocp.io import read_json
+    from rich_ocp.core.io import read_json
 
     rows = [ocp_row(summary, traj, mu)]
     if replay_rows is not None and len(replay_rows):

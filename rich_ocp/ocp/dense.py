@@ -72,7 +72,7 @@ class DenseTrajectory:
 def dense_trajectory(tr: Transcription, sol: Solution, dt: float | None = None, t=None) -> DenseTrajectory:
     """The optimum ``sol`` of ``tr`` sampled at the times ``t`` (default: ``0, dt, 2 dt,
     ...`` up to the plan's end, ``dt`` default ``1/sim.control_hz``)."""
-    from rich_ocp.hand import mat_to_quat
+    from rich_ocp.model.hand import mat_to_quat
 
     pb = tr.pb
     if t is None:

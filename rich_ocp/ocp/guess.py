@@ -74,7 +74,7 @@ def z_from_forces(st: PenStates, F, xi, fn) -> np.ndarray:
 def z_guess(pb: Problem, st: PenStates, lp_run=None, lp_run_reason: str = "") -> tuple[np.ndarray, dict]:
     """``z`` at the pen states ``st`` (the nodes) and ``info`` (``source``,
     ``fallback_reason``, ``lp_non_optimal_nodes``)."""
-    from rich_ocp import rich as R_
+    from rich_ocp.core import rich as R_
 
     fn = np.where(st.down, pb.fn_min, 0.0)
     info: dict[str, Any] = {"requested": pb.oc.guess, "source": "ik_lp", "fallback_reason": "",

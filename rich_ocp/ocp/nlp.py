@@ -16,7 +16,7 @@ Hessians — no permutation, no AD through the whole NLP: the global functions a
 "glue" around the mapped stage functions.
 
 The stage functions and the glue are generated as C with CasADi's ``CodeGenerator`` and
-compiled into one shared library (:mod:`rich_ocp.codegen`, cached on disk by a hash of the
+compiled into one shared library (:mod:`rich_ocp.core.codegen`, cached on disk by a hash of the
 C text: the model, ``N`` and the transcription, not the path data, which enters through the
 NLP parameter ``p``). The library holds the functions CasADi's solver interfaces look for
 by name when the NLP is given as an ``external`` oracle: ``nlp`` (x, p -> f, g), ``nlp_f``,
@@ -44,7 +44,7 @@ __all__ = ["StageGroup", "StagedNLP", "OCP_CFLAGS"]
 OCP_CFLAGS = ("-O0", "-fPIC", "-shared")
 _ASSEMBLY_SOURCE = hashlib.sha256(b"".join(
     (Path(__file__).parent.parent / f).read_bytes()
-    for f in ("ocp/nlp.py", "ocp/transcription.py", "ocp/problem.py", "codegen.py"))).hexdigest()
+    for f in ("ocp/nlp.py", "ocp/transcription.py", "ocp/problem.py", "core/codegen.py"))).hexdigest()
 """The hash of the code that makes the stage functions' derivatives and assembles them (part of
 the compiled library's input key)."""
 """Compiler flags of the OCP library. The stage Hessians are straight-line functions of tens
@@ -247,7 +247,7 @@ class StagedNLP:
     def _compile(self, name: str) -> None:
         import casadi as ca
 
-        from rich_ocp import codegen
+        from rich_ocp.core import codegen
 
         if not codegen.compilation_enabled(f"OCP {name}"):
             return

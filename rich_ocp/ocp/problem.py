@@ -2,7 +2,7 @@
 
 World frame = palm frame, SI units, every force ``f`` is the force applied **to the pen**
 (docs/conventions.md, "Frames" and "Forces and signs"). The pen's motion is prescribed: its tip follows the plan and its pose is the
-exact point-pivot pose map of :class:`rich_ocp.wrench.PoseMap`. The fingers (thumb, index,
+exact point-pivot pose map of :class:`rich_ocp.model.wrench.PoseMap`. The fingers (thumb, index,
 middle; 4 joints each) carry it through three sticking contacts.
 
 Pen path
@@ -34,7 +34,7 @@ Pen Newton–Euler (eqs. 1–4), at any time ``t``
     known, so the equations are linear in ``(f, ξ, f_n)`` and are solved in closed form:
     ``f = f_0(t) + B(t) z``, ``z = (λ_1, λ_2, λ_3, ξ, f_n)``, ``f_0 = G_f^# b_0``,
     ``B = [N_f, G_f^# G_r x_o, −down G_f^# G_e n]`` (``N_f`` the closed-form internal-force
-    basis of :func:`rich_ocp.rich.null_space`: smooth in ``t`` because it moves with the
+    basis of :func:`rich_ocp.core.rich.null_space`: smooth in ``t`` because it moves with the
     pen). The transcriptions optimise ``z``; Newton–Euler then holds at every time exactly
     (checked independently in :mod:`rich_ocp.ocp.verify`).
 
@@ -42,7 +42,7 @@ Fingers
     ``M(q) q̈ + C(q, q̇) q̇ + g(q) + D q̇ = τ − J_c(q)ᵀ f`` per finger, ``M`` with the hand
     mode's joint armature ``sim.hand.armature`` and damping ``D = sim.hand.damping``, gravity
     ``−paper.gravity · n``. Inverse dynamics by recursive Newton–Euler (:meth:`Problem.rnea`,
-    tested against :class:`rich_ocp.hand.HandKinematics`' Lagrangian), ``J_cᵀ f`` as the
+    tested against :class:`rich_ocp.model.hand.HandKinematics`' Lagrangian), ``J_cᵀ f`` as the
     moments of ``f``, applied at the material contact point, about the joint axes.
 
 Friction
@@ -60,8 +60,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rich_ocp import kinematics
-from rich_ocp.errors import UserError
+from rich_ocp.model import kinematics
+from rich_ocp.core.errors import UserError
 
 __all__ = ["OCPError", "PenPath", "PenStates", "Problem", "build_problem", "quintic_hermite"]
 
@@ -167,8 +167,9 @@ class Problem:
     dynamics and the contact geometry. ``oc`` is the config's ``ocp`` block."""
 
     def __init__(self, cfg, desc, reg, plan, contacts, q_grasp):
-        from rich_ocp import rich, wrench
-        from rich_ocp.hand import HandKinematics
+        from rich_ocp.core import rich
+        from rich_ocp.model import wrench
+        from rich_ocp.model.hand import HandKinematics
 
         self.cfg, self.oc = cfg, cfg.ocp
         self.desc, self.reg, self.plan = desc, reg, plan
@@ -218,7 +219,7 @@ class Problem:
 
     def pen_states(self, t, path: PenPath) -> PenStates:
         """:class:`PenStates` at the times ``t`` on ``path``."""
-        from rich_ocp import rich
+        from rich_ocp.core import rich
 
         t = np.atleast_1d(np.asarray(t, float))
         p, v, a = path.eval(t)
@@ -261,7 +262,7 @@ class Problem:
 
     # ---- start posture and weld points
     def _start_posture(self) -> np.ndarray:
-        from rich_ocp.hand import fk_tip_batch, jac_tip_np
+        from rich_ocp.model.hand import fk_tip_batch, jac_tip_np
 
         p0, v0, a0, _ = self.plan.sample(np.array([self.plan.t[0]]))
         out = np.asarray(self._f_pose(p0[0], np.zeros(3), np.zeros(3))).ravel()
@@ -311,14 +312,14 @@ class Problem:
             pl[i] = R4[0].T @ (C[i] - o4[0])
         return pl
 
-    # ---- finger dynamics (SX, rich_ocp.kinematics)
+    # ---- finger dynamics (SX, rich_ocp.model.kinematics)
     def _frames(self, i: int, q) -> kinematics.Frames:
         """Body frames of finger ``i`` at ``q`` (SX)."""
         return kinematics.frames(kinematics.CASADI, self.chains[i], q)
 
     def rnea(self, ca, i: int, q, dq, ddq):
         """``M(q) q̈ + C(q, q̇) q̇ + g(q)`` of finger ``i`` by recursive Newton–Euler
-        (:func:`rich_ocp.kinematics.rnea`, world frame, SX; gravity as a base acceleration
+        (:func:`rich_ocp.model.kinematics.rnea`, world frame, SX; gravity as a base acceleration
         ``−g``). ``M`` here is the links' own (no armature)."""
         return kinematics.rnea(kinematics.CASADI, self.chains[i], self._frames(i, q), dq, ddq, ca.SX(-self.g_vec))
 
@@ -500,10 +501,10 @@ def redundant_joints(pb: Problem, Q) -> tuple[np.ndarray, np.ndarray]:
 
 def build_problem(cfg, reg, plan, contacts, q_grasp, desc=None) -> Problem:
     """:class:`Problem` from a :class:`rich_ocp.config.Config` (blocks ``hand``, ``paper``,
-    ``friction``, ``sim``, ``ocp``), a :class:`rich_ocp.registration.Registration`, the
+    ``friction``, ``sim``, ``ocp``), a :class:`rich_ocp.model.registration.Registration`, the
     path's plan and the grasp's contacts (3, 3) and posture (3, 4); ``desc`` default the
-    config's hand description (:func:`rich_ocp.hand.hand_description`)."""
-    from rich_ocp.hand import hand_description
+    config's hand description (:func:`rich_ocp.model.hand.hand_description`)."""
+    from rich_ocp.model.hand import hand_description
 
     if desc is None:
         desc_path = Path(cfg.hand.description)

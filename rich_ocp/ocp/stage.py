@@ -4,7 +4,7 @@ Plan, problem, transcription, initial guess, compiled NLP, solve, verification, 
 trajectory at the control period, the MuJoCo replay, and the outputs (``docs/data.md``,
 results/ocp): ``solution.csv`` (one row per knot), ``trajectory.csv`` (the dense
 trajectory), ``replay.csv``, ``comparison.csv`` (with ``--sim``) and ``summary.json``. A
-failed solve raises :class:`rich_ocp.errors.StageFailure` (exit 3, one line, no outputs).
+failed solve raises :class:`rich_ocp.core.errors.StageFailure` (exit 3, one line, no outputs).
 
 This is the only module of :mod:`rich_ocp.ocp` that uses the simulation package; it does so
 through :class:`SimAdapter` (inputs, plan, grasp) and :func:`replay_hook` (the replay), so
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import StageFailure
+from rich_ocp.core.errors import StageFailure
 
 log = logging.getLogger(__name__)
 
@@ -135,7 +135,7 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         sim_dir: Path | None = None, base_dir: Path = Path("."), guess_csv: Path | None = None) -> dict:
     """``rich-ocp ocp``: see the module docstring. With ``ocp.guess: lp_run`` the initial
     guess's forces come from ``guess_csv`` (default ``sim_dir/object_rich.csv``)."""
-    from rich_ocp.io import write_json
+    from rich_ocp.core.io import write_json
     from rich_ocp.ocp import compare, dense, guess, problem, solver, transcription, verify
 
     t_start = time.perf_counter()

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rich_ocp import kinematics
+from rich_ocp.model import kinematics
 from rich_ocp.ocp.nlp import StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 

@@ -6,12 +6,12 @@
     rest rows; variables against their bounds.
 
 :func:`dense_checks` (on the dense trajectory, numpy only)
-    The pen's pose recomputed by :class:`rich_ocp.wrench.PoseMap` at every sample; its
-    Newton–Euler equations (eqs. 1–4) from :func:`rich_ocp.rich.grasp_matrix`,
-    :func:`rich_ocp.rich.reaction_wrench`, :func:`rich_ocp.wrench.paper_friction` and
-    :func:`rich_ocp.wrench.object_wrench`; sticking by numpy forward kinematics
-    (:func:`rich_ocp.hand.fk_point_batch`) of the contacts' material points against the
-    pen-fixed points; friction margins in the frames of :func:`rich_ocp.rich.contact_frames`;
+    The pen's pose recomputed by :class:`rich_ocp.model.wrench.PoseMap` at every sample; its
+    Newton–Euler equations (eqs. 1–4) from :func:`rich_ocp.core.rich.grasp_matrix`,
+    :func:`rich_ocp.core.rich.reaction_wrench`, :func:`rich_ocp.model.wrench.paper_friction` and
+    :func:`rich_ocp.model.wrench.object_wrench`; sticking by numpy forward kinematics
+    (:func:`rich_ocp.model.hand.fk_point_batch`) of the contacts' material points against the
+    pen-fixed points; friction margins in the frames of :func:`rich_ocp.core.rich.contact_frames`;
     torque limits; the fingertip spheres' centre shift from their pen-fixed places and
     their penetration of the pen surface (the sticking model's second-order error: the
     sphere pivots about its contact); the tip against the plan.
@@ -25,9 +25,9 @@
     (``ocp.refine`` steps per node interval) of the finger dynamics with the dense
     trajectory's torques ``τ(t)`` and forces ``−f(t)`` applied at the contacts' material points
     of the distal links, by two independent dynamics: ``mujoco`` (the MuJoCo hand model
-    built by :func:`rich_ocp.hand.build_spec`, the OCP's armature, damping and gravity,
+    built by :func:`rich_ocp.model.hand.build_spec`, the OCP's armature, damping and gravity,
     contacts and joint limits off; ``τ`` as ``qfrc_applied``, ``−f`` by ``mj_applyFT``,
-    ``qacc`` from ``mj_forward``) and ``lagrangian`` (:class:`rich_ocp.hand.HandKinematics`'
+    ``qacc`` from ``mj_forward``) and ``lagrangian`` (:class:`rich_ocp.model.hand.HandKinematics`'
     Lagrangian ``M(q)``, ``C q̇ + g`` and point Jacobian). Reported: the largest distance
     between a contact's material point on the finger and its pen-fixed point at any
     integration step (``max_contact_dev_m``, the between-knot sticking deviation), and the
@@ -79,9 +79,9 @@ def residuals(tr: Transcription, w, g, p=None) -> dict:
 
 def dense_checks(tr: Transcription, dt: DenseTrajectory) -> dict:
     """Independent numpy checks along the dense trajectory (see the module docstring)."""
-    from rich_ocp import rich as R_
-    from rich_ocp import wrench as W
-    from rich_ocp.hand import fk_point_batch, fk_tip_batch
+    from rich_ocp.core import rich as R_
+    from rich_ocp.model import wrench as W
+    from rich_ocp.model.hand import fk_point_batch, fk_tip_batch
 
     pb = tr.pb
     n = len(dt)
@@ -171,7 +171,7 @@ class _MujocoAccel:
     def __init__(self, pb):
         import mujoco
 
-        from rich_ocp.hand import build_spec, joint_dof_adr, joint_qpos_adr
+        from rich_ocp.model.hand import build_spec, joint_dof_adr, joint_qpos_adr
 
         self.mj = mujoco
         spec = build_spec(pb.desc)

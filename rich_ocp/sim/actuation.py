@@ -28,7 +28,7 @@ being read at the wrong places by the compiled step.
 Steppers run one control step — command, ``n_sub`` physics steps, post — and log its row:
 :class:`NativeStepper` (the default) compiles the three functions with the glue in
 ``native/step.c`` and the LP in ``native/lp.c`` into one shared library (cached on disk by
-hash, :mod:`rich_ocp.codegen`) and runs a step in one call; :class:`PyStepper` does the same
+hash, :mod:`rich_ocp.core.codegen`) and runs a step in one call; :class:`PyStepper` does the same
 in Python (the path without a C compiler, and the one that takes another LP solver such as
 DAQP). Both give the same numbers (tests).
 """
@@ -193,7 +193,7 @@ def build_library(act: Actuation) -> Path:
     """Generate the actuation's functions and compile them with the glue; returns the .so."""
     import casadi as ca
 
-    from rich_ocp import codegen
+    from rich_ocp.core import codegen
 
     fns = [f for f in (act.lp_rows, act.command, act.post) if f is not None]
     for f, want in ((act.lp_rows, "rich_lp_rows"), (act.command, "rich_command"), (act.post, "rich_post")):
@@ -312,7 +312,7 @@ class PyStepper:
                  lp_solver: Callable | None = None, compiled: bool = True):
         import mujoco
 
-        from rich_ocp import codegen
+        from rich_ocp.core import codegen
 
         self.mj = mujoco
         self.model, self.data, self.act, self.n_sub = model, data, act, int(n_sub)
@@ -429,7 +429,7 @@ def make_stepper(model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, *
                  record: bool = False):
     """The native stepper when the LP is the simplex and a compiler is available, else the
     Python one (``lp``: ``simplex``, ``direct`` = DAQP, ``cvxpy``)."""
-    from rich_ocp import codegen
+    from rich_ocp.core import codegen
 
     if lp == "simplex" and codegen.compilation_enabled("the simulation's control step"):
         try:
@@ -444,10 +444,10 @@ def make_stepper(model, data, act: Actuation, log_arr: np.ndarray, n_sub: int, *
 
 def _lp_solver(kind: str, act: Actuation):
     """An LP solver ``(M, b) -> (x, code)`` other than the built-in simplex, on the same rows:
-    ``direct`` = DAQP (:class:`rich_ocp.rich.ForceLP`), ``cvxpy`` = cvxpy with HiGHS (a
+    ``direct`` = DAQP (:class:`rich_ocp.core.rich.ForceLP`), ``cvxpy`` = cvxpy with HiGHS (a
     reference)."""
     if kind == "direct":
-        from rich_ocp import rich
+        from rich_ocp.core import rich
 
         # the weights depend on mu only; mu as the weights hold it (1 / (1 / mu)), the LP of the simplex's rows
         F = rich.ForceLP(1.0 / (1.0 / float(act.mu)), 1.0, act.tie_delta)

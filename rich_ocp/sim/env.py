@@ -71,7 +71,7 @@ def grasp_posture(desc, fingers, contacts, p_axis, z, q_guess, tol: float = 1e-5
     """Joint angles (12,) whose fingertip spheres touch the pen at ``contacts`` (IK from
     ``q_guess`` (3, 4)), ``depth`` [m] inside its surface, and the largest IK residual [m];
     ``ValueError`` above ``tol``."""
-    from rich_ocp.hand import ik_tip
+    from rich_ocp.model.hand import ik_tip
 
     centres = sphere_centres(contacts, p_axis, z, float(desc.tip_radius) - float(depth))
     q = np.zeros(12)

@@ -13,7 +13,7 @@ Per control step (``sim.control_hz``; physics ``sim.physics_dt``), one compiled 
    tangential part is the sliding velocity); the palm's and the paper's forces; the largest
    normal force on any finger capsule (a *link contact*). A finger that touches nothing keeps
    its last contact point, carried with the pen.
-2. **Controller** (:func:`rich_ocp.controller.fused_graph`, as object mode): the desired wrench
+2. **Controller** (:func:`rich_ocp.sim.controller.fused_graph`, as object mode): the desired wrench
    (pose map, gravity, paper friction, object-level PD) at the sensed pose, RICH (or not), the
    per-step force LP on the sensed contact points.
 3. **Joint torques** of the 12 writing joints:
@@ -36,13 +36,13 @@ Per control step (``sim.control_hz``; physics ``sim.physics_dt``), one compiled 
 5. **The pen's force balance** in the log row, at the physics step the sensors read: the paper's
    force (contact plus the friction applied over the last period, kept in the state), the hand's
    other contacts on the pen (everything on the pen less the palm, the paper and the three
-   distal links) and ``m (a − g)`` from MuJoCo's acceleration (:mod:`rich_ocp.xi_balance`).
+   distal links) and ``m (a − g)`` from MuJoCo's acceleration (:mod:`rich_ocp.study.xi_balance`).
 
 Start: the fingers at the IK posture of the grasp carried to the plan's first point, the pen
 on the pose map there, tip on the paper. For ``sim.hand.settle_s`` the controller holds that
 point while the LP's forces ramp up over ``grip_ramp_s``; then the plan runs.
 
-Frozen torques (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
+Frozen torques (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.study.hypothesis`):
 from the first row whose freeze flag (reference field ``freeze``) is set, the writing joints' commands
 of that row are held — the whole ``τ`` above, ``J_cᵀ f`` with the bias, inertia and PD terms of
 that instant — so the three fingers become constant-torque sources with no feedback (the ring
@@ -70,7 +70,7 @@ import math
 
 import numpy as np
 
-from rich_ocp import kinematics
+from rich_ocp.model import kinematics
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector, tie_delta
 from rich_ocp.sim.loop import Monitor, ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
@@ -212,9 +212,9 @@ def build(scene, inputs, cfg, *, rich: bool, dw, q0) -> tuple[Actuation, dict]:
     """The hand mode's :class:`Actuation` for ``scene`` (see the module docstring)."""
     import casadi as ca
 
-    from rich_ocp.controller import fused_graph
-    from rich_ocp.hand import HandKinematics
-    from rich_ocp.rich import lp_weights
+    from rich_ocp.sim.controller import fused_graph
+    from rich_ocp.model.hand import HandKinematics
+    from rich_ocp.core.rich import lp_weights
 
     m = scene.model
     s, hc = cfg.sim, cfg.sim.hand
@@ -450,7 +450,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     ``palm_free``: the fingertips alone hold the pen."""
     import mujoco
 
-    from rich_ocp.controller import desired_wrench
+    from rich_ocp.model.wrench import build_desired_wrench
     from rich_ocp.sim import loop
     from rich_ocp.sim.scene import build_scene
 
@@ -462,7 +462,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     sc = scene if scene is not None else build_scene(inputs.desc, reg, cfg, "hand", palm=palm)
     m = sc.model
     d = mujoco.MjData(m)
-    dw = desired_wrench(reg, cfg)
+    dw = build_desired_wrench(reg, cfg)
     try:
         q0, state0 = initial_state(sc, d, inputs, dw.pm, hc)
     except ValueError as exc:

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import UserError
-from rich_ocp.registration import Registration
+from rich_ocp.core.errors import UserError
+from rich_ocp.model.registration import Registration
 
 __all__ = ["Grasp", "StageInputs", "initial_grasp", "grasp_sample", "load_grasp_summary", "load_inputs", "path_spec",
            "make_plan", "paper_frame"]
@@ -37,7 +37,7 @@ def initial_grasp(reg: Registration, grasp_summary: dict | None = None) -> Grasp
     """The grasp stage's selected configuration (``summary[summary['selected']]``, by default
     ``optimal``) if its summary is given, else the registration's nominal contacts. The
     configuration's ``source`` (default ``grasp optimum``) names where it comes from (e.g. a
-    grasp of the grasp-task study, :mod:`rich_ocp.grasp_task`)."""
+    grasp of the grasp-task study, :mod:`rich_ocp.study.grasp_task`)."""
     if grasp_summary is None:
         return Grasp(np.array(reg.nominal_contacts), np.array(reg.nominal_q), "registration nominal")
     key = grasp_summary.get("selected", "optimal")
@@ -51,7 +51,7 @@ def initial_grasp(reg: Registration, grasp_summary: dict | None = None) -> Grasp
 
 
 def load_grasp_summary(path: str | Path) -> dict:
-    from rich_ocp.io import read_json
+    from rich_ocp.core.io import read_json
 
     path = Path(path)
     if not path.is_file():
@@ -61,7 +61,7 @@ def load_grasp_summary(path: str | Path) -> dict:
 
 @dataclass(frozen=True, eq=False)
 class StageInputs:
-    desc: Any               # rich_ocp.hand.HandDescription
+    desc: Any               # rich_ocp.model.hand.HandDescription
     reg: Registration
     grasp: Grasp
     plan: Any               # rich_ocp.paths.PathPlan at the control period
@@ -72,7 +72,7 @@ def load_inputs(cfg, registration: str | Path, grasp: str | Path | None, path: s
     """Registration, grasp (``grasp`` = the grasp stage's ``summary.json`` or None), hand
     description and the plan of path ``path``; bad input raises a one-line ``UserError``
     before anything is simulated."""
-    from rich_ocp.hand import hand_description
+    from rich_ocp.model.hand import hand_description
 
     reg = Registration.load(registration)
     g = initial_grasp(reg, load_grasp_summary(grasp) if grasp is not None else None)

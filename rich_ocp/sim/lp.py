@@ -3,7 +3,7 @@
 The simulation solves it inside its compiled control step (``native/lp.c``: the simplex
 method on the dual, Bland's rule, the primal from the optimal basis' active rows). This is
 the same algorithm in Python — the path used when no C compiler is available, and the mirror
-the tests compare the C code with. Statuses follow :mod:`rich_ocp.controller`: ``optimal``
+the tests compare the C code with. Statuses follow :mod:`rich_ocp.sim.controller`: ``optimal``
 (the LP with the paper's weights ``W_d`` has ``d ≥ 0``), ``relaxed`` (its optimum has
 ``d < 0``: the least-violating solution of ``docs/conventions.md``, "Statuses"),
 ``fallback`` (that LP is infeasible because a weight-0 row ``c_r ≥ 0`` cannot hold: all rows

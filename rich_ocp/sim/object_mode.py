@@ -1,7 +1,7 @@
 """Object mode (the paper's assumption that the hand is fast): the per-step LP's fingertip forces
 are applied to the free pen directly.
 
-The pen is a free body; the fingertip forces of :func:`rich_ocp.controller.fused_graph`
+The pen is a free body; the fingertip forces of :func:`rich_ocp.sim.controller.fused_graph`
 (desired wrench, RICH, the per-step LP) act on it at the contact points fixed in the pen frame,
 as one wrench about its centre of mass (``xfrc_applied``: ``Σ f_i`` and ``Σ (p_i − p_o) × f_i``),
 plus eq. (17)'s tangential paper friction while the tip touches the paper
@@ -22,12 +22,12 @@ settling rows have ``t < 0`` and are not written to the CSV).
 Torques (``tau0..tau11``): with ``sim.object_torques: ik`` (default), ``τ = Jᵀ f`` at an IK
 posture that follows the pen: the fingertip-sphere centres at ``p_i + r_tip e_r``, one damped
 Gauss–Newton step every :data:`IK_EVERY` control steps from the previous posture (joint limits
-clipped), inside the compiled law, fingertip Jacobians of :class:`rich_ocp.hand.HandKinematics`
+clipped), inside the compiled law, fingertip Jacobians of :class:`rich_ocp.model.hand.HandKinematics`
 (equal to MuJoCo's ``mj_jacSite`` to 1e-16; between updates the last Jacobians are used); the
 start posture is :class:`IKTracker`'s (50 steps, MuJoCo). ``zero`` logs zeros. With ``sim.object_hand`` the scene also holds the
 (non-colliding, gravity-compensated) hand, posed at the IK posture (for renders).
 
-Frozen forces (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.hypothesis`):
+Frozen forces (constant active forces, the paper's Sec. I and Fig. 2; :mod:`rich_ocp.study.hypothesis`):
 from the first row whose freeze flag (reference field ``freeze``) is set, the LP's
 fingertip forces of that row are held, with their moment about the COM of that row: a constant
 wrench whose forces translate with the pen but do not turn with it (the LP still runs but is
@@ -96,8 +96,8 @@ class IKTracker:
     def __init__(self, desc, fingers, q0, lam: float = 1e-3):
         import mujoco
 
-        from rich_ocp.controller import TipJacobians
-        from rich_ocp.hand import build_spec, joint_qpos_adr
+        from rich_ocp.sim.controller import TipJacobians
+        from rich_ocp.model.hand import build_spec, joint_qpos_adr
 
         self.mj = mujoco
         self.m = build_spec(desc).compile()                    # the hand alone
@@ -170,15 +170,15 @@ def build(scene, inputs, cfg, *, rich: bool, dw) -> tuple[Actuation, dict]:
     """The object mode's :class:`Actuation` (and facts for the summary) for ``scene``."""
     import casadi as ca
 
-    from rich_ocp.controller import fused_graph
-    from rich_ocp.rich import lp_weights
+    from rich_ocp.sim.controller import fused_graph
+    from rich_ocp.core.rich import lp_weights
 
     m = scene.model
     s = cfg.sim
     n_sub = int(round(1.0 / (s.control_hz * s.physics_dt)))
     pm = dw.pm
     sym = Symbols(m, state=STATE, ref=REF, par=PAR)
-    from rich_ocp.hand import HandKinematics
+    from rich_ocp.model.hand import HandKinematics
 
     kin = HandKinematics(inputs.desc)
     kin_r_tip = float(inputs.desc.tip_radius)
@@ -338,7 +338,8 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     fingertip forces alone hold it."""
     import mujoco
 
-    from rich_ocp.controller import Controller, desired_wrench
+    from rich_ocp.model.wrench import build_desired_wrench
+    from rich_ocp.sim.controller import Controller
     from rich_ocp.sim import loop
     from rich_ocp.sim.scene import build_scene
 
@@ -351,7 +352,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     m = sc.model
     d = mujoco.MjData(m)
     inertia = m.body_inertia[sc.pen_body].copy()
-    dw = desired_wrench(reg, cfg, inertia)
+    dw = build_desired_wrench(reg, cfg, inertia)
     pm = dw.pm
     c_local = Controller.to_pen_frame(grasp.contacts, pm.pen.R0, np.asarray(reg.pen_com, float))
     act, info = build(sc, inputs, cfg, rich=rich, dw=dw)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rich_ocp import kinematics
+from rich_ocp.model import kinematics
 from rich_ocp.sim import env
 from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
@@ -101,7 +101,7 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     """The replay's :class:`Actuation` (see the module docstring for the laws)."""
     import casadi as ca
 
-    from rich_ocp.controller import fused_graph
+    from rich_ocp.sim.controller import fused_graph
     from rich_ocp.sim.hand_mode import sensing
 
     if law not in LAWS:
@@ -197,9 +197,9 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     sc = build_scene(desc, reg, cfg, "hand")
     m = sc.model
     d = mujoco.MjData(m)
-    from rich_ocp.controller import desired_wrench
+    from rich_ocp.model.wrench import build_desired_wrench
 
-    dw = desired_wrench(reg, cfg)
+    dw = build_desired_wrench(reg, cfg)
     pm = dw.pm
     d.qpos[sc.qadr] = traj.q[0]
     d.qvel[sc.dadr] = traj.dq[0]

@@ -1,4 +1,4 @@
-"""One scene builder for every mode: the MuJoCo model (MjSpec, from ``rich_ocp.hand.build_spec``)
+"""One scene builder for every mode: the MuJoCo model (MjSpec, from ``rich_ocp.model.hand.build_spec``)
 of the registered pen, the palm's internal link, the paper and, in hand mode, the hand, with
 the contact parameters of the mode and the sensors the per-step laws read.
 
@@ -14,7 +14,7 @@ Contacts made consistent with the model the controller uses (both modes):
   Coulomb friction instead;
 * stiff pen contacts (``solref`` time constant ``sim.contact_timeconst`` / ``sim.hand.*``);
 * ``palm=False`` removes the palm contact (the internal link collides with nothing; its sensor
-  reads zero): the grip of the fingertips alone (:mod:`rich_ocp.hypothesis`).
+  reads zero): the grip of the fingertips alone (:mod:`rich_ocp.study.hypothesis`).
 
 Object mode: the fingers do not collide (and, unless ``sim.object_hand``, are removed: palm,
 pen and paper only); elliptic cones, ``impratio`` 10. Hand mode: every hand geom collides with
@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.registration import Registration
+from rich_ocp.model.registration import Registration
 from rich_ocp.sim.schema import FREE_QPOS, FREE_QVEL, Layout, LayoutError, LayoutView
 
 __all__ = ["Scene", "build_scene", "contact_sensor", "sensor_layout", "CONTACT_DATA", "CONTACT_FIELDS", "SOLIMP"]
@@ -172,7 +172,7 @@ def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> S
     false: the internal link does not collide with the pen (no palm contact; its sensor reads 0)."""
     import mujoco
 
-    from rich_ocp.hand import (
+    from rich_ocp.model.hand import (
         FINGER_NAMES,
         PaperPlacement,
         PenPlacement,

@@ -301,7 +301,7 @@ CONTROLLER_AUX = Layout("controller aux", [
     ("rich_sign", ()),
 ])
 """What the LP modes' ``lp_rows`` hand to their ``command`` from the controller's graph
-(:func:`rich_ocp.controller.fused_graph`): the least-norm forces ``f0`` and the internal-force
+(:func:`rich_ocp.sim.controller.fused_graph`): the least-norm forces ``f0`` and the internal-force
 basis ``Nf`` (``f = f0 + Nf λ``), the desired wrench, the predicted palm force, the tip, the
 contact points (rows), the palm point and direction and the sign of ``x_oᵀ F_d`` (RICH active
 when positive)."""
@@ -336,7 +336,7 @@ BASE_COLUMNS: tuple[str, ...] = tuple(
 balance over the physics step(s) of ``xi_meas`` (``paper_model_*``: the paper force ``f_e`` that
 ``w_d`` assumes; ``paper_*``, ``other_*``: the measured forces of the paper and of the hand's
 other contacts; ``inertial_*``: ``m (a − g)`` from the pen's measured acceleration), so that
-``xi_meas − xi_pred`` can be taken apart from the row alone (:mod:`rich_ocp.xi_balance`)."""
+``xi_meas − xi_pred`` can be taken apart from the row alone (:mod:`rich_ocp.study.xi_balance`)."""
 
 HAND_COLUMNS: tuple[str, ...] = ("slip1", "slip2", "slip3", "drift1", "drift2", "drift3", "n_contacts",
                                  "link_force")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 __all__ = ["run", "write_plan"]
 
@@ -33,8 +33,8 @@ def run(cfg, out_dir: Path, *, path: str, mode: str, variant: str, registration:
     """``rich-ocp simulate``: simulate path ``path`` in ``mode`` (object | hand) with
     ``variant`` (rich | norich); returns the summary."""
     from rich_ocp import sim
-    from rich_ocp.io import write_json
-    from rich_ocp.progress import Progress
+    from rich_ocp.core.io import write_json
+    from rich_ocp.core.progress import Progress
     from rich_ocp.sim.inputs import load_inputs
 
     if mode not in ("object", "hand"):

@@ -1,4 +1,4 @@
-# The hypothesis under disturbance (beyond the paper; rich_ocp/disturbance.py): force pulses
+# The hypothesis under disturbance (beyond the paper; rich_ocp/study/disturbance.py): force pulses
 # on the writing pen, with and without RICH, in object and hand mode;
 # `snakemake results/figures/fig_disturbance.png`.
 # Helpers (disturbance_config, path_inputs) are in claims_helpers.smk.

@@ -1,4 +1,4 @@
-# The grasp chosen for the writing task (beyond the paper; rich_ocp/grasp_task.py, docs/sweep.md):
+# The grasp chosen for the writing task (beyond the paper; rich_ocp/study/grasp_task.py, docs/sweep.md):
 # a sweep over grasps, one grasp-task job per grasp (the OCP and the hand-mode RICH LP on every
 # path of grasp_task.paths), sized from the benchmarks like the sweep's jobs so that it runs on
 # SLURM unchanged; `snakemake results/figures/fig_grasp_task.png`.

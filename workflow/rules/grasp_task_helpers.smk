@@ -1,5 +1,5 @@
 # Helpers of workflow/rules/grasp_task.smk (functions apart from rules, for Snakemake's lint).
-# The study's points are fixed by the config (rich_ocp/grasp_task.py point_ids): top01.. (the
+# The study's points are fixed by the config (rich_ocp/study/grasp_task.py point_ids): top01.. (the
 # holdable grasps of largest Q_g) and rnd01.. (random holdable ones); which sample each point
 # is, the select job decides from the grasp stage's results.
 

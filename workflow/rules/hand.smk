@@ -1,4 +1,4 @@
-# The hand model: MuJoCo XML of the hand and of the writing scene (rich_ocp/hand.py, MjSpec),
+# The hand model: MuJoCo XML of the hand and of the writing scene (rich_ocp/model/hand.py, MjSpec),
 # from the hand description (Table I) and the pen registration.
 
 

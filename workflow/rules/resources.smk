@@ -1,4 +1,4 @@
-# Job resources from the benchmark: files of earlier runs (rich_ocp/resources.py), for
+# Job resources from the benchmark: files of earlier runs (rich_ocp/core/resources.py), for
 # cluster executors such as profiles/slurm. In a rule:
 #     threads: bench_threads("workspace")
 #     resources: **bench_resources("workspace")

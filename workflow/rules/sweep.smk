@@ -1,5 +1,5 @@
 # Parameter sweeps (docs/sweep.md): `snakemake sweep --configfile configs/sweep_example.yaml`.
-# The sweep: block's grid expands into points (rich_ocp/sweep.py); per point one grasp job
+# The sweep: block's grid expands into points (rich_ocp/study/sweep.py); per point one grasp job
 # (and, with sweep.simulate, one simulation per controller variant), per distinct set of
 # workspace blocks other than the base one a workspace job; then the summary table and
 # figure. Everything under results/sweep/<hash>/ (hash of the grid, the sweep's options and

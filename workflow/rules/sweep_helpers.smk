@@ -1,6 +1,6 @@
 # Helpers of workflow/rules/sweep.smk (functions and rules in different files, for the lint).
 # The sweep is expanded and its keys and values checked here, before any job runs
-# (rich_ocp/sweep.py), whatever the target.
+# (rich_ocp/study/sweep.py), whatever the target.
 
 from rich_ocp import sweep as _sweep
 

@@ -14,7 +14,7 @@ Two stages:
     disturbance table, the OCP comparison, the sensitivity table, the Fig. 2 hypothesis table,
     the grasp-task study) into ``force_decomposition.csv``, ``xi_decomposition.csv`` (the
     measured palm force taken apart into eq. (6)'s ``ξ*`` and the rest,
-    :mod:`rich_ocp.xi_balance`), ``claims.csv``, ``headline.csv`` and ``summary.json``.
+    :mod:`rich_ocp.study.xi_balance`), ``claims.csv``, ``headline.csv`` and ``summary.json``.
 
 The force decomposition
 -----------------------
@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import ConfigError, UserError
+from rich_ocp.core.errors import ConfigError, UserError
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +119,7 @@ def decompose(df) -> dict[str, np.ndarray]:
     ``total`` (Σ‖f_i‖), ``norm`` (‖f‖), ``manipulation`` (‖G_f^# w̃‖), ``internal`` (‖f − G_f^# w̃‖),
     ``w_tilde``, ``w_d`` (6-vector norms), ``w_tilde_force``, ``w_d_force``, ``xi``, and the vectors
     ``f_m``, ``f_i`` (N, 9)."""
-    from rich_ocp import rich
+    from rich_ocp.core import rich
 
     P = _cols(df, [f"p{i}{a}" for i in (1, 2, 3) for a in "xyz"]).reshape(-1, 3, 3)
     com = _cols(df, ["com_x", "com_y", "com_z"])
@@ -186,7 +186,7 @@ class Setting:
 
 
 def _allowed_keys() -> list[str]:
-    from rich_ocp import sweep
+    from rich_ocp.study import sweep
 
     return ["pen.mass"] + [k for k in sweep.scalar_keys(SENSITIVITY_BLOCKS)
                            if k not in ("sim.force_objective", "sim.min_force_eps")]
@@ -196,7 +196,7 @@ def settings(cfg) -> list[Setting]:
     """``default`` and one setting per value of ``claims.sensitivity`` that differs from the
     configured one (a value equal to it *is* the default run, reported under both names by
     :func:`run_sensitivity`); bad keys or values raise a one-line `ConfigError`."""
-    from rich_ocp import sweep
+    from rich_ocp.study import sweep
 
     allowed = _allowed_keys()
     out = [Setting("default", {})]
@@ -236,7 +236,7 @@ def _cut_plan(plan, t_end: float | None):
 def _setting_inputs(cfg, base_inputs, st: Setting, cc, base_dir: Path):
     """One setting's config and simulation inputs (the plan cut to ``claims.max_plan_s``), and
     whether its values are the configured ones (then its runs are the default's)."""
-    from rich_ocp import sweep
+    from rich_ocp.study import sweep
 
     same = bool(st.values) and all(_current(cfg, base_inputs.reg, k) == v for k, v in st.values.items())
     cfg_s = sweep.assign(cfg, {k: v for k, v in st.values.items() if k != "pen.mass"}) if st.values else cfg
@@ -275,9 +275,9 @@ def run_sensitivity(cfg, out_dir: Path, *, registration: Path, grasp: Path | Non
     """The ``claims-sensitivity`` stage: writes ``sensitivity.csv`` and ``sensitivity.json``."""
     import pandas as pd
 
-    from rich_ocp import sweep
-    from rich_ocp.io import write_json
-    from rich_ocp.progress import Progress
+    from rich_ocp.study import sweep
+    from rich_ocp.core.io import write_json
+    from rich_ocp.core.progress import Progress
     from rich_ocp.sim.inputs import load_inputs
 
     cc = cfg.claims
@@ -380,11 +380,11 @@ their force along x_o exceeds this (no force of interest is below 1 mN)."""
 
 
 def _hand_cause(dec) -> str:
-    """The measured cause of the hand-mode mismatch ``xi_meas − xi*`` (:mod:`rich_ocp.xi_balance`'s
+    """The measured cause of the hand-mode mismatch ``xi_meas − xi*`` (:mod:`rich_ocp.study.xi_balance`'s
     table ``dec``): the term with the largest variance share over the hand-mode runs' RICH-active
     steps, the one with the most negative share (what takes it up), and whether any other hand
     contact touches the pen; "" without hand-mode runs."""
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
 
     if dec is None or not len(dec) or "hand" not in set(dec["mode"]):
         return ""
@@ -403,7 +403,7 @@ def _hand_cause(dec) -> str:
 def _xi_cause(dec) -> str:
     """The ξ row's addition: the hand-mode correlations of the three subsets, the variance shares
     and the cause (:func:`_hand_cause`)."""
-    from rich_ocp import xi_balance as X
+    from rich_ocp.study import xi_balance as X
 
     cause = _hand_cause(dec)
     if not cause:
@@ -1052,8 +1052,8 @@ def headline(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 def _gather_sims(cfg, sim_dirs: Sequence[Path], modes: Sequence[str]) -> tuple[list[dict], dict, list[dict]]:
     """Every simulation's decomposition row (:func:`decomposition_row`), its summary by (path,
-    mode, variant) and the RICH runs' palm force taken apart (:func:`rich_ocp.xi_balance.table`)."""
-    from rich_ocp import xi_balance
+    mode, variant) and the RICH runs' palm force taken apart (:func:`rich_ocp.study.xi_balance.table`)."""
+    from rich_ocp.study import xi_balance
 
     dec_rows, sims, xi_rows = [], {}, []
     objective = objective_label(cfg.sim.force_objective, cfg.sim.min_force_eps)
@@ -1100,7 +1100,7 @@ def gather(cfg, *, sim_dirs: Sequence[Path] = (), modes: Sequence[str] = ("objec
     an input not given leaves its keys out."""
     import pandas as pd
 
-    from rich_ocp import xi_balance
+    from rich_ocp.study import xi_balance
 
     ctx: dict[str, Any] = {"much_smaller_pct": float(cfg.claims.much_smaller_pct)}
     if grasp_dir is not None:
@@ -1155,9 +1155,9 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
     the other inputs are optional (their claims are left out when not given; ``hypothesis_dir``
     holds the Fig. 2 table ``table.csv``, :func:`fig2_row`). Writes ``claims.csv``,
     ``force_decomposition.csv``, ``savings.csv``, ``xi_decomposition.csv`` (the palm force taken
-    apart, :mod:`rich_ocp.xi_balance`, one row per RICH run and subset), ``headline.csv``,
+    apart, :mod:`rich_ocp.study.xi_balance`, one row per RICH run and subset), ``headline.csv``,
     ``summary.json`` and ``report.rst`` (the report's first page)."""
-    from rich_ocp.io import write_json
+    from rich_ocp.core.io import write_json
 
     ctx = gather(cfg, sim_dirs=sim_dirs, modes=modes, grasp_dir=grasp_dir, disturbance_dir=disturbance_dir,
                  ocp_dir=ocp_dir, sensitivity_dir=sensitivity_dir, hypothesis_dir=hypothesis_dir,
@@ -1213,7 +1213,7 @@ def report_rst(claims: Sequence[Mapping[str, str]], head: Sequence[Mapping[str, 
     parts = [
         "Claims\n======\n",
         "Each of the paper's claims, the number this reproduction measured, and the verdict "
-        "(``reproduced``, ``partly``, ``not reproduced``; rules in ``rich_ocp/claims.py``).\n",
+        "(``reproduced``, ``partly``, ``not reproduced``; rules in ``rich_ocp/study/claims.py``).\n",
         _rst_table(CLAIMS_COLUMNS, [[c[k] for k in CLAIMS_COLUMNS] for c in claims], (18, 22, 42, 8, 10)),
         "\nWhy the force saving is small\n-----------------------------\n",
         _rst_escape(reading) + "\n",
@@ -1241,8 +1241,8 @@ def _residual_text(rms_N: float) -> str:
 
 
 def _xi_reading(ctx: Mapping[str, Any]) -> str:
-    """One paragraph: the palm force taken apart (:mod:`rich_ocp.xi_balance`), every RICH run."""
-    from rich_ocp import xi_balance as X
+    """One paragraph: the palm force taken apart (:mod:`rich_ocp.study.xi_balance`), every RICH run."""
+    from rich_ocp.study import xi_balance as X
 
     dec = ctx.get("xi_decomposition")
     if dec is None or not len(dec):

@@ -84,7 +84,7 @@ from typing import Optional
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 __all__ = [
     "PathError",

@@ -26,7 +26,7 @@ reuses these results): ``points/<id>/grasp/`` (the grasp stage's outputs),
 ``points/<id>/sim/`` (with ``sweep.simulate``), and from :func:`run_summary`:
 ``summary.csv`` (one row per point, columns in :data:`SUMMARY_COLUMNS` after the swept
 keys), ``sweep.json`` (the spec, the points and their values, the base blocks),
-``summary.png|pdf`` and ``summary_plot.csv`` (the figure and the data it plots, see
+``summary.png|pdf`` and ``summary_plot.csv`` (the figure and the data it plots, drawn by
 :mod:`rich_ocp.figures.sweep`).
 """
 
@@ -40,13 +40,13 @@ import itertools
 import json
 import math
 import typing
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from rich_ocp import config
-from rich_ocp.errors import ConfigError, UserError
+from rich_ocp.core.errors import ConfigError, UserError
 
 SWEPT_STAGES = ("workspace", "grasp")  # plus "simulate" with sweep.simulate
 ALL_SWEPT_STAGES = (*SWEPT_STAGES, "simulate")
@@ -466,7 +466,7 @@ def summary_table(sweep: Sweep, points_dir: Path):
     ``<id>/sim/<mode>_<variant>_summary.json``); a missing file raises `UserError`."""
     import pandas as pd
 
-    from rich_ocp.io import read_json
+    from rich_ocp.core.io import read_json
 
     rows = []
     for p in sweep.points:
@@ -498,10 +498,11 @@ def sweep_record(sweep: Sweep) -> dict[str, Any]:
 
 
 def run_summary(cfg: config.Config, out_dir: Path, points_dir: Path, stage_blocks: StageBlocks,
-                expect_hash: str | None = None) -> dict[str, Any]:
-    """`rich-ocp sweep-summary`: summary.csv, sweep.json and the summary figure into `out_dir`."""
-    from rich_ocp.figures import sweep as fig
-    from rich_ocp.io import write_json
+                expect_hash: str | None = None, plot: Callable[..., Any] | None = None) -> dict[str, Any]:
+    """`rich-ocp sweep-summary`: summary.csv and sweep.json into `out_dir`, then
+    ``plot(summary, keys, out_dir)`` draws the summary figure (the CLI passes
+    :func:`rich_ocp.figures.sweep.make`: figures sit above the studies)."""
+    from rich_ocp.core.io import write_json
 
     sweep = plan(cfg, stage_blocks)
     if sweep is None:
@@ -514,7 +515,8 @@ def run_summary(cfg: config.Config, out_dir: Path, points_dir: Path, stage_block
     out_dir = Path(out_dir)
     df.to_csv(out_dir / "summary.csv", index=False, float_format="%.10g", na_rep="nan")
     write_json(out_dir / "sweep.json", sweep_record(sweep))
-    fig.make(df, list(sweep.keys), out_dir)
+    if plot is not None:
+        plot(df, list(sweep.keys), out_dir)
     return {"hash": sweep.hash, "points": len(sweep.points), "keys": list(sweep.keys),
             "q_g_opt": [None if not math.isfinite(x) else x for x in df["q_g_opt"]],
             "rich_gain_percent": [None if not math.isfinite(x) else x for x in df["rich_gain_percent"]]}

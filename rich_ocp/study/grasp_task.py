@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 log = logging.getLogger(__name__)
 
@@ -209,7 +209,7 @@ def grasp_record(samples, candidates, sample_id: int, fingers: Sequence[str], se
 def _read_grasp_dir(grasp_dir: Path):
     import pandas as pd
 
-    from rich_ocp.io import read_json
+    from rich_ocp.core.io import read_json
 
     for f in ("samples.csv", "candidates.csv", "summary.json"):
         if not (grasp_dir / f).is_file():
@@ -220,7 +220,7 @@ def _read_grasp_dir(grasp_dir: Path):
 
 def run_select(cfg, out_dir: Path, *, grasp_dir: Path) -> dict[str, Any]:
     """``rich-ocp grasp-task-select``: ``selection.csv`` and ``grasps/<point>.json``."""
-    from rich_ocp.io import write_json
+    from rich_ocp.core.io import write_json
 
     gt = cfg.grasp_task
     grasp_dir = Path(grasp_dir)
@@ -254,7 +254,7 @@ def run_select(cfg, out_dir: Path, *, grasp_dir: Path) -> dict[str, Any]:
 def study_config(cfg):
     """``cfg`` with ``grasp_task.ocp``'s overrides of the ``ocp`` block and no frame recording in
     hand mode (``sim.hand.record_hz: 0``), through the ordinary config checks."""
-    from rich_ocp import sweep
+    from rich_ocp.study import sweep
 
     values = {f"ocp.{k}": v for k, v in cfg.grasp_task.ocp.items()}
     values["sim.hand.record_hz"] = 0.0
@@ -343,7 +343,7 @@ def run_point(cfg, out_dir: Path, *, point: str, grasp: Path, registration: Path
     import pandas as pd
 
     from rich_ocp import sim
-    from rich_ocp.io import write_json
+    from rich_ocp.core.io import write_json
     from rich_ocp.ocp.compare import lp_row
     from rich_ocp.sim.inputs import load_grasp_summary, load_inputs
 
@@ -508,7 +508,7 @@ def table_from(selection, metrics: Mapping[str, Any]):
 def run_summary(cfg, out_dir: Path, *, study_dir: Path) -> dict[str, Any]:
     """``rich-ocp grasp-task-summary``: ``table.csv``, ``spearman.csv`` and ``summary.json``
     from ``<study_dir>/selection.csv`` and ``<study_dir>/points/<point>/metrics.csv``."""
-    from rich_ocp.io import write_json
+    from rich_ocp.core.io import write_json
 
     gt = cfg.grasp_task
     study_dir = Path(study_dir)

@@ -31,7 +31,7 @@ Steps (world = palm frame, SI units; conventions of ``docs/conventions.md``):
    fingers overlaps), *kept*. ``grasp.filter: false`` evaluates every sample (the classes
    are still counted and reported per sample as ``passes_filter``).
 6. **Grasp quality** of each evaluated sample with RICH and without
-   (:func:`rich_ocp.rich.grasp_quality_batch`: six basis wrenches of a unit tip force,
+   (:func:`rich_ocp.core.rich.grasp_quality_batch`: six basis wrenches of a unit tip force,
    minimum-``W_f``-norm finger forces under the friction model of ``friction.model`` and
    ``c_max``; ``R_j``, number achievable, mean force, ``Q_g``; NaN when degenerate).
    A basis wrench is achievable when its QP is feasible with every constraint relaxed by
@@ -44,7 +44,7 @@ Steps (world = palm frame, SI units; conventions of ``docs/conventions.md``):
    lowest ``sample_id``.
 
 Every accept/reject test and choice above is decided with a stated band, the band on the
-accepting side (:mod:`rich_ocp.decide`; ``docs/conventions.md``, "Decisions and
+accepting side (:mod:`rich_ocp.core.decide`; ``docs/conventions.md``, "Decisions and
 tolerances"), so that values that sit on a threshold by construction are decided the same
 way on every machine; ``summary.json``'s ``counts["in_band_*"]`` say how many values fell
 inside each band.
@@ -70,15 +70,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rich_ocp.decide import at_least, below, first_near_max, first_near_min
-from rich_ocp.errors import UserError
-from rich_ocp.hand import HandDescription, chain_frames_np, hand_description
-from rich_ocp.registration import Registration
+from rich_ocp.core.decide import at_least, below, first_near_max, first_near_min
+from rich_ocp.core.errors import UserError
+from rich_ocp.model.hand import HandDescription, chain_frames_np, hand_description
+from rich_ocp.model.registration import Registration
 
 log = logging.getLogger(__name__)
 
 IK_TOL = 1e-6  # m: a candidate is reachable when its IK residual is below this
-# Bands of the accept/reject tests (rich_ocp.decide; docs/conventions.md, "Decisions and
+# Bands of the accept/reject tests (rich_ocp.core.decide; docs/conventions.md, "Decisions and
 # tolerances"). Lengths: 1 nm is 10^4 times the 1e-13 m by which a 1e-12 relative change of
 # the inputs (coordinates ~0.1 m) moves a point, and 10^6 times below the 1 mm collision
 # margin, so no decision that matters geometrically is changed by the band.
@@ -323,7 +323,7 @@ def batch_ik(desc: HandDescription, finger: str, targets: np.ndarray, starts: np
     (then the damping shrinks, otherwise it grows). ``targets`` (M, 3), ``starts``
     (M, S, 4) -> ``Q`` (M, S, 4) within the limits and ``residual`` (M, S) [m].
     """
-    from rich_ocp.hand import fk_point_batch, jac_point_batch
+    from rich_ocp.model.hand import fk_point_batch, jac_point_batch
 
     f = desc.finger(finger)
     lim = f.limits
@@ -387,7 +387,7 @@ def solve_ik(desc: HandDescription, reg: Registration, fingers: Sequence[str], c
     ``r_tip − link_radius`` and a plain ``argmax`` would pick by rounding. A target that no
     start reaches is unreachable; its residual is the smallest over the starts (the earliest
     start within ``POSTURE_BAND`` of it; tests check these verdicts against
-    :func:`rich_ocp.hand.ik_tip`, scipy).
+    :func:`rich_ocp.model.hand.ik_tip`, scipy).
 
     Returns ``q`` (3, K, 4), ``residual`` (3, K) [m], ``start`` (3, K) index of the start
     used, ``tied`` (3, K) whether more than one start lay within the band of the best.
@@ -481,7 +481,7 @@ def sample_contacts(cand_contacts: np.ndarray, idx: np.ndarray) -> np.ndarray:
 # Grasp quality
 # --------------------------------------------------------------------------------------
 def _quality_block(args) -> dict[str, np.ndarray]:
-    from rich_ocp.rich import grasp_quality_batch
+    from rich_ocp.core.rich import grasp_quality_batch
 
     contacts, geo, s, rich = args
     return grasp_quality_batch(
@@ -529,10 +529,10 @@ def pen_geometry(reg: Registration) -> dict[str, np.ndarray]:
 def hold_wrench(reg: Registration, cfg) -> np.ndarray:
     """``w_d`` (6,) of the pen held still on the paper at its registered pose: gravity and the
     paper's normal force (eq. 17 at rest), the desired wrench the writing simulation's
-    controller starts from (:func:`rich_ocp.controller.desired_wrench`)."""
-    from rich_ocp.controller import desired_wrench
+    controller starts from (:func:`rich_ocp.model.wrench.build_desired_wrench`)."""
+    from rich_ocp.model.wrench import build_desired_wrench
 
-    dw = desired_wrench(reg, cfg)
+    dw = build_desired_wrench(reg, cfg)
     R, p_o = dw.pm.pose(reg.pen_tip)
     z3 = np.zeros(3)
     return np.asarray(dw(reg.pen_tip, z3, z3, True, p_o, R, z3, z3).w_d, float)
@@ -543,7 +543,7 @@ def hold_margins(contacts: np.ndarray, geo: dict[str, np.ndarray], w_d: np.ndarr
     """The per-step LP's margin ``d`` (eq. 22) of each sample (N, 3, 3) for the holding wrench
     ``w_d`` (reduced by RICH if ``rich_on``): how far inside the friction pyramids and force limits
     the forces that hold the pen still can stay (NaN where the LP fails)."""
-    from rich_ocp.rich import ForceLP, reduced_wrench
+    from rich_ocp.core.rich import ForceLP, reduced_wrench
 
     lp = ForceLP(mu, c_max)
     out = np.full(len(contacts), np.nan)
@@ -579,7 +579,7 @@ def compute(desc: HandDescription, reg: Registration, s: GraspSettings, progress
     samples' table data, both quality results and the optima.
 
     ``progress_factory(total, desc)`` -> a progress object with ``update(n)``/``close()``
-    (e.g. :class:`rich_ocp.progress.Progress`), or None."""
+    (e.g. :class:`rich_ocp.core.progress.Progress`), or None."""
     s.validate()
     fingers = list(reg.fingers)
     if len(fingers) != 3:
@@ -875,9 +875,9 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
 def run(cfg, out_dir: Path, workspace_dir: Path = Path("results/workspace")) -> dict[str, Any]:
     """Run the grasp stage for a validated config; write ``samples.csv`` and ``summary.json``
     into ``out_dir`` (the CLI passes a temporary directory that it publishes atomically)."""
-    from rich_ocp.io import write_json
-    from rich_ocp.progress import Progress
-    from rich_ocp.registration import Registration
+    from rich_ocp.core.io import write_json
+    from rich_ocp.core.progress import Progress
+    from rich_ocp.model.registration import Registration
 
     reg_path = Path(workspace_dir) / "registration.json"
     reg = Registration.load(reg_path)

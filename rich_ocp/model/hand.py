@@ -8,8 +8,8 @@ format and the frame conventions). :func:`load_hand_description` turns it into a
   hand): a fixed palm body, four 4-joint finger chains, joint-torque actuators, capsule
   collision geoms for the links, sphere geoms for the fingertips, the internal-link sphere
   (the paper's ``p_r`` lies on its surface) and, optionally, a free pen and the paper;
-* each finger's kinematic chain (:meth:`HandDescription.chain`, a :class:`rich_ocp.kinematics.Chain`),
-  on which :mod:`rich_ocp.kinematics` evaluates frames, points, Jacobians, ``J̇ q̇`` and
+* each finger's kinematic chain (:meth:`HandDescription.chain`, a :class:`rich_ocp.model.kinematics.Chain`),
+  on which :mod:`rich_ocp.model.kinematics` evaluates frames, points, Jacobians, ``J̇ q̇`` and
   recursive Newton–Euler with numpy or CasADi;
 * CasADi functions (:class:`HandKinematics`) for each finger's fingertip forward kinematics,
   any point fixed on the distal link, the 3x4 translational Jacobian, the joint-space mass
@@ -42,9 +42,9 @@ from typing import Sequence
 import numpy as np
 import yaml
 
-from rich_ocp import kinematics
-from rich_ocp.errors import UserError
-from rich_ocp.kinematics import link_inertia
+from rich_ocp.model import kinematics
+from rich_ocp.core.errors import UserError
+from rich_ocp.model.kinematics import link_inertia
 
 FINGER_NAMES = ("thumb", "index", "middle", "ring")
 N_JOINTS = 4
@@ -83,7 +83,7 @@ class FingerDesc:
 
     @functools.cached_property
     def chain(self) -> kinematics.Chain:
-        """The finger's kinematic chain (:mod:`rich_ocp.kinematics`; no link inertias: those
+        """The finger's kinematic chain (:mod:`rich_ocp.model.kinematics`; no link inertias: those
         need the hand's link radius, :meth:`HandDescription.chain`)."""
         return kinematics.Chain(
             name=self.name, base_R=quat_to_mat(self.base_quat), base_p=np.asarray(self.base_pos, dtype=float),
@@ -313,7 +313,7 @@ def load_hand_description(path: str | Path) -> HandDescription:
 
 
 # --------------------------------------------------------------------------------------
-# Numpy kinematics (vectorised over a batch of configurations; rich_ocp.kinematics)
+# Numpy kinematics (vectorised over a batch of configurations; rich_ocp.model.kinematics)
 # --------------------------------------------------------------------------------------
 
 
@@ -757,8 +757,8 @@ def scene_options_from_registration(reg, gravity_mag: float = 9.81, **kw) -> Sce
 def export_models(cfg, out_dir: Path, workspace_dir: Path | None = None) -> dict:
     """Write ``hand.xml`` (the hand alone) and, given the workspace stage's registration,
     ``scene.xml`` (hand + registered pen + paper), both built with MjSpec."""
-    from rich_ocp.io import atomic_outputs
-    from rich_ocp.registration import Registration
+    from rich_ocp.core.io import atomic_outputs
+    from rich_ocp.model.registration import Registration
 
     desc = hand_description(cfg)
     out = {}

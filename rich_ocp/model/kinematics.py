@@ -1,7 +1,7 @@
 """Kinematics and dynamics of a finger chain: one description, evaluated with numpy or CasADi.
 
 A finger is a serial chain of revolute joints (:class:`Chain`, built from the hand
-description by :meth:`rich_ocp.hand.HandDescription.chain`): body 1 sits at ``base_p`` with
+description by :meth:`rich_ocp.model.hand.HandDescription.chain`): body 1 sits at ``base_p`` with
 orientation ``base_R`` in the palm (= world) frame; body ``k+1`` sits at ``(0, 0, length_k)``
 in body ``k``; joint ``k`` is at the origin of body ``k`` and turns about ``axis_k`` (body
 frame). The centre of mass of link ``k`` is at ``(0, 0, length_k / 2)``, its inertia about the

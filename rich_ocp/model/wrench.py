@@ -57,7 +57,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
 
 import math
 from dataclasses import dataclass
@@ -77,6 +77,7 @@ __all__ = [
     "desired_wrench",
     "FeedbackGains",
     "DesiredWrench",
+    "build_desired_wrench",
     "WrenchOut",
     "cross3",
 ]
@@ -120,7 +121,7 @@ class PenModel:
     def from_registration(cls, reg: Registration, inertia=None) -> PenModel:
         """From ``registration.json``; inertia of a uniform cylinder unless given; ``R0`` as in
         ``hand.build_spec`` (``rotation_from_z(z_o)``)."""
-        from rich_ocp.hand import cylinder_inertia, rotation_from_z
+        from rich_ocp.model.hand import cylinder_inertia, rotation_from_z
 
         m, r, L = float(reg.pen_mass), float(reg.pen_radius), float(reg.pen_length)
         I = cylinder_inertia(m, r, L) if inertia is None else inertia
@@ -376,3 +377,18 @@ class DesiredWrench:
         w_d[:3] -= f_e
         w_d[3:] -= cross3(r_oe, f_e)
         return WrenchOut(w_d, w_obj, w_fb, f_e, des, tip, tip_v)
+
+
+def build_desired_wrench(reg: Registration, cfg, inertia=None) -> DesiredWrench:
+    """The desired wrench (:class:`rich_ocp.model.wrench.DesiredWrench`) of the registered pen from a
+    :class:`rich_ocp.config.Config` (blocks ``paper``, ``wrench``): the pose map (pivot, model),
+    gravity along ``−paper.normal``, the paper's force (eq. 17) and the object-level feedback.
+    ``inertia`` (3,) overrides the pen's principal inertia (e.g. MuJoCo's)."""
+    pen = PenModel.from_registration(reg, inertia)
+    pm = PoseMap(pen, Pivot.from_registration(reg, cfg.wrench.pivot), cfg.wrench.model)
+    n = np.array(reg.paper_normal, float)  # the workspace stage's paper plane
+    n = n / np.linalg.norm(n)
+    g = -cfg.paper.gravity * n if cfg.wrench.gravity else np.zeros(3)
+    w = cfg.wrench
+    gains = FeedbackGains(w.pos_hz, w.pos_zeta, w.rot_hz, w.rot_zeta)
+    return DesiredWrench(pm, g, n, cfg.paper.normal_force, cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v, gains)

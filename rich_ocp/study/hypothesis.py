@@ -5,7 +5,7 @@ The paper: "unlike two constant active forces, one constant active force and one
 can make equilibrium in spite of external disturbance unless its magnitude is greater than that
 of the active force". Two parts:
 
-1. **The minimal Fig. 2** (:mod:`rich_ocp.minimal_fig2`): one body, one constant active force
+1. **The minimal Fig. 2** (:mod:`rich_ocp.study.minimal_fig2`): one body, one constant active force
    against a fixed wall (the reaction) or two constant active forces, in MuJoCo, with the
    rigid-body prediction (``minimal_*.csv``).
 2. **Fig. 2 in the writing hand.** The pen is held at rest at the first point of path
@@ -21,17 +21,17 @@ of the active force". Two parts:
    * ``frozen_nopalm``: the palm contact removed (:func:`rich_ocp.sim.scene.build_scene`), the
      same grasp held by the fingertips alone: the LP without a reaction (RICH off), then frozen;
    * ``closed_rich``, ``closed_norich``: the per-step LP with and without RICH in closed loop,
-     pen on the palm (the disturbance stage's experiment, :mod:`rich_ocp.disturbance`, at rest);
+     pen on the palm (the disturbance stage's experiment, :mod:`rich_ocp.study.disturbance`, at rest);
    * ``closed_nopalm``: the LP without RICH and no palm contact, in closed loop.
 
    One session per (palm, RICH) pair serves its frozen and its closed-loop variant: it is run
    to ``t_s`` once (:meth:`rich_ocp.sim.loop.Session.advance`) and every trial starts from the
    state reached there, so all variants of a pair are disturbed from the same state.
 
-**Pulses** (``table.csv``): per mode, variant and direction (those of :mod:`rich_ocp.disturbance`)
+**Pulses** (``table.csv``): per mode, variant and direction (those of :mod:`rich_ocp.study.disturbance`)
 the largest pulse of ``duration_s`` at the pen's ``point`` after which the run survives
 ``window_s`` by the modes' own failure criteria (dropped, slip, unstable), by bisection
-(:func:`rich_ocp.disturbance.search`) — the disturbance stage's measure. A frozen grip can fail
+(:func:`rich_ocp.study.disturbance.search`) — the disturbance stage's measure. A frozen grip can fail
 it without any disturbance (``undisturbed_lost_s``): the pen on the palm and on the paper has two
 reactions for six degrees of freedom, so with constant forces the other four are held by nothing,
 and any imbalance — the controller's last feedback correction, the 1-kHz loop's step-to-step
@@ -95,8 +95,8 @@ VARIANTS = {
 def hold_plan(plan, t_s: float, t_end: float):
     """``plan`` up to ``t_end``, holding its point at ``t_s`` at rest from then on (the pen
     held still; its pen-down flag kept)."""
-    from rich_ocp.disturbance import window_plan
-    from rich_ocp.errors import UserError
+    from rich_ocp.study.disturbance import window_plan
+    from rich_ocp.core.errors import UserError
 
     if t_s > plan.t[-1] + 1e-12:
         raise UserError(f"hypothesis.t_s = {t_s} is after the end of path {plan.name!r} ({plan.t[-1]:.2f} s); "
@@ -125,7 +125,7 @@ def hold_plan(plan, t_s: float, t_end: float):
 def wrench_table(plan, pm, reg, direction, magnitude: float, t0: float, duration: float, point: str,
                  at=None) -> np.ndarray:
     """The disturbance as a wrench about the pen's COM per plan step (N, 6), ``[F; (p − p_o) × F]``
-    at the planned pose, with ``p`` the tip, the COM (as :func:`rich_ocp.disturbance.pulse_table`)
+    at the planned pose, with ``p`` the tip, the COM (as :func:`rich_ocp.study.disturbance.pulse_table`)
     or, for ``point`` ``palm``, the world point ``at`` (default the palm contact point ``p_r``).
     The pose map is evaluated once per distinct planned point (the held plan has one)."""
     F = float(magnitude) * np.asarray(direction, float)
@@ -166,7 +166,7 @@ def palm_gap(rows, reg) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Pulses:
-    """The pulse settings :func:`rich_ocp.disturbance.search` reads."""
+    """The pulse settings :func:`rich_ocp.study.disturbance.search` reads."""
 
     t_pulse_s: float
     duration_s: float
@@ -187,7 +187,7 @@ class _Pair:
 
 
 def _pair(mod, inputs, cfg, palm: bool, rich: bool, k_s: int) -> _Pair:
-    from rich_ocp.errors import StageFailure
+    from rich_ocp.core.errors import StageFailure
 
     ses = mod.session(inputs, cfg, rich=rich, palm=palm)
     n_settle = ses.info["n_settle"]
@@ -254,7 +254,7 @@ def experiment(cfg, inputs, *, progress=None) -> dict:
     ``hypothesis.path``): returns ``table``, ``trials``, ``sweep``, ``undisturbed`` (every
     variant's undisturbed run, per step: the applied forces and torques, the palm force and gap;
     lists of dicts) and ``info``."""
-    from rich_ocp.disturbance import directions, search
+    from rich_ocp.study.disturbance import directions, search
     from rich_ocp.sim import hand_mode, object_mode
     from rich_ocp.sim.loop import UnstableMonitor
 
@@ -391,9 +391,9 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
     ``trials.csv``, ``sweep.csv``, ``undisturbed.csv``) with ``summary.json`` (docs/data.md)."""
     import pandas as pd
 
-    from rich_ocp import minimal_fig2
-    from rich_ocp.io import write_json
-    from rich_ocp.progress import Progress
+    from rich_ocp.study import minimal_fig2
+    from rich_ocp.core.io import write_json
+    from rich_ocp.core.progress import Progress
     from rich_ocp.sim.inputs import load_inputs
 
     hc = cfg.hypothesis

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from rich_ocp.errors import UserError
+from rich_ocp.core.errors import UserError
 
 __all__ = ["Registration", "RegistrationError"]
 
@@ -174,6 +174,6 @@ class Registration:
         return out
 
     def write(self, path: str | Path) -> None:
-        from rich_ocp.io import write_json
+        from rich_ocp.core.io import write_json
 
         write_json(path, self.to_dict())

@@ -26,17 +26,17 @@ wrench and the LP — uses that one geometry, which :class:`StepResult` returns 
 
 Per step
 --------
-1. ``w_d`` from :class:`rich_ocp.wrench.DesiredWrench` (pose map feedforward + object-level
+1. ``w_d`` from :class:`rich_ocp.model.wrench.DesiredWrench` (pose map feedforward + object-level
    PD + gravity + eq. 17 paper force), about the actual COM.
 2. Object frame of the actual pose: ``z_o`` = axis, ``p_r`` = palm contact point (fixed
    ``p_r``, or the tangent point for the sphere pivot), ``x_o`` ⊥ ``z_o`` towards ``p_r``.
 3. RICH (eqs. 6–8), computed in closed form on 3-vectors (the same formulas as
-   :func:`rich_ocp.rich.reduced_wrench`, which the tests compare against):
+   :func:`rich_ocp.core.rich.reduced_wrench`, which the tests compare against):
    ``ξ* = max(0, ‖p_e − p_c‖/‖p_r − p_c‖ · x_oᵀ F_d)``, ``w̃ = w_d + ξ* [x_o; (p_r − p_o) × x_o]``.
    RICH is *active* when ``x_oᵀ F_d > 0``. ``rich=False``: ``w̃ = w_d``, ``ξ* = 0`` (the
    predicted ``ξ*`` is still reported as ``xi_rich`` for comparison).
-4. LP (eqs. 18–22) by :class:`rich_ocp.rich.ForceLP` (DAQP, ``lp="direct"``) or the cvxpy
-   reference :class:`rich_ocp.rich.ForceLPReference` (``lp="cvxpy"``). Status, never an
+4. LP (eqs. 18–22) by :class:`rich_ocp.core.rich.ForceLP` (DAQP, ``lp="direct"``) or the cvxpy
+   reference :class:`rich_ocp.core.rich.ForceLPReference` (``lp="cvxpy"``). Status, never an
    exception: ``optimal`` (d ≥ 0), ``relaxed`` (LP (22) infeasible: the least-violating
    solution of ``docs/conventions.md``, "Statuses", with ``d < 0``), ``fallback`` (even that
    infeasible: all rows weighted),
@@ -52,24 +52,22 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
 
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from rich_ocp import rich
-from rich_ocp.wrench import (
+from rich_ocp.core import rich
+from rich_ocp.model.wrench import (
     DesiredWrench,
-    FeedbackGains,
-    PenModel,
-    Pivot,
     PoseMap,
+    build_desired_wrench,
     cross3,
 )
 
-__all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES", "fused_graph", "desired_wrench"]
+__all__ = ["StepResult", "Controller", "TipJacobians", "LP_PATHS", "STATUSES", "fused_graph"]
 
 LP_PATHS = ("direct", "cvxpy")
 STATUSES = ("optimal", "relaxed", "fallback", "failed", "tie_break_failed")
@@ -102,21 +100,6 @@ class StepResult:
     tip_des_pose_R: np.ndarray  # (3,3) desired pen orientation (pose map)
 
 
-def desired_wrench(reg: Registration, cfg, inertia=None) -> DesiredWrench:
-    """The desired wrench (:class:`rich_ocp.wrench.DesiredWrench`) of the registered pen from a
-    :class:`rich_ocp.config.Config` (blocks ``paper``, ``wrench``): the pose map (pivot, model),
-    gravity along ``−paper.normal``, the paper's force (eq. 17) and the object-level feedback.
-    ``inertia`` (3,) overrides the pen's principal inertia (e.g. MuJoCo's)."""
-    pen = PenModel.from_registration(reg, inertia)
-    pm = PoseMap(pen, Pivot.from_registration(reg, cfg.wrench.pivot), cfg.wrench.model)
-    n = np.array(reg.paper_normal, float)  # the workspace stage's paper plane
-    n = n / np.linalg.norm(n)
-    g = -cfg.paper.gravity * n if cfg.wrench.gravity else np.zeros(3)
-    w = cfg.wrench
-    gains = FeedbackGains(w.pos_hz, w.pos_zeta, w.rot_hz, w.rot_zeta)
-    return DesiredWrench(pm, g, n, cfg.paper.normal_force, cfg.paper.c0, cfg.paper.cv, cfg.paper.eps_v, gains)
-
-
 class Controller:
     """The per-step RICH LP controller (see the module docstring)."""
 
@@ -141,7 +124,7 @@ class Controller:
                           lp: str = "direct", inertia=None) -> Controller:
         """Build from ``registration.json`` and a :class:`rich_ocp.config.Config` (blocks
         ``paper``, ``friction``, ``wrench``). ``contacts_world`` at the registered pose."""
-        dw = desired_wrench(reg, cfg, inertia)
+        dw = build_desired_wrench(reg, cfg, inertia)
         c_local = cls.to_pen_frame(contacts_world, dw.pen.R0, np.asarray(reg.pen_com, float))
         tie = None if cfg.sim.lp_tie_break == "none" else cfg.sim.lp_tie_break_delta_N
         return cls(dw, c_local, cfg.friction.mu, cfg.friction.c_max, rich_on, lp, tie_delta=tie)
@@ -240,7 +223,7 @@ class TipJacobians:
     def __init__(self, model, desc, fingers):
         import mujoco
 
-        from rich_ocp.hand import joint_dof_adr
+        from rich_ocp.model.hand import joint_dof_adr
 
         self._mj = mujoco
         self.model = model

@@ -34,7 +34,7 @@ from typing import Any, Literal
 
 import yaml
 
-from rich_ocp.errors import ConfigError
+from rich_ocp.core.errors import ConfigError
 
 __all__ = [
     "ConfigError",
@@ -65,7 +65,7 @@ __all__ = [
     "DEFAULT_CONFIG_PATH",
 ]
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 SCHEMA_PATH = REPO_ROOT / "configs" / "schema.json"
 DEFAULT_CONFIG_PATH = Path("configs") / "config.yaml"
 
@@ -411,7 +411,7 @@ class GraspConfig:
 
 @block
 class WrenchConfig:
-    """Desired wrench for writing (eqs. 2, 15-17) and the object-level feedback (rich_ocp/wrench.py)."""
+    """Desired wrench for writing (eqs. 2, 15-17) and the object-level feedback (rich_ocp/model/wrench.py)."""
 
     model: Literal["exact", "paper15"] = param(
         "exact", "pen kinematics: exact derivatives of the pose map, or the paper's eq. (15) lever approximation of a_obj"
@@ -608,9 +608,9 @@ def _path_blocks():
         return cls
 
     writing = make(writing_paths.WritingConfig, "WritingBlock",
-                   "Timing and limits of all writing paths (rich_ocp/paths.py WritingConfig).", True)
+                   "Timing and limits of all writing paths (rich_ocp/paths/ WritingConfig).", True)
     entry = make(writing_paths.PathSpec, "PathEntry",
-                 "One writing path (rich_ocp/paths.py PathSpec): name, kind and the kind's keys.", False)
+                 "One writing path (rich_ocp/paths/ PathSpec): name, kind and the kind's keys.", False)
 
     def check(self) -> None:
         # the structural rules of paths.PathSpec, without importing vpype (~1 s) for the font
@@ -712,7 +712,7 @@ class OcpConfig:
 
 @block
 class RenderConfig:
-    """Offscreen MuJoCo renders (rich_ocp/render.py): the videos and Fig. 6's panels."""
+    """Offscreen MuJoCo renders (rich_ocp/sim/render.py): the videos and Fig. 6's panels."""
 
     fps: float = param(20.0, "video frame rate", unit="1/s", range="[1, 120]")
     width: int = param(640, "video width (a multiple of 16 keeps H.264 happy)", unit="px", range="[64, 3840]")
@@ -727,7 +727,7 @@ class RenderConfig:
 
 @block
 class DisturbanceConfig:
-    """The hypothesis under disturbance (rich_ocp/disturbance.py): external force pulses on the writing pen."""
+    """The hypothesis under disturbance (rich_ocp/study/disturbance.py): external force pulses on the writing pen."""
 
     path: str = param("triangle", "name of the paths: entry written while the pulses are applied")
     modes: tuple[Literal["object", "hand"], ...] = param(("object", "hand"), "simulation modes", min_length=1,
@@ -750,7 +750,7 @@ class DisturbanceConfig:
 
 @block
 class MinimalFig2Config:
-    """The paper's Fig. 2 in MuJoCo (rich_ocp/minimal_fig2.py): one body, one constant active force and a reaction
+    """The paper's Fig. 2 in MuJoCo (rich_ocp/study/minimal_fig2.py): one body, one constant active force and a reaction
     against two constant active forces."""
 
     force_N: float = param(1.0, "|f_f|: the constant active force (both forces in the two-force case)", unit="N",
@@ -797,7 +797,7 @@ Direction = Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into
 
 @block
 class HypothesisConfig:
-    """The hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/hypothesis.py): constant active forces with
+    """The hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/study/hypothesis.py): constant active forces with
     and without the palm's reaction, in a minimal model and in the writing hand."""
 
     minimal: MinimalFig2Config = sub(MinimalFig2Config)
@@ -856,7 +856,7 @@ class HypothesisConfig:
 
 @block
 class ClaimsConfig:
-    """The paper's claims tested one by one (rich_ocp/claims.py): the force decomposition and its sensitivity."""
+    """The paper's claims tested one by one (rich_ocp/study/claims.py): the force decomposition and its sensitivity."""
 
     path: str = param("triangle", "name of the paths: entry of the sensitivity runs")
     modes: tuple[Literal["object", "hand"], ...] = param(("object",), "simulation modes of the sensitivity runs",
@@ -878,7 +878,7 @@ class ClaimsConfig:
 
 @block
 class GraspTaskConfig:
-    """The grasp chosen for the writing task (rich_ocp/grasp_task.py): the OCP and the hand-mode LP for the
+    """The grasp chosen for the writing task (rich_ocp/study/grasp_task.py): the OCP and the hand-mode LP for the
     holdable grasps with the largest Q_g and for random holdable ones, one job per grasp (docs/sweep.md)."""
 
     k_top: int = param(3, "the holdable grasps with the largest Q_g (ties: lowest sample_id); the first is the "
@@ -921,7 +921,7 @@ DEFAULT_PATHS = (
 
 @block
 class SweepConfig:
-    """Parameter sweep (rich_ocp/sweep.py, `snakemake sweep`): one grasp-quality job per grid point."""
+    """Parameter sweep (rich_ocp/study/sweep.py, `snakemake sweep`): one grasp-quality job per grid point."""
 
     grid: dict[str, tuple[Scalar, ...]] = param(
         FrozenMap(),
@@ -975,7 +975,7 @@ class Config:
         if dup:
             raise ConfigError(f"paths: duplicate path name(s) {', '.join(dup)}; names must be distinct")
         # sweep.grid's keys and values are checked against the other blocks by
-        # rich_ocp.sweep.plan (the Snakefile and `rich-ocp sweep-summary` call it)
+        # rich_ocp.study.sweep.plan (the Snakefile and `rich-ocp sweep-summary` call it)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, str paths); blocks hidden by `restrict` are left out."""
@@ -1476,7 +1476,7 @@ def json_schema() -> dict[str, Any]:
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "rich_ocp configuration",
-        "$comment": "Generated from rich_ocp/config.py by `rich-ocp schema --out configs/schema.json`; do not edit.",
+        "$comment": "Generated from rich_ocp/config/ by `rich-ocp schema --out configs/schema.json`; do not edit.",
         **s,
     }
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from rich_ocp.registration import Registration
+    from rich_ocp.model.registration import Registration
 
 import math
 from dataclasses import dataclass
@@ -129,7 +129,7 @@ def ink_trace(t, tips, plane_point, normal, *, touch_mm: float = 0.3, lift_mm: f
     ``touch_plane`` (default: the same point) is a point of the plane the tip point reaches when
     the pen touches the paper: the writing plane through the registered tip
     (``registration.json`` ``paper_origin``), which lies above the face by the tip sphere's
-    ``r_t (1 - z_o . n)`` (see :func:`rich_ocp.hand.paper_surface_origin`)."""
+    ``r_t (1 - z_o . n)`` (see :func:`rich_ocp.model.hand.paper_surface_origin`)."""
     t = np.asarray(t, float)
     tips = np.asarray(tips, float)
     n = np.asarray(normal, float)

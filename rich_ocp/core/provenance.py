@@ -22,7 +22,7 @@ depend on these (docs/conventions.md, "Decisions and tolerances"); the record sa
 arithmetic made the numbers.
 ``timing``: the stage's wall-clock fields (:data:`TIMING_KEYS`), moved there from the top
 level. Everything outside ``run`` is byte-identical between two runs of the same config and
-seed (tests/test_determinism.py); ``rich_ocp.io.strip_run`` removes the key for such
+seed (tests/test_determinism.py); ``rich_ocp.core.io.strip_run`` removes the key for such
 comparisons.
 
 Figure CSVs (stages of the ``figure`` group) start with one comment line,
@@ -55,7 +55,7 @@ TIMING_KEYS = frozenset({
 OCP summary's ``solve_time_s`` stays at the top level, where docs/data.md documents it)."""
 
 LIBRARIES = ("numpy", "scipy", "mujoco", "casadi", "cvxpy", "clarabel", "highspy", "daqp", "threadpoolctl")
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def package_version() -> str:
@@ -99,7 +99,7 @@ def uv_lock_hash() -> str:
 
 def config_hash(blocks: Mapping[str, Any]) -> str:
     """SHA-256 of the config blocks as sorted JSON (paths as strings)."""
-    from rich_ocp.io import to_jsonable
+    from rich_ocp.core.io import to_jsonable
 
     text = json.dumps(to_jsonable(dict(blocks)), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()

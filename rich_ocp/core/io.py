@@ -118,5 +118,5 @@ def read_json(path: str | Path) -> Any:
 
 def strip_run(data: Any) -> Any:
     """A stage's JSON object without its ``run`` key (provenance and timing,
-    rich_ocp/provenance.py): what two runs of the same config and seed must agree on."""
+    rich_ocp/core/provenance.py): what two runs of the same config and seed must agree on."""
     return {k: v for k, v in data.items() if k != "run"} if isinstance(data, dict) else data

@@ -52,7 +52,7 @@ Min-norm force QP (eqs. 9–14, grasp quality)
 ``f* = argmin Σ f_iᵀ W_f f_i`` s.t. ``G_f f = w̃`` and the friction rows. With
 ``f = f_0 + N λ`` (N W-orthonormal, f_0 the W-orthogonal particular solution) this is
 ``min ‖λ‖² s.t. A B N λ ≥ P − A B f_0``: 3 variables, 18 rows, solved for whole batches by
-the exact dual active-set kernel :func:`rich_ocp.qp.solve_projection_batch` ("fast" path),
+the exact dual active-set kernel :func:`rich_ocp.core.qp.solve_projection_batch` ("fast" path),
 or per problem by cvxpy/Clarabel (DPP-compiled once; the only path for the cone) or by DAQP.
 Quality ratio ``R_j = ŵ_jᵀ W_w ŵ_j / Σ f*_iᵀ W_f f*_i`` with the **unreduced** basis wrench
 ``ŵ_j = G_e f_d``, ``f_d ∈ {±e_x, ±e_y, ±e_z}`` of the world frame (eqs. 10–13), and
@@ -89,7 +89,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import qp as _qp
+from rich_ocp.core import qp as _qp
 
 FRICTION_MODELS = ("pyramid", "cone")
 QP_PATHS = ("fast", "cvxpy", "daqp")
@@ -329,7 +329,7 @@ def null_space(contacts, W_f=None) -> np.ndarray:
 @dataclass(frozen=True)
 class QPBatchResult:
     """Min-norm force QPs for a batch ``(N, J)``: forces (N,J,9), objective Σ fᵀW_f f,
-    feasible (N,J) bool, status (N,J) int8 (``rich_ocp.qp`` codes; cvxpy path: 0 optimal,
+    feasible (N,J) bool, status (N,J) int8 (``rich_ocp.core.qp`` codes; cvxpy path: 0 optimal,
     1 infeasible, 2 other solver failure)."""
 
     forces: np.ndarray

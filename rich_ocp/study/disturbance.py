@@ -130,8 +130,8 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
     ``disturbance`` block; writes ``table.csv``, ``trials.csv``, ``summary.json``."""
     import pandas as pd
 
-    from rich_ocp.io import write_json
-    from rich_ocp.progress import Progress
+    from rich_ocp.core.io import write_json
+    from rich_ocp.core.progress import Progress
     from rich_ocp.sim import hand_mode, object_mode
     from rich_ocp.sim.inputs import load_inputs
 
@@ -140,7 +140,7 @@ def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir:
     t_end = float(dc.t_pulse_s + dc.duration_s + dc.window_s)
     plan = window_plan(inputs.plan, t_end)
     if plan.t[-1] < dc.t_pulse_s + dc.duration_s:
-        from rich_ocp.errors import UserError
+        from rich_ocp.core.errors import UserError
 
         raise UserError(f"disturbance.t_pulse_s = {dc.t_pulse_s} is after the end of path {dc.path!r} "
                         f"({inputs.plan.t[-1]:.2f} s); allowed: a pulse that ends within the path")

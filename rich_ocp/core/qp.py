@@ -5,7 +5,7 @@ Why this exists
 The grasp-quality stage (paper Sec. III-B, eqs. 9–14) solves ~10⁶ tiny min-norm force
 QPs. After eliminating the equality ``G_f f = w̃`` with the closed-form null space of three
 point contacts (``f = f_0 + N λ``, N W-orthonormal, f_0 W-orthogonal to N, see
-``rich_ocp.rich``), every problem is the Euclidean projection of the origin onto a
+``rich_ocp.core.rich``), every problem is the Euclidean projection of the origin onto a
 polyhedron in R³ with 18 half-spaces (the pyramid rows A.8 of the three fingers):
 
     min_λ ‖λ‖²   s.t.   M λ ≥ b,      M = A B N  (18×3),   b = P − A B f_0.

@@ -29,7 +29,7 @@ Steps (all in the world = palm frame, SI units):
 
 Every accept/reject test above (grid end, voxel, nearness, overlap, reachability, the order
 of equally cheap candidates) is decided with a stated band on the accepting side
-(:mod:`rich_ocp.decide`; ``docs/conventions.md``, "Decisions and tolerances"); the
+(:mod:`rich_ocp.core.decide`; ``docs/conventions.md``, "Decisions and tolerances"); the
 registration's ``decisions`` records the bands and how many values fell inside each.
 
 Outputs (``run``), schema in ``docs/data.md``:
@@ -49,21 +49,21 @@ from typing import Sequence
 
 import numpy as np
 
-from rich_ocp.decide import at_least, below, floor_div
-from rich_ocp.errors import UserError
-from rich_ocp.hand import (
+from rich_ocp.core.decide import at_least, below, floor_div
+from rich_ocp.core.errors import UserError
+from rich_ocp.model.hand import (
     HandDescription,
     fk_tip_batch,
     ik_tip,
     hand_description,
 )
-from rich_ocp.io import to_jsonable
-from rich_ocp.registration import Registration
+from rich_ocp.core.io import to_jsonable
+from rich_ocp.model.registration import Registration
 
 log = logging.getLogger(__name__)
 
 IK_TOL = 1e-9  # m, accepted IK residual of a nominal contact (the acceptance bound is 1e-6)
-# Bands of the accept/reject tests (rich_ocp.decide; docs/conventions.md, "Decisions and
+# Bands of the accept/reject tests (rich_ocp.core.decide; docs/conventions.md, "Decisions and
 # tolerances"). A regular joint grid puts many fingertips exactly on cell boundaries (a
 # finger whose base lies on a coordinate plane, at zero abduction) and others within 1e-13 m
 # of one; 1 nm is 10^4 times that, and 10^5 times below the smallest allowed cell (0.5 mm).
@@ -456,7 +456,7 @@ def run(cfg, out_dir: Path) -> dict:
     """Run the workspace stage for a validated :class:`rich_ocp.config.Config`; write outputs."""
     import pandas as pd
 
-    from rich_ocp.io import atomic_outputs
+    from rich_ocp.core.io import atomic_outputs
 
     desc = hand_description(cfg)
     pen = PenGeometry(cfg.pen.length, cfg.pen.radius, cfg.pen.mass, cfg.pen.tip_offset)
