@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rich_ocp import grasp as G  # noqa: E402
-from rich_ocp import rich  # noqa: E402
+from rich_ocp.core import rich  # noqa: E402
 from rich_ocp.config import load_config  # noqa: E402
 from rich_ocp.model.hand import hand_description  # noqa: E402
 from rich_ocp.model.registration import Registration  # noqa: E402

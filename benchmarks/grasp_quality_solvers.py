@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import _common  # noqa: E402
 from _rich_cases import random_wrenches, realistic_grasps  # noqa: E402
 
-from rich_ocp import rich  # noqa: E402
+from rich_ocp.core import rich  # noqa: E402
 
 MU, CMAX = 1.0, 10.0
 

@@ -1306,8 +1306,8 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
     the strokes' bound (`_duration_floor`) before any curve is built, the unsmoothed
     profiles' total before the limits are checked, the duration before it is sampled. A
     plan that takes more than a few seconds to make reports its progress
-    (`rich_ocp.progress.Progress`)."""
-    from rich_ocp.progress import Progress
+    (`rich_ocp.core.progress.Progress`)."""
+    from rich_ocp.core.progress import Progress
 
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
         raise PathError(f"path {spec.name!r}: dt must be a positive number of seconds, got {dt!r}")

@@ -382,7 +382,7 @@ sweep:
     pen.radius: [0.0045, 0.005]
     friction.mu: [0.8]
 EOF
-read -r WANT_MEM WANT_RT RSS WALL < <("$BIN/python" -c 'from rich_ocp import resources as R
+read -r WANT_MEM WANT_RT RSS WALL < <("$BIN/python" -c 'from rich_ocp.core import resources as R
 s = R.read_benchmarks(R.benchmark_files("results", "grasp"))
 print(R.mem_mb(s), R.runtime_min(s), round(s.max_rss_mb), round(s.wall_s, 1))')
 "$BIN/snakemake" -n sweep --workflow-profile profiles/slurm \

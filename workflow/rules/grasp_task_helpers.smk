@@ -3,7 +3,7 @@
 # holdable grasps of largest Q_g) and rnd01.. (random holdable ones); which sample each point
 # is, the select job decides from the grasp stage's results.
 
-from rich_ocp import grasp_task as _grasp_task
+from rich_ocp.study import grasp_task as _grasp_task
 
 GRASP_TASK_POINTS = _grasp_task.point_ids(CFG.grasp_task.k_top, CFG.grasp_task.k_random)
 GRASP_TASK_PATHS = list(CFG.grasp_task.paths)

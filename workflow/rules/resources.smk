@@ -7,7 +7,7 @@
 
 from functools import lru_cache
 
-from rich_ocp import resources as _resources
+from rich_ocp.core import resources as _resources
 
 
 @lru_cache(maxsize=None)

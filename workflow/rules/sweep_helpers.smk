@@ -2,7 +2,7 @@
 # The sweep is expanded and its keys and values checked here, before any job runs
 # (rich_ocp/study/sweep.py), whatever the target.
 
-from rich_ocp import sweep as _sweep
+from rich_ocp.study import sweep as _sweep
 
 SWEEP_STAGE_BLOCKS = {st: stage_blocks(st) for st in _sweep.ALL_SWEPT_STAGES}
 try:
