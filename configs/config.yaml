@@ -145,6 +145,9 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   constr_viol_tol: 1.0e-09   # IPOPT constr_viol_tol
   mu_scale: 0.5         # (0, 1]: OCP cones use mu_scale * friction.mu (margin against slip)
   c_r_min: 0.0          # N, [0, 100]: minimum normal force per fingertip
+  min_friction_margin_N: 0.0   # N, [0, 10]: the plan's friction margin, at the nodes and margin_points per interval (0: no rows)
+  min_normal_force_N: 0.0      # N, [0, 100]: floor of each fingertip's normal force at the same points (0: no rows)
+  margin_points: 8      # int, [2, 100]: evenly spaced points per interval (ends included) for the margin rows
   fn_max: 5.0           # N: upper bound of the paper normal force (lower bound paper.normal_force)
   refine: 10            # int: verification: fine re-integration steps per node interval
   guess: lp_run         # lp_run (forces, xi_pred of sim/<path>/object_rich.csv at the nodes; falls back to ik_lp) | ik_lp
@@ -155,6 +158,16 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   replay_kd: 0.02       # N m s/rad: replay joint PD damping
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   print_level: 0        # int, [0, 12]: solver print level (progress is logged at INFO either way)
+  mpc:                  # receding-horizon re-planning in MuJoCo hand mode (rich_ocp/ocp/mpc.py, rich-ocp mpc)
+    horizon_s: 0.2      # s: window length
+    knots: 10           # int: knot intervals per window
+    rate_hz: 50.0       # 1/s: re-planning rate (its period: a whole number of knot intervals)
+    solver: ipopt       # ipopt | fatrop (primal warm start only)
+    warm_start: true    # previous solution shifted by the period (IPOPT: also the multipliers)
+    max_iter: 10        # int: iteration cap per solve (first window: ocp.max_iter)
+    tol: 1.0e-06        # solver tolerance per solve
+    accept_violation: 1.0e-06   # a capped solve is used when its largest row violation is at most this
+    deadline: count     # count (late solves logged, plan used: deterministic) | enforce (late = discarded)
 
 render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/render.py)
   fps: 20.0             # 1/s, [1, 120]: video frame rate

@@ -237,6 +237,72 @@ def _ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, An
                      sim_dir=args.sim, guess_csv=args.guess_csv)
 
 
+def _mpc_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--path", required=True, metavar="NAME", help="name of an entry of the config's paths: list")
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+    p.add_argument("--sim", type=Path, default=None, metavar="DIR",
+                   help="the path's simulation directory: its hand_rich.csv gives the hand-mode LP's torque effort "
+                   "(default: no comparison)")
+    p.add_argument("--max-solves", type=int, default=None, metavar="N",
+                   help="stop re-planning after N solves in the loop (the last plan runs on; default: every period)")
+
+
+@stage(
+    "mpc",
+    help="receding-horizon re-planning of the OCP in MuJoCo hand mode (log.csv, solves.csv, summary.json)",
+    blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp"),
+    default_out="results/mpc/{path}",
+    arguments=_mpc_args,
+)
+def _mpc(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.ocp import mpc_stage
+
+    return mpc_stage.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
+                         sim_dir=args.sim, max_solves=args.max_solves)
+
+
+def _ocp_margin_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--paths", nargs="+", default=["triangle", "logo"], metavar="NAME",
+                   help="entries of the config's paths: list (default: %(default)s)")
+    p.add_argument("--margins", nargs="+", type=float, default=[0.0, 0.25, 0.5, 1.0, 2.0], metavar="N",
+                   help="friction margins ocp.min_friction_margin_N [N] (default: %(default)s)")
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+    p.add_argument("--sim", type=Path, default=None, metavar="DIR",
+                   help="the simulation directory (<DIR>/<path>/object_rich.csv for ocp.guess: lp_run; default: "
+                   "the per-node LP guess)")
+
+
+@stage("ocp-margin", help="the price of robustness: the OCP's torque effort at several friction margins (table.csv)",
+       blocks=("hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp"),
+       default_out="results/ocp_margin", arguments=_ocp_margin_args)
+def _ocp_margin(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.ocp import stage
+
+    return stage.margin_study(cfg, out_dir, paths=args.paths, margins=args.margins, registration=args.registration,
+                              grasp=args.grasp, sim_dir=args.sim)
+
+
+def _fig_ocp_margin_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", type=Path, default=Path("results/ocp_margin"), metavar="DIR",
+                   help="the ocp-margin stage's directory (table.csv) (default: %(default)s)")
+
+
+@stage("fig_ocp_margin", group="figure", help="the price of robustness: the OCP's torque effort against the friction "
+       "margin", blocks=("friction", "ocp"), default_out="results/figures", arguments=_fig_ocp_margin_args)
+def _fig_ocp_margin(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_ocp_margin
+
+    return fig_ocp_margin.make(args.study, out_dir, cfg)
+
+
 def _fig_ocp_args(p: argparse.ArgumentParser) -> None:
     _workspace_dir_arg(p)
     p.add_argument("--ocp", type=Path, required=True, metavar="DIR",

@@ -637,6 +637,37 @@ def _path_blocks():
 
 
 @block
+class MpcConfig:
+    """Receding-horizon re-planning in MuJoCo hand mode (rich_ocp/ocp/mpc.py, `rich-ocp mpc`)."""
+
+    horizon_s: float = param(0.2, "length of each window of the plan", unit="s", range="(0, 10]")
+    knots: int = param(10, "knot intervals per window (collocation as ocp.collocation, ocp.degree)",
+                       range="[2, 200]")
+    rate_hz: float = param(50.0, "re-planning rate; its period must be a whole number of knot intervals "
+                           "(horizon_s / knots)", unit="1/s", range="(0, 1000]")
+    solver: Literal["ipopt", "fatrop"] = param(
+        "ipopt", "NLP solver of every window (FATROP takes the shifted primal only: it has no dual warm start)")
+    warm_start: bool = param(True, "start each solve from the previous solution shifted by the period "
+                             "(primal; IPOPT also the multipliers), else from the contact-tracking guess")
+    max_iter: int = param(10, "iteration cap per solve (the first window: ocp.max_iter)", range="[1, 10000]")
+    tol: float = param(1e-6, "solver tolerance per solve", range="(0, 1]")
+    accept_violation: float = param(
+        1e-6, "a solve stopped by the iteration cap is used when its largest constraint violation is at most "
+        "this (rows in their scaled units), else it counts as failed", range="(0, 1]")
+    deadline: Literal["count", "enforce"] = param(
+        "count", "late solves (wall time > period): count = counted and logged, their plan used (the run is "
+        "deterministic); enforce = counted, logged and discarded like a failed solve (the run then depends on "
+        "the machine)")
+
+    def check(self) -> None:
+        h = self.horizon_s / self.knots
+        n = 1.0 / (self.rate_hz * h)
+        if abs(n - round(n)) > 1e-9 or round(n) < 1 or round(n) > self.knots:
+            raise ConfigError(f"rate_hz: the period 1/rate_hz = {1e3 / self.rate_hz:g} ms must be a whole number "
+                              f"(1..knots) of knot intervals horizon_s / knots = {h * 1e3:g} ms")
+
+
+@block
 class OcpConfig:
     """CasADi trajectory optimisation with finger and pen dynamics (rich_ocp/ocp/)."""
 
@@ -679,6 +710,17 @@ class OcpConfig:
         0.5, "design friction coefficient of the OCP's cones = mu_scale * friction.mu: a margin against slip "
         "(minimising force puts every contact on its cone's boundary, where the replay slips)", range="(0, 1]")
     c_r_min: float = param(0.0, "minimum normal force per fingertip", unit="N", range="[0, 100]")
+    min_friction_margin_N: float = param(
+        0.0, "safety margin of the plan's friction rows: every fingertip's pyramid rows mu_d c_r - |c_theta|, "
+        "mu_d c_r - |c_z| (cone: mu_d c_r - |c_t|) at least this, imposed at the nodes and at ocp.margin_points "
+        "points of every interval (docs/conventions.md, 'The plan's safety margin'); 0 adds no rows",
+        unit="N", range="[0, 10]")
+    min_normal_force_N: float = param(
+        0.0, "floor of every fingertip's normal force c_r, imposed at the same points as the friction margin "
+        "(c_r_min bounds it at the nodes only); 0 adds no rows", unit="N", range="[0, 100]")
+    margin_points: int = param(
+        8, "points per interval, evenly spaced from its start to its end, at which the margin and the floor are "
+        "imposed besides the nodes", range="[2, 100]")
     fn_max: float = param(5.0, "upper bound of the paper's normal force while pen-down (lower bound: "
                           "paper.normal_force)", unit="N", range="(0, 100]")
     refine: int = param(10, "verification: fine re-integration steps per node interval", range="[1, 1000]")
@@ -703,6 +745,7 @@ class OcpConfig:
                                    range="[0, 5]")
     print_level: int = param(0, "solver print level (IPOPT print_level, FATROP print_level); progress is "
                              "logged at INFO either way", range="[0, 12]")
+    mpc: MpcConfig = sub(MpcConfig)
 
 
 @block

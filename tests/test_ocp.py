@@ -439,12 +439,12 @@ def test_infeasible_request_fails_cleanly(tmp_path, quick_reg_file, quick_grasp_
     assert not list(tmp_path.glob(".ocp.tmp-*"))
 
 
-def test_only_the_stage_module_uses_the_simulation_package():
+def test_only_the_stage_modules_use_the_simulation_package():
     from tests.test_imports import import_graph
 
     g = import_graph()
     users = {m for m in g if m.startswith("rich_ocp.ocp") and any(t.startswith("rich_ocp.sim") for t in g[m])}
-    assert users == {"rich_ocp.ocp.stage"}, users
+    assert users == {"rich_ocp.ocp.stage", "rich_ocp.ocp.mpc_stage"}, users
 
 
 # fig_ocp_triangle.csv's tolerances per series, as a fraction of the series' scale (max

@@ -16,7 +16,10 @@ instead of the per-step quasi-static LP. Layers, one module each:
 * :mod:`.verify` — independent checks (pen Newton–Euler, sticking by numpy kinematics,
   friction, rest conditions, fine re-integration in MuJoCo and with the Lagrangian model);
 * :mod:`.compare` — the OCP against the per-step LP;
-* :mod:`.stage` — ``rich-ocp ocp`` (the only module that uses the simulation package).
+* :mod:`.margin` — the plan's friction margin and normal-force floor on a dense grid;
+* :mod:`.mpc` — the receding-horizon window of the plan, its solvers and warm start;
+* :mod:`.stage` — ``rich-ocp ocp``; :mod:`.mpc_stage` — ``rich-ocp mpc`` (the windows re-solved
+  in MuJoCo hand mode): the only modules that use the simulation package.
 
 World frame = palm frame, SI units, every force is the force applied **to the pen**.
 """

@@ -6,7 +6,8 @@ results/ocp): ``solution.csv`` (one row per knot), ``trajectory.csv`` (the dense
 trajectory), ``replay.csv``, ``comparison.csv`` (with ``--sim``) and ``summary.json``. A
 failed solve raises :class:`rich_ocp.errors.StageFailure` (exit 3, one line, no outputs).
 
-This is the only module of :mod:`rich_ocp.ocp` that uses the simulation package; it does so
+This is, with :mod:`rich_ocp.ocp.mpc_stage`, the only module of :mod:`rich_ocp.ocp` that uses
+the simulation package; it does so
 through :class:`SimAdapter` (inputs, plan, grasp) and :func:`replay_hook` (the replay), so
 that moving the simulation code is a change here only.
 """
@@ -62,6 +63,17 @@ def replay_hook(traj, pb, cfg) -> dict:
     return replay(Trajectory(traj.t, traj.q, traj.dq, traj.tau, traj.f), pb.desc, pb.reg, pb.plan, cfg,
                   kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
                   law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0)
+
+
+MARGIN_KEYS = ("min_friction_margin_N", "min_normal_force_N", "margin_points")
+"""The margin keys (rich_ocp/ocp/margin.py): listed in ``settings`` only when the margin rows
+exist, so a run without them writes the summary it wrote before they were added."""
+
+
+def settings(oc) -> dict:
+    """``summary.json``'s ``settings``: the ``ocp`` block's keys (without the MPC's sub-block)."""
+    on = float(oc.min_friction_margin_N) > 0 or float(oc.min_normal_force_N) > 0
+    return {k: getattr(oc, k) for k in oc.__dataclass_fields__ if k != "mpc" and (on or k not in MARGIN_KEYS)}
 
 
 # --------------------------------------------------------------------------------------
@@ -136,7 +148,7 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     """``rich-ocp ocp``: see the module docstring. With ``ocp.guess: lp_run`` the initial
     guess's forces come from ``guess_csv`` (default ``sim_dir/object_rich.csv``)."""
     from rich_ocp.io import write_json
-    from rich_ocp.ocp import compare, dense, guess, problem, solver, transcription, verify
+    from rich_ocp.ocp import compare, dense, guess, margin, problem, solver, transcription, verify
 
     t_start = time.perf_counter()
     desc, reg, contacts, q_grasp, contacts_source, plan = SimAdapter.load(cfg, registration, grasp, path, base_dir)
@@ -194,8 +206,12 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         "tip_error_at_knots_m": float(np.abs(knots.tip_p - knots.tip_des).max()),
         "verification": ver, "dense_checks": checks, "rest": rest, "reintegration": reint,
         "between_knot_contact_deviation_m": max(reint["max_contact_dev_m"], checks["max_contact_dev_m"]),
-        "settings": {k: getattr(oc, k) for k in oc.__dataclass_fields__},
+        "settings": settings(oc),
     }
+    if margin.active(pb):
+        summary["margin"] = {"min_friction_margin_N": float(oc.min_friction_margin_N),
+                             "min_normal_force_N": float(oc.min_normal_force_N),
+                             "margin_points": int(oc.margin_points), **margin.measure(pb, traj)}
     log.info("ocp %s: between-knot contact deviation %.2e m (re-integration: MuJoCo %.2e, Lagrangian %.2e); "
              "rest: |dq| %.1e / %.1e rad/s at start / end", path, summary["between_knot_contact_deviation_m"],
              reint["mujoco"]["max_contact_dev_m"], reint["lagrangian"]["max_contact_dev_m"],
@@ -223,3 +239,64 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     summary["timing_s"]["stage"] = time.perf_counter() - t_start
     write_json(out_dir / "summary.json", summary)
     return summary
+
+
+# --------------------------------------------------------------------------------------
+# The price of robustness: the optimum at several friction margins
+# --------------------------------------------------------------------------------------
+MARGIN_COLUMNS = ["path", "margin_N", "N", "status", "success", "iterations", "solve_time_s", "objective",
+                  "torque_effort_Nm2s", "effort_ratio", "min_friction_margin_design_mu_N", "min_friction_margin_mu_N",
+                  "min_normal_force_N", "mean_total_force_N"]
+
+
+def margin_study(cfg, out_dir: Path, *, paths, margins, registration: Path, grasp: Path | None = None,
+                 sim_dir: Path | None = None, base_dir: Path = Path(".")) -> dict:
+    """``rich-ocp ocp-margin``: per path the OCP solved with ``ocp.min_friction_margin_N`` at each
+    of ``margins`` (the rest of the ``ocp`` block as configured; from the same initial guess,
+    ``ocp.guess`` with ``sim_dir/<path>/object_rich.csv``), its torque effort on the dense
+    trajectory at the control period, the effort's ratio to the first margin's, and the margins
+    reached there (:func:`rich_ocp.ocp.margin.measure`). Writes ``table.csv`` (``MARGIN_COLUMNS``)
+    and returns the summary. A failed solve is a row with its status and NaN quantities."""
+    import dataclasses
+
+    import pandas as pd
+
+    from rich_ocp.ocp import dense, guess, margin, problem, solver, transcription
+
+    rows = []
+    for path in paths:
+        desc, reg, contacts, q_grasp, _source, plan = SimAdapter.load(cfg, registration, grasp, path, base_dir)
+        pb = problem.build_problem(cfg, reg, plan, contacts, q_grasp, desc=desc)
+        oc0 = pb.oc
+        lp_run, why = (None, "no --sim directory")
+        if oc0.guess == "lp_run" and sim_dir is not None:
+            lp_run, why = guess.load_lp_run(Path(sim_dir) / path / "object_rich.csv")
+        e0 = None
+        for m in margins:
+            pb.oc = dataclasses.replace(oc0, min_friction_margin_N=float(m))
+            tr = transcription.make_transcription(pb)
+            Zn, _ = guess.z_guess(pb, tr.nodes, lp_run, why)
+            nlp = tr.build(compile=True)
+            res = solver.solve(tr, nlp, tr.guess(Zn))
+            row = {"path": path, "margin_N": float(m), "N": tr.N, "status": res.status, "success": res.success,
+                   "iterations": res.iterations, "solve_time_s": res.solve_time_s, "objective": res.objective}
+            if res.success:
+                traj = dense.dense_trajectory(tr, res.sol, dt=1.0 / cfg.sim.control_hz)
+                eff = float(np.trapezoid(np.sum(traj.tau ** 2, axis=1), traj.t))
+                e0 = eff if e0 is None else e0
+                F = np.linalg.norm(traj.f.reshape(-1, 3, 3), axis=2).sum(axis=1)
+                mm = margin.measure(pb, traj)
+                row.update({"torque_effort_Nm2s": eff, "effort_ratio": eff / e0,
+                            "min_friction_margin_design_mu_N": mm["min_friction_margin_design_mu_N"],
+                            "min_friction_margin_mu_N": mm["min_friction_margin_mu_N"],
+                            "min_normal_force_N": mm["min_normal_force_N"], "mean_total_force_N": float(F.mean())})
+            log.info("ocp-margin %s: margin %.3g N: %s, effort %.4g N^2 m^2 s (x%.3g), dense margin %.4g N", path,
+                     m, res.status, row.get("torque_effort_Nm2s", np.nan), row.get("effort_ratio", np.nan),
+                     row.get("min_friction_margin_design_mu_N", np.nan))
+            rows.append(row)
+        pb.oc = oc0
+    df = pd.DataFrame(rows).reindex(columns=MARGIN_COLUMNS)
+    df.to_csv(out_dir / "table.csv", index=False, float_format="%.9g")
+    return {"paths": list(paths), "margins_N": [float(m) for m in margins], "n_failed": int((~df["success"]).sum()),
+            "rows": df.drop(columns=["solve_time_s"]).to_dict(orient="records"),
+            "timing_s": {"solves": float(df["solve_time_s"].sum())}}

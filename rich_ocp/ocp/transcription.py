@@ -62,6 +62,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rich_ocp.ocp import margin
 from rich_ocp.ocp.nlp import StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 
@@ -374,6 +375,8 @@ class Collocation(Transcription):
     nx = 6
     nv = 3
     v_scale = A_SCALE
+    start = "rest"       # first stage: "rest" (q_r = start posture, q̇_r = 0, q̈_r = 0) | "state" (x_0 given, :mod:`.mpc`)
+    end_rest = True      # last stage: q̈_r = 0 at the end and the terminal q̇_r = 0
 
     def __init__(self, pb: Problem, N: int | None = None):
         super().__init__(pb, N)
@@ -391,6 +394,9 @@ class Collocation(Transcription):
 
     def _first_params(self) -> np.ndarray:
         return self.pb.q_start[self.jr]
+
+    def _extra_params(self, k: int) -> np.ndarray:
+        return margin.stage_params(self, k)
 
     # ---- the stage through per-(node, finger) atoms and the chain rule
     def atoms(self):
@@ -468,7 +474,10 @@ class Collocation(Transcription):
                          for i in range(3)],
                        *[z[3 + i] + sum(h * b1[m] * A_SCALE * z[iA(m, i)] for m in range(d)) for i in range(3)])
         rows_first = rows_last = None
-        if first:
+        if first and self.start == "state":
+            npk = pk.shape[0]
+            rows_first = z[0:6] - pk[npk - 6:npk]
+        elif first:
             l0 = sch.basis(0.0)[0]
             npk = pk.shape[0]
             rows_first = ca.vertcat(z[0:3] - pk[npk - 3:npk], z[3:6],
@@ -490,11 +499,17 @@ class Collocation(Transcription):
         d, sch = self.d, self.sch
         nx, nu = self.nx, self.nu()
         nz = nx + nu
-        npk = NP0 + NPN * d + (3 if first else 0)
+        npm = margin.n_params(self)
+        npk = NP0 + NPN * d + npm + (len(self._first_params()) if first else 0)
         zs, ps = ca.SX.sym("z", nz), ca.SX.sym("p", npk)
         Y, PI, F, rf, rl, fn, fn_w = self._maps(ca, zs, ps, first)
-        if not last:
+        if not (last and self.end_rest):
             rl = None
+        mrows = None
+        if npm:
+            # the margin rows on the dense grid (rich_ocp.ocp.margin), linear (pyramid) in z
+            Zn = [zs[6 + 12 * d + NZ * j:6 + 12 * d + NZ * (j + 1)] for j in range(d)]
+            mrows = margin.stage_rows(ca, self, Zn, ps[NP0 + NPN * d:NP0 + NPN * d + npm])
         cs = ps[9]
         wts = [cs * h_b for h_b in (self.h * sch.b)]
         Ymat = [ca.horzcat(*Y[i]) for i in range(3)]
@@ -521,6 +536,8 @@ class Collocation(Transcription):
                     blocks["cone"].append(col[8:8 + nfr])
             c = [] if rf is None else [rf]
             c += [ca.vertcat(*blocks[k]) for k in ("stick", "tau", "cr", "cone")]
+            if mrows is not None:
+                c.append(mrows)
             if rl is not None:
                 c.append(rl)
             return ca.vertcat(*c)
@@ -542,6 +559,8 @@ class Collocation(Transcription):
                 blocks["cone"].append(Jm[8:8 + nfr, :])
         Jc = [] if rf is None else [ca.jacobian(rf, zs)]
         Jc += [ca.vertcat(*blocks[k]) for k in ("stick", "tau", "cr", "cone")]
+        if mrows is not None:
+            Jc.append(ca.jacobian(mrows, zs))
         if rl is not None:
             Jc.append(ca.jacobian(rl, zs))
         Jc = ca.vertcat(*Jc)
@@ -553,6 +572,9 @@ class Collocation(Transcription):
         lc = ca.SX.sym("lam_c", nc)
         Hs = sum(ca.mtimes(T[i][j].T, ca.mtimes(Ha[i][j], T[i][j])) for i in range(3) for j in range(d))
         Hs = Hs + ca.hessian(sig * cs * ca.dot(fn_w, fn * fn), zs)[0]
+        if mrows is not None and self.pb.friction_model != "pyramid":
+            m_off = nc - mrows.shape[0] - (rl.shape[0] if rl is not None else 0)
+            Hs = Hs + ca.hessian(ca.dot(lc[m_off:m_off + mrows.shape[0]], mrows), zs)[0]
         gL = sig * grad_l - ca.mtimes(JF.T, lF) + ca.mtimes(Jc.T, lc)
         asm_jac = ca.Function(f"asm_jac_{name}", lin + [ca.vertcat(*[ca.vec(Ja[i][j]) for j in range(d)]) for i in range(3)]
                               + Ga, [grad_l, Jc])
@@ -562,7 +584,7 @@ class Collocation(Transcription):
                                    ca.vertcat(*[ca.vec(Ja[i][j]) for j in range(d)]) for i in range(3)],
                                [Hs, gL])
         # multipliers of each atom's rows from the stage's row multipliers, and the Hessian weights
-        n0 = 9 if first else 0
+        n0 = int(rf.shape[0]) if rf is not None else 0
         lam_idx = []
         for i in range(3):
             idx = []
@@ -620,17 +642,24 @@ class Collocation(Transcription):
         import casadi as ca
 
         x = ca.SX.sym("x", self.nx)
-        return ca.Function("terminal", [x, ca.SX.sym("u", 0), ca.SX.sym("p", 0)], [ca.SX(0, 1), x[3:], ca.SX(0)])
+        rows = x[3:] if self.end_rest else ca.SX(0, 1)
+        return ca.Function("terminal", [x, ca.SX.sym("u", 0), ca.SX.sym("p", 0)], [ca.SX(0, 1), rows, ca.SX(0)])
+
+    def terminal_layout(self) -> list:
+        return super().terminal_layout() if self.end_rest else []
 
     def row_layout(self, first: bool, last: bool) -> list:
         pb, d = self.pb, self.d
         lay = []
-        if first:
+        if first and self.start == "state":
+            lay += [("start_x", 6, 0.0, 0.0)]
+        elif first:
             lay += [("rest_q0", 3, 0.0, 0.0), ("rest_dq0", 3, 0.0, 0.0), ("rest_ddq0", 3, 0.0, 0.0)]
         lay += [("sticking", 9 * d, 0.0, 0.0),
                 ("torque", NQ * d, -pb.tau_max / TAU_SCALE, pb.tau_max / TAU_SCALE),
                 ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d * n_friction_rows(pb), 0.0, np.inf)]
-        if last:
+        lay += margin.layout(self)
+        if last and self.end_rest:
             lay.append(("rest_ddq_end", 3, 0.0, 0.0))
         return lay
 
@@ -1062,5 +1091,8 @@ def make_transcription(pb: Problem, N: int | None = None) -> Transcription:
     if kind == "collocation":
         return Collocation(pb, N)
     if kind == "multiple_shooting":
+        if margin.active(pb):
+            raise OCPError("ocp.min_friction_margin_N and ocp.min_normal_force_N need ocp.transcription: collocation "
+                           "(multiple_shooting has no margin rows)")
         return Shooting(pb, N)
     raise OCPError(f"ocp.transcription: {kind!r} is not one of ['collocation', 'multiple_shooting']")

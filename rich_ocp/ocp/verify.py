@@ -71,6 +71,8 @@ def residuals(tr: Transcription, w, g, p=None) -> dict:
             out["min_c_r_margin_N"] = float(np.min(np.minimum(v - lbg[idx], ubg[idx] - v)))
         elif name == "cone":
             out["min_friction_margin_rows"] = float(np.min(v))
+        elif name == "margin":
+            out["min_margin_rows"] = float(np.min(v - lbg[idx]))
         else:
             out[f"max_abs_{name}"] = float(np.abs(v).max())
     out["max_violation"] = max(out["max_g_violation"], out["max_x_violation"])

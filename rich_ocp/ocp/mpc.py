@@ -1,0 +1,288 @@
+"""Receding-horizon re-planning (MPC) of the OCP in MuJoCo hand mode.
+
+The window
+    :class:`Window` is the collocation transcription (:class:`rich_ocp.ocp.transcription.
+    Collocation`, the same stage functions, rows and cost) over ``ocp.mpc.knots`` intervals of
+    ``h = horizon_s / knots`` starting at any plan time ``t_0``: the pen path of the plan on its
+    knots, the posture reference (the contact-tracking posture of the whole plan, computed
+    once) at its nodes, the margin rows of :mod:`.margin` if set. Its first stage imposes
+    ``x_0 = (q_r, q̇_r)`` given as a parameter (``start = "state"``) instead of the rest
+    conditions, and its last stage imposes nothing (``end_rest = False``): the window ends
+    where the next one takes over. The redundant joints are those of the whole plan, so
+    every window has the same compiled NLP (built once; its parameters carry the window).
+
+Starting from a measured state
+    The OCP's state is the redundant joint of each finger and its velocity; the other nine
+    joints are algebraic, fixed at every node by sticking on the *planned* pen pose. A
+    measured MuJoCo state does not satisfy that exactly (the pen is off its plan by the
+    tracking error, the contacts have crept). The window therefore starts from the measured
+    ``(q_r, q̇_r)`` of the three redundant joints (clipped into their limits) and re-plans the
+    fingers' null-space motion and the internal forces along the planned pen path; the pen's
+    pose error is the inner loop's: the object-level feedback of the replay
+    (:mod:`rich_ocp.sim.replay`, ``object_fb``) acts on it at the control rate, as it does
+    around the full-horizon plan. The measured state enters no sticking row, so every window
+    is feasible whatever the measurement (docs/conventions.md, "The receding horizon").
+
+The loop (:func:`rich_ocp.ocp.mpc_stage.run_mpc`, the module that uses the simulation package)
+    Hand mode's scene and the replay's law (feed-forward torques + joint PD + object-level
+    feedback + squeeze). Solves at ``t_j = j / rate_hz`` of the plan: the MuJoCo state at
+    ``t_j`` is measured, the window from ``t_j`` solved, and its dense plan (joints, torques,
+    forces at the control period) replaces the reference from ``t_j + 1/rate_hz`` on — one
+    period of latency, the time the solve may take. A failed solve (or, with ``deadline:
+    enforce``, a late one: wall time above the period) installs nothing: the previous plan,
+    which is a function of plan time, runs on (the *shifted* previous plan). Both are counted
+    and logged. Simulated time and wall time are apart: the physics waits for the solver,
+    and the solve's wall time is logged and compared with the period afterwards.
+
+Warm start: the previous used solution shifted by the period (whole stages, the period being
+a whole number of knot intervals), ``x_0`` replaced by the measurement; with IPOPT also the
+multipliers (``warm_start_init_point``); FATROP 1.1.8 takes no multipliers.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rich_ocp.ocp.problem import NQ, PenPath, Problem
+from rich_ocp.ocp.transcription import Collocation, Scheme, Solution
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Window", "PostureReference", "MPC", "SolveRecord", "cold_z_guess", "SUCCESS"]
+
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "FATROP_Success")
+CAPPED = ("Maximum_Iterations_Exceeded", "FATROP_Failed_1")
+
+
+class PostureReference:
+    """The contact-tracking posture of the whole plan (the full transcription's IK through its
+    knots and nodes at about the window's knot spacing) as a clamped cubic spline of plan time,
+    and the redundant joints chosen along it."""
+
+    def __init__(self, pb: Problem, h: float):
+        from scipy.interpolate import CubicSpline
+
+        T = float(pb.plan.duration)
+        full = Collocation(pb, max(2, int(np.ceil(T / h - 1e-9))))
+        self.T = T
+        self.red = full.red
+        self.spline = CubicSpline(full.t_track, full.Q_track, axis=0, bc_type="clamped")
+
+    def __call__(self, t, nu: int = 0) -> np.ndarray:
+        return self.spline(np.clip(np.asarray(t, float), 0.0, self.T), nu)
+
+
+class Window(Collocation):
+    """The collocation transcription over a window of the plan (see the module docstring)."""
+
+    start = "state"
+    end_rest = False
+
+    def __init__(self, pb: Problem, ref: PostureReference, knots: int, h: float):
+        oc = pb.oc
+        self.pb, self.ref = pb, ref
+        self.N, self.h = int(knots), float(h)
+        self.sch = Scheme(oc.collocation, oc.degree)
+        self.d = self.sch.d
+        self.red = ref.red
+        self.red_smin = np.full(3, np.nan)
+        self.jr = np.array([4 * i + self.red[i] for i in range(3)])
+        self.ja = np.array([j for j in range(NQ) if j not in set(self.jr)])
+        self.cost_scale = 1.0
+        self.x0 = np.concatenate([pb.q_start[self.jr], np.zeros(3)])
+        self.set_start(0.0)
+
+    def set_start(self, t0: float) -> None:
+        """Move the window to start at plan time ``t0``."""
+        pb = self.pb
+        self.t0 = float(t0)
+        self.t = self.t0 + self.h * np.arange(self.N + 1)
+        self.path = PenPath(pb.plan, self.t)
+        self.t_nodes = self.t[:-1, None] + self.h * self.sch.tau[None, :]
+        self.nodes = pb.pen_states(self.t_nodes.reshape(-1), self.path)
+        self.knots = pb.pen_states(self.t, self.path)
+        self.Q_knots = self.ref(self.t)
+        self.Q_nodes = self.ref(self.t_nodes.reshape(-1)).reshape(self.N, self.d, NQ)
+        tt = np.concatenate([self.t[:-1, None], self.t_nodes], axis=1).reshape(-1)
+        self.t_track = np.append(tt, self.t[-1])
+        self.Q_track = self.ref(self.t_track)
+
+    def _first_params(self) -> np.ndarray:
+        return self.x0
+
+    def _name_suffix(self) -> str:
+        return "_window"
+
+    def guess(self, Zn: np.ndarray) -> Solution:
+        """The posture reference's redundant joints (velocities and accelerations from its
+        spline), the measured start state, ``Zn`` at the nodes."""
+        N, d = self.N, self.d
+        X = np.hstack([self.ref(self.t)[:, self.jr], self.ref(self.t, 1)[:, self.jr]])
+        X[0] = self.x0
+        U = self.ref(self.t_nodes.reshape(-1), 2)[:, self.jr].reshape(N, d, 3)
+        Qa = self.Q_nodes[:, :, self.ja]
+        return Solution(X, U, np.asarray(Zn, float).reshape(N, d, 5), Qa)
+
+
+@dataclass
+class SolveRecord:
+    """One window's solve (a row of ``solves.csv``)."""
+
+    index: int
+    t_sim_s: float
+    wall_s: float
+    iterations: int
+    status: str
+    used: bool
+    late: bool
+    failed: bool
+    objective: float
+    max_violation: float
+    plan_margin_N: float
+    plan_min_normal_N: float
+    dense_wall_s: float
+    x0_prediction_error_rad: float
+    warm: bool
+
+
+@dataclass
+class MPC:
+    """The window, its compiled NLP and solvers, the warm start (see the module docstring)."""
+
+    pb: Problem
+    win: Window
+    nlp: object
+    solvers: dict
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    shift: int
+    last: dict | None = None
+    records: list = field(default_factory=list)
+
+    @classmethod
+    def build(cls, pb: Problem, compile: bool = True) -> MPC:
+        import casadi as ca
+
+        from rich_ocp.ocp.solver import solver_options
+
+        mc = pb.oc.mpc
+        h = float(mc.horizon_s) / int(mc.knots)
+        ref = PostureReference(pb, h)
+        win = Window(pb, ref, int(mc.knots), h)
+        nlp = win.build(compile=compile)
+        solvers = {}
+        for kind, it, tol, warm in (("cold", int(pb.oc.max_iter), float(pb.oc.tol), False),
+                                    ("warm", int(mc.max_iter), float(mc.tol), bool(mc.warm_start))):
+            opts = solver_options(nlp, mc.solver, pb.oc)
+            if mc.solver == "ipopt":
+                opts.update({"ipopt.print_level": 0, "ipopt.max_iter": it, "ipopt.tol": tol})
+                if kind == "warm":
+                    opts["ipopt.constr_viol_tol"] = tol
+                if warm:
+                    opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                                 "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                                 "ipopt.warm_start_slack_bound_push": 1e-6})
+            else:
+                opts["fatrop"] = {"tol": tol, "max_iter": it, "print_level": 0}
+                if warm:
+                    opts["fatrop"]["mu_init"] = 1e-4
+            solvers[kind] = ca.nlpsol(f"mpc_{kind}", mc.solver, nlp.oracle(), opts)
+        lbx, ubx = win.bounds_x()
+        lbg, ubg, _ = win.bounds_g()
+        period = 1.0 / float(mc.rate_hz)
+        return cls(pb, win, nlp, solvers, lbx, ubx, lbg, ubg, int(round(period / h)))
+
+    # ---- warm start
+    def _shifted(self, n: int):
+        """The last used solution shifted by ``n`` stages (``x``, ``lam_x``, ``lam_g``), or None."""
+        if self.last is None or n >= self.win.N:
+            return None
+        K = self.win.N
+        nz = self.win.nx + self.win.nu()
+        w, lx = self.last["w"], self.last["lam_x"]
+        blocks = [min(k + n, K - 1) for k in range(K)]
+        x = np.concatenate([w[b * nz:(b + 1) * nz] for b in blocks] + [w[K * nz:]])
+        lamx = np.concatenate([lx[b * nz:(b + 1) * nz] for b in blocks] + [lx[K * nz:]])
+        lg = self.last["lam_g"]
+        _, _, groups = self.win.bounds_g()
+        idx = {(name, k): (a, b) for name, k, a, b in groups}
+        lamg = np.zeros_like(lg)
+        for name, k, a, b in groups:
+            src = idx.get((name, min(k + n, K - 1))) if name != "start_x" else (a, b)
+            if src is None or src[1] - src[0] != b - a:
+                src = (a, b)
+            lamg[a:b] = lg[src[0]:src[1]]
+        return x, lamx, lamg
+
+    def solve(self, t0: float, x0: np.ndarray, z_guess) -> tuple[dict, SolveRecord]:
+        """Solve the window from plan time ``t0`` and state ``x0`` (6). ``z_guess(win)`` gives the
+        internal-force coordinates at the window's nodes for a cold start."""
+        win = self.win
+        win.set_start(t0)
+        win.x0 = np.clip(np.asarray(x0, float), self.lbx[:6] + 1e-9, self.ubx[:6] - 1e-9)
+        lbx, ubx = win.bounds_x()
+        lbg, ubg, _ = win.bounds_g()
+        warm = None
+        if self.last is not None and self.pb.oc.mpc.warm_start:
+            n = int(round((t0 - self.last["t0"]) / win.h))
+            warm = self._shifted(n)
+        if warm is None:
+            x_init = np.clip(win.pack(win.guess(z_guess(win))), lbx, ubx)
+            lamx = lamg = None
+        else:
+            x_init, lamx, lamg = warm
+        x_init = x_init.copy()
+        x_init[:6] = win.x0
+        x_init = np.clip(x_init, lbx, ubx)
+        if win.cost_scale == 1.0 and self.last is None:
+            from rich_ocp.ocp.solver import OBJ_SCALE
+
+            J0 = float(self.nlp.functions["nlp_f"](x_init, win.stage_params()))
+            win.cost_scale = OBJ_SCALE / max(J0, 1e-12)
+        p = win.stage_params()
+        S = self.solvers["warm" if self.last is not None else "cold"]
+        args = {"x0": x_init, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        if lamx is not None and self.pb.oc.mpc.solver == "ipopt":
+            args.update({"lam_x0": lamx, "lam_g0": lamg})
+        t_w = time.perf_counter()
+        sol = S(**args)
+        wall = time.perf_counter() - t_w
+        st = S.stats()
+        if self.pb.oc.mpc.solver == "fatrop":
+            rs = st.get("return_status", -1)
+            status = "FATROP_Success" if rs == 0 else f"FATROP_Failed_{rs}"
+        else:
+            status = str(st.get("return_status", "unknown"))
+        w = np.asarray(sol["x"]).reshape(-1)
+        g = np.asarray(sol["g"]).reshape(-1)
+        viol = float(max(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0)),
+                         np.max(np.maximum(lbx - w, 0) + np.maximum(w - ubx, 0))))
+        ok = bool(np.all(np.isfinite(w))) and (status in SUCCESS or (
+            status in CAPPED and viol <= float(self.pb.oc.mpc.accept_violation)))
+        out = {"w": w, "lam_x": np.asarray(sol["lam_x"]).reshape(-1), "lam_g": np.asarray(sol["lam_g"]).reshape(-1),
+               "t0": float(t0), "sol": win.unpack(w), "ok": ok}
+        rec = SolveRecord(index=len(self.records), t_sim_s=float(t0), wall_s=wall,
+                          iterations=int(st.get("iter_count", -1)), status=status, used=False,
+                          late=False, failed=not ok, objective=float(sol["f"]) / win.cost_scale, max_violation=viol,
+                          plan_margin_N=float("nan"), plan_min_normal_N=float("nan"), dense_wall_s=0.0,
+                          x0_prediction_error_rad=float("nan"), warm=warm is not None)
+        return out, rec
+
+    def accept(self, out: dict) -> None:
+        self.last = out
+
+
+def cold_z_guess(pb):
+    """``z`` at a window's nodes for a cold start: the per-node RICH force LP."""
+    from rich_ocp.ocp import guess
+
+    def f(win):
+        Zn, _ = guess.z_guess(pb, win.nodes, None, "the MPC's cold start: per-node LP")
+        return Zn
+    return f

@@ -1,0 +1,288 @@
+"""``rich-ocp mpc``: the receding-horizon re-planning of :mod:`rich_ocp.ocp.mpc` in MuJoCo hand
+mode (I/O at the edge of the package; with :mod:`rich_ocp.ocp.stage` the only modules of
+:mod:`rich_ocp.ocp` that use the simulation package).
+
+Outputs (docs/data.md, "results/mpc/<path>/"): ``log.csv`` (one row per control step: the
+replay's columns and ``plan_solve``, the solve whose plan is applied), ``solves.csv`` (one row
+per solve: simulated time, wall time, iterations, status, used / late / failed, the plan's
+margin) and ``summary.json`` (tracking, contacts, torque effort against the hand-mode LP's,
+solve-time statistics against the period).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rich_ocp.ocp.mpc import MPC, SolveRecord, cold_z_guess
+from rich_ocp.ocp.problem import NQ, Problem
+
+log = logging.getLogger(__name__)
+
+__all__ = ["run_mpc", "run"]
+
+
+def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = None, progress=None) -> dict:
+    """The MPC run in hand mode (see the module docstring). Returns ``summary`` (JSON-able),
+    ``rows`` (the per-step log as a DataFrame, the replay's columns plus ``plan_solve``) and
+    ``solves`` (a DataFrame of :class:`SolveRecord`). ``max_solves`` stops re-planning after
+    that many solves in the loop (the last plan then runs to its end, held past it)."""
+    import mujoco
+    import pandas as pd
+
+    from rich_ocp.controller import desired_wrench
+    from rich_ocp.ocp import margin
+    from rich_ocp.ocp.dense import dense_trajectory
+    from rich_ocp.sim import env, loop, replay as RP
+    from rich_ocp.sim import scene as SC
+    from rich_ocp.sim.schema import to_frame
+
+    oc, mc, s, hc = cfg.ocp, cfg.ocp.mpc, cfg.sim, cfg.sim.hand
+    dt = 1.0 / s.control_hz
+    period = 1.0 / float(mc.rate_hz)
+    n_per = int(round(period / dt))
+    if abs(n_per * dt - period) > 1e-9:
+        from rich_ocp.ocp.problem import OCPError
+
+        raise OCPError(f"ocp.mpc.rate_hz = {mc.rate_hz:g}: its period must be a whole number of control periods "
+                       f"(sim.control_hz = {s.control_hz:g})")
+    t_build = time.perf_counter()
+    M = MPC.build(pb, compile=compile)
+    build_s = time.perf_counter() - t_build
+    win = M.win
+    zg = cold_z_guess(pb)
+    T = float(pb.plan.duration)
+    n_plan = int(np.floor(T / dt + 1e-9)) + 1
+    t_grid = np.arange(n_plan) * dt
+
+    # ---- the first window from the rest start (before the run: not against the deadline)
+    out0, rec0 = M.solve(0.0, np.concatenate([pb.q_start[win.jr], np.zeros(3)]), zg)
+    if not out0["ok"]:
+        from rich_ocp.errors import StageFailure
+
+        raise StageFailure(f"mpc: the first window failed ({rec0.status} after {rec0.iterations} iterations)")
+    M.accept(out0)
+    first = {"wall_s": rec0.wall_s, "iterations": rec0.iterations, "status": rec0.status}
+
+    def dense_rows(out, t_from):
+        """The plan of ``out`` at the control times from ``t_from`` to its window's end."""
+        t0w = out["t0"]
+        t_end = t0w + win.N * win.h
+        sel = np.flatnonzero((t_grid >= t_from - 1e-9) & (t_grid <= t_end + 1e-9))
+        if not len(sel):
+            return sel, None
+        win.set_start(t0w)
+        tr = dense_trajectory(win, out["sol"], t=t_grid[sel])
+        return sel, tr
+
+    # ---- the replay's scene, law and reference (the first window's plan, held past its end)
+    sc = SC.build_scene(pb.desc, pb.reg, cfg, "hand")
+    m = sc.model
+    d = mujoco.MjData(m)
+    dw = desired_wrench(pb.reg, cfg)
+    pm = dw.pm
+    sel, tr0 = dense_rows(out0, 0.0)
+    q_plan = np.repeat(tr0.q[-1:], n_plan, axis=0)
+    dq_plan = np.zeros((n_plan, NQ))
+    tau_plan = np.repeat(tr0.tau[-1:], n_plan, axis=0)
+    f_plan = np.repeat(tr0.f[-1:], n_plan, axis=0)
+    q_plan[sel], dq_plan[sel], tau_plan[sel], f_plan[sel] = tr0.q, tr0.dq, tr0.tau, tr0.f
+    traj = RP.Trajectory(t_grid, q_plan, dq_plan, tau_plan, f_plan)
+    d.qpos[sc.qadr] = traj.q[0]
+    d.qvel[sc.dadr] = 0.0
+    d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
+    R_start, com0, quat = env.start_pose(pm, pb.plan.pos[0])
+    d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
+    d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
+    mujoco.mj_forward(m, d)
+    if hc.initial_gap_mm != 0:
+        z = R_start[:, 2]
+        tip0 = com0 - pm.pen.l_c * z
+        centres = d.site_xpos[sc.tip_site].copy()
+        v = centres - tip0
+        v = v - np.outer(v @ z, z)
+        on_pen = centres - float(pb.desc.tip_radius) * v / np.linalg.norm(v, axis=1, keepdims=True)
+        q_in, _ = env.grasp_posture(pb.desc, sc.fingers, on_pen, tip0, z, np.asarray(traj.q[0]).reshape(3, 4),
+                                    depth=-hc.initial_gap_mm * 1e-3)
+        d.qpos[sc.qadr] = q_in
+        mujoco.mj_forward(m, d)
+    law = oc.replay_law
+    act, n_sub = RP.build(sc, pb.desc, cfg, dw, kp=float(oc.replay_kp), kd=float(oc.replay_kd), law=law,
+                          squeeze=float(oc.replay_squeeze_N) if law == "object_fb" else 0.0)
+    c0 = np.array([d.sensordata[sc.sensor(f"tip{i}")[0] + 7:sc.sensor(f"tip{i}")[0] + 10] for i in range(3)])
+    R0 = d.xmat[sc.pen_body].reshape(3, 3)
+    act.state0 = ((c0 - d.xpos[sc.pen_body]) @ R0).ravel()
+    n_settle = int(round(float(oc.replay_settle_s) / dt))
+    act.ref = RP.reference(traj, pb.plan, n_settle, dt)
+    act.k0 = -n_settle
+    plan_solve = np.full(n_settle + n_plan, -1, int)
+    plan_solve[n_settle:] = 0
+    mons = [loop.UnstableMonitor(), loop.TipDropMonitor(hc.drop_mm, "drop_mm"),
+            loop.ThresholdRunMonitor(lambda lg, sl: 2.0 - lg["n_contacts"][sl], 0.5, 10, "dropped",
+                                     lambda v, n: "fewer than 2 fingertips on the pen", only_writing=True)]
+    ses = loop.Session(sc, d, act, mons, n_sub=n_sub, lp="simplex", frames_hz=0.0, control_hz=s.control_hz)
+    stepper = ses.stepper
+    M.records.append(rec0)
+    rec0.used = True
+    _fill_margin(rec0, pb, tr0, margin)
+    pending: list = []          # (row to install from, rows, trajectory, record)
+    qadr, dadr = sc.qadr, sc.dadr
+    state = {"solves": 0, "late": 0, "failed": 0}
+
+    def install(k_from, sel_, tr_, rec):
+        rows = sel_[sel_ >= k_from]
+        j = rows - sel_[0]
+        base = n_settle
+        R = stepper.ref if stepper.native else stepper.act.ref
+        R[base + rows, 12:24] = tr_.q[j]
+        R[base + rows, 24:36] = tr_.dq[j]
+        R[base + rows, 36:48] = tr_.tau[j]
+        R[base + rows, 48:57] = tr_.f[j]
+        last = rows[-1] if len(rows) else k_from - 1
+        if last + 1 < n_plan:           # past the window: hold its last sample
+            R[base + last + 1:base + n_plan, 12:24] = tr_.q[-1]
+            R[base + last + 1:base + n_plan, 24:36] = 0.0
+            R[base + last + 1:base + n_plan, 36:48] = tr_.tau[-1]
+            R[base + last + 1:base + n_plan, 48:57] = tr_.f[-1]
+        plan_solve[base + k_from:] = rec.index
+
+    def hook(k, data, _state):
+        if k < 0:
+            return
+        while pending and pending[0][0] <= k:
+            k_from, sel_, tr_, rec = pending.pop(0)
+            install(k_from, sel_, tr_, rec)
+        if k % n_per or k >= n_plan - 1 or (max_solves is not None and state["solves"] >= max_solves):
+            return
+        t_k = k * dt
+        q = np.asarray(data.qpos[qadr], float)
+        dq = np.asarray(data.qvel[dadr], float)
+        x0 = np.concatenate([q[win.jr], dq[win.jr]])
+        pred = stepper.ref[n_settle + k, 12:24][win.jr]
+        out, rec = M.solve(t_k, x0, zg)
+        state["solves"] += 1
+        rec.x0_prediction_error_rad = float(np.abs(pred - x0[:3]).max())
+        rec.late = rec.wall_s > period
+        M.records.append(rec)
+        use = out["ok"] and not (rec.late and mc.deadline == "enforce")
+        state["late"] += rec.late
+        state["failed"] += rec.failed
+        if rec.late or rec.failed:
+            log.info("mpc solve %d at t = %.3f s: %s%s (%s, %d iterations, %.1f ms)", rec.index, t_k,
+                     "late" if rec.late else "", " failed" if rec.failed else "", rec.status, rec.iterations,
+                     rec.wall_s * 1e3)
+        if use:
+            M.accept(out)
+            t_d = time.perf_counter()
+            sel_, tr_ = dense_rows(out, t_k + period)
+            rec.dense_wall_s = time.perf_counter() - t_d
+            rec.used = True
+            if tr_ is not None:
+                _fill_margin(rec, pb, tr_, margin)
+                pending.append((k + n_per, sel_, tr_, rec))
+
+    act.hook, act.hook_every = hook, 1
+    t_run = time.perf_counter()
+    res, lg = ses.run(progress=progress)
+    run_wall = time.perf_counter() - t_run
+    wl = lg[n_settle:res.n_rows]
+    df = to_frame(wl, "replay")
+    df["plan_solve"] = plan_solve[n_settle:n_settle + len(df)]
+    solves = pd.DataFrame([r.__dict__ for r in M.records])
+    summary = _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall, M)
+    return {"summary": summary, "rows": df, "solves": solves}
+
+
+def _fill_margin(rec: SolveRecord, pb, tr, margin) -> None:
+    mm = margin.measure(pb, tr)
+    rec.plan_margin_N = mm["min_friction_margin_design_mu_N"]
+    rec.plan_min_normal_N = mm["min_normal_force_N"]
+
+
+def _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall, M) -> dict:
+    mc = cfg.ocp.mpc
+    tip = df[["tip_x", "tip_y", "tip_z"]].to_numpy()
+    des = df[["tip_des_x", "tip_des_y", "tip_des_z"]].to_numpy()
+    e = np.linalg.norm(tip - des, axis=1) * 1e3
+    dn = df["pen_down"].to_numpy(bool)
+    tau = df[[f"tau{i}" for i in range(12)]].to_numpy()
+    dt = 1.0 / cfg.sim.control_hz
+    loop_s = solves.iloc[1:] if len(solves) > 1 else solves.iloc[0:0]
+    wt = loop_s["wall_s"].to_numpy(float)
+
+    def stat(f):
+        return float(f(wt)) if len(wt) else float("nan")
+
+    p95 = stat(lambda a: np.percentile(a, 95))
+    return {
+        "status": res.status, "failure_reason": res.reason, "held": bool(res.status == "ok"),
+        "completed": bool(res.status == "ok" and len(df) == n_plan), "steps": int(len(df)),
+        "steps_planned": int(n_plan), "control_dt_s": dt,
+        "rms_tip_error_mm": float(np.sqrt(np.mean(e[dn] ** 2))) if dn.any() else float("nan"),
+        "max_tip_error_mm": float(e[dn].max()) if dn.any() else float("nan"),
+        "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
+        "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
+        "torque_effort_Nm2s": float((tau ** 2).sum() * dt),
+        "torque_clipped_steps": int(np.sum(df["clipped"].to_numpy() > 0.5)) if "clipped" in df else 0,
+        "settings": {k: getattr(mc, k) for k in mc.__dataclass_fields__},
+        "period_s": period, "window_h_s": M.win.h, "shift_stages": M.shift,
+        "solver": mc.solver, "n_variables": int(M.nlp.nw), "n_constraints": int(M.nlp.ngt),
+        "compiled": bool(M.nlp.compiled),
+        "first_solve": first,
+        "solves": {
+            "count": int(len(loop_s)), "used": int(loop_s["used"].sum()) if len(loop_s) else 0,
+            "late": int(loop_s["late"].sum()) if len(loop_s) else 0,
+            "failed": int(loop_s["failed"].sum()) if len(loop_s) else 0,
+            "warm": int(loop_s["warm"].sum()) if len(loop_s) else 0,
+            "iterations_mean": float(loop_s["iterations"].mean()) if len(loop_s) else float("nan"),
+            "iterations_max": int(loop_s["iterations"].max()) if len(loop_s) else 0,
+            "statuses": {str(k): int(v) for k, v in loop_s["status"].value_counts().sort_index().items()},
+            "min_plan_margin_N": float(solves["plan_margin_N"].min()),
+        },
+        "wall": {   # wall-clock: machine-dependent, kept apart from the simulated quantities above
+            "solve_mean_s": stat(np.mean), "solve_p50_s": stat(np.median), "solve_p95_s": p95,
+            "solve_max_s": stat(np.max), "p95_over_period": p95 / period if len(wt) else float("nan"),
+            "mean_over_period": stat(np.mean) / period if len(wt) else float("nan"),
+            "max_over_period": stat(np.max) / period if len(wt) else float("nan"),
+            "real_time": bool(len(wt) and p95 <= period), "build_s": build_s, "run_s": run_wall,
+        },
+    }
+
+
+def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
+        sim_dir: Path | None = None, base_dir: Path = Path("."), max_solves: int | None = None) -> dict:
+    """``rich-ocp mpc``: see the module docstring. With ``sim_dir`` the hand-mode RICH LP's run
+    (``hand_rich.csv``) gives the effort ratio."""
+    import pandas as pd
+
+    from rich_ocp.errors import UserError
+    from rich_ocp.io import write_json
+    from rich_ocp.ocp import compare, problem
+    from rich_ocp.ocp.stage import SimAdapter
+
+    t0 = time.perf_counter()
+    desc, reg, contacts, q_grasp, source, plan = SimAdapter.load(cfg, registration, grasp, path, base_dir)
+    pb = problem.build_problem(cfg, reg, plan, contacts, q_grasp, desc=desc)
+    out = run_mpc(pb, cfg, max_solves=max_solves)
+    summary = {"path": path, "contacts_source": source, **out["summary"]}
+    if sim_dir is not None:
+        csv = Path(sim_dir) / "hand_rich.csv"
+        if not csv.exists():
+            raise UserError(f"--sim {sim_dir}: {csv} does not exist (run rich-ocp simulate --mode hand first)")
+        row = compare.lp_row(pd.read_csv(csv), {}, "lp_rich", "hand", pb.mu)
+        e_lp = float(row["torque_effort_Nm2s"])
+        summary["lp_hand"] = {"csv": str(csv), "torque_effort_Nm2s": e_lp,
+                              "effort_ratio": summary["torque_effort_Nm2s"] / e_lp if e_lp > 0 else float("nan")}
+    log.info("mpc %s: %s, RMS tip error %.3f mm (max %.3f), min fingertips %d, effort %.4g N^2 m^2 s; %d solves "
+             "(%d late, %d failed), p95 solve %.1f ms = %.2f x the period", path, summary["status"],
+             summary["rms_tip_error_mm"], summary["max_tip_error_mm"], summary["min_fingertips_in_contact"],
+             summary["torque_effort_Nm2s"], summary["solves"]["count"], summary["solves"]["late"],
+             summary["solves"]["failed"], summary["wall"]["solve_p95_s"] * 1e3, summary["wall"]["p95_over_period"])
+    out["rows"].to_csv(out_dir / "log.csv", index=False, float_format="%.9g")
+    out["solves"].to_csv(out_dir / "solves.csv", index=False, float_format="%.9g")
+    summary["wall"]["stage_s"] = time.perf_counter() - t0
+    write_json(out_dir / "summary.json", summary)
+    return summary

@@ -1,0 +1,104 @@
+"""Receding-horizon re-planning in MuJoCo hand mode (rich_ocp/ocp/mpc.py, mpc_stage.py) at quick
+sizes: a run of a few solves holds the pen with the solves logged and each plan installed one
+period after its measurement; a failed solve installs nothing (the previous plan runs on); the
+window starts at the given state; the config's period check; the stage's outputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.conftest import QUICK
+
+
+def _cfg(*overrides):
+    from rich_ocp import config as C
+
+    return C.load_config(QUICK, list(overrides))
+
+
+def _problem(cfg, reg, grasp, path="triangle"):
+    from rich_ocp.ocp.problem import build_problem
+    from rich_ocp.sim.inputs import initial_grasp, make_plan
+
+    plan = make_plan(cfg, reg, path)
+    gr = initial_grasp(reg, grasp)
+    return build_problem(cfg, reg, plan, gr.contacts, gr.q)
+
+
+def test_a_few_solves_hold_the_pen(quick_reg, quick_grasp):
+    from rich_ocp.ocp.mpc_stage import run_mpc
+
+    cfg = _cfg()
+    pb = _problem(cfg, quick_reg, quick_grasp)
+    out = run_mpc(pb, cfg, max_solves=4)
+    sm, sv, rows = out["summary"], out["solves"], out["rows"]
+    assert sm["held"] and sm["completed"], sm["failure_reason"]
+    assert sm["min_fingertips_in_contact"] == 3
+    assert sm["solves"]["count"] == 4 and len(sv) == 5          # the first window (before the run) + 4
+    assert sv["used"].all() and not sv["failed"].any(), sv
+    assert (sv["wall_s"] > 0).all() and (sv["iterations"] >= 1).all()
+    assert sv["warm"].iloc[1:].all() and not sv["warm"].iloc[0]
+    assert np.isfinite(sv["plan_margin_N"]).all()
+    # solve j (j >= 1) measures at t = (j - 1) period and its plan applies from one period later
+    per = sm["period_s"]
+    assert np.allclose(sv["t_sim_s"].iloc[1:], np.arange(4) * per)
+    ps = rows["plan_solve"].to_numpy()
+    t = rows["t"].to_numpy()
+    for j in range(1, 5):
+        first = t[np.flatnonzero(ps == j)[0]]
+        assert first == pytest.approx(j * per, abs=1e-9)
+    assert ps[-1] == 4
+    w = sm["wall"]
+    assert w["p95_over_period"] == pytest.approx(w["solve_p95_s"] / per)
+
+
+def test_a_failed_solve_keeps_the_previous_plan(quick_reg, quick_grasp):
+    """One iteration per solve and an acceptance threshold no iterate meets: every solve in the
+    loop fails, is counted and installs nothing; the first window's plan runs on."""
+    from rich_ocp.ocp.mpc_stage import run_mpc
+
+    cfg = _cfg("ocp.mpc.max_iter=1", "ocp.mpc.accept_violation=1e-15")
+    pb = _problem(cfg, quick_reg, quick_grasp)
+    out = run_mpc(pb, cfg, max_solves=3)
+    sm, sv = out["summary"], out["solves"]
+    assert sm["solves"]["failed"] == 3 and sm["solves"]["used"] == 0, sv
+    assert (sv["status"].iloc[1:] == "Maximum_Iterations_Exceeded").all()
+    assert (out["rows"]["plan_solve"].to_numpy() == 0).all()
+
+
+def test_the_window_starts_at_the_given_state(quick_reg, quick_grasp):
+    from rich_ocp.ocp.mpc import MPC, cold_z_guess
+
+    cfg = _cfg()
+    pb = _problem(cfg, quick_reg, quick_grasp)
+    M = MPC.build(pb)
+    x0 = np.concatenate([pb.q_start[M.win.jr] + 0.01, [0.05, -0.02, 0.01]])
+    out, rec = M.solve(0.1, x0, cold_z_guess(pb))
+    assert out["ok"], rec.status
+    assert np.abs(out["sol"].X[0] - x0).max() <= 1e-9
+    assert M.win.t[0] == pytest.approx(0.1) and M.win.t[-1] == pytest.approx(0.1 + cfg.ocp.mpc.horizon_s)
+
+
+def test_the_period_must_be_whole_knot_intervals():
+    from rich_ocp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="rate_hz"):
+        _cfg("ocp.mpc.rate_hz=30")
+
+
+def test_mpc_stage_writes_its_outputs(tmp_path, quick_reg_file, quick_grasp_file):
+    import subprocess
+    import sys
+
+    out = tmp_path / "mpc"
+    r = subprocess.run([sys.executable, "-m", "rich_ocp.cli", "mpc", "--path", "triangle", "--registration",
+                        str(quick_reg_file), "--grasp", str(quick_grasp_file), "--max-solves", "2",
+                        *sum((["--config", str(c)] for c in QUICK), []), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert {p.name for p in out.iterdir()} >= {"log.csv", "solves.csv", "summary.json"}
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["solves"]["count"] == 2 and sm["held"]
