@@ -32,6 +32,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "hand_creep": (r"^defaults +status \w+ +sliding mm/s", r"^impratio 1 +status \w+"),
     "hand_grasps": (r"q_g +[\d.]+: \w+ +rms", r"^held \d+ of \d+; \d+ with RMS"),
     "ocp": (r"^ +path +N +h_ms", r"^ +triangle +10 .* ipopt ", r"^check build_cold_s: [\d.]+ s"),
+    "mpc": (r"^window [\d.]+ s, \d+ knots", r"^ +triangle +ipopt +5 ", r"^ +triangle +fatrop +5 ",
+            r"^ipopt: 5 solves, mean [\d.]+ ms, p95 [\d.]+ ms, max [\d.]+ ms, p95/period [\d.]+"),
 }
 
 

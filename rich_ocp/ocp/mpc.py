@@ -145,6 +145,7 @@ class SolveRecord:
     plan_margin_N: float
     plan_min_normal_N: float
     dense_wall_s: float
+    eval_wall_s: float
     x0_prediction_error_rad: float
     warm: bool
 
@@ -271,6 +272,8 @@ class MPC:
                           iterations=int(st.get("iter_count", -1)), status=status, used=False,
                           late=False, failed=not ok, objective=float(sol["f"]) / win.cost_scale, max_violation=viol,
                           plan_margin_N=float("nan"), plan_min_normal_N=float("nan"), dense_wall_s=0.0,
+                          eval_wall_s=float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp")
+                                                and isinstance(v, (int, float)))),
                           x0_prediction_error_rad=float("nan"), warm=warm is not None)
         return out, rec
 
@@ -279,10 +282,17 @@ class MPC:
 
 
 def cold_z_guess(pb):
-    """``z`` at a window's nodes for a cold start: the per-node RICH force LP."""
+    """``z`` at a window's nodes for a cold start: the per-node RICH force LP (``ocp.guess:
+    ik_lp``; a window has no LP run of its own)."""
+    import copy
+    import dataclasses
+
     from rich_ocp.ocp import guess
 
+    pb_lp = copy.copy(pb)
+    pb_lp.oc = dataclasses.replace(pb.oc, guess="ik_lp")
+
     def f(win):
-        Zn, _ = guess.z_guess(pb, win.nodes, None, "the MPC's cold start: per-node LP")
+        Zn, _ = guess.z_guess(pb_lp, win.nodes)
         return Zn
     return f

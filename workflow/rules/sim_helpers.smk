@@ -46,5 +46,18 @@ def ocp_inputs(wildcards):
     return inputs
 
 
+def mpc_config(wildcards):
+    """The mpc stage's blocks with `paths` cut down to this job's path."""
+    return paths_config("mpc", wildcards.path)
+
+
+def mpc_inputs(wildcards):
+    """The mpc rule's inputs: the stage inputs of the path and its hand-mode RICH LP run (the
+    effort the summary compares with)."""
+    inputs = sim_inputs(wildcards)
+    inputs["hand_rich"] = f"{RESULTS}/sim/{wildcards.path}/hand_rich.csv"
+    return inputs
+
+
 # every configured path: its OCP and its figure
 OCP_TARGETS = [f for p in SIM_PATHS for f in (f"{RESULTS}/ocp/{p}/summary.json", f"{RESULTS}/figures/fig_ocp_{p}.png")]

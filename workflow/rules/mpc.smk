@@ -1,0 +1,25 @@
+# Receding-horizon re-planning of the OCP in MuJoCo hand mode (rich_ocp/ocp/mpc.py, mpc_stage.py):
+# `snakemake results/mpc/<path>/summary.json`. Not in `rule all` yet: one solve per period along
+# the whole path (hundreds of solves on the default triangle).
+
+
+rule mpc:
+    input:
+        unpack(mpc_inputs),
+    output:
+        log=f"{RESULTS}/mpc/{{path}}/log.csv",
+        solves=f"{RESULTS}/mpc/{{path}}/solves.csv",
+        summary=f"{RESULTS}/mpc/{{path}}/summary.json",
+    wildcard_constraints:
+        path="|".join(SIM_PATHS) if SIM_PATHS else "NO_PATHS",
+    params:
+        cfg=mpc_config,
+        sim=lambda wildcards, input: os.path.dirname(input.hand_rich),
+        out=lambda wildcards, output: os.path.dirname(output.summary),
+    log:
+        f"{RESULTS}/logs/mpc/{{path}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/mpc/{{path}}.tsv"
+    shell:
+        "rich-ocp mpc --path {wildcards.path} --registration {input.registration} --grasp {input.grasp}"
+        " --sim {params.sim} --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"
