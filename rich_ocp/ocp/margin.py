@@ -179,11 +179,11 @@ def measure(pb, traj) -> dict:
     """The plan's margins on a dense trajectory (:class:`rich_ocp.ocp.dense.DenseTrajectory`):
     the smallest friction margin with the design ``μ_d`` (the rows' coefficient) and with the
     physical ``μ``, and the smallest normal force ``c_r`` [N]."""
-    from rich_ocp import rich as R_
+    from rich_ocp import rich
 
     F = np.asarray(traj.f, float).reshape(-1, 3, 3)
     z = np.asarray(traj.pen_R, float)[:, :, 2]
-    e_r, e_t, e_z = R_.contact_frames(np.asarray(traj.contacts, float), np.asarray(traj.pen_p, float), z)
+    e_r, e_t, e_z = rich.contact_frames(np.asarray(traj.contacts, float), np.asarray(traj.pen_p, float), z)
     c_r = -(e_r * F).sum(-1)
     c_t, c_z = (e_t * F).sum(-1), (e_z * F).sum(-1)
 

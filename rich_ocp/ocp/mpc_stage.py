@@ -30,17 +30,14 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     ``rows`` (the per-step log as a DataFrame, the replay's columns plus ``plan_solve``) and
     ``solves`` (a DataFrame of :class:`SolveRecord`). ``max_solves`` stops re-planning after
     that many solves in the loop (the last plan then runs to its end, held past it)."""
-    import mujoco
     import pandas as pd
 
-    from rich_ocp.controller import desired_wrench
     from rich_ocp.ocp import margin
     from rich_ocp.ocp.dense import dense_trajectory
-    from rich_ocp.sim import env, loop, replay as RP
-    from rich_ocp.sim import scene as SC
+    from rich_ocp.sim import loop, replay as RP
     from rich_ocp.sim.schema import to_frame
 
-    oc, mc, s, hc = cfg.ocp, cfg.ocp.mpc, cfg.sim, cfg.sim.hand
+    oc, mc, s = cfg.ocp, cfg.ocp.mpc, cfg.sim
     dt = 1.0 / s.control_hz
     period = 1.0 / float(mc.rate_hz)
     n_per = int(round(period / dt))
@@ -79,11 +76,6 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
         return sel, tr
 
     # ---- the replay's scene, law and reference (the first window's plan, held past its end)
-    sc = SC.build_scene(pb.desc, pb.reg, cfg, "hand")
-    m = sc.model
-    d = mujoco.MjData(m)
-    dw = desired_wrench(pb.reg, cfg)
-    pm = dw.pm
     sel, tr0 = dense_rows(out0, 0.0)
     q_plan = np.repeat(tr0.q[-1:], n_plan, axis=0)
     dq_plan = np.zeros((n_plan, NQ))
@@ -91,44 +83,25 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     f_plan = np.repeat(tr0.f[-1:], n_plan, axis=0)
     q_plan[sel], dq_plan[sel], tau_plan[sel], f_plan[sel] = tr0.q, tr0.dq, tr0.tau, tr0.f
     traj = RP.Trajectory(t_grid, q_plan, dq_plan, tau_plan, f_plan)
-    d.qpos[sc.qadr] = traj.q[0]
-    d.qvel[sc.dadr] = 0.0
-    d.qpos[sc.ring_qadr] = np.asarray(hc.ring_q, float)
-    R_start, com0, quat = env.start_pose(pm, pb.plan.pos[0])
-    d.qpos[sc.pen_qadr:sc.pen_qadr + 3] = com0
-    d.qpos[sc.pen_qadr + 3:sc.pen_qadr + 7] = quat
-    mujoco.mj_forward(m, d)
-    if hc.initial_gap_mm != 0:
-        z = R_start[:, 2]
-        tip0 = com0 - pm.pen.l_c * z
-        centres = d.site_xpos[sc.tip_site].copy()
-        v = centres - tip0
-        v = v - np.outer(v @ z, z)
-        on_pen = centres - float(pb.desc.tip_radius) * v / np.linalg.norm(v, axis=1, keepdims=True)
-        q_in, _ = env.grasp_posture(pb.desc, sc.fingers, on_pen, tip0, z, np.asarray(traj.q[0]).reshape(3, 4),
-                                    depth=-hc.initial_gap_mm * 1e-3)
-        d.qpos[sc.qadr] = q_in
-        mujoco.mj_forward(m, d)
     law = oc.replay_law
-    act, n_sub = RP.build(sc, pb.desc, cfg, dw, kp=float(oc.replay_kp), kd=float(oc.replay_kd), law=law,
-                          squeeze=float(oc.replay_squeeze_N) if law == "object_fb" else 0.0)
-    c0 = np.array([d.sensordata[sc.sensor(f"tip{i}")[0] + 7:sc.sensor(f"tip{i}")[0] + 10] for i in range(3)])
-    R0 = d.xmat[sc.pen_body].reshape(3, 3)
-    act.state0 = ((c0 - d.xpos[sc.pen_body]) @ R0).ravel()
-    n_settle = int(round(float(oc.replay_settle_s) / dt))
-    act.ref = RP.reference(traj, pb.plan, n_settle, dt)
-    act.k0 = -n_settle
+    pr = RP.prepare(traj, pb.desc, pb.reg, pb.plan, cfg, kp=float(oc.replay_kp), kd=float(oc.replay_kd),
+                    settle_s=float(oc.replay_settle_s), law=law,
+                    squeeze=float(oc.replay_squeeze_N) if law == "object_fb" else 0.0)
+    sc, act, n_settle = pr.scene, pr.act, pr.n_settle
     plan_solve = np.full(n_settle + n_plan, -1, int)
     plan_solve[n_settle:] = 0
-    mons = [loop.UnstableMonitor(), loop.TipDropMonitor(hc.drop_mm, "drop_mm"),
-            loop.ThresholdRunMonitor(lambda lg, sl: 2.0 - lg["n_contacts"][sl], 0.5, 10, "dropped",
-                                     lambda v, n: "fewer than 2 fingertips on the pen", only_writing=True)]
-    ses = loop.Session(sc, d, act, mons, n_sub=n_sub, lp="simplex", frames_hz=0.0, control_hz=s.control_hz)
+    ses = loop.Session(sc, pr.data, act, pr.monitors, n_sub=pr.n_sub, lp="simplex", frames_hz=0.0,
+                       control_hz=s.control_hz)
     stepper = ses.stepper
     M.records.append(rec0)
     rec0.used = True
     _fill_margin(rec0, pb, tr0, margin)
     pending: list = []          # (row to install from, rows, trajectory, record)
+
+    def ref_table():
+        """The reference table the stepper reads (the native stepper's own copy)."""
+        return stepper.ref if stepper.native else stepper.act.ref
+
     qadr, dadr = sc.qadr, sc.dadr
     state = {"solves": 0, "late": 0, "failed": 0}
 
@@ -136,17 +109,14 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
         rows = sel_[sel_ >= k_from]
         j = rows - sel_[0]
         base = n_settle
-        R = stepper.ref if stepper.native else stepper.act.ref
-        R[base + rows, 12:24] = tr_.q[j]
-        R[base + rows, 24:36] = tr_.dq[j]
-        R[base + rows, 36:48] = tr_.tau[j]
-        R[base + rows, 48:57] = tr_.f[j]
+        R, F = ref_table(), RP.REF
+        R[base + rows, F["q_ref"]], R[base + rows, F["dq_ref"]] = tr_.q[j], tr_.dq[j]
+        R[base + rows, F["tau_ff"]], R[base + rows, F["f_ref"]] = tr_.tau[j], tr_.f[j]
         last = rows[-1] if len(rows) else k_from - 1
         if last + 1 < n_plan:           # past the window: hold its last sample
-            R[base + last + 1:base + n_plan, 12:24] = tr_.q[-1]
-            R[base + last + 1:base + n_plan, 24:36] = 0.0
-            R[base + last + 1:base + n_plan, 36:48] = tr_.tau[-1]
-            R[base + last + 1:base + n_plan, 48:57] = tr_.f[-1]
+            past = slice(base + last + 1, base + n_plan)
+            R[past, F["q_ref"]], R[past, F["dq_ref"]] = tr_.q[-1], 0.0
+            R[past, F["tau_ff"]], R[past, F["f_ref"]] = tr_.tau[-1], tr_.f[-1]
         plan_solve[base + k_from:] = rec.index
 
     def hook(k, data, _state):
@@ -161,7 +131,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
         q = np.asarray(data.qpos[qadr], float)
         dq = np.asarray(data.qvel[dadr], float)
         x0 = np.concatenate([q[win.jr], dq[win.jr]])
-        pred = stepper.ref[n_settle + k, 12:24][win.jr]
+        pred = RP.REF.get(ref_table()[n_settle + k], "q_ref")[win.jr]
         out, rec = M.solve(t_k, x0, zg)
         state["solves"] += 1
         rec.x0_prediction_error_rad = float(np.abs(pred - x0[:3]).max())
