@@ -17,7 +17,7 @@ rule ocp_margin:
     params:
         cfg=paths_config("ocp-margin", MARGIN_PATHS),
         paths=" ".join(MARGIN_PATHS),
-        sim=f"{RESULTS}/sim",
+        sim=lambda wildcards, input: os.path.dirname(os.path.dirname(input.lp_rich[0])),
         out=lambda wildcards, output: os.path.dirname(output.table),
     log:
         logfile("ocp_margin"),
