@@ -39,7 +39,7 @@ from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 from rich_ocp.sim.schema import TIP_REF, WRENCH, Layout, finger_force, finger_joints
 
-__all__ = ["Trajectory", "replay", "PAR", "REF", "STATE"]
+__all__ = ["Trajectory", "Prepared", "prepare", "replay", "PAR", "REF", "STATE"]
 
 REF = TIP_REF.extend("replay reference", [("q_ref", 12), ("dq_ref", 12), ("tau_ff", 12), ("f_ref", 9)])
 """A reference row: the tip's (:data:`rich_ocp.sim.schema.TIP_REF`), the trajectory's joint angles and
@@ -182,15 +182,27 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     return act, int(round(dt / s.physics_dt))
 
 
-def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-           law: str = "pd", squeeze: float = 0.0) -> dict:
-    """Replay ``traj`` in hand mode (see the module docstring). Returns a summary dict; its
-    ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
+@dataclass(eq=False)
+class Prepared:
+    """A replay ready to run: the hand-mode scene and its MuJoCo data at the trajectory's
+    start, the compiled law with its reference table (:data:`REF`, ``n_settle`` settling rows
+    first), the physics substeps per control step and the monitors."""
+
+    scene: object
+    data: object
+    act: Actuation
+    n_sub: int
+    monitors: list
+    n_settle: int
+
+
+def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
+            law: str = "pd", squeeze: float = 0.0) -> Prepared:
+    """The replay of ``traj`` up to its run (see the module docstring): :func:`replay` runs it;
+    the receding-horizon loop (:mod:`rich_ocp.ocp.mpc_stage`) runs it with its own hook."""
     import mujoco
 
-    from rich_ocp.sim import loop
     from rich_ocp.sim.scene import build_scene
-    from rich_ocp.sim.schema import to_frame
 
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
@@ -231,8 +243,21 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     mons = [UnstableMonitor(), TipDropMonitor(hc.drop_mm, "drop_mm"),
             ThresholdRunMonitor(lambda log, sl: 2.0 - log["n_contacts"][sl], 0.5, 10, "dropped",
                                 lambda v, n: "fewer than 2 fingertips on the pen", only_writing=True)]
-    res, log, stepper = loop.execute(sc, d, act, mons, n_sub=n_sub, lp="simplex", frames_hz=0.0,
-                                     control_hz=s.control_hz)
+    return Prepared(sc, d, act, n_sub, mons, n_settle)
+
+
+def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
+           law: str = "pd", squeeze: float = 0.0) -> dict:
+    """Replay ``traj`` in hand mode (see the module docstring). Returns a summary dict; its
+    ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
+    from rich_ocp.sim import loop
+    from rich_ocp.sim.schema import to_frame
+
+    dt = 1.0 / cfg.sim.control_hz
+    pr = prepare(traj, desc, reg, plan, cfg, kp=kp, kd=kd, settle_s=settle_s, law=law, squeeze=squeeze)
+    act, n_settle = pr.act, pr.n_settle
+    res, log, stepper = loop.execute(pr.scene, pr.data, act, pr.monitors, n_sub=pr.n_sub, lp="simplex",
+                                     frames_hz=0.0, control_hz=cfg.sim.control_hz)
     wl = log[n_settle:res.n_rows]
     df = to_frame(wl, "replay")
     tip = df[["tip_x", "tip_y", "tip_z"]].to_numpy()
