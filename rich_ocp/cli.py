@@ -183,17 +183,30 @@ def _fig5(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, A
     return fig5.make(args.grasp, args.workspace, out_dir, cfg)
 
 
-def _simulate_args(p: argparse.ArgumentParser) -> None:
+def _path_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--path", required=True, metavar="NAME", help="name of an entry of the config's paths: list")
+
+
+def _registration_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
+                   help="pen registration of the workspace stage (default: %(default)s)")
+
+
+def _registration_and_grasp_args(p: argparse.ArgumentParser) -> None:
+    """``--registration`` (the workspace stage's) and ``--grasp`` (the grasp stage's optimum)."""
+    _registration_arg(p)
+    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
+                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
+                   "nominal contacts)")
+
+
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    _path_arg(p)
     p.add_argument("--mode", choices=("object", "hand"), default="object",
                    help="object: free pen with the LP's forces applied; hand: torque-controlled hand (default: %(default)s)")
     p.add_argument("--variant", choices=("rich", "norich"), default="rich",
                    help="controller with or without the RICH reduction (default: %(default)s)")
-    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
-                   help="pen registration of the workspace stage (default: %(default)s)")
-    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
-                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
-                   "nominal contacts)")
+    _registration_and_grasp_args(p)
 
 
 @stage(
@@ -211,12 +224,8 @@ def _simulate(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[st
 
 
 def _ocp_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--path", required=True, metavar="NAME", help="name of an entry of the config's paths: list")
-    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
-                   help="pen registration of the workspace stage (default: %(default)s)")
-    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
-                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
-                   "nominal contacts)")
+    _path_arg(p)
+    _registration_and_grasp_args(p)
     p.add_argument("--sim", type=Path, default=None, metavar="DIR",
                    help="the path's simulation directory (LP runs) for comparison.csv (default: no comparison)")
     p.add_argument("--guess-csv", type=Path, default=None, metavar="FILE",
@@ -238,12 +247,8 @@ def _ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, An
 
 
 def _mpc_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--path", required=True, metavar="NAME", help="name of an entry of the config's paths: list")
-    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
-                   help="pen registration of the workspace stage (default: %(default)s)")
-    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
-                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
-                   "nominal contacts)")
+    _path_arg(p)
+    _registration_and_grasp_args(p)
     p.add_argument("--sim", type=Path, default=None, metavar="DIR",
                    help="the path's simulation directory: its hand_rich.csv gives the hand-mode LP's torque effort "
                    "(default: no comparison)")
@@ -270,11 +275,7 @@ def _ocp_margin_args(p: argparse.ArgumentParser) -> None:
                    help="entries of the config's paths: list (default: %(default)s)")
     p.add_argument("--margins", nargs="+", type=float, default=[0.0, 0.25, 0.5, 1.0, 2.0], metavar="N",
                    help="friction margins ocp.min_friction_margin_N [N] (default: %(default)s)")
-    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
-                   help="pen registration of the workspace stage (default: %(default)s)")
-    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
-                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
-                   "nominal contacts)")
+    _registration_and_grasp_args(p)
     p.add_argument("--sim", type=Path, default=None, metavar="DIR",
                    help="the simulation directory (<DIR>/<path>/object_rich.csv for ocp.guess: lp_run; default: "
                    "the per-node LP guess)")
@@ -321,11 +322,7 @@ def _fig_ocp(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str
 
 
 def _stage_inputs_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
-                   help="pen registration of the workspace stage (default: %(default)s)")
-    p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
-                   help="grasp-stage summary.json whose optimal contacts are used (default: the registration's "
-                   "nominal contacts)")
+    _registration_and_grasp_args(p)
 
 
 @stage(
@@ -524,8 +521,7 @@ def _grasp_task_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grasp", type=Path, default=None, metavar="FILE",
                    help="the point's grasp (grasp-task-select's grasps/<point>.json; default: "
                    "results/grasp_task/grasps/<point>.json)")
-    p.add_argument("--registration", type=Path, default=Path("results/workspace/registration.json"), metavar="FILE",
-                   help="pen registration of the workspace stage (default: %(default)s)")
+    _registration_arg(p)
 
 
 @stage("grasp-task", help="one grasp of the grasp-task study: the hand-mode RICH LP and the OCP on every path of "

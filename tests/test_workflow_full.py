@@ -103,3 +103,54 @@ def test_outputs_are_stable_under_rounding_level_changes(full_run, perturbed_run
             worst = max(w.values(), default=0.0) if isinstance(w, dict) else w
             print(f"  {name}: largest difference {worst:.3g}")
     assert not problems, "\n".join(problems[:40])
+
+
+# --------------------------------------------------------------------------------------
+# The code reorganised (one folder per section of the paper, one kinematics API, named
+# layouts, claims as entries, long paths planned in linear time) gives the same outputs
+# --------------------------------------------------------------------------------------
+CODE_BEFORE = "51b6c6b435a58c0748870683c86c471c674c33ec"
+"""The last commit of the flat layout (``rich_ocp/*.py``), before the package took one folder per
+section of the paper (docs/design.md, "Layout")."""
+
+
+@pytest.fixture(scope="module")
+def before_run(tmp_path_factory):
+    """The quick workflow run by the code of :data:`CODE_BEFORE`, in its own environment."""
+    import os
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    uv = os.environ.get("UV") or shutil.which("uv")
+    git = shutil.which("git")
+    if git is None or uv is None or not (root / ".git").exists():
+        pytest.skip("needs git, uv and the repository's history to check out the code before the layout change")
+    full = subprocess.run([git, "-C", str(root), "rev-parse", "--verify", "--quiet", CODE_BEFORE[:12] + "^{commit}"],
+                          capture_output=True, text=True)
+    if full.returncode != 0:
+        pytest.skip(f"commit {CODE_BEFORE[:12]} is not in this clone's history (a shallow clone?)")
+    dst = tmp_path_factory.mktemp("before") / "repo"
+    dst.mkdir()
+    archive = subprocess.run([git, "-C", str(root), "archive", full.stdout.strip()], capture_output=True, check=True)
+    subprocess.run(["tar", "-x", "-C", str(dst)], input=archive.stdout, check=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "UV_PROJECT_ENVIRONMENT")}
+    r = subprocess.run([uv, "sync", "--frozen", "--quiet"], cwd=dst, env=env, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    env["PATH"] = f"{dst / '.venv' / 'bin'}{os.pathsep}{env.get('PATH', '')}"
+    env.setdefault("MUJOCO_GL", "egl")
+    r = subprocess.run([str(dst / ".venv" / "bin" / "snakemake"), *QUICK], cwd=dst, env=env,
+                       capture_output=True, text=True, timeout=2400)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
+    return dst
+
+
+@pytest.mark.slow
+def test_outputs_are_byte_identical_to_the_code_before_the_layout_change(full_run, before_run, capsys):
+    """Every output of the quick workflow, byte for byte apart from the ``run`` key (CSV rows as
+    text, JSON values, PNG pixels, other files' bytes; tests/_stability.py ``identical_results``)."""
+    from tests._stability import identical_results
+
+    problems, n = identical_results(before_run / "results", full_run / "results")
+    with capsys.disabled():
+        print(f"  {n} output files compared with the code of {CODE_BEFORE[:7]}: {len(problems)} differ")
+    assert n > 100 and not problems, "\n".join(problems[:40])

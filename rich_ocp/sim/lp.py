@@ -51,6 +51,18 @@ def _lu_factor(a):
     return p
 
 
+def _back_substitute(a, y, n):
+    """``x`` with ``U x = y`` for the upper triangle ``U`` of ``a``'s leading ``n x n`` block,
+    solved from the last row up (the C kernel's order of operations)."""
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for j in range(i + 1, n):
+            s -= a[i][j] * x[j]
+        x[i] = s / a[i][i]
+    return x
+
+
 def _lu_solve(a, p, r):
     y = [0.0] * NR
     for i in range(NR):
@@ -58,13 +70,7 @@ def _lu_solve(a, p, r):
         for j in range(i):
             s -= a[i][j] * y[j]
         y[i] = s
-    x = [0.0] * NR
-    for i in range(NR - 1, -1, -1):
-        s = y[i]
-        for j in range(i + 1, NR):
-            s -= a[i][j] * x[j]
-        x[i] = s / a[i][i]
-    return x
+    return _back_substitute(a, y, NR)
 
 
 def _lu_solve_t(a, p, r):
@@ -303,12 +309,7 @@ def project3(A, c):
                 wj = Q[j][0] * n[p][0] + Q[j][1] * n[p][1] + Q[j][2] * n[p][2]
                 w.append(wj)
                 d = [d[0] - wj * Q[j][0], d[1] - wj * Q[j][1], d[2] - wj * Q[j][2]]
-            r = [0.0] * q
-            for j in range(q - 1, -1, -1):
-                s = w[j]
-                for i in range(j + 1, q):
-                    s -= R[j][i] * r[i]
-                r[j] = s / R[j][j]
+            r = _back_substitute(R, w, q)
             dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
             s = n[p][0] * z[0] + n[p][1] * z[1] + n[p][2] * z[2] - h[p]
             full = q < 3 and dd > QP_TINY * QP_TINY      # three active rows span R³: d = 0
