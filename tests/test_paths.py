@@ -563,7 +563,7 @@ def test_light_cubic_splines_are_scipys_bit_for_bit():
     the same coefficients and values, bit for bit, on random knots and data of all scales."""
     from scipy.interpolate import CubicSpline
 
-    from rich_ocp.paths import _cubic_spline, _straight_splines
+    from rich_ocp.paths.timing import _cubic_spline, _straight_splines
 
     rng = np.random.default_rng(3)
     for trial in range(300):
@@ -587,7 +587,7 @@ def test_light_cubic_splines_are_scipys_bit_for_bit():
 def test_min_plus_scan_is_the_pass_loop():
     """The batched speed pass gives the floats of the loop ``w[j+1] = min(w[j+1], w[j] + c)``
     run over each profile, whatever the runs and limits (ties and plateaus included)."""
-    from rich_ocp.paths import _min_plus_scan
+    from rich_ocp.paths.timing import _min_plus_scan
 
     rng = np.random.default_rng(4)
     for trial in range(200):
@@ -609,7 +609,7 @@ def test_min_plus_scan_is_the_pass_loop():
 
 
 def test_linspaces_are_numpys():
-    from rich_ocp.paths import _linspaces
+    from rich_ocp.paths.timing import _linspaces
 
     rng = np.random.default_rng(5)
     stops = rng.uniform(0.0, 50.0, 30) ** rng.uniform(0.2, 3.0, 30)
@@ -657,7 +657,7 @@ def test_dedup_and_merge_are_the_pairwise_loops():
     """Stroke cleaning skips clear cases and finds touching ends on a grid; it keeps and joins
     exactly what the point-by-point and stroke-by-stroke loops do (distances at the tolerance
     included)."""
-    from rich_ocp.paths import DEDUP_MM, MERGE_TOL_MM, _dedup, _merge_touching
+    from rich_ocp.paths.strokes import DEDUP_MM, MERGE_TOL_MM, _dedup, _merge_touching
 
     rng = np.random.default_rng(6)
     for trial in range(400):
@@ -701,7 +701,7 @@ def test_long_polyline_plan_shape(tmp_path):
         np.testing.assert_array_equal(a, 0.0)
     step = np.linalg.norm(np.diff(pl.paper_xy, axis=0), axis=1)
     assert step.max() <= w.max_speed_mm_s * dt * (1 + 1e-6)  # continuous, within the speed cap
-    from rich_ocp.paths import _stop_indices
+    from rich_ocp.paths.timing import _stop_indices
 
     gap, _ = cKDTree(pl.paper_xy).query(stroke)
     stops = _stop_indices(stroke, w.corner_deg)
@@ -720,7 +720,7 @@ def test_max_duration_refuses_long_paths(tmp_path, monkeypatch):
     naming the key, the duration and the limit, as early as it is known: duration_s before the
     strokes are read, a polyline's length bound before any curve is built, the profiles (fit
     paths) before the limits are checked and anything is sampled."""
-    import rich_ocp.paths as P
+    import rich_ocp.paths.timing as P  # where plan() looks the patched names up
 
     tri = parse_path_spec({"name": "tri", "kind": "triangle", "duration_s": 120.0})
     assert plan(tri, WritingConfig(max_duration_s=120.0), PAPER, DT).duration == 120.0
