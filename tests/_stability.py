@@ -240,3 +240,85 @@ def perturb_registration(path: Path, rel: float = 1e-12, seed: int = 0) -> None:
         return v
 
     path.write_text(json.dumps(walk(data), indent=2))
+
+
+# --------------------------------------------------------------------------------------
+# Byte identity: two runs of the same inputs by two versions of the code
+# --------------------------------------------------------------------------------------
+IDENTITY_SKIP_DIRS = ("logs", "benchmarks")
+"""Not outputs: Snakemake's logs and its per-rule timings."""
+IDENTITY_SKIP_SUFFIXES = {".pdf": "matplotlib's PDF records its creation date (the PNG beside it is compared)",
+                          ".html": "Snakemake's report records the time it was made"}
+
+
+def _csv_without_run(text: str, changed: frozenset = frozenset()) -> list[list[str]]:
+    """A CSV's rows as text, without the provenance line and with the wall-clock columns
+    (:data:`COLUMN_RULES`, kind "skip") and the ``changed`` columns blanked."""
+    import csv
+    import io
+
+    rows = list(csv.reader(io.StringIO("".join(l for l in text.splitlines(keepends=True)
+                                               if not l.startswith("# rich_ocp provenance:")))))
+    if not rows:
+        return rows
+    skip = [i for i, name in enumerate(rows[0]) if rule_for(name)[0] == "skip" or name in changed]
+    for r in rows[1:]:
+        for i in skip:
+            if i < len(r):
+                r[i] = ""
+    return rows
+
+
+def _json_without_run(obj, changed: frozenset = frozenset()):
+    """A JSON value without ``run`` keys, wall-clock keys and the ``changed`` keys, at any depth."""
+    if isinstance(obj, dict):
+        return {k: _json_without_run(v, changed) for k, v in obj.items()
+                if k != "run" and k not in changed and not (isinstance(v, (int, float)) and rule_for(k)[0] == "skip")}
+    if isinstance(obj, list):
+        return [_json_without_run(v, changed) for v in obj]
+    return obj
+
+
+def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, tuple[frozenset, str]] | None = None
+                      ) -> tuple[list[str], int]:
+    """Every output file under two results trees byte for byte, apart from the ``run`` key:
+    CSV rows as text (the provenance line and wall-clock columns aside), JSON values exactly
+    (``run`` and wall-clock keys aside; a float equal only if its shortest repr is), PNG pixels,
+    every other file's bytes. ``changed`` names, per file, the columns or keys changed on purpose
+    (with the reason), which are left out. Returns the differences and the number of files
+    compared."""
+    changed = changed or {}
+    import matplotlib.image as mpimg
+
+    problems: list[str] = []
+    files_a = {p.relative_to(dir_a) for p in dir_a.rglob("*") if p.is_file()}
+    files_b = {p.relative_to(dir_b) for p in dir_b.rglob("*") if p.is_file()}
+    keep = lambda rel: rel.parts[0] not in IDENTITY_SKIP_DIRS and rel.suffix not in IDENTITY_SKIP_SUFFIXES  # noqa: E731
+    files_a, files_b = {r for r in files_a if keep(r)}, {r for r in files_b if keep(r)}
+    problems += [f"{r}: only in the first run" for r in sorted(files_a - files_b)]
+    problems += [f"{r}: only in the second run" for r in sorted(files_b - files_a)]
+    both = sorted(files_a & files_b)
+    for rel in both:
+        pa, pb = dir_a / rel, dir_b / rel
+        if rel.suffix == ".csv":
+            skip = changed.get(str(rel), (frozenset(), ""))[0]
+            ra, rb = _csv_without_run(pa.read_text(), skip), _csv_without_run(pb.read_text(), skip)
+            if ra != rb:
+                bad = [i for i, (x, y) in enumerate(zip(ra, rb)) if x != y]
+                first = bad[0] if bad else min(len(ra), len(rb))
+                problems.append(f"{rel}: {len(bad) + abs(len(ra) - len(rb))} rows differ, first row {first}: "
+                                f"{ra[first] if first < len(ra) else None} vs {rb[first] if first < len(rb) else None}"[:600])
+        elif rel.suffix == ".json":
+            skip = changed.get(str(rel), (frozenset(), ""))[0]
+            ja = json.dumps(_json_without_run(json.loads(pa.read_text()), skip), sort_keys=True)
+            jb = json.dumps(_json_without_run(json.loads(pb.read_text()), skip), sort_keys=True)
+            if ja != jb:
+                k = next(i for i, (x, y) in enumerate(zip(ja, jb)) if x != y) if ja[:len(jb)] != jb[:len(ja)] else min(len(ja), len(jb))
+                problems.append(f"{rel}: differs at character {k}: ...{ja[max(0, k - 80):k + 80]}... vs ...{jb[max(0, k - 80):k + 80]}...")
+        elif rel.suffix == ".png":
+            a, b = mpimg.imread(pa), mpimg.imread(pb)
+            if a.shape != b.shape or not np.array_equal(a, b):
+                problems.append(f"{rel}: pixels differ")
+        elif pa.read_bytes() != pb.read_bytes():
+            problems.append(f"{rel}: bytes differ")
+    return problems, len(both)

@@ -358,3 +358,24 @@ def test_workflow_runs_one_job_per_grasp_sized_from_benchmarks(repo):
     assert len(jobs) == 40 and all(f"mem_mb={R.mem_mb(st)}," in b and f"runtime={R.runtime_min(st)}" in b
                                    for b in jobs), jobs[0]
     assert "rich-ocp claims" in r.stdout and "--grasp-task results/grasp_task" in r.stdout
+
+
+def test_spearman_p_value_is_exact_for_few_grasps():
+    """The exact p-value against scipy's permutation test over all orderings (an independent
+    computation), ties included; a perfect order of 3 grasps has p = 1/3, not the t
+    approximation's 0."""
+    import numpy as np
+    from scipy import stats
+
+    from rich_ocp.study.grasp_task import spearman_exact_p
+
+    assert spearman_exact_p([0.1, 0.2, 0.3], [3.0, 2.0, 1.0]) == pytest.approx(1 / 3, abs=1e-15)
+    rng = np.random.default_rng(7)
+    for n in (3, 4, 5, 6, 7):
+        x = rng.normal(size=n)
+        y = np.round(rng.normal(size=n), 0 if n % 2 else 3)     # odd n: ties in y
+        if np.ptp(y) == 0:
+            continue
+        ref = stats.permutation_test((y,), lambda yy: stats.spearmanr(x, yy).statistic,
+                                     permutation_type="pairings", n_resamples=np.inf).pvalue
+        assert spearman_exact_p(x, y) == pytest.approx(ref, abs=1e-12), n

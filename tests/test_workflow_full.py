@@ -114,6 +114,15 @@ CODE_BEFORE = "51b6c6b435a58c0748870683c86c471c674c33ec"
 section of the paper (docs/design.md, "Layout")."""
 
 
+CHANGED_SINCE = {
+    "grasp_task/spearman.csv": (frozenset({"p_value"}), "exact permutation p-value for up to 8 grasps "
+                                "(scipy's t approximation gave p = 0 for a perfect order of 3)"),
+    "grasp_task/summary.json": (frozenset({"p_value"}), "the same p-values"),
+}
+"""Outputs changed on purpose since :data:`CODE_BEFORE`, with the reason: these columns and keys
+are left out of the comparison, everything else must match."""
+
+
 @pytest.fixture(scope="module")
 def before_run(tmp_path_factory):
     """The quick workflow run by the code of :data:`CODE_BEFORE`, in its own environment."""
@@ -150,7 +159,7 @@ def test_outputs_are_byte_identical_to_the_code_before_the_layout_change(full_ru
     text, JSON values, PNG pixels, other files' bytes; tests/_stability.py ``identical_results``)."""
     from tests._stability import identical_results
 
-    problems, n = identical_results(before_run / "results", full_run / "results")
+    problems, n = identical_results(before_run / "results", full_run / "results", CHANGED_SINCE)
     with capsys.disabled():
         print(f"  {n} output files compared with the code of {CODE_BEFORE[:7]}: {len(problems)} differ")
     assert n > 100 and not problems, "\n".join(problems[:40])

@@ -81,6 +81,8 @@ __all__ = [
     "metrics_row",
     "run_point",
     "spearman_table",
+    "spearman_exact_p",
+    "SPEARMAN_EXACT_MAX_N",
     "task_optimum",
     "run_summary",
 ]
@@ -398,10 +400,34 @@ def _ok(table):
     return {"ocp": table["ocp_success"].to_numpy(int) == 1, "lp": (table["lp_status"] == "ok").to_numpy()}
 
 
+SPEARMAN_EXACT_MAX_N = 8
+"""Up to this many grasps the p-value is exact (all n! orderings); above it, scipy's t
+approximation, which is poor for small n (it gives p = 0 for a perfect rank order of 3)."""
+
+
+def spearman_exact_p(x, y) -> float:
+    """Two-sided p-value of Spearman's rho under the null of exchangeable ranks: the share of
+    the n! orderings of ``y``'s ranks whose |rho| is at least the observed one. Distinct rho
+    values of n ≤ 8 ranks lie at least 6/(n(n² − 1)) ≥ 0.01 apart, so the comparison is
+    decided with a 1e-9 band, never by rounding."""
+    import itertools
+
+    from scipy import stats
+
+    rx = stats.rankdata(x) - (len(x) + 1) / 2.0
+    ry = stats.rankdata(y) - (len(y) + 1) / 2.0
+    norm = math.sqrt(float(rx @ rx) * float(ry @ ry))
+    observed = abs(float(rx @ ry)) / norm
+    perms = np.array(list(itertools.permutations(range(len(y)))))
+    rhos = np.abs(ry[perms] @ rx) / norm
+    return float(np.count_nonzero(rhos >= observed - 1e-9)) / len(perms)
+
+
 def spearman_table(table):
     """Spearman's rank correlation of ``Q_g`` with every metric of :data:`SPEARMAN_METRICS`, per
     path, over the grasps whose run of that metric succeeded and whose value is finite:
-    ``path, metric, n, rho, p_value`` (NaN with fewer than 3 grasps or a constant column)."""
+    ``path, metric, n, rho, p_value`` (NaN with fewer than 3 grasps or a constant column; the
+    p-value exact up to :data:`SPEARMAN_EXACT_MAX_N` grasps, :func:`spearman_exact_p`)."""
     import pandas as pd
     from scipy import stats
 
@@ -418,6 +444,8 @@ def spearman_table(table):
             if len(x) >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0:
                 res = stats.spearmanr(x, y)
                 rho, p = float(res.statistic), float(res.pvalue)
+                if len(x) <= SPEARMAN_EXACT_MAX_N:
+                    p = spearman_exact_p(x, y)
             rows.append({"path": path, "metric": m, "n": int(len(x)), "rho": rho, "p_value": p})
     return pd.DataFrame(rows, columns=["path", "metric", "n", "rho", "p_value"])
 
