@@ -43,10 +43,16 @@ def random_wrenches(rng: np.random.Generator, g: dict) -> np.ndarray:
 
 
 def optimal_face_width(M, b, Wd, d):
-    """Largest range of any λ_k over the optimal face {M λ ≥ b + W_d (d − 1e-10)} of the
-    per-step LP (0: the optimum is unique). Shared by the LP tests."""
+    """Largest range of any λ_k over the optimal face {M λ ≥ b + W_d (min(d, d*) − 1e-10)} of the
+    per-step LP (0: the optimum is unique), d* the largest margin by HiGHS itself. Shared by the
+    LP tests. A solver's d may lie a few 1e-10 above d* (a warm-started solve, depending on the
+    BLAS kernel); the face is then taken at HiGHS's own optimum, where it is not empty."""
     from scipy.optimize import linprog
 
+    top = linprog(np.r_[np.zeros(3), -1.0], A_ub=-np.hstack([M, -np.asarray(Wd, float)[:, None]]), b_ub=-b,
+                  bounds=[(None, None)] * 4, method="highs")
+    assert top.status == 0
+    d = min(d, -top.fun)
     width = 0.0
     for k in range(3):
         c = np.zeros(3)
