@@ -279,14 +279,33 @@ def _json_without_run(obj, changed: frozenset = frozenset()):
     return obj
 
 
-def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, tuple[frozenset, str]] | None = None
+class Changed:
+    """An output changed on purpose since the code compared against, and why: ``columns`` (CSV
+    columns or JSON keys left out), ``rounding`` (the file compared by :func:`compare_results`'s
+    rules, within rounding, instead of byte for byte), ``replace`` ((old, new) text pairs applied
+    to the first run's file), ``drawn`` (a PNG drawn from data compared elsewhere: left out)."""
+
+    def __init__(self, reason: str, *, columns=(), rounding: bool = False, replace=(), drawn: bool = False):
+        self.reason, self.columns, self.rounding = reason, frozenset(columns), rounding
+        self.replace, self.drawn = tuple(replace), drawn
+
+
+def _changed_for(rel: Path, changed) -> Changed:
+    import fnmatch
+
+    for pattern, c in changed.items():
+        if fnmatch.fnmatch(str(rel), pattern):
+            return c
+    return Changed("")
+
+
+def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | None = None
                       ) -> tuple[list[str], int]:
     """Every output file under two results trees byte for byte, apart from the ``run`` key:
     CSV rows as text (the provenance line and wall-clock columns aside), JSON values exactly
     (``run`` and wall-clock keys aside; a float equal only if its shortest repr is), PNG pixels,
-    every other file's bytes. ``changed`` names, per file, the columns or keys changed on purpose
-    (with the reason), which are left out. Returns the differences and the number of files
-    compared."""
+    every other file's bytes. ``changed`` maps file patterns (fnmatch) to what changed on purpose
+    (:class:`Changed`). Returns the differences and the number of files compared."""
     changed = changed or {}
     import matplotlib.image as mpimg
 
@@ -300,25 +319,39 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, tuple[frozens
     both = sorted(files_a & files_b)
     for rel in both:
         pa, pb = dir_a / rel, dir_b / rel
-        if rel.suffix == ".csv":
-            skip = changed.get(str(rel), (frozenset(), ""))[0]
-            ra, rb = _csv_without_run(pa.read_text(), skip), _csv_without_run(pb.read_text(), skip)
+        ch = _changed_for(rel, changed)
+        if ch.rounding and rel.suffix == ".csv":
+            fa, fb = (pd.read_csv(x, comment="#").drop(columns=list(ch.columns), errors="ignore") for x in (pa, pb))
+            problems += compare_frames(fa, fb, str(rel))[0]
+        elif ch.rounding and rel.suffix == ".json":
+            from rich_ocp.core.io import strip_run
+
+            problems += compare_json(strip_run(json.loads(pa.read_text())), strip_run(json.loads(pb.read_text())),
+                                     str(rel))[0]
+        elif rel.suffix == ".csv":
+            ra = _csv_without_run(pa.read_text(), ch.columns)
+            rb = _csv_without_run(pb.read_text(), ch.columns)
             if ra != rb:
                 bad = [i for i, (x, y) in enumerate(zip(ra, rb)) if x != y]
                 first = bad[0] if bad else min(len(ra), len(rb))
                 problems.append(f"{rel}: {len(bad) + abs(len(ra) - len(rb))} rows differ, first row {first}: "
                                 f"{ra[first] if first < len(ra) else None} vs {rb[first] if first < len(rb) else None}"[:600])
         elif rel.suffix == ".json":
-            skip = changed.get(str(rel), (frozenset(), ""))[0]
-            ja = json.dumps(_json_without_run(json.loads(pa.read_text()), skip), sort_keys=True)
-            jb = json.dumps(_json_without_run(json.loads(pb.read_text()), skip), sort_keys=True)
+            ja = json.dumps(_json_without_run(json.loads(pa.read_text()), ch.columns), sort_keys=True)
+            jb = json.dumps(_json_without_run(json.loads(pb.read_text()), ch.columns), sort_keys=True)
             if ja != jb:
                 k = next(i for i, (x, y) in enumerate(zip(ja, jb)) if x != y) if ja[:len(jb)] != jb[:len(ja)] else min(len(ja), len(jb))
                 problems.append(f"{rel}: differs at character {k}: ...{ja[max(0, k - 80):k + 80]}... vs ...{jb[max(0, k - 80):k + 80]}...")
         elif rel.suffix == ".png":
+            if ch.drawn:
+                continue
             a, b = mpimg.imread(pa), mpimg.imread(pb)
             if a.shape != b.shape or not np.array_equal(a, b):
                 problems.append(f"{rel}: pixels differ")
-        elif pa.read_bytes() != pb.read_bytes():
-            problems.append(f"{rel}: bytes differ")
+        else:
+            ta = pa.read_bytes()
+            for old, new in ch.replace:
+                ta = ta.replace(old.encode(), new.encode())
+            if ta != pb.read_bytes():
+                problems.append(f"{rel}: bytes differ")
     return problems, len(both)

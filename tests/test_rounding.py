@@ -204,3 +204,31 @@ def test_the_xi_reading_prints_no_rounding_noise():
     assert xi_balance._signed_pct(-1e-18) == xi_balance._signed_pct(1e-18) == "0 %"
     assert xi_balance._signed_pct(0.26) == "+26 %"
     assert xi_balance._signed_pct(-1.55) == "-155 %"
+
+
+def test_the_byte_identity_comparison_finds_a_changed_output(tmp_path):
+    """tests/_stability.py identical_results: the provenance line and run keys aside, a changed
+    digit, key, pixel or byte is found; a change declared with its reason is left out."""
+    import json
+
+    import matplotlib.pyplot as plt
+
+    from tests._stability import Changed, identical_results
+
+    def tree(root, digit, key, pixel, text):
+        (root / "s").mkdir(parents=True)
+        (root / "s" / "a.csv").write_text(f"# rich_ocp provenance: {{\"x\": {digit}}}\nt,f1x,wall_time_s\n0,0.12{digit},{digit}\n")
+        (root / "s" / "b.json").write_text(json.dumps({"run": {"t": digit}, "d": key, "p_value": digit}))
+        plt.imsave(root / "s" / "c.png", [[0.0, pixel]], vmin=0.0, vmax=1.0)
+        (root / "s" / "d.rst").write_text(text)
+
+    tree(tmp_path / "a", 1, 0.5, 1.0, "see rich_ocp/claims.py")
+    tree(tmp_path / "b", 1, 0.5, 1.0, "see rich_ocp/claims.py")
+    assert identical_results(tmp_path / "a", tmp_path / "b") == ([], 4)
+    tree(tmp_path / "c", 2, 0.25, 0.5, "see rich_ocp/study/claims.py")
+    problems, n = identical_results(tmp_path / "a", tmp_path / "c")
+    assert n == 4 and [p.split(":")[0] for p in problems] == ["s/a.csv", "s/b.json", "s/c.png", "s/d.rst"]
+    declared = {"s/b.json": Changed("why", columns={"p_value", "d"}), "s/c.png": Changed("why", drawn=True),
+                "s/d.rst": Changed("why", replace=[("rich_ocp/claims.py", "rich_ocp/study/claims.py")])}
+    problems, _ = identical_results(tmp_path / "a", tmp_path / "c", declared)
+    assert [p.split(":")[0] for p in problems] == ["s/a.csv"]

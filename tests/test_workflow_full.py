@@ -114,11 +114,34 @@ CODE_BEFORE = "51b6c6b435a58c0748870683c86c471c674c33ec"
 section of the paper (docs/design.md, "Layout")."""
 
 
-CHANGED_SINCE = {
-    "grasp_task/spearman.csv": (frozenset({"p_value"}), "exact permutation p-value for up to 8 grasps "
-                                "(scipy's t approximation gave p = 0 for a perfect order of 3)"),
-    "grasp_task/summary.json": (frozenset({"p_value"}), "the same p-values"),
-}
+def _changed_since():
+    from tests._stability import Changed
+
+    knot_forces = ([f"tau_{f}_j{j}" for f in ("thumb", "index", "middle") for j in (1, 2, 3, 4)]
+                   + [f"f{i}{a}" for i in (1, 2, 3) for a in "xyz"] + ["xi"])
+    return {
+        "grasp_task/spearman.csv": Changed("exact permutation p-value for up to 8 grasps (scipy's t "
+                                           "approximation gave p = 0 for a perfect order of 3)", columns={"p_value"}),
+        "grasp_task/summary.json": Changed("the same p-values", columns={"p_value"}),
+        "claims/report.rst": Changed("the claims' module moved with the layout",
+                                     replace=[("rich_ocp/claims.py", "rich_ocp/study/claims.py")]),
+        # one kinematics API: the OCP's dense trajectory evaluates the contact point as the grasp
+        # stage's IK does (R @ p, where it had einsum: the last bit of a 3-term sum); the replay
+        # carries that to the 9th digit. Compared within the rounding tolerances instead.
+        "ocp/*/trajectory.csv": Changed("one kinematics API (last bit)", rounding=True),
+        "ocp/*/replay.csv": Changed("one kinematics API (last bit, carried by the replay)", rounding=True),
+        "ocp/*/summary.json": Changed("one kinematics API (last bit)", rounding=True),
+        "figures/fig_ocp_*.csv": Changed("drawn from the OCP's outputs", rounding=True),
+        "figures/fig_ocp_*.png": Changed("drawn from the OCP's outputs (their CSV is compared)", drawn=True),
+        # a knot inside a touch-down interval lies between two equidistant nodes: the force there
+        # was the nearer node's by rounding, now the later node's (ocp/transcription.py NODE_TIE_BAND_S)
+        "ocp/*/solution.csv": Changed("knot forces at a touch-down: the later of two equidistant nodes; "
+                                      "the rest within rounding (one kinematics API)", columns=knot_forces,
+                                      rounding=True),
+    }
+
+
+CHANGED_SINCE = _changed_since()
 """Outputs changed on purpose since :data:`CODE_BEFORE`, with the reason: these columns and keys
 are left out of the comparison, everything else must match."""
 

@@ -62,12 +62,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rich_ocp.core import decide
 from rich_ocp.model import kinematics
 from rich_ocp.ocp import margin
 from rich_ocp.ocp.nlp import StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 
 log = logging.getLogger(__name__)
+
+NODE_TIE_BAND_S = 1e-9
+"""Two collocation nodes whose distances to a sample time differ by less than this [s] are
+equally near (rounding of the node times is ~1e-15 s, node spacing > 1e-3 s)."""
 
 __all__ = ["Scheme", "Transcription", "Collocation", "Shooting", "make_transcription", "Solution", "Dense",
            "A_SCALE", "TAU_SCALE", "L_STICK"]
@@ -720,7 +725,8 @@ class Collocation(Transcription):
         fingertip forces jump there; a polynomial through nodes of both phases would swing
         across the cones between the nodes (measured on the logo: pyramid margins down to
         −0.87 N with the physical μ). Any ``z`` satisfies the pen's Newton–Euler equations and
-        the torques follow from it by inverse dynamics, so the dense trajectory stays exact."""
+        the torques follow from it by inverse dynamics, so the dense trajectory stays exact.
+        Nodes within :data:`NODE_TIE_BAND_S` of equally near are a tie, taken by the later node."""
         z = np.einsum("nm,nmj->nj", L, sol.Z[k])
         nd = self.nodes.down.reshape(self.N, self.d)
         mixed = ~np.all(nd[k] == down[:, None], axis=1)
@@ -732,8 +738,11 @@ class Collocation(Transcription):
                 sel = np.flatnonzero(mixed & (down == ph))
                 cand = np.flatnonzero(dn == ph)
                 if len(sel) and len(cand):
-                    j = cand[np.argmin(np.abs(tn[cand][None, :] - t[sel][:, None]), axis=1)]
-                    z[sel] = Zf[j]
+                    # the nearest node; two nodes equidistant (a sample at a knot between two
+                    # intervals' symmetric nodes) go to the later one, the interval starting there
+                    dist = np.abs(tn[cand][None, :] - t[sel][:, None])[:, ::-1]
+                    last, _ = decide.first_near_min(dist, NODE_TIE_BAND_S)
+                    z[sel] = Zf[cand[len(cand) - 1 - last]]
         return z
 
     def dense(self, sol: Solution, t) -> Dense:
