@@ -339,6 +339,36 @@ def _disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict
     return disturbance.run(cfg, out_dir, registration=args.registration, grasp=args.grasp)
 
 
+def _robustness_args(p: argparse.ArgumentParser) -> None:
+    from rich_ocp.study.robustness import CASES, CONTROLLERS
+
+    _path_arg(p)
+    _registration_and_grasp_args(p)
+    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, metavar="NAME",
+                   help=f"controllers: {', '.join(CONTROLLERS)} (default: all)")
+    p.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES), metavar="NAME",
+                   help=f"model-error cases: {', '.join(CASES)} (default: all)")
+    p.add_argument("--sim", type=Path, default=None, metavar="DIR",
+                   help="the path's simulation directory (object_rich.csv for ocp.guess: lp_run; default: the "
+                   "per-node LP guess)")
+
+
+@stage(
+    "robustness",
+    help="model error: the hand-mode RICH LP, the OCP replay and the MPC writing a path on a plant that differs "
+    "from their model (pen mass, friction, pen radius, contact positions, torque noise; model_error.csv)",
+    blocks=("seed", "hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp"),
+    default_out="results/robustness/{path}",
+    arguments=_robustness_args,
+)
+def _robustness(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.study import robustness
+
+    return robustness.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
+                          controllers=tuple(args.controllers), cases=tuple(args.cases), seed=int(cfg.seed),
+                          sim_dir=args.sim)
+
+
 def _fig_disturbance_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance", type=Path, required=True, metavar="DIR",
                    help="the disturbance stage's directory (table.csv, trials.csv)")

@@ -25,11 +25,14 @@ log = logging.getLogger(__name__)
 __all__ = ["run_mpc", "run"]
 
 
-def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = None, progress=None) -> dict:
+def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = None, progress=None,
+            plant=None) -> dict:
     """The MPC run in hand mode (see the module docstring). Returns ``summary`` (JSON-able),
     ``rows`` (the per-step log as a DataFrame, the replay's columns plus ``plan_solve``) and
     ``solves`` (a DataFrame of :class:`SolveRecord`). ``max_solves`` stops re-planning after
-    that many solves in the loop (the last plan then runs to its end, held past it)."""
+    that many solves in the loop (the last plan then runs to its end, held past it). ``plant``
+    (a :class:`rich_ocp.sim.plant.Plant`) makes the simulated hand and pen differ from the
+    problem ``pb`` the windows are solved on."""
     import pandas as pd
 
     from rich_ocp.ocp import margin
@@ -86,7 +89,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     law = oc.replay_law
     pr = RP.prepare(traj, pb.desc, pb.reg, pb.plan, cfg, kp=float(oc.replay_kp), kd=float(oc.replay_kd),
                     settle_s=float(oc.replay_settle_s), law=law,
-                    squeeze=float(oc.replay_squeeze_N) if law == "object_fb" else 0.0)
+                    squeeze=float(oc.replay_squeeze_N) if law == "object_fb" else 0.0, plant=plant)
     sc, act, n_settle = pr.scene, pr.act, pr.n_settle
     plan_solve = np.full(n_settle + n_plan, -1, int)
     plan_solve[n_settle:] = 0
@@ -155,6 +158,8 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
                 pending.append((k + n_per, sel_, tr_, rec))
 
     act.hook, act.hook_every = hook, 1
+    if plant is not None:
+        plant.attach(act, sc)
     t_run = time.perf_counter()
     res, lg = ses.run(progress=progress)
     run_wall = time.perf_counter() - t_run

@@ -444,10 +444,12 @@ def initial_state(scene, data, inputs, pm, hc):
 
 
 def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bool = False, scene=None,
-            w_extra=None, f_ext=None, zero_grip: bool = False, palm: bool = True):
+            w_extra=None, f_ext=None, zero_grip: bool = False, palm: bool = True, plant=None):
     """Hand mode's :class:`rich_ocp.sim.loop.Session` for ``inputs`` (see :func:`simulate`);
     ``palm`` false removes the palm contact (:func:`rich_ocp.sim.scene.build_scene`) and with it
-    ``palm_free``: the fingertips alone hold the pen."""
+    ``palm_free``: the fingertips alone hold the pen. ``plant`` (a
+    :class:`rich_ocp.sim.plant.Plant`) makes the simulated plant differ from the controller's
+    model, which stays that of ``inputs`` and ``cfg``."""
     import mujoco
 
     from rich_ocp.model.wrench import build_desired_wrench
@@ -459,7 +461,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     dt = 1.0 / s.control_hz
     if abs(plan.dt - dt) > 1e-12:
         raise ValueError(f"sim: plan dt {plan.dt} differs from the control period {dt}")
-    sc = scene if scene is not None else build_scene(inputs.desc, reg, cfg, "hand", palm=palm)
+    sc = scene if scene is not None else build_scene(inputs.desc, reg, cfg, "hand", palm=palm, plant=plant)
     m = sc.model
     d = mujoco.MjData(m)
     dw = build_desired_wrench(reg, cfg)
@@ -473,6 +475,8 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     act.par = PAR.pack({"q_grasp": q0, "zero_grip": 1.0 if zero_grip else 0.0, "palm": 1.0 if palm else 0.0})
     act.ref = reference(plan, n_settle, int(round(hc.grip_ramp_s / dt)), w_extra, f_ext)
     act.k0 = -n_settle
+    if plant is not None:
+        plant.attach(act, sc)
     ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=hc.record_hz,
                        control_hz=s.control_hz, record=record)
     ses.info = {"n_settle": n_settle, "pm": dw.pm, "dt": dt, "rich": rich, "lp": lp or s.lp,
@@ -526,14 +530,15 @@ def summarize_run(ses, res, log, plan, cfg, grasp, reg) -> tuple:
 
 
 def simulate(inputs, cfg, *, rich: bool = True, lp: str | None = None, w_extra=None, f_ext=None, progress=None,
-             record: bool = False, zero_grip: bool = False, scene=None):
+             record: bool = False, zero_grip: bool = False, scene=None, plant=None):
     """Hand mode along ``inputs.plan``; returns a :class:`rich_ocp.sim.loop.SimRun`.
     ``zero_grip`` zeroes the LP's finger forces (a deliberate failure, for tests of the
-    failure detection); ``w_extra``, ``f_ext``, ``record`` as in object mode."""
+    failure detection); ``w_extra``, ``f_ext``, ``record`` as in object mode; ``plant`` as in
+    :func:`session`."""
     from rich_ocp.sim import loop
 
     ses = session(inputs, cfg, rich=rich, lp=lp, record=record, scene=scene, w_extra=w_extra, f_ext=f_ext,
-                  zero_grip=zero_grip)
+                  zero_grip=zero_grip, plant=plant)
     res, log = ses.run(progress=progress)
     df, summary = summarize_run(ses, res, log, inputs.plan, cfg, inputs.grasp, inputs.reg)
     return loop.SimRun(df, summary, res.frames_t, res.frames_qpos, log, ses.stepper, ses.scene)

@@ -197,16 +197,18 @@ class Prepared:
 
 
 def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-            law: str = "pd", squeeze: float = 0.0) -> Prepared:
+            law: str = "pd", squeeze: float = 0.0, plant=None) -> Prepared:
     """The replay of ``traj`` up to its run (see the module docstring): :func:`replay` runs it;
-    the receding-horizon loop (:mod:`rich_ocp.ocp.mpc_stage`) runs it with its own hook."""
+    the receding-horizon loop (:mod:`rich_ocp.ocp.mpc_stage`) runs it with its own hook.
+    ``plant`` (a :class:`rich_ocp.sim.plant.Plant`) changes the scene only; its torque noise is
+    installed by the caller (:meth:`rich_ocp.sim.plant.Plant.attach`, after its own hook)."""
     import mujoco
 
     from rich_ocp.sim.scene import build_scene
 
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
-    sc = build_scene(desc, reg, cfg, "hand")
+    sc = build_scene(desc, reg, cfg, "hand", plant=plant)
     m = sc.model
     d = mujoco.MjData(m)
     from rich_ocp.model.wrench import build_desired_wrench
@@ -247,15 +249,19 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
 
 
 def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-           law: str = "pd", squeeze: float = 0.0) -> dict:
-    """Replay ``traj`` in hand mode (see the module docstring). Returns a summary dict; its
-    ``_trace`` entry holds ``t, tip, tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
+           law: str = "pd", squeeze: float = 0.0, plant=None) -> dict:
+    """Replay ``traj`` in hand mode (see the module docstring) on the nominal scene or on
+    ``plant`` (:func:`prepare`). Returns a summary dict; its ``_trace`` entry holds ``t, tip,
+    tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
     from rich_ocp.sim import loop
     from rich_ocp.sim.schema import to_frame
 
     dt = 1.0 / cfg.sim.control_hz
-    pr = prepare(traj, desc, reg, plan, cfg, kp=kp, kd=kd, settle_s=settle_s, law=law, squeeze=squeeze)
+    pr = prepare(traj, desc, reg, plan, cfg, kp=kp, kd=kd, settle_s=settle_s, law=law, squeeze=squeeze,
+                 plant=plant)
     act, n_settle = pr.act, pr.n_settle
+    if plant is not None:
+        plant.attach(act, pr.scene)
     res, log, stepper = loop.execute(pr.scene, pr.data, act, pr.monitors, n_sub=pr.n_sub, lp="simplex",
                                      frames_hz=0.0, control_hz=cfg.sim.control_hz)
     wl = log[n_settle:res.n_rows]

@@ -167,9 +167,12 @@ def _frame_sensor(spec, name: str, kind, objtype, objname: str) -> None:
     s.objtype, s.objname = objtype, objname
 
 
-def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> Scene:
+def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True, plant=None) -> Scene:
     """The MuJoCo scene of ``mode`` (``object`` or ``hand``) for the registered pen; ``palm``
-    false: the internal link does not collide with the pen (no palm contact; its sensor reads 0)."""
+    false: the internal link does not collide with the pen (no palm contact; its sensor reads 0);
+    ``plant`` (a :class:`rich_ocp.sim.plant.Plant`) makes the scene differ from the model of
+    ``desc``, ``reg`` and ``cfg`` that the controllers keep (pen mass and radius, fingertip
+    friction, fingertip geometry)."""
     import mujoco
 
     from rich_ocp.model.hand import (
@@ -194,11 +197,16 @@ def build_scene(desc, reg: Registration, cfg, mode: str, palm: bool = True) -> S
                        length=float(reg.pen_length), mass=float(reg.pen_mass))
     origin = paper_surface_origin(reg.paper_origin, z0, n, pen.tip_radius)
     hand = mode == "hand"
+    mu = float(cfg.friction.mu)
+    if plant is not None:
+        pen, mu = plant.pen(pen), plant.friction(mu)
     opts = SceneOptions(timestep=s.physics_dt, gravity=tuple(-cfg.paper.gravity * n),
                         cone=hc.cone if hand else "elliptic", impratio=hc.impratio if hand else 10.0,
-                        finger_friction=cfg.friction.mu, pen=pen,
+                        finger_friction=mu, pen=pen,
                         paper=PaperPlacement(origin=tuple(origin), normal=tuple(n)))
     spec = build_spec(desc, opts)
+    if plant is not None:
+        plant.apply(spec, reg.fingers)
     timeconst = hc.contact_timeconst if hand else s.contact_timeconst
     dampratio = hc.contact_dampratio if hand else 1.0
     pen_contacts = {"internal_link", "pen_body", "pen_tip_geom", "paper"}

@@ -1,0 +1,241 @@
+"""Model error: every controller writing a path on a plant that differs from its model.
+
+The controllers (``CONTROLLERS``), each planning with the nominal registration and config:
+
+* ``lp_rich``: the per-step RICH LP in hand mode (:mod:`rich_ocp.sim.hand_mode`);
+* ``ocp_replay``: the OCP's plan (solved once on the nominal model, as ``rich-ocp ocp``)
+  replayed in hand mode with the object-level feedback (:mod:`rich_ocp.sim.replay`,
+  ``ocp.replay_law``, gains and squeeze as configured);
+* ``mpc``: the receding-horizon re-planning (:mod:`rich_ocp.ocp.mpc_stage`) from the measured
+  joint state.
+
+The cases (``CASES``): one difference at a time, applied to the MuJoCo scene only
+(:class:`rich_ocp.sim.plant.Plant`): the pen's mass ×0.5 and ×1.5; the fingertips' true
+friction coefficient 0.7 × the planned ``friction.mu`` (the OCP's cones already use
+``ocp.mu_scale · friction.mu``); the pen's radius +0.5 mm; each fingertip's sphere 1 mm off the
+model along the pen's axis (towards its back end; offsets in the distal links' frames at the
+grasp's posture on the registered pose, :func:`rich_ocp.sim.plant.tip_offsets_along_axis`);
+white torque noise on the writing joints, σ = 2 % of the torque limit per control step (seed
+``seed``). ``nominal`` is the plant of the model, for reference.
+
+Per controller and case (``model_error.csv``, ``COLUMNS``): the run's status and whether the
+pen was held (the run ends ``ok``: the modes' own failure criteria), the RMS and largest tip
+error while the pen is down [mm], the smallest friction margin of the measured fingertip
+forces with the plant's μ (``μ f_n − |f_t|`` per fingertip in contact on the pen's barrel,
+normal from the pen's axis; writing rows) [N], the fewest fingertips in contact, the applied
+commanded torque effort ``Σ τ² dt`` [N² m² s] (the noise not included), for the MPC its solves
+in the loop, those late (wall time above the period: machine-dependent) and failed, and the
+wall time. ``summary.json`` holds the cases' plants
+and the table by ``controller/case``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = ["CASES", "COLUMNS", "CONTROLLERS", "friction_margin", "plant_of", "row_of", "run", "run_case"]
+
+CONTROLLERS = ("lp_rich", "ocp_replay", "mpc")
+CASES = {
+    "nominal": {},
+    "pen_mass_x0.5": {"pen_mass_scale": 0.5},
+    "pen_mass_x1.5": {"pen_mass_scale": 1.5},
+    "mu_x0.7": {"mu_scale": 0.7},
+    "pen_radius_+0.5mm": {"pen_radius_delta_m": 0.5e-3},
+    "contact_offset_1mm": {"contact_offset_m": 1.0e-3},
+    "torque_noise_2pct": {"torque_noise": 0.02},
+}
+"""Case name -> the plant's difference (``contact_offset_m``: the fingertip spheres moved this
+far along the pen's axis, :func:`plant_of`; the other keys: :class:`rich_ocp.sim.plant.Plant`)."""
+COLUMNS = ["controller", "case", "status", "held", "rms_tip_error_mm", "max_tip_error_mm", "min_friction_margin_N",
+           "min_fingertips_in_contact", "torque_effort_Nm2s", "solves", "solves_late", "solves_failed",
+           "failure_reason", "wall_time_s"]
+
+
+def plant_of(case: str, inputs, cfg, seed: int = 0):
+    """The :class:`rich_ocp.sim.plant.Plant` of case ``case`` for the grasp of ``inputs``."""
+    from rich_ocp.core.errors import UserError
+    from rich_ocp.sim.plant import Plant
+
+    if case not in CASES:
+        raise UserError(f"robustness case {case!r} is unknown; allowed: {', '.join(CASES)}")
+    kw = dict(CASES[case])
+    off = kw.pop("contact_offset_m", None)
+    if off is not None:
+        import mujoco
+
+        from rich_ocp.sim.plant import tip_offsets_along_axis
+        from rich_ocp.sim.scene import build_scene
+
+        sc = build_scene(inputs.desc, inputs.reg, cfg, "hand")
+        d = mujoco.MjData(sc.model)
+        d.qpos[sc.qadr] = np.asarray(inputs.grasp.q, float).reshape(-1)
+        mujoco.mj_kinematics(sc.model, d)
+        kw["tip_offset_m"] = tip_offsets_along_axis(sc, d, float(off))
+    return Plant(seed=int(seed), **kw)
+
+
+def friction_margin(df, mu: float) -> float:
+    """The smallest ``μ f_n − |f_t|`` [N] of the measured fingertip forces on the pen (``fm*``)
+    at their contact points (``p*``) over the rows of ``df`` (a hand-mode or replay table), the
+    normal the outward radial direction from the pen's axis (``tip`` to ``com``); fingertips
+    off the pen (no force, or no point) are left out. NaN when none touches."""
+    if not len(df):
+        return float("nan")
+    tip = df[["tip_x", "tip_y", "tip_z"]].to_numpy()
+    com = df[["com_x", "com_y", "com_z"]].to_numpy()
+    z = com - tip
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    best = np.inf
+    for i in (1, 2, 3):
+        p = df[[f"p{i}{a}" for a in "xyz"]].to_numpy()
+        f = df[[f"fm{i}{a}" for a in "xyz"]].to_numpy()
+        r = p - com
+        r -= np.sum(r * z, axis=1, keepdims=True) * z
+        e = r / np.linalg.norm(r, axis=1, keepdims=True)
+        fn = -np.sum(f * e, axis=1)                     # the finger pushes the pen inwards
+        ft = np.linalg.norm(f + fn[:, None] * e, axis=1)
+        m = mu * fn - ft
+        on = np.isfinite(m) & (np.linalg.norm(f, axis=1) > 0)
+        if on.any():
+            best = min(best, float(m[on].min()))
+    return best if np.isfinite(best) else float("nan")
+
+
+def row_of(controller: str, case: str, status: str, reason: str, df, mu_plant: float, dt: float,
+           wall_s: float) -> dict:
+    """A ``model_error.csv`` row from a run's table ``df`` (writing rows)."""
+    tip = df[["tip_x", "tip_y", "tip_z"]].to_numpy()
+    des = df[["tip_des_x", "tip_des_y", "tip_des_z"]].to_numpy()
+    e = np.linalg.norm(tip - des, axis=1) * 1e3
+    dn = df["pen_down"].to_numpy(bool)
+    tau = df[[f"tau{k}" for k in range(12)]].to_numpy()
+    return {"controller": controller, "case": case, "status": status, "held": bool(status == "ok"),
+            "rms_tip_error_mm": float(np.sqrt(np.mean(e[dn] ** 2))) if dn.any() else float("nan"),
+            "max_tip_error_mm": float(e[dn].max()) if dn.any() else float("nan"),
+            "min_friction_margin_N": friction_margin(df, mu_plant),
+            "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
+            "torque_effort_Nm2s": float((tau ** 2).sum() * dt), "failure_reason": reason, "wall_time_s": wall_s}
+
+
+class _OcpPlan:
+    """The OCP's problem and its plan (dense at the control period), solved once on the nominal model."""
+
+    def __init__(self, cfg, inputs, sim_dir: Path | None):
+        from rich_ocp.core.errors import StageFailure
+        from rich_ocp.ocp import dense, guess, problem, solver, transcription
+
+        pb = problem.build_problem(cfg, inputs.reg, inputs.plan, inputs.grasp.contacts, inputs.grasp.q,
+                                   desc=inputs.desc)
+        tr = transcription.make_transcription(pb)
+        lp_run, why = guess.load_lp_run(Path(sim_dir) / "object_rich.csv" if sim_dir is not None else None)
+        Zn, self.guess_info = guess.z_guess(pb, tr.nodes, lp_run, why)
+        nlp = tr.build(compile=tr.kind == "collocation")
+        res = solver.solve(tr, nlp, tr.guess(Zn))
+        if not res.success:
+            raise StageFailure(f"robustness: the OCP of {inputs.plan.name!r} returned {res.status} after "
+                               f"{res.iterations} iterations (no plan to replay)")
+        self.pb, self.status, self.solve_time_s = pb, res.status, res.solve_time_s
+        self.traj = dense.dense_trajectory(tr, res.sol, dt=1.0 / cfg.sim.control_hz)
+
+
+def run_case(controller: str, case: str, inputs, cfg, *, seed: int = 0, ocp: _OcpPlan | None = None,
+             max_solves: int | None = None, sim_dir: Path | None = None) -> dict:
+    """One controller on the plant of one case: its ``model_error.csv`` row (see the module
+    docstring). ``ocp``: the OCP's plan (``ocp_replay``; solved here when not given) or the
+    problem (``mpc``); ``max_solves`` caps the MPC's re-planning (tests)."""
+    from rich_ocp.core.errors import UserError
+
+    if controller not in CONTROLLERS:
+        raise UserError(f"robustness controller {controller!r} is unknown; allowed: {', '.join(CONTROLLERS)}")
+    plant = plant_of(case, inputs, cfg, seed)
+    mu = plant.friction(cfg.friction.mu)
+    dt = 1.0 / cfg.sim.control_hz
+    t0 = time.perf_counter()
+    if controller == "lp_rich":
+        from rich_ocp.sim import hand_mode
+
+        sr = hand_mode.simulate(inputs, cfg, rich=True, plant=plant)
+        sm = sr.summary
+        return row_of(controller, case, sm["status"], sm["failure_reason"], sr.rows, mu, dt,
+                      time.perf_counter() - t0)
+    if ocp is None:
+        ocp = _OcpPlan(cfg, inputs, sim_dir)
+    oc = cfg.ocp
+    if controller == "ocp_replay":
+        from rich_ocp.sim.replay import Trajectory, replay
+
+        tj = ocp.traj
+        rp = replay(Trajectory(tj.t, tj.q, tj.dq, tj.tau, tj.f), inputs.desc, inputs.reg, inputs.plan, cfg,
+                    kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
+                    law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0,
+                    plant=plant)
+        return row_of(controller, case, rp["status"], rp["failure_reason"], rp["_rows"], mu, dt,
+                      time.perf_counter() - t0)
+    from rich_ocp.ocp.mpc_stage import run_mpc
+
+    out = run_mpc(ocp.pb, cfg, max_solves=max_solves, plant=plant)
+    sm = out["summary"]
+    row = row_of(controller, case, sm["status"], sm["failure_reason"], out["rows"], mu, dt,
+                 time.perf_counter() - t0)
+    row.update({"solves": sm["solves"]["count"], "solves_late": sm["solves"]["late"],
+                "solves_failed": sm["solves"]["failed"]})
+    return row
+
+
+def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
+        controllers=CONTROLLERS, cases=tuple(CASES), seed: int = 0, sim_dir: Path | None = None,
+        base_dir: Path = Path(".")) -> dict:
+    """``rich-ocp robustness``: every controller on every case's plant (see the module
+    docstring); writes ``model_error.csv`` and returns the summary."""
+    import pandas as pd
+
+    from rich_ocp.core.errors import UserError
+    from rich_ocp.core.io import write_json
+    from rich_ocp.core.progress import Progress
+    from rich_ocp.sim.inputs import load_inputs
+
+    for what, got, allowed in (("controller", controllers, CONTROLLERS), ("case", cases, tuple(CASES))):
+        bad = [g for g in got if g not in allowed]
+        if bad or not got:
+            raise UserError(f"robustness: {what}s {', '.join(bad) or '(none)'} not allowed; allowed: "
+                            f"{', '.join(allowed)}")
+    t_start = time.perf_counter()
+    inputs = load_inputs(cfg, registration, grasp, path, base_dir)
+    ocp, ocp_info = None, {}
+    if any(c != "lp_rich" for c in controllers):
+        ocp = _OcpPlan(cfg, inputs, sim_dir)
+        ocp_info = {"status": ocp.status, "solve_time_s": ocp.solve_time_s, "guess": ocp.guess_info,
+                    "torque_effort_Nm2s": float(np.trapezoid(np.sum(ocp.traj.tau ** 2, axis=1), ocp.traj.t))}
+    rows = []
+    with Progress(len(controllers) * len(cases), f"robustness {path}") as prog:
+        for c in controllers:
+            for case in cases:
+                r = run_case(c, case, inputs, cfg, seed=seed, ocp=ocp)
+                log.info("robustness %s %s: %s, RMS %.3f mm, min margin %.3g N, min fingertips %d", c, case,
+                         r["status"], r["rms_tip_error_mm"], r["min_friction_margin_N"],
+                         r["min_fingertips_in_contact"])
+                rows.append(r)
+                prog.update(1)
+    df = pd.DataFrame(rows).reindex(columns=COLUMNS)
+    df.to_csv(out_dir / "model_error.csv", index=False, float_format="%.6g")
+    plants = {}
+    for case in cases:
+        p = plant_of(case, inputs, cfg, seed)
+        plants[case] = {k: getattr(p, k) for k in p.__dataclass_fields__}
+    summary = {
+        "path": path, "controllers": list(controllers), "cases": list(cases), "seed": int(seed),
+        "contacts_source": inputs.grasp.source, "planned_mu": float(cfg.friction.mu), "plants": plants,
+        "ocp": ocp_info,
+        "held": {f"{r['controller']}/{r['case']}": r["held"] for r in rows},
+        "table": df.drop(columns=["wall_time_s"]).to_dict(orient="records"),
+        "wall_time_s": time.perf_counter() - t_start,
+    }
+    write_json(out_dir / "summary.json", summary)
+    return summary
