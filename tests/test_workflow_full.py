@@ -123,6 +123,8 @@ def _changed_since():
         "grasp_task/spearman.csv": Changed("exact permutation p-value for up to 8 grasps (scipy's t "
                                            "approximation gave p = 0 for a perfect order of 3)", columns={"p_value"}),
         "grasp_task/summary.json": Changed("the same p-values", columns={"p_value"}),
+        "figures/fig_grasp_task.png": Changed("its panels print the same p-values (fig_grasp_task.csv is compared)",
+                                              drawn=True),
         "claims/report.rst": Changed("the claims' module moved with the layout",
                                      replace=[("rich_ocp/claims.py", "rich_ocp/study/claims.py")]),
         # one kinematics API: the OCP's dense trajectory evaluates the contact point as the grasp
