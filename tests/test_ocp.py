@@ -163,10 +163,13 @@ def test_between_knot_contact_deviation(setup, solved, traj):
 def test_dense_forces_follow_the_contact_phase_across_a_switch(setup, solved):
     """Collocation.dense_z: in an interval with a lift-off inside it, each sample takes ``z``
     of the nearest node of its own contact phase (the paper's force switches off there);
-    intervals whose nodes share the sample's phase keep the Lagrange polynomial. The quick
-    triangle never lifts, so the switch is made up: the pen lifts between the 2nd and 3rd
-    nodes of interval 4."""
+    intervals whose nodes share the sample's phase keep the Lagrange polynomial; two nodes
+    equally near (the sample at the interval's start, between two intervals' symmetric nodes)
+    give the later one, whatever the rounding. The quick triangle never lifts, so the switch is
+    made up: the pen lifts between the 2nd and 3rd nodes of interval 4."""
     from dataclasses import replace
+
+    from rich_ocp.ocp.transcription import NODE_TIE_BAND_S
 
     tr, sol = setup[1], solved.sol
     nodes = tr.nodes
@@ -188,7 +191,8 @@ def test_dense_forces_follow_the_contact_phase_across_a_switch(setup, solved):
     for n in range(len(t)):
         if k[n] == k0:
             pool = down_nodes if t[n] < t_sw else up_nodes
-            j = pool[np.argmin(np.abs(tn[pool] - t[n]))]
+            dist = np.abs(tn[pool] - t[n])
+            j = pool[np.flatnonzero(dist <= dist.min() + NODE_TIE_BAND_S)[-1]]   # ties: the later node
             assert np.array_equal(z[n], Zf[j]), (t[n], j)
         else:
             assert np.array_equal(z[n], poly[n])
