@@ -64,3 +64,5 @@ rule all:
         GRASP_TASK_TARGETS,
         CLAIMS_TARGETS,
         HYPOTHESIS_TARGETS,
+        MPC_TARGETS,
+        ROBUSTNESS_TARGETS,

@@ -191,6 +191,12 @@ disturbance:            # external force pulses on the writing pen (rich_ocp/stu
   resolution_N: 0.05    # N: bisection resolution
   recovery_mm: 0.3      # mm: tip error counted as recovered
 
+robustness:             # every controller under model error and pushes (rich_ocp/study/robustness.py, fig_robustness)
+  controllers: [lp_rich, ocp_replay, mpc]   # the hand-mode RICH LP, the OCP's plan replayed, the MPC
+  cases: [nominal, pen_mass_x0.5, pen_mass_x1.5, mu_x0.7, pen_radius_+0.5mm, contact_offset_1mm, torque_noise_2pct]
+  pulses: from_lp       # from_lp (the others tried at the LP's largest pulse first) | full | none
+  directions: [into_palm, off_palm, lateral_pos, lateral_neg, into_paper, off_paper]   # the disturbance block's pulse
+
 hypothesis:             # the hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/study/hypothesis.py)
   minimal:              # the minimal model (rich_ocp/study/minimal_fig2.py): one active force + a wall vs two active forces
     force_N: 1.0        # N: |f_f|

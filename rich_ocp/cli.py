@@ -340,14 +340,8 @@ def _disturbance(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict
 
 
 def _robustness_args(p: argparse.ArgumentParser) -> None:
-    from rich_ocp.study.robustness import CASES, CONTROLLERS
-
     _path_arg(p)
     _registration_and_grasp_args(p)
-    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, metavar="NAME",
-                   help=f"controllers: {', '.join(CONTROLLERS)} (default: all)")
-    p.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES), metavar="NAME",
-                   help=f"model-error cases: {', '.join(CASES)} (default: all)")
     p.add_argument("--sim", type=Path, default=None, metavar="DIR",
                    help="the path's simulation directory (object_rich.csv for ocp.guess: lp_run; default: the "
                    "per-node LP guess)")
@@ -356,8 +350,10 @@ def _robustness_args(p: argparse.ArgumentParser) -> None:
 @stage(
     "robustness",
     help="model error: the hand-mode RICH LP, the OCP replay and the MPC writing a path on a plant that differs "
-    "from their model (pen mass, friction, pen radius, contact positions, torque noise; model_error.csv)",
-    blocks=("seed", "hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp"),
+    "from their model (pen mass, friction, pen radius, contact positions, torque noise; model_error.csv) and under "
+    "the disturbance pulses (pulses.csv)",
+    blocks=("seed", "hand", "paper", "friction", "wrench", "sim", "writing", "paths", "ocp", "disturbance",
+            "robustness"),
     default_out="results/robustness/{path}",
     arguments=_robustness_args,
 )
@@ -365,8 +361,21 @@ def _robustness(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[
     from rich_ocp.study import robustness
 
     return robustness.run(cfg, out_dir, path=args.path, registration=args.registration, grasp=args.grasp,
-                          controllers=tuple(args.controllers), cases=tuple(args.cases), seed=int(cfg.seed),
-                          sim_dir=args.sim)
+                          seed=int(cfg.seed), sim_dir=args.sim)
+
+
+def _fig_robustness_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robustness", type=Path, required=True, metavar="DIR",
+                   help="the robustness stage's directory of a path (pulses.csv, model_error.csv)")
+
+
+@stage("fig_robustness", group="figure", help="every controller under pushes and model error: the largest pulse "
+       "survived per direction and the model-error table", blocks=("disturbance",), default_out="results/figures",
+       arguments=_fig_robustness_args)
+def _fig_robustness(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str, Any] | None:
+    from rich_ocp.figures import fig_robustness
+
+    return fig_robustness.make(args.robustness, out_dir, cfg)
 
 
 def _fig_disturbance_args(p: argparse.ArgumentParser) -> None:
@@ -443,6 +452,8 @@ def _claims_args(p: argparse.ArgumentParser) -> None:
                    "default: no Fig. 2 claim")
     p.add_argument("--grasp-task", type=Path, default=None, metavar="DIR",
                    help="the grasp-task study's directory (summary.json); default: no grasp-task claim")
+    p.add_argument("--robustness", type=Path, default=None, metavar="DIR",
+                   help="a path's robustness directory (summary.json); default: no closed-loop optimal-control claim")
 
 
 @stage(
@@ -458,7 +469,7 @@ def _claims(args: argparse.Namespace, cfg: C.Config, out_dir: Path) -> dict[str,
 
     return claims.run(cfg, out_dir, sim_dirs=args.sim, modes=_modes(args), grasp_dir=args.grasp, disturbance_dir=args.disturbance,
                       ocp_dir=args.ocp, sensitivity_dir=args.sensitivity, hypothesis_dir=args.hypothesis,
-                      grasp_task_dir=args.grasp_task)
+                      grasp_task_dir=args.grasp_task, robustness_dir=args.robustness)
 
 
 def _fig_claims_args(p: argparse.ArgumentParser) -> None:

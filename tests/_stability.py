@@ -28,6 +28,9 @@ EXACT = 0.0
 COLUMN_RULES: list[tuple[str, str, float, str]] = [
     (r"^(ctrl_us|cmd_us|phys_us|(wall|cpu|solve|build|compile|transcribe|nlpsol_build)_time_s|real_time_factor.*|"
      r".*_wall_s|solve_s|build_s|t_wall_.*|ocp_solve_time_s)$", "skip", 0.0, "wall-clock measurements"),
+    (r"^(wall_s|late|solves_late|real_time|.*_over_period|solve_(mean|p50|p95|max)_s|run_s|stage_s)$", "skip", 0.0,
+     "the MPC's wall-clock solve times and what they decide on the machine (late: wall time above the period; "
+     "with ocp.mpc.deadline: count a late plan is used, so the simulation does not depend on it)"),
     (r"^(t|time_s|t_s|start_s|end_s|duration_s|recovery_s|h_s)$", "abs", 1e-12,
      "times of the plan and of events on its grid (a different step would differ by 1e-3 s)"),
     (r"^(sample_id|rank|k|i_theta\d?|i_axial\d?|n_.*|steps.*|trials|stroke|pen_down|lp_status|status|"
@@ -283,11 +286,16 @@ class Changed:
     """An output changed on purpose since the code compared against, and why: ``columns`` (CSV
     columns or JSON keys left out), ``rounding`` (the file compared by :func:`compare_results`'s
     rules, within rounding, instead of byte for byte), ``replace`` ((old, new) text pairs applied
-    to the first run's file), ``drawn`` (a PNG drawn from data compared elsewhere: left out)."""
+    to the first run's file), ``drawn`` (a PNG drawn from data compared elsewhere: left out),
+    ``new`` (a file the second run adds: nothing to compare it with), ``added_rows`` (CSV rows of
+    the second run whose first cell starts with one of these: left out), ``derived`` (a text file
+    built from outputs compared elsewhere: left out)."""
 
-    def __init__(self, reason: str, *, columns=(), rounding: bool = False, replace=(), drawn: bool = False):
+    def __init__(self, reason: str, *, columns=(), rounding: bool = False, replace=(), drawn: bool = False,
+                 new: bool = False, added_rows=(), derived: bool = False):
         self.reason, self.columns, self.rounding = reason, frozenset(columns), rounding
         self.replace, self.drawn = tuple(replace), drawn
+        self.new, self.added_rows, self.derived = new, tuple(added_rows), derived
 
 
 def _changed_for(rel: Path, changed) -> Changed:
@@ -315,7 +323,7 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | No
     keep = lambda rel: rel.parts[0] not in IDENTITY_SKIP_DIRS and rel.suffix not in IDENTITY_SKIP_SUFFIXES  # noqa: E731
     files_a, files_b = {r for r in files_a if keep(r)}, {r for r in files_b if keep(r)}
     problems += [f"{r}: only in the first run" for r in sorted(files_a - files_b)]
-    problems += [f"{r}: only in the second run" for r in sorted(files_b - files_a)]
+    problems += [f"{r}: only in the second run" for r in sorted(files_b - files_a) if not _changed_for(r, changed).new]
     both = sorted(files_a & files_b)
     for rel in both:
         pa, pb = dir_a / rel, dir_b / rel
@@ -331,6 +339,8 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | No
         elif rel.suffix == ".csv":
             ra = _csv_without_run(pa.read_text(), ch.columns)
             rb = _csv_without_run(pb.read_text(), ch.columns)
+            if ch.added_rows:
+                rb = [r for r in rb if not (r and r[0].startswith(ch.added_rows))]
             if ra != rb:
                 bad = [i for i, (x, y) in enumerate(zip(ra, rb)) if x != y]
                 first = bad[0] if bad else min(len(ra), len(rb))
@@ -348,6 +358,8 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | No
             a, b = mpimg.imread(pa), mpimg.imread(pb)
             if a.shape != b.shape or not np.array_equal(a, b):
                 problems.append(f"{rel}: pixels differ")
+        elif ch.derived:
+            continue
         else:
             ta = pa.read_bytes()
             for old, new in ch.replace:

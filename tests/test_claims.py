@@ -433,6 +433,20 @@ def grasp_task_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def robustness_dir(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
+    """The robustness stage at quick size (configs/quick.yaml: pulses along off_palm and
+    lateral_pos), the LP and the MPC on the nominal plant and the heavier pen (the closed-loop
+    optimal-control row reads those two; tests/test_robustness.py runs the others)."""
+    from rich_ocp.study import robustness
+
+    out = tmp_path_factory.mktemp("robustness") / "triangle"
+    out.mkdir()
+    robustness.run(cfg, out, path="triangle", registration=quick_reg_file, grasp=quick_grasp_file,
+                   controllers=("lp_rich", "mpc"), cases=("nominal", "pen_mass_x1.5"))
+    return out
+
+
 def _gathered(request, cfg, stages) -> dict:
     """The claims stage's gathered results (claims.gather) of the quick runs of ``stages``: the
     triangle in object and hand mode, the quick grasp stage, and the fixtures above."""
@@ -465,6 +479,10 @@ NOT_REPRODUCED = {
                    "same for the LP with and without RICH (quick triangle, object mode, unique LP optimum: into_palm "
                    "1.41 N, off_palm 0.78 N, lateral 0.55 N both ways): the palm's reaction acts in both runs, and "
                    "xi* ~ 0.06 N of pre-load changes nothing measurable",
+    "robust_ocp": "partly reproduced: on the quick triangle in hand mode the MPC holds the pen in 2 of 2 model-error "
+                  "cases (nominal, pen mass x1.5) at 0.039 x the LP's torque effort (0.0148 vs 0.376 N^2 m^2 s), but "
+                  "survives smaller pulses than the LP along both directions tried (lateral_pos 0.59 vs 1.56 N, "
+                  "off_palm 2.34 vs 10 N): the plan's fingertip forces are small, and so is the grip's reserve",
     "grasp_task": "partly reproduced: over the 3 holdable grasps of the quick grid Spearman's rho(Q_g, OCP torque "
                   "effort) on the quick triangle is +0.50 (n = 3), above -0.5: a higher Q_g does not go with less "
                   "writing effort; the task optimum (Q_g rank 3) needs 5.7 % less OCP effort than the Q_g optimum, "
@@ -513,7 +531,7 @@ def test_claims_are_entries_with_named_thresholds():
     threshold a number of rich_ocp/study/claims.py (or a configured one), the best verdict a verdict."""
     keys = [c.key for c in claims.CLAIMS]
     assert len(set(keys)) == len(keys) and set(claims.CLAIMS_BY_KEY) == set(keys)
-    inputs = {"sim", "grasp", "sensitivity", "hypothesis", "disturbance", "ocp", "grasp_task"}
+    inputs = {"sim", "grasp", "sensitivity", "hypothesis", "disturbance", "ocp", "grasp_task", "robustness"}
     for c in claims.CLAIMS:
         assert c.stages and set(c.stages) <= inputs, c.key
         assert c.best in claims.VERDICTS, c.key

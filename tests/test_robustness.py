@@ -140,3 +140,92 @@ def test_mpc_holds_with_the_contacts_off(setup, ocp_plan):
     row = run_case("mpc", "contact_offset_1mm", inp, cfg, ocp=ocp_plan)      # the whole path: ~60 solves
     _check_held(row, 0.3)
     assert row["solves"] > 0 and row["solves_failed"] == 0
+
+
+# --------------------------------------------------------------------------------------
+# Pulses: the plant's pulse, the MPC's forked trials, the search
+# --------------------------------------------------------------------------------------
+def _window(inp, cfg):
+    import dataclasses
+
+    from rich_ocp.study.disturbance import window_plan
+
+    dc = cfg.disturbance
+    return dataclasses.replace(inp, plan=window_plan(inp.plan, dc.t_pulse_s + dc.duration_s + dc.window_s))
+
+
+def test_the_plant_s_pulse_is_the_disturbance_stage_s_pulse(setup):
+    """A pulse at the pen's centre of mass applied by the plant (``qfrc_applied`` through
+    ``mj_applyFT``) and by the disturbance stage (``xfrc_applied`` from the reference table) is
+    the same generalized force: the hand-mode LP's runs agree to rounding (1e-9 m), and both move
+    the pen (the pulse is not lost: the tip leaves the no-pulse run's path by > 0.05 mm)."""
+    from rich_ocp.sim import hand_mode
+    from rich_ocp.sim.plant import Plant
+    from rich_ocp.study.disturbance import directions
+
+    cfg, inp = setup
+    dc = cfg.disturbance
+    w = _window(inp, cfg)
+    F = 0.4 * directions(inp.reg)["lateral_pos"]
+    t0, t1 = float(dc.t_pulse_s), float(dc.t_pulse_s + dc.duration_s)
+
+    def f_ext(t):
+        return np.r_[F, 0, 0, 0] if t0 - 1e-12 <= t < t1 - 1e-12 else np.zeros(6)
+
+    by_plant = hand_mode.simulate(w, cfg, rich=True, plant=Plant(pulse_N=tuple(F), pulse_t0_s=t0,
+                                                                 pulse_duration_s=float(dc.duration_s),
+                                                                 pulse_point="com")).rows
+    by_ref = hand_mode.simulate(w, cfg, rich=True, f_ext=f_ext).rows
+    none = hand_mode.simulate(w, cfg, rich=True).rows
+    tip = ["tip_x", "tip_y", "tip_z"]
+    assert len(by_plant) == len(by_ref) == len(none)
+    assert np.abs(by_plant[tip].to_numpy() - by_ref[tip].to_numpy()).max() < 1e-9
+    assert np.abs(by_plant[tip].to_numpy() - none[tip].to_numpy()).max() > 5e-5
+
+
+def test_the_mpc_s_forked_trial_is_its_own_run(setup, ocp_plan):
+    """The MPC's pulse trials share the run up to the pulse (``run_mpc(fork_at=...)``): a forked
+    trial gives the same rows as a run of its own from the start (the same state, plans and warm
+    start at the fork), for a pulse survived and one that is not, in either order."""
+    from rich_ocp.study.disturbance import directions
+    from rich_ocp.study.robustness import pulse_runner, pulse_trial
+
+    cfg, inp = setup
+    u = directions(inp.reg)["off_palm"]
+    run = pulse_runner("mpc", inp, cfg, ocp_plan)
+    big, small = run(8.0 * u), run(0.5 * u)
+    assert small["status"] == "ok" and big["status"] != "ok", (small, big)
+    own = pulse_trial("mpc", 0.5 * u, inp, cfg, ocp_plan)
+    assert own["status"] == small["status"]
+    assert abs(own["max_tip_dev_mm"] - small["max_tip_dev_mm"]) < 1e-9, (own, small)
+    assert run(8.0 * u) == big
+
+
+def test_the_pulse_search_brackets_the_limit():
+    """The search on a controller that survives exactly F <= 2.3 N: bisection on [0, max_N] to
+    within one resolution below the limit; from the LP's value above the limit, the bisection goes
+    on below it; from a value below the limit, one trial and a lower bound."""
+    from types import SimpleNamespace
+
+    from rich_ocp.study.robustness import pulse_search
+
+    cfg = SimpleNamespace(disturbance=SimpleNamespace(max_N=10.0, resolution_N=0.05))
+    runner = lambda F: {"status": "ok" if np.linalg.norm(F) <= 2.3 else "dropped", "reason": "",  # noqa: E731
+                        "max_tip_dev_mm": float(np.linalg.norm(F))}
+    u = np.array([0.0, 1.0, 0.0])
+    full, tr = pulse_search(runner, u, cfg)
+    assert full["bound"] == "exact" and 2.3 - 0.05 <= full["max_pulse_N"] <= 2.3 and not full["at_cap"]
+    above, _ = pulse_search(runner, u, cfg, lp_max=4.0)
+    assert above["bound"] == "exact" and 2.3 - 0.05 <= above["max_pulse_N"] <= 2.3
+    below, tr = pulse_search(runner, u, cfg, lp_max=1.5)
+    assert below == {"max_pulse_N": 1.5, "bound": "lower", "at_cap": False, "max_tip_dev_mm": 1.5} and len(tr) == 1
+    capped, _ = pulse_search(lambda F: {"status": "ok", "reason": "", "max_tip_dev_mm": 0.0}, u, cfg)
+    assert capped["at_cap"] and capped["max_pulse_N"] == 10.0
+
+
+def test_the_config_names_the_cases_of_the_study():
+    """``robustness.cases`` allows exactly the study's cases, in its order (one list of names)."""
+    from rich_ocp.config.blocks import ROBUSTNESS_CASES
+    from rich_ocp.study.robustness import CASES
+
+    assert tuple(CASES) == ROBUSTNESS_CASES

@@ -36,10 +36,12 @@ def test_every_default_target_is_made(full_run):
               "sim/logo/hand_norich.csv", "ocp/triangle/summary.json", "ocp/logo/summary.json", "ocp/logo/comparison.csv", "disturbance/triangle/table.csv",
               "hypothesis/triangle/table.csv", "hypothesis/triangle/sweep.csv",
               "claims/claims.csv", "claims/force_decomposition.csv", "claims/headline.csv",
-              "video/triangle/hand_rich.mp4", "grasp_task/table.csv", "grasp_task/spearman.csv"):
+              "video/triangle/hand_rich.mp4", "grasp_task/table.csv", "grasp_task/spearman.csv",
+              "mpc/triangle/log.csv", "mpc/triangle/solves.csv", "mpc/triangle/summary.json",
+              "robustness/triangle/model_error.csv", "robustness/triangle/pulses.csv"):
         assert (res / f).is_file(), f
     for fig in ("fig2", "fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo",
-                "fig_disturbance", "fig_claims", "fig_grasp_task"):
+                "fig_disturbance", "fig_claims", "fig_grasp_task", "fig_robustness"):
         for ext in ("png", "pdf", "csv"):
             assert (res / "figures" / f"{fig}.{ext}").is_file(), (fig, ext)
         head = (res / "figures" / f"{fig}.csv").read_text().splitlines()[0]
@@ -69,9 +71,10 @@ def test_report_first_page_is_the_claims_table(full_run):
     assert "RICH raises the grasp quality Q_g" in desc and "Headline numbers" in desc
     # every figure is in the report with its caption naming the config it used
     for fig in ("fig2", "fig4", "fig5", "fig6", "fig7", "fig8", "fig_ocp_triangle", "fig_ocp_logo",
-                "fig_disturbance", "fig_claims", "fig_grasp_task"):
+                "fig_disturbance", "fig_claims", "fig_grasp_task", "fig_robustness"):
         assert f"{fig}.png" in html, fig
     assert "does Q_g predict the cost of writing?" in desc
+    assert "optimal control in closed loop holds the pen" in desc
     assert "Config used" in html and "c_max" in html
 
 
@@ -125,8 +128,17 @@ def _changed_since():
         "grasp_task/summary.json": Changed("the same p-values", columns={"p_value"}),
         "figures/fig_grasp_task.png": Changed("its panels print the same p-values (fig_grasp_task.csv is compared)",
                                               drawn=True),
-        "claims/report.rst": Changed("the claims' module moved with the layout",
-                                     replace=[("rich_ocp/claims.py", "rich_ocp/study/claims.py")]),
+        # the closed-loop optimal-control claim (the robustness stage, added to `rule all` with
+        # the MPC and fig_robustness): new files, one claims row more
+        "mpc/*": Changed("the MPC on the triangle, added to rule all", new=True),
+        "robustness/*": Changed("the robustness stage, added to rule all", new=True),
+        "figures/fig_robustness.*": Changed("fig_robustness, added to rule all", new=True),
+        "claims/claims.csv": Changed("one row more: the closed-loop optimal-control claim",
+                                     added_rows=["(beyond the paper) optimal control in closed loop"]),
+        "claims/summary.json": Changed("the same row's verdict among the verdicts and their counts",
+                                       columns={"verdicts", "counts"}),
+        "claims/report.rst": Changed("the report's first page, built from claims.csv and summary.json (compared)",
+                                     derived=True),
         # one kinematics API: the OCP's dense trajectory evaluates the contact point as the grasp
         # stage's IK does (R @ p, where it had einsum: the last bit of a 3-term sum); the replay
         # carries that to the 9th digit. Compared within the rounding tolerances instead.

@@ -618,6 +618,31 @@ HYPOTHESIS_VARIANTS = ("frozen_palm", "frozen_nopalm", "closed_rich", "closed_no
 Direction = Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"]
 
 
+ROBUSTNESS_CONTROLLERS = ("lp_rich", "ocp_replay", "mpc")
+ROBUSTNESS_CASES = ("nominal", "pen_mass_x0.5", "pen_mass_x1.5", "mu_x0.7", "pen_radius_+0.5mm", "contact_offset_1mm",
+                    "torque_noise_2pct")
+PULSE_DIRECTIONS = ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper")
+
+
+@block
+class RobustnessConfig:
+    """Every controller under model error and pushes (rich_ocp/study/robustness.py, `rich-ocp robustness`)."""
+
+    controllers: tuple[Literal["lp_rich", "ocp_replay", "mpc"], ...] = param(
+        ROBUSTNESS_CONTROLLERS, "controllers: the hand-mode RICH LP, the OCP's plan replayed, the MPC", min_length=1,
+        distinct=True)
+    cases: tuple[Literal["nominal", "pen_mass_x0.5", "pen_mass_x1.5", "mu_x0.7", "pen_radius_+0.5mm",
+                         "contact_offset_1mm", "torque_noise_2pct"], ...] = param(
+        ROBUSTNESS_CASES, "model-error cases: the plant differs from the model in one way each", min_length=1,
+        distinct=True)
+    pulses: Literal["from_lp", "full", "none"] = param(
+        "from_lp", "the disturbance block's pulse on every controller: from_lp (the others tried at the LP's largest "
+        "pulse first: a lower bound when survived), full (every controller bisected on [0, disturbance.max_N]), none")
+    directions: tuple[Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"],
+                      ...] = param(PULSE_DIRECTIONS, "pulse directions (as disturbance.directions)", min_length=1,
+                                   distinct=True)
+
+
 @block
 class HypothesisConfig:
     """The hypothesis as the paper states it (Sec. I, Fig. 2; rich_ocp/study/hypothesis.py): constant active forces with
@@ -780,6 +805,7 @@ class Config:
     ocp: OcpConfig = sub(OcpConfig)
     render: RenderConfig = sub(RenderConfig)
     disturbance: DisturbanceConfig = sub(DisturbanceConfig)
+    robustness: RobustnessConfig = sub(RobustnessConfig)
     hypothesis: HypothesisConfig = sub(HypothesisConfig)
     claims: ClaimsConfig = sub(ClaimsConfig)
     grasp_task: GraspTaskConfig = sub(GraspTaskConfig)

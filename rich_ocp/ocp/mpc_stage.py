@@ -26,13 +26,22 @@ __all__ = ["run_mpc", "run"]
 
 
 def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = None, progress=None,
-            plant=None) -> dict:
+            plant=None, t_end: float | None = None, fork_at: float | None = None) -> dict:
     """The MPC run in hand mode (see the module docstring). Returns ``summary`` (JSON-able),
     ``rows`` (the per-step log as a DataFrame, the replay's columns plus ``plan_solve``) and
     ``solves`` (a DataFrame of :class:`SolveRecord`). ``max_solves`` stops re-planning after
     that many solves in the loop (the last plan then runs to its end, held past it). ``plant``
     (a :class:`rich_ocp.sim.plant.Plant`) makes the simulated hand and pen differ from the
-    problem ``pb`` the windows are solved on."""
+    problem ``pb`` the windows are solved on. ``t_end`` ends the run at that plan time (the
+    windows still see the path beyond it; the disturbance pulses' trials).
+
+    ``fork_at`` (plan time): run once up to that time, then return ``{"prefix": LoopResult,
+    "trial": trial}`` instead of a run, where ``trial(plant)`` runs the rest from the state
+    reached there (MuJoCo's data, the law's internal state, the reference table, the plans
+    pending and the warm start: as the unforked run would have them) on ``plant`` (e.g. a
+    pulse that starts at or after ``fork_at``) and returns ``(status, reason, rows)`` with
+    the rows of the whole run. Trials share the prefix and the compiled window: the pulse
+    search's trials at the cost of their suffix."""
     import pandas as pd
 
     from rich_ocp.ocp import margin
@@ -54,7 +63,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     build_s = time.perf_counter() - t_build
     win = M.win
     zg = cold_z_guess(pb)
-    T = float(pb.plan.duration)
+    T = float(pb.plan.duration) if t_end is None else min(float(pb.plan.duration), float(t_end))
     n_plan = int(np.floor(T / dt + 1e-9)) + 1
     t_grid = np.arange(n_plan) * dt
 
@@ -159,7 +168,10 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
 
     act.hook, act.hook_every = hook, 1
     if plant is not None:
-        plant.attach(act, sc)
+        plant.attach(act, sc, dt)
+    if fork_at is not None:
+        return _forks(ses, act, sc, pr, M, hook, ref_table, pending, plan_solve, state, n_settle, n_plan, dt,
+                      float(fork_at))
     t_run = time.perf_counter()
     res, lg = ses.run(progress=progress)
     run_wall = time.perf_counter() - t_run
@@ -169,6 +181,51 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     solves = pd.DataFrame([r.__dict__ for r in M.records])
     summary = _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall, M)
     return {"summary": summary, "rows": df, "solves": solves}
+
+
+def _forks(ses, act, sc, pr, M, hook, ref_table, pending, plan_solve, state, n_settle, n_plan, dt, fork_at):
+    """The prefix up to ``fork_at`` and the trial function of :func:`run_mpc`'s ``fork_at``."""
+    import mujoco
+
+    from rich_ocp.sim import loop
+    from rich_ocp.sim.schema import to_frame
+
+    stepper, data, log = ses.stepper, ses.data, ses.log
+    k_fork = min(max(int(round(fork_at / dt)), 0), n_plan - 1)
+    n_pre = n_settle + k_fork
+    base_hook = act.hook
+    pre = loop.run(stepper, data, log[:n_pre], k0=act.k0, n_steps=n_pre, monitors=ses.monitors,
+                   check_every=ses.check_every, hook=base_hook, hook_every=1)
+    snap = {"data": mujoco.MjData(sc.model), "state": np.array(stepper.state, float).copy(),
+            "ref": np.array(ref_table(), float).copy(), "pending": list(pending), "plan_solve": plan_solve.copy(),
+            "counts": dict(state), "last": M.last, "records": list(M.records),
+            "monitors": [getattr(m, "run", None) for m in ses.monitors], "log": log[:n_pre].copy()}
+    mujoco.mj_copyData(snap["data"], sc.model, data)
+
+    def trial(plant=None):
+        if pre.status != "ok":
+            return pre.status, pre.reason, to_frame(snap["log"][n_settle:], "replay")
+        mujoco.mj_copyData(data, sc.model, snap["data"])
+        stepper.reset(snap["ref"], snap["state"], int(act.k0))
+        pending[:] = list(snap["pending"])
+        plan_solve[:] = snap["plan_solve"]
+        state.update(snap["counts"])
+        M.last, M.records[:] = snap["last"], list(snap["records"])
+        for m, r in zip(ses.monitors, snap["monitors"]):
+            if r is not None:
+                m.run = r
+        act.hook, act.hook_every = base_hook, 1
+        if plant is not None:
+            plant.attach(act, sc, dt)
+        n_rest = n_settle + n_plan - n_pre
+        res = loop.run(stepper, data, log[n_pre:n_pre + n_rest], k0=k_fork, n_steps=n_rest, monitors=ses.monitors,
+                       check_every=ses.check_every, hook=act.hook, hook_every=1)
+        full = np.concatenate([snap["log"], log[n_pre:n_pre + res.n_rows]])
+        df = to_frame(full[n_settle:], "replay")
+        df["plan_solve"] = plan_solve[n_settle:n_settle + len(df)]
+        return res.status, res.reason, df
+
+    return {"prefix": pre, "trial": trial, "k_fork": k_fork}
 
 
 def _fill_margin(rec: SolveRecord, pb, tr, margin) -> None:

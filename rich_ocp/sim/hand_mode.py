@@ -476,7 +476,7 @@ def session(inputs, cfg, *, rich: bool = True, lp: str | None = None, record: bo
     act.ref = reference(plan, n_settle, int(round(hc.grip_ramp_s / dt)), w_extra, f_ext)
     act.k0 = -n_settle
     if plant is not None:
-        plant.attach(act, sc)
+        plant.attach(act, sc, dt)
     ses = loop.Session(sc, d, act, monitors(cfg), n_sub=info["n_sub"], lp=lp or s.lp, frames_hz=hc.record_hz,
                        control_hz=s.control_hz, record=record)
     ses.info = {"n_settle": n_settle, "pm": dw.pm, "dt": dt, "rich": rich, "lp": lp or s.lp,

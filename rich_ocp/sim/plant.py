@@ -17,7 +17,12 @@ feedback). Its fields, each off by default (``Plant()`` builds the nominal scene
 * ``torque_noise``: white noise on the writing joints' torques, standard deviation this
   fraction of the actuator limit, drawn per control step (held over it; seeded by ``seed``) and
   applied as MuJoCo's ``qfrc_applied`` on the joints by the actuation's hook
-  (:meth:`Plant.attach`): the actuators' clipping does not remove it.
+  (:meth:`Plant.attach`): the actuators' clipping does not remove it;
+* ``pulse_N``: an external force on the pen (world frame, N) from plan time ``pulse_t0_s`` for
+  ``pulse_duration_s``, at the pen's tip as simulated (``pulse_point: tip``) or its centre of
+  mass (``com``): the disturbance stage's pulse (:mod:`rich_ocp.study.disturbance`) applied
+  the same way to every controller, as ``qfrc_applied`` on the pen's free joint
+  (``mj_applyFT``) by the actuation's hook; no controller is told of it.
 """
 
 from __future__ import annotations
@@ -39,6 +44,10 @@ class Plant:
     pen_radius_delta_m: float = 0.0
     tip_offset_m: tuple[tuple[float, float, float], ...] | None = None
     torque_noise: float = 0.0
+    pulse_N: tuple[float, float, float] | None = None
+    pulse_t0_s: float = 0.0
+    pulse_duration_s: float = 0.0
+    pulse_point: str = "tip"
     seed: int = 0
 
     def __post_init__(self):
@@ -50,6 +59,12 @@ class Plant:
         if self.tip_offset_m is not None and np.shape(self.tip_offset_m) != (3, 3):
             raise ValueError(f"plant.tip_offset_m has shape {np.shape(self.tip_offset_m)}: allowed: (3, 3), one "
                              "offset per writing finger")
+        if self.pulse_N is not None and np.shape(self.pulse_N) != (3,):
+            raise ValueError(f"plant.pulse_N has shape {np.shape(self.pulse_N)}: allowed: (3,), a force in the world frame")
+        if self.pulse_point not in ("tip", "com"):
+            raise ValueError(f"plant.pulse_point = {self.pulse_point!r}: allowed values are tip, com")
+        if not float(self.pulse_duration_s) >= 0.0:
+            raise ValueError(f"plant.pulse_duration_s = {self.pulse_duration_s}: allowed values are >= 0")
 
     @property
     def nominal(self) -> bool:
@@ -71,22 +86,48 @@ class Plant:
             g = spec.geom(f"{f}_tip")
             g.pos = np.asarray(g.pos, float) + off
 
-    def attach(self, act, scene) -> None:
-        """Install the torque noise on the actuation ``act`` of ``scene`` (hand mode, replay): its
-        hook sets ``qfrc_applied`` of the writing joints every control step, after any hook the
-        actuation has (which keeps running, every step)."""
-        if not float(self.torque_noise) > 0:
+    def attach(self, act, scene, dt: float | None = None) -> None:
+        """Install the torque noise and the pulse on the actuation ``act`` of ``scene`` (hand
+        mode, replay, MPC): its hook sets ``qfrc_applied`` of the writing joints (noise) and of
+        the pen's free joint (pulse) every control step, after any hook the actuation has (which
+        keeps running, every step). Plan time is ``k · dt`` at control step ``k`` (the settling
+        steps are ``k < 0``), ``dt`` the control period (needed for the pulse)."""
+        noisy = float(self.torque_noise) > 0
+        pulsed = self.pulse_N is not None and float(self.pulse_duration_s) > 0
+        if not (noisy or pulsed):
             return
+        import mujoco
+
         n, k0 = act.n_steps, int(act.k0)
-        sigma = float(self.torque_noise) * float(scene.tau_limit)
-        noise = np.random.default_rng(int(self.seed)).normal(0.0, sigma, (max(n, 1), len(scene.dadr)))
         dadr = np.asarray(scene.dadr, int)
+        if noisy:
+            sigma = float(self.torque_noise) * float(scene.tau_limit)
+            noise = np.random.default_rng(int(self.seed)).normal(0.0, sigma, (max(n, 1), len(dadr)))
+        if pulsed:
+            model = scene.model
+            if dt is None or not float(dt) > 0:
+                raise ValueError("Plant.attach: a pulse needs the control period dt")
+            F = np.asarray(self.pulse_N, float)
+            pen_dofs = slice(int(scene.pen_dadr), int(scene.pen_dadr) + 6)
+            qfrc = np.zeros(model.nv)
+            zero3 = np.zeros(3)
+        t0, t1 = float(self.pulse_t0_s), float(self.pulse_t0_s) + float(self.pulse_duration_s)
         prev, every = act.hook, int(act.hook_every)
 
         def hook(k, data, state):
             if prev is not None and (every <= 1 or (k - k0) % every == 0):
                 prev(k, data, state)
-            data.qfrc_applied[dadr] = noise[min(max(k - k0, 0), len(noise) - 1)]
+            if noisy:
+                data.qfrc_applied[dadr] = noise[min(max(k - k0, 0), len(noise) - 1)]
+            if pulsed:
+                t = k * float(dt)
+                on = t0 - 1e-12 <= t < t1 - 1e-12
+                qfrc[:] = 0.0
+                if on:
+                    point = (data.site_xpos[scene.pen_tip_site] if self.pulse_point == "tip"
+                             else data.xipos[scene.pen_body])
+                    mujoco.mj_applyFT(model, data, F, zero3, np.asarray(point, float), int(scene.pen_body), qfrc)
+                data.qfrc_applied[pen_dofs] = qfrc[pen_dofs]
 
         act.hook, act.hook_every = hook, 1
 

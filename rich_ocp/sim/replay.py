@@ -261,7 +261,7 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
                  plant=plant)
     act, n_settle = pr.act, pr.n_settle
     if plant is not None:
-        plant.attach(act, pr.scene)
+        plant.attach(act, pr.scene, dt)
     res, log, stepper = loop.execute(pr.scene, pr.data, act, pr.monitors, n_sub=pr.n_sub, lp="simplex",
                                      frames_hz=0.0, control_hz=cfg.sim.control_hz)
     wl = log[n_settle:res.n_rows]

@@ -461,6 +461,14 @@ goes with a lower effort)."""
 GRASP_TASK_SAVING_PCT = 10.0
 """... and the task optimum saves less than this over the Q_g optimum."""
 
+ROBUST_EFFORT_RATIO = 0.2
+"""The MPC's torque effort "less than the per-step LP's" in the closed-loop optimal-control row:
+at most this fraction of the hand-mode RICH LP's, on the nominal plant."""
+ROBUST_PULSE_RESOLUTIONS = 1.0
+"""The MPC survives a pulse "at least as large as the LP's" along a direction when its largest
+survivable pulse is at least the LP's minus this many search resolutions
+(``disturbance.resolution_N``), or a lower bound at the LP's value."""
+
 CONFIGURED_THRESHOLDS = {"much_smaller_pct": "claims.much_smaller_pct"}
 """Thresholds that are config keys, not constants: "much smaller" is a saving of at least
 ``claims.much_smaller_pct`` per cent (default 25 %; the gathered results' ``much_smaller_pct``)."""
@@ -471,7 +479,7 @@ class Claim:
     """One claim, one row of ``claims.csv``: ``statement`` (the ``claim`` column), ``paper`` (what
     the paper says), ``figure``; ``stages`` whose results it reads (the claims stage's inputs:
     ``sim``, ``grasp``, ``sensitivity``, ``hypothesis``, ``disturbance``, ``ocp``,
-    ``grasp_task``); ``thresholds``, the names of the module's constants its rule compares with
+    ``grasp_task``, ``robustness``); ``thresholds``, the names of the module's constants its rule compares with
     (or of a configured threshold, :data:`CONFIGURED_THRESHOLDS`).
 
     ``measure(ctx)`` takes the gathered results (:func:`gather`) to the measurement (a dict; None
@@ -814,6 +822,57 @@ def _grasp_task_report(m, th) -> str:
     return f"{m['available']} holdable grasps; Spearman rho(Q_g, OCP torque effort): {rho_txt}; {opt_txt}"
 
 
+# --- optimal control in closed loop (the robustness stage) ----------------------------------
+def _robust(ctx) -> dict[str, Any] | None:
+    """The MPC against the hand-mode RICH LP in the robustness stage's tables (its
+    ``summary.json``): model-error cases held, pulse directions where the MPC survives at least
+    the LP's pulse, and the effort ratio on the nominal plant."""
+    rb = ctx.get("robustness")
+    if not rb:
+        return None
+    table = {(r["controller"], r["case"]): r for r in rb.get("table", [])}
+    cases = [c for (k, c) in table if k == "mpc"]
+    if not cases or ("lp_rich", "nominal") not in table or ("mpc", "nominal") not in table:
+        return None
+    pulses = rb.get("pulses") or {}
+    mx, bound = pulses.get("max_pulse_N") or {}, pulses.get("bound") or {}
+    res = float(pulses.get("resolution_N", float("nan")))
+    dirs = sorted({k.split("/", 1)[1] for k in mx if k.startswith("mpc/")})
+    pulse = {d: (float(mx[f"mpc/{d}"]), float(mx.get(f"lp_rich/{d}", float("nan"))), bound.get(f"mpc/{d}", ""))
+             for d in dirs}
+    e_lp = float(table[("lp_rich", "nominal")]["torque_effort_Nm2s"])
+    e_mpc = float(table[("mpc", "nominal")]["torque_effort_Nm2s"])
+    return {"path": rb.get("path", ""), "cases": cases, "held": [c for c in cases if table[("mpc", c)]["held"]],
+            "lp_held": [c for c in cases if ("lp_rich", c) in table and table[("lp_rich", c)]["held"]],
+            "pulse": pulse, "resolution_N": res, "effort_mpc": e_mpc, "effort_lp": e_lp,
+            "effort_ratio": e_mpc / e_lp if e_lp > 0 else float("nan")}
+
+
+def _robust_pulse_ok(m, th) -> dict[str, bool]:
+    tol = th["ROBUST_PULSE_RESOLUTIONS"] * m["resolution_N"]
+    return {d: b == "lower" or v >= lp - tol for d, (v, lp, b) in m["pulse"].items()}
+
+
+def _robust_rule(m, th) -> tuple[bool, bool]:
+    held_all = len(m["held"]) == len(m["cases"])
+    ok = _robust_pulse_ok(m, th)
+    pulses_all = bool(ok) and all(ok.values())
+    effort = bool(m["effort_ratio"] <= th["ROBUST_EFFORT_RATIO"])
+    return held_all and pulses_all and effort, effort and (held_all or any(ok.values()))
+
+
+def _robust_report(m, th) -> str:
+    ok = _robust_pulse_ok(m, th)
+    lost = [c for c in m["cases"] if c not in m["held"]]
+    pulse_txt = ", ".join(f"{d} {'>= ' if b == 'lower' else ''}{v:.2f} vs {lp:.2f} N" for d, (v, lp, b) in
+                          m["pulse"].items())
+    return (f"{m['path']}, hand mode: the MPC holds the pen in {len(m['held'])} of {len(m['cases'])} model-error cases"
+            f"{' (lost: ' + ', '.join(lost) + ')' if lost else ''} (the LP in {len(m['lp_held'])}); it survives at "
+            f"least the LP's pulse along {sum(ok.values())} of {len(ok)} directions (MPC vs LP: {pulse_txt or 'n/a'}); "
+            f"torque effort {m['effort_mpc']:.4g} vs {m['effort_lp']:.4g} N^2 m^2 s "
+            f"({m['effort_ratio']:.3g} x the LP's)")
+
+
 _MUCH = "finger force much smaller with RICH"
 CLAIMS: tuple[Claim, ...] = (
     Claim("grasp_filter", "grasp samples and collision filter",
@@ -858,6 +917,10 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("grasp_task", "(beyond the paper) does Q_g predict the cost of writing?",
           "(not in the paper: the grasp is chosen by the static Q_g, Sec. III-B)", "fig_grasp_task", ("grasp_task",),
           ("GRASP_TASK_RHO", "GRASP_TASK_SAVING_PCT"), _grasp_task, _grasp_task_rule, _grasp_task_report),
+    Claim("robust_ocp", "(beyond the paper) optimal control in closed loop holds the pen under disturbance and model "
+          "error with less effort than the per-step LP",
+          "(not in the paper: Sec. V's trajectory optimisation, re-planned from the measured state)", "fig_robustness",
+          ("robustness",), ("ROBUST_EFFORT_RATIO", "ROBUST_PULSE_RESOLUTIONS"), _robust, _robust_rule, _robust_report),
 )
 """The claims in the paper's order: the rows of ``claims.csv`` and the cases of tests/test_claims.py."""
 CLAIMS_BY_KEY = {c.key: c for c in CLAIMS}
@@ -1092,12 +1155,12 @@ def _gather_disturbance(disturbance_dir: Path) -> dict[str, Any]:
 def gather(cfg, *, sim_dirs: Sequence[Path] = (), modes: Sequence[str] = ("object", "hand"),
            grasp_dir: Path | None = None, disturbance_dir: Path | None = None, ocp_dir: Path | None = None,
            sensitivity_dir: Path | None = None, hypothesis_dir: Path | None = None,
-           grasp_task_dir: Path | None = None) -> dict[str, Any]:
+           grasp_task_dir: Path | None = None, robustness_dir: Path | None = None) -> dict[str, Any]:
     """The claims stage's inputs (see :func:`run`) read into the gathered results the claims
     measure (:data:`CLAIMS`): ``much_smaller_pct``, ``grasp``, ``sim_summaries``,
     ``xi_decomposition``, ``hypothesis``, ``decomposition`` (the default runs' and the sensitivity
-    runs' rows), ``savings``, ``sensitivity_savings``, ``disturbance``, ``ocp``, ``grasp_task``;
-    an input not given leaves its keys out."""
+    runs' rows), ``savings``, ``sensitivity_savings``, ``disturbance``, ``ocp``, ``grasp_task``,
+    ``robustness``; an input not given leaves its keys out."""
     import pandas as pd
 
     from rich_ocp.study import xi_balance
@@ -1127,6 +1190,8 @@ def gather(cfg, *, sim_dirs: Sequence[Path] = (), modes: Sequence[str] = ("objec
     if grasp_task_dir is not None:
         ctx["grasp_task"] = _read_json(Path(grasp_task_dir) / "summary.json", "grasp-task summary")
         ctx["grasp_task_source"] = str(Path(grasp_task_dir) / "summary.json")
+    if robustness_dir is not None:
+        ctx["robustness"] = _read_json(Path(robustness_dir) / "summary.json", "robustness summary")
     return ctx
 
 
@@ -1149,7 +1214,7 @@ def _write_tables(out_dir: Path, ctx: Mapping[str, Any], claims: Sequence[Mappin
 def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = ("object", "hand"),
         grasp_dir: Path | None = None, disturbance_dir: Path | None = None, ocp_dir: Path | None = None,
         sensitivity_dir: Path | None = None, hypothesis_dir: Path | None = None,
-        grasp_task_dir: Path | None = None) -> dict:
+        grasp_task_dir: Path | None = None, robustness_dir: Path | None = None) -> dict:
     """The ``claims`` stage. ``sim_dirs``: ``results/sim/<path>`` directories, each with
     ``<mode>_<variant>.csv`` and ``_summary.json`` for every mode of ``modes`` and both variants;
     the other inputs are optional (their claims are left out when not given; ``hypothesis_dir``
@@ -1161,7 +1226,7 @@ def run(cfg, out_dir: Path, *, sim_dirs: Sequence[Path], modes: Sequence[str] = 
 
     ctx = gather(cfg, sim_dirs=sim_dirs, modes=modes, grasp_dir=grasp_dir, disturbance_dir=disturbance_dir,
                  ocp_dir=ocp_dir, sensitivity_dir=sensitivity_dir, hypothesis_dir=hypothesis_dir,
-                 grasp_task_dir=grasp_task_dir)
+                 grasp_task_dir=grasp_task_dir, robustness_dir=robustness_dir)
     much = ctx["much_smaller_pct"]
     claims = claims_table(ctx, much)
     _write_tables(out_dir, ctx, claims)

@@ -27,6 +27,19 @@ commanded torque effort ``Σ τ² dt`` [N² m² s] (the noise not included), for
 in the loop, those late (wall time above the period: machine-dependent) and failed, and the
 wall time. ``summary.json`` holds the cases' plants
 and the table by ``controller/case``.
+
+Pulses (``pulses.csv``, ``PULSE_COLUMNS``; ``robustness.pulses``, along ``robustness.directions``):
+the disturbance stage's pulse (the ``disturbance`` block: ``t_pulse_s``, ``duration_s``,
+``point``, ``window_s``, ``max_N``, ``resolution_N``)
+applied to every controller the same way, by the plant (:attr:`rich_ocp.sim.plant.Plant.pulse_N`:
+``qfrc_applied`` on the pen, no controller told of it), each trial a run on the nominal plant
+from the path's start to ``t_pulse_s + duration_s + window_s`` that survives when it ends
+``ok``. The LP's largest survivable pulse per direction is found by bisection on ``[0, max_N]``
+to ``resolution_N`` (as the disturbance stage does in hand mode); the other controllers are
+tried at the LP's value first (``robustness.pulses: from_lp``): when they survive it their row is a
+lower bound (``bound: lower``, the goal "at least as large as the LP's" met); when they do not,
+the bisection goes on below it (``bound: exact``). ``robustness.pulses: full`` bisects
+every controller on ``[0, max_N]``.
 """
 
 from __future__ import annotations
@@ -37,11 +50,13 @@ from pathlib import Path
 
 import numpy as np
 
+from rich_ocp.config.blocks import ROBUSTNESS_CONTROLLERS as CONTROLLERS
+
 log = logging.getLogger(__name__)
 
-__all__ = ["CASES", "COLUMNS", "CONTROLLERS", "friction_margin", "plant_of", "row_of", "run", "run_case"]
+__all__ = ["CASES", "COLUMNS", "CONTROLLERS", "PULSE_COLUMNS", "PULSE_SEARCHES", "friction_margin", "plant_of",
+           "pulse_runner", "pulse_search", "pulse_trial", "row_of", "run", "run_case"]
 
-CONTROLLERS = ("lp_rich", "ocp_replay", "mpc")
 CASES = {
     "nominal": {},
     "pen_mass_x0.5": {"pen_mass_scale": 0.5},
@@ -56,6 +71,10 @@ far along the pen's axis, :func:`plant_of`; the other keys: :class:`rich_ocp.sim
 COLUMNS = ["controller", "case", "status", "held", "rms_tip_error_mm", "max_tip_error_mm", "min_friction_margin_N",
            "min_fingertips_in_contact", "torque_effort_Nm2s", "solves", "solves_late", "solves_failed",
            "failure_reason", "wall_time_s"]
+
+PULSE_COLUMNS = ["controller", "direction", "max_pulse_N", "bound", "at_cap", "trials", "lp_max_pulse_N",
+                 "ratio_to_lp", "max_tip_dev_mm"]
+PULSE_SEARCHES = ("from_lp", "full")
 
 
 def plant_of(case: str, inputs, cfg, seed: int = 0):
@@ -145,6 +164,39 @@ class _OcpPlan:
         self.traj = dense.dense_trajectory(tr, res.sol, dt=1.0 / cfg.sim.control_hz)
 
 
+def _run_controller(controller: str, plant, inputs, cfg, ocp: _OcpPlan | None, *, max_solves: int | None = None,
+                    t_end: float | None = None) -> tuple[str, str, object, dict]:
+    """One run of ``controller`` on ``plant``, to plan time ``t_end`` (default: the path's end):
+    ``(status, failure_reason, table, extra)`` (``extra``: the MPC's solve counts)."""
+    if controller == "lp_rich":
+        import dataclasses
+
+        from rich_ocp.sim import hand_mode
+        from rich_ocp.study.disturbance import window_plan
+
+        inp = inputs if t_end is None else dataclasses.replace(inputs, plan=window_plan(inputs.plan, t_end))
+        sr = hand_mode.simulate(inp, cfg, rich=True, plant=plant)
+        return sr.summary["status"], sr.summary["failure_reason"], sr.rows, {}
+    oc = cfg.ocp
+    if controller == "ocp_replay":
+        from rich_ocp.sim.replay import Trajectory, replay
+
+        tj = ocp.traj
+        n = len(tj.t) if t_end is None else int(np.searchsorted(tj.t, float(t_end) + 1e-9, side="right"))
+        rp = replay(Trajectory(tj.t[:n], tj.q[:n], tj.dq[:n], tj.tau[:n], tj.f[:n] if tj.f is not None else None),
+                    inputs.desc, inputs.reg, inputs.plan, cfg,
+                    kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
+                    law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0,
+                    plant=plant)
+        return rp["status"], rp["failure_reason"], rp["_rows"], {}
+    from rich_ocp.ocp.mpc_stage import run_mpc
+
+    out = run_mpc(ocp.pb, cfg, max_solves=max_solves, plant=plant, t_end=t_end)
+    sm = out["summary"]
+    return sm["status"], sm["failure_reason"], out["rows"], {
+        "solves": sm["solves"]["count"], "solves_late": sm["solves"]["late"], "solves_failed": sm["solves"]["failed"]}
+
+
 def run_case(controller: str, case: str, inputs, cfg, *, seed: int = 0, ocp: _OcpPlan | None = None,
              max_solves: int | None = None, sim_dir: Path | None = None) -> dict:
     """One controller on the plant of one case: its ``model_error.csv`` row (see the module
@@ -158,42 +210,132 @@ def run_case(controller: str, case: str, inputs, cfg, *, seed: int = 0, ocp: _Oc
     mu = plant.friction(cfg.friction.mu)
     dt = 1.0 / cfg.sim.control_hz
     t0 = time.perf_counter()
-    if controller == "lp_rich":
-        from rich_ocp.sim import hand_mode
-
-        sr = hand_mode.simulate(inputs, cfg, rich=True, plant=plant)
-        sm = sr.summary
-        return row_of(controller, case, sm["status"], sm["failure_reason"], sr.rows, mu, dt,
-                      time.perf_counter() - t0)
-    if ocp is None:
+    if ocp is None and controller != "lp_rich":
         ocp = _OcpPlan(cfg, inputs, sim_dir)
-    oc = cfg.ocp
-    if controller == "ocp_replay":
-        from rich_ocp.sim.replay import Trajectory, replay
-
-        tj = ocp.traj
-        rp = replay(Trajectory(tj.t, tj.q, tj.dq, tj.tau, tj.f), inputs.desc, inputs.reg, inputs.plan, cfg,
-                    kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
-                    law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0,
-                    plant=plant)
-        return row_of(controller, case, rp["status"], rp["failure_reason"], rp["_rows"], mu, dt,
-                      time.perf_counter() - t0)
-    from rich_ocp.ocp.mpc_stage import run_mpc
-
-    out = run_mpc(ocp.pb, cfg, max_solves=max_solves, plant=plant)
-    sm = out["summary"]
-    row = row_of(controller, case, sm["status"], sm["failure_reason"], out["rows"], mu, dt,
-                 time.perf_counter() - t0)
-    row.update({"solves": sm["solves"]["count"], "solves_late": sm["solves"]["late"],
-                "solves_failed": sm["solves"]["failed"]})
+    status, reason, rows, extra = _run_controller(controller, plant, inputs, cfg, ocp, max_solves=max_solves)
+    row = row_of(controller, case, status, reason, rows, mu, dt, time.perf_counter() - t0)
+    row.update(extra)
     return row
 
 
+def _pulse_plant(force_N, dc):
+    from rich_ocp.sim.plant import Plant
+
+    return Plant(pulse_N=tuple(float(v) for v in force_N), pulse_t0_s=float(dc.t_pulse_s),
+                 pulse_duration_s=float(dc.duration_s), pulse_point=str(dc.point))
+
+
+def _trial_record(status: str, reason: str, rows, dc) -> dict:
+    t = rows["t"].to_numpy(float)
+    e = np.linalg.norm(rows[["tip_x", "tip_y", "tip_z"]].to_numpy() - rows[["tip_des_x", "tip_des_y", "tip_des_z"]]
+                       .to_numpy(), axis=1) * 1e3
+    after = t >= float(dc.t_pulse_s + dc.duration_s) - 1e-12
+    return {"status": status, "reason": reason,
+            "max_tip_dev_mm": float(e[after].max()) if after.any() else float("nan")}
+
+
+def pulse_trial(controller: str, force_N, inputs, cfg, ocp: _OcpPlan | None) -> dict:
+    """One pulse trial (see the module docstring): ``controller`` on the nominal plant with the
+    pulse ``force_N`` (world, N), a run of its own from the path's start; its status and the
+    largest tip deviation after the pulse [mm]."""
+    dc = cfg.disturbance
+    t_end = float(dc.t_pulse_s + dc.duration_s + dc.window_s)
+    status, reason, rows, _ = _run_controller(controller, _pulse_plant(force_N, dc), inputs, cfg, ocp, t_end=t_end)
+    return _trial_record(status, reason, rows, dc)
+
+
+def pulse_runner(controller: str, inputs, cfg, ocp: _OcpPlan | None):
+    """``F (world force, N) -> trial record`` for ``controller``: :func:`pulse_trial`, except the
+    MPC's, whose trials share the run up to the pulse (``run_mpc(fork_at=...)``: the same state,
+    plans and warm start there as a run of its own; tests/test_robustness.py compares them)."""
+    dc = cfg.disturbance
+    if controller != "mpc":
+        return lambda F: pulse_trial(controller, F, inputs, cfg, ocp)
+    from rich_ocp.ocp.mpc_stage import run_mpc
+
+    forks = run_mpc(ocp.pb, cfg, t_end=float(dc.t_pulse_s + dc.duration_s + dc.window_s),
+                    fork_at=float(dc.t_pulse_s))
+
+    def run(F):
+        status, reason, rows = forks["trial"](_pulse_plant(F, dc))
+        return _trial_record(status, reason, rows, dc)
+    return run
+
+
+def pulse_search(runner, direction, cfg, *, lp_max: float | None = None) -> tuple[dict, list[dict]]:
+    """The largest survivable pulse along the unit ``direction`` of the controller that
+    ``runner`` (:func:`pulse_runner`) runs (see the module docstring): with ``lp_max``
+    (``robustness.pulses: from_lp``) tried there first, a lower bound when survived; otherwise a
+    bisection on ``[0, lp_max or max_N]`` to ``resolution_N``. Returns the ``pulses.csv`` row's
+    search part and the trials."""
+    dc = cfg.disturbance
+    u = np.asarray(direction, float)
+    trials: list[dict] = []
+
+    def ok(F: float) -> bool:
+        r = runner(F * u)
+        trials.append({"magnitude_N": float(F), **r})
+        return r["status"] == "ok"
+
+    def best_dev(F):
+        return next((t["max_tip_dev_mm"] for t in trials if t["magnitude_N"] == F and t["status"] == "ok"),
+                    float("nan"))
+
+    hi = float(dc.max_N) if lp_max is None else float(lp_max)
+    if lp_max is not None and hi > 0 and ok(hi):
+        return {"max_pulse_N": hi, "bound": "lower", "at_cap": False, "max_tip_dev_mm": best_dev(hi)}, trials
+    if not ok(0.0):
+        return {"max_pulse_N": 0.0, "bound": "exact", "at_cap": False, "max_tip_dev_mm": float("nan")}, trials
+    if lp_max is None and ok(hi):
+        return {"max_pulse_N": hi, "bound": "lower", "at_cap": True, "max_tip_dev_mm": best_dev(hi)}, trials
+    lo = 0.0
+    while hi - lo > float(dc.resolution_N):
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return {"max_pulse_N": lo, "bound": "exact", "at_cap": False, "max_tip_dev_mm": best_dev(lo)}, trials
+
+
+def pulse_table(inputs, cfg, controllers, ocp: _OcpPlan | None, *, search: str = "from_lp",
+                progress=None) -> tuple[list[dict], list[dict]]:
+    """``pulses.csv``'s rows and every trial: each controller and direction of
+    ``robustness.directions`` (the LP first: the others start from its value)."""
+    from rich_ocp.core.errors import UserError
+    from rich_ocp.study.disturbance import directions
+
+    if search not in PULSE_SEARCHES:
+        raise UserError(f"robustness: pulse search {search!r} is unknown; allowed: {', '.join(PULSE_SEARCHES)}")
+    dirs = directions(inputs.reg)
+    order = sorted(controllers, key=lambda c: c != "lp_rich")
+    lp: dict[str, float] = {}
+    rows, trials = [], []
+    for c in order:
+        runner = pulse_runner(c, inputs, cfg, ocp)
+        for dname in cfg.robustness.directions:
+            start = lp.get(dname) if (search == "from_lp" and c != "lp_rich") else None
+            res, tr = pulse_search(runner, dirs[dname], cfg, lp_max=start)
+            if c == "lp_rich":
+                lp[dname] = res["max_pulse_N"]
+            ref = lp.get(dname, float("nan"))
+            rows.append({"controller": c, "direction": dname, **res, "trials": len(tr), "lp_max_pulse_N": ref,
+                         "ratio_to_lp": res["max_pulse_N"] / ref if ref and ref > 0 else float("nan")})
+            trials += [{"controller": c, "direction": dname, **t} for t in tr]
+            log.info("robustness pulse %s %s: %s%.3g N (%d trials)", c, dname,
+                     ">= " if res["bound"] == "lower" else "", res["max_pulse_N"], len(tr))
+            if progress is not None:
+                progress.update(1)
+    return rows, trials
+
+
 def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
-        controllers=CONTROLLERS, cases=tuple(CASES), seed: int = 0, sim_dir: Path | None = None,
-        base_dir: Path = Path(".")) -> dict:
-    """``rich-ocp robustness``: every controller on every case's plant (see the module
-    docstring); writes ``model_error.csv`` and returns the summary."""
+        controllers=None, cases=None, seed: int = 0, sim_dir: Path | None = None,
+        base_dir: Path = Path("."), pulses: str | None = None) -> dict:
+    """``rich-ocp robustness``: every controller on every case's plant and under the disturbance
+    pulses (see the module docstring; ``controllers``, ``cases``, ``pulses``: the ``robustness``
+    block's unless given, ``pulses: none`` for no pulses); writes ``model_error.csv``,
+    ``pulses.csv``, ``pulse_trials.csv`` and ``summary.json`` and returns the summary."""
     import pandas as pd
 
     from rich_ocp.core.errors import UserError
@@ -201,6 +343,11 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     from rich_ocp.core.progress import Progress
     from rich_ocp.sim.inputs import load_inputs
 
+    rc = cfg.robustness
+    controllers = tuple(rc.controllers if controllers is None else controllers)
+    cases = tuple(rc.cases if cases is None else cases)
+    pulses = rc.pulses if pulses is None else pulses
+    pulses = None if pulses == "none" else pulses
     for what, got, allowed in (("controller", controllers, CONTROLLERS), ("case", cases, tuple(CASES))):
         bad = [g for g in got if g not in allowed]
         if bad or not got:
@@ -213,8 +360,11 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         ocp = _OcpPlan(cfg, inputs, sim_dir)
         ocp_info = {"status": ocp.status, "solve_time_s": ocp.solve_time_s, "guess": ocp.guess_info,
                     "torque_effort_Nm2s": float(np.trapezoid(np.sum(ocp.traj.tau ** 2, axis=1), ocp.traj.t))}
+    if pulses is not None and pulses not in PULSE_SEARCHES:
+        raise UserError(f"robustness: pulse search {pulses!r} is unknown; allowed: {', '.join(PULSE_SEARCHES)}")
+    n_pulse = len(controllers) * len(rc.directions) if pulses is not None else 0
     rows = []
-    with Progress(len(controllers) * len(cases), f"robustness {path}") as prog:
+    with Progress(len(controllers) * len(cases) + n_pulse, f"robustness {path}") as prog:
         for c in controllers:
             for case in cases:
                 r = run_case(c, case, inputs, cfg, seed=seed, ocp=ocp)
@@ -223,8 +373,15 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
                          r["min_fingertips_in_contact"])
                 rows.append(r)
                 prog.update(1)
+        p_rows, p_trials = (pulse_table(inputs, cfg, controllers, ocp, search=pulses, progress=prog)
+                            if pulses is not None else ([], []))
     df = pd.DataFrame(rows).reindex(columns=COLUMNS)
+    pdf = pd.DataFrame(p_rows).reindex(columns=PULSE_COLUMNS)
+    ptr = pd.DataFrame(p_trials).reindex(columns=["controller", "direction", "magnitude_N", "status", "reason",
+                                                  "max_tip_dev_mm"])
     df.to_csv(out_dir / "model_error.csv", index=False, float_format="%.6g")
+    pdf.to_csv(out_dir / "pulses.csv", index=False, float_format="%.6g")
+    ptr.to_csv(out_dir / "pulse_trials.csv", index=False, float_format="%.6g")
     plants = {}
     for case in cases:
         p = plant_of(case, inputs, cfg, seed)
@@ -235,6 +392,13 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         "ocp": ocp_info,
         "held": {f"{r['controller']}/{r['case']}": r["held"] for r in rows},
         "table": df.drop(columns=["wall_time_s"]).to_dict(orient="records"),
+        "pulses": {"search": pulses, "t_pulse_s": float(cfg.disturbance.t_pulse_s),
+                   "duration_s": float(cfg.disturbance.duration_s), "point": cfg.disturbance.point,
+                   "window_s": float(cfg.disturbance.window_s), "resolution_N": float(cfg.disturbance.resolution_N),
+                   "max_N": float(cfg.disturbance.max_N), "directions": list(rc.directions),
+                   "max_pulse_N": {f"{r['controller']}/{r['direction']}": r["max_pulse_N"] for r in p_rows},
+                   "bound": {f"{r['controller']}/{r['direction']}": r["bound"] for r in p_rows},
+                   "trials": len(p_trials)},
         "wall_time_s": time.perf_counter() - t_start,
     }
     write_json(out_dir / "summary.json", summary)

@@ -47,6 +47,8 @@ def claims_inputs(wildcards):
     inputs["hypothesis"] = f"{RESULTS}/hypothesis/{config['hypothesis']['path']}/table.csv"   # the Fig. 2 row
     if GRASP_TASK_TARGETS:
         inputs["grasp_task"] = rules.grasp_task_summary.output.summary
+    if DISTURBANCE_PATH in SIM_PATHS:
+        inputs["robustness"] = f"{RESULTS}/robustness/{DISTURBANCE_PATH}/summary.json"
     return inputs
 
 
@@ -61,4 +63,6 @@ def claims_args(wildcards, input):
     args += f" --hypothesis {os.path.dirname(input.hypothesis)}"
     if "grasp_task" in input.keys():
         args += f" --grasp-task {os.path.dirname(input.grasp_task)}"
+    if "robustness" in input.keys():
+        args += f" --robustness {os.path.dirname(input.robustness)}"
     return args

@@ -1,6 +1,5 @@
 # Receding-horizon re-planning of the OCP in MuJoCo hand mode (rich_ocp/ocp/mpc.py, mpc_stage.py):
-# `snakemake results/mpc/<path>/summary.json`. Not in `rule all` yet: one solve per period along
-# the whole path (hundreds of solves on the default triangle).
+# `snakemake results/mpc/<path>/summary.json`; `rule all` runs it on the triangle (MPC_PATHS).
 
 
 rule mpc:
@@ -23,3 +22,7 @@ rule mpc:
     shell:
         "rich-ocp mpc --path {wildcards.path} --registration {input.registration} --grasp {input.grasp}"
         " --sim {params.sim} --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"
+
+
+MPC_PATHS = [p for p in ("triangle",) if p in SIM_PATHS]
+MPC_TARGETS = [f"{RESULTS}/mpc/{p}/summary.json" for p in MPC_PATHS]
