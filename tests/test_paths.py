@@ -766,3 +766,63 @@ def test_entity_expansion_svg_is_refused(tmp_path):
         strokes_for(parse_path_spec({"name": "lol", "kind": "svg", "file": "lol.svg"}), tmp_path)
     one_line_error(e, "'lol'", "lol.svg")
 
+
+
+# --------------------------------------------------------------------------------------
+# Wrapped text
+# --------------------------------------------------------------------------------------
+FOX = "the quick brown fox jumps over the lazy dog"
+
+
+def test_wrapped_text_fills_lines_inside_the_area():
+    """``wrap: true`` lays the words out greedily: every line fits the writing area's width, no
+    line could take the next line's first word, the lines are line_spacing x height_mm apart and
+    the whole text lies inside the area; the plan's letters keep their height (no fit scaling)."""
+    from rich_ocp.paths.strokes import WRAP_WIDTH_FRACTION, _line_width, wrap_lines
+
+    import vpype
+
+    sp = parse_path_spec({"name": "fox", "kind": "text", "text": FOX, "height_mm": 3.0, "wrap": True})
+    lines = wrap_lines(sp, W.area_mm)
+    assert " ".join(lines) == FOX and len(lines) > 1
+    cap = vpype.text_line("H", sp.font, size=1.0).bounds()
+    scale = sp.height_mm / (cap[3] - cap[1])
+    width = 2 * W.area_mm[0] * WRAP_WIDTH_FRACTION
+    for a, b in zip(lines, lines[1:]):
+        assert _line_width(a, sp.font, scale) <= width
+        assert _line_width(a + " " + b.split()[0], sp.font, scale) > width
+    ss = strokes_for(sp, None, area_mm=W.area_mm)
+    allp = np.vstack(ss)
+    assert np.all(np.abs(allp) <= np.asarray(W.area_mm))
+    p = plan(sp, W, PAPER, DT)
+    xy = np.asarray(p.paper_xy)[np.asarray(p.pen_down, bool)]
+    assert np.ptp(xy[:, 1]) > (len(lines) - 1) * sp.line_spacing * sp.height_mm   # the lines, stacked
+
+
+def test_one_wrapped_line_is_the_unwrapped_text():
+    sp = parse_path_spec({"name": "hi", "kind": "text", "text": "hello", "height_mm": 4.0})
+    wr = parse_path_spec({"name": "hi", "kind": "text", "text": "hello", "height_mm": 4.0, "wrap": True})
+    a, b = strokes_for(sp), strokes_for(wr, None, area_mm=W.area_mm)
+    assert len(a) == len(b) and all(np.allclose(x, y, atol=1e-12) for x, y in zip(a, b))
+
+
+@pytest.mark.parametrize("text, h, words", [
+    ("supercalifragilistic", 5.0, ["'w'", "supercalifragilistic", "wider than the writing area", "height_mm"]),
+    (FOX + " " + FOX + " " + FOX, 3.0, ["'w'", "lines", "taller than the writing area", "height_mm"]),
+])
+def test_a_text_that_does_not_fit_wrapped_is_refused(text, h, words):
+    sp = parse_path_spec({"name": "w", "kind": "text", "text": text, "height_mm": h, "wrap": True})
+    with pytest.raises(PathError) as e:
+        plan(sp, W, PAPER, DT)
+    one_line_error(e, *words)
+
+
+@pytest.mark.parametrize("d, words", [
+    ({"name": "s1", "kind": "text", "text": "a", "wrap": "yes"}, ["'s1'", "wrap"]),
+    ({"name": "s2", "kind": "text", "text": "a", "line_spacing": 0.5}, ["'s2'", "line_spacing", "[1, 10]"]),
+    ({"name": "s3", "kind": "triangle", "wrap": True}, ["'s3'", "wrap", "allowed keys"]),
+])
+def test_bad_wrap_keys(d, words):
+    with pytest.raises(PathError) as e:
+        parse_path_spec(d)
+    one_line_error(e, *words)

@@ -400,7 +400,7 @@ def _path_blocks():
         if not writing_paths.NAME_RE.match(name):
             raise ConfigError(f"path {name!r}: invalid name (use letters, digits, '_' and '-' only)")
         allowed = set(writing_paths.COMMON_KEYS) | set(writing_paths.KIND_KEYS[kind])
-        for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm"):
+        for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm", "wrap", "line_spacing"):
             if getattr(self, key) is not None and key not in allowed:
                 raise ConfigError(f"path {name!r}: key {key!r} does not apply to kind {kind!r}; "
                                   f"allowed keys: {', '.join(sorted(allowed))}")

@@ -31,14 +31,14 @@ COMMON_KEYS = ("name", "kind", "duration_s", "speed_mm_s", "fit")
 KIND_KEYS = {
     "triangle": ("side_mm",),
     "logo": ("height_mm", "font"),
-    "text": ("text", "font", "height_mm"),
+    "text": ("text", "font", "height_mm", "wrap", "line_spacing"),
     "svg": ("file", "width_mm"),
 }
 """The further keys of each kind."""
 _DEFAULTS = {
     "triangle": {"side_mm": 20.0},
     "logo": {"height_mm": 15.0, "font": "futural"},
-    "text": {"font": "futural", "height_mm": 8.0},
+    "text": {"font": "futural", "height_mm": 8.0, "wrap": False, "line_spacing": 1.8},
     "svg": {"width_mm": 20.0},
 }
 REQUIRED_KEYS = {"triangle": (), "logo": (), "text": ("text",), "svg": ("file",)}
@@ -105,6 +105,16 @@ class PathSpec:
         metadata=_meta("writing speed cap, at most writing.max_speed_mm_s (not with "
                        "duration_s)", "mm/s", "(0, 1000]"),
     )
+    wrap: Optional[bool] = field(
+        default=None,
+        metadata=_meta("text: lay the words out in lines inside the writing area (writing.area_mm) at "
+                       "height_mm; a text that does not fit even wrapped is an error", kinds=("text",)),
+    )
+    line_spacing: Optional[float] = field(
+        default=None,
+        metadata=_meta("text, wrap: true: baseline-to-baseline distance of the lines, in units of height_mm",
+                       "", "[1, 10]", kinds=("text",)),
+    )
     fit: Optional[bool] = field(
         default=None,
         metadata=_meta("scale the path down uniformly (about the paper origin) until it fits the writing "
@@ -122,14 +132,14 @@ class PathSpec:
                 f"path {name!r}: unknown kind {self.kind!r}; allowed kinds: {', '.join(KINDS)}"
             )
         allowed = set(COMMON_KEYS) | set(KIND_KEYS[self.kind])
-        for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm"):
+        for key in ("side_mm", "height_mm", "text", "font", "file", "width_mm", "wrap", "line_spacing"):
             val = getattr(self, key)
             if key not in allowed and val is not None:
                 raise PathError(
                     f"path {name!r}: key {key!r} does not apply to kind {self.kind!r}; "
                     f"allowed keys: {', '.join(sorted(allowed))}"
                 )
-            if key in allowed and key != "file" and key != "text" and val is None:
+            if key in allowed and key not in ("file", "text", "wrap", "line_spacing") and val is None:
                 raise PathError(f"path {name!r}: missing {key!r} for kind {self.kind!r}")
         for key in REQUIRED_KEYS[self.kind]:
             if getattr(self, key) is None:
@@ -165,6 +175,14 @@ class PathSpec:
             raise PathError(f"path {name!r}: file must be a non-empty string")
         if self.fit is not None and not isinstance(self.fit, bool):
             raise PathError(f"path {name!r}: fit must be true or false, got {self.fit!r}")
+        if self.wrap is not None and not isinstance(self.wrap, bool):
+            raise PathError(f"path {name!r}: wrap must be true or false, got {self.wrap!r}")
+        if self.line_spacing is not None:
+            ls = self.line_spacing
+            if isinstance(ls, bool) or not isinstance(ls, (int, float)) or not 1.0 <= ls <= 10.0:
+                raise PathError(f"path {name!r}: line_spacing must be a number in [1, 10] (units of height_mm), "
+                                f"got {ls!r}")
+            object.__setattr__(self, "line_spacing", float(ls))
 
 
 def parse_path_spec(d: dict, base_dir: str | Path | None = None) -> PathSpec:

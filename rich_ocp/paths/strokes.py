@@ -42,6 +42,64 @@ def _text_strokes(text: str, font: str, height_mm: float) -> list[np.ndarray]:
     return [s * np.array([1.0, -1.0]) for s in strokes]
 
 
+WRAP_WIDTH_FRACTION = 0.98
+"""A wrapped line is at most this fraction of the writing area's width (the smoothed corners
+may reach a little beyond the strokes' extent)."""
+
+
+def _line_width(text: str, font: str, scale: float) -> float:
+    import vpype
+
+    b = vpype.text_line(text, font, size=scale).bounds()
+    return 0.0 if b is None else float(b[2] - b[0])
+
+
+def wrap_lines(spec: PathSpec, area_mm) -> list[str]:
+    """``spec.text`` laid out in lines (greedy, words kept whole, on spaces) no wider than the
+    writing area (``2 · area_mm[0]``, :data:`WRAP_WIDTH_FRACTION` of it) at ``spec.height_mm``;
+    a clear error when a word is wider than the area or the lines are taller than it."""
+    import vpype
+
+    cap = vpype.text_line("H", spec.font, size=1.0).bounds()
+    scale = spec.height_mm / (cap[3] - cap[1])
+    width = 2.0 * float(area_mm[0]) * WRAP_WIDTH_FRACTION
+    height = 2.0 * float(area_mm[1])
+    lines: list[str] = []
+    for word in spec.text.split():
+        w = _line_width(word, spec.font, scale)
+        if w > width:
+            raise PathError(
+                f"path {spec.name!r}: the word {word!r} is {w:.3g} mm wide at height_mm {spec.height_mm:g}, wider "
+                f"than the writing area ({width:.3g} mm of writing.area_mm {2 * area_mm[0]:g} mm): make height_mm "
+                f"smaller (at most {spec.height_mm * width / w:.3g} mm) or writing.area_mm larger")
+        if lines and _line_width(lines[-1] + " " + word, spec.font, scale) <= width:
+            lines[-1] += " " + word
+        else:
+            lines.append(word)
+    need = spec.height_mm * (1.0 + spec.line_spacing * (len(lines) - 1))
+    if need > height:
+        fit_h = height / (1.0 + spec.line_spacing * (len(lines) - 1))
+        raise PathError(
+            f"path {spec.name!r}: the text needs {len(lines)} lines, {need:.3g} mm tall at height_mm "
+            f"{spec.height_mm:g} and line_spacing {spec.line_spacing:g}, taller than the writing area "
+            f"({height:g} mm): make height_mm smaller (about {fit_h:.2g} mm or less), shorten the text, or make "
+            f"writing.area_mm larger")
+    return lines
+
+
+def _wrapped_strokes(spec: PathSpec, area_mm) -> list[np.ndarray]:
+    """The lines of :func:`wrap_lines`, each left-aligned, baselines ``line_spacing · height_mm`` apart."""
+    out: list[np.ndarray] = []
+    for i, line in enumerate(wrap_lines(spec, area_mm)):
+        dy = -i * spec.line_spacing * spec.height_mm
+        ss = _text_strokes(line, spec.font, spec.height_mm)
+        if not ss:
+            continue
+        x0 = min(float(s[:, 0].min()) for s in ss)
+        out += [s + np.array([-x0, dy]) for s in ss]
+    return out
+
+
 def _svg_strokes(spec: PathSpec, base_dir) -> list[np.ndarray]:
     import vpype
 
@@ -177,14 +235,19 @@ def _centre_bbox(strokes: list[np.ndarray]) -> list[np.ndarray]:
     return [s - c for s in strokes]
 
 
-def strokes_for(spec: PathSpec, base_dir: str | Path | None = None) -> list[np.ndarray]:
-    """The path's strokes: polylines ``(k, 2)`` in paper mm, centred on the origin."""
+def strokes_for(spec: PathSpec, base_dir: str | Path | None = None, area_mm=None) -> list[np.ndarray]:
+    """The path's strokes: polylines ``(k, 2)`` in paper mm, centred on the origin. ``area_mm``
+    (the writing area's half-width and half-height) lays out a text with ``wrap: true``."""
     if spec.kind == "triangle":
         r = spec.side_mm / math.sqrt(3.0)
         ang = np.deg2rad([90.0, 210.0, 330.0, 90.0])
         tri = np.column_stack([r * np.cos(ang), r * np.sin(ang)])
         tri[-1] = tri[0]
         strokes = [tri]
+    elif spec.kind == "text" and spec.wrap:
+        if area_mm is None:
+            raise PathError(f"path {spec.name!r}: wrap: true needs the writing area (writing.area_mm)")
+        strokes = _wrapped_strokes(spec, area_mm)
     elif spec.kind in ("logo", "text"):
         txt = LOGO_TEXT if spec.kind == "logo" else spec.text
         strokes = _text_strokes(txt, spec.font, spec.height_mm)

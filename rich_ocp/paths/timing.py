@@ -739,7 +739,7 @@ def plan(spec: PathSpec, writing: WritingConfig, paper: PaperFrame, dt: float,
         raise PathError(f"path {spec.name!r}: dt must be a positive number of seconds, got {dt!r}")
     if spec.duration_s is not None and spec.duration_s > writing.max_duration_s:
         raise _too_long(spec, writing, spec.duration_s, True)
-    strokes = strokes_for(spec, _resolve_base(base_dir))
+    strokes = strokes_for(spec, _resolve_base(base_dir), area_mm=writing.area_mm)
     v_cap = writing.max_speed_mm_s
     if spec.speed_mm_s is not None:
         if spec.speed_mm_s > v_cap * (1 + 1e-12):
