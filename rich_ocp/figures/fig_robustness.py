@@ -7,7 +7,8 @@ object-level feedback, and the MPC re-planning from the measured state.
 Left: the largest survivable pulse [N] per direction and controller (bars; hatched: a lower
 bound, the search stopped there: the LP's value for the others, ``max_N`` for the LP). Right:
 the model-error table, one row per case and one column per controller, each cell green when
-the pen was held and red when it was lost, with the RMS tip error [mm], the fewest fingertips
+the pen was held with all three fingertips in contact, amber when held with fewer at some
+step, and red when it was lost, with the RMS tip error [mm], the fewest fingertips
 in contact and the torque effort relative to the LP's on the same case.
 
 ``fig_robustness.csv`` (long format, the plotted data): ``panel`` (``pulse`` | ``model_error``),
@@ -71,7 +72,9 @@ def _model_error_panel(ax, table, rows: list[tuple]) -> None:
             held = bool(r["held"]) if r["held"] == r["held"] else False
             e_lp = float(lp.get(case, np.nan))
             ratio = float(r["torque_effort_Nm2s"]) / e_lp if e_lp and e_lp > 0 else np.nan
-            ax.add_patch(Rectangle((j - 0.48, i - 0.46), 0.96, 0.92, color="#b7e4b0" if held else "#f4b6b0"))
+            tips = int(r["min_fingertips_in_contact"])
+            colour = "#f4b6b0" if not held else ("#b7e4b0" if tips >= 3 else "#f6e3a3")
+            ax.add_patch(Rectangle((j - 0.48, i - 0.46), 0.96, 0.92, color=colour))
             ax.text(j, i, f"{'held' if held else str(r['status'])}\nRMS {float(r['rms_tip_error_mm']):.2f} mm, "
                     f"{int(r['min_fingertips_in_contact'])} tips\neffort {ratio:.3g} x LP",
                     ha="center", va="center", fontsize=7)
@@ -81,7 +84,8 @@ def _model_error_panel(ax, table, rows: list[tuple]) -> None:
     ax.set_xticklabels([LABELS.get(c, c) for c in ctrls], fontsize=9)
     ax.set_yticks(range(len(cases)))
     ax.set_yticklabels(cases, fontsize=8)
-    ax.set_title("model error: the plant differs from the model (one case per row)", fontsize=10)
+    ax.set_title("model error, one case per row (green: held with 3 fingertips; amber: held with fewer; red: lost)",
+                 fontsize=10)
 
 
 def make(study_dir: Path, out_dir: Path, cfg) -> dict[str, Any]:
