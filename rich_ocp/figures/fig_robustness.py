@@ -84,7 +84,7 @@ def _model_error_panel(ax, table, rows: list[tuple]) -> None:
     ax.set_xticklabels([LABELS.get(c, c) for c in ctrls], fontsize=9)
     ax.set_yticks(range(len(cases)))
     ax.set_yticklabels(cases, fontsize=8)
-    ax.set_title("model error, one case per row (green: held with 3 fingertips; amber: held with fewer; red: lost)",
+    ax.set_title("model error, one case per row\ngreen: held, 3 fingertips; amber: held with fewer; red: lost",
                  fontsize=10)
 
 
