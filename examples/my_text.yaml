@@ -21,6 +21,11 @@ paths:
     font: cursive
     height_mm: 12.0
     fit: true
+  - name: fox            # a sentence wrapped in lines of 3 mm letters inside the writing area (79 s of writing)
+    kind: text
+    text: the quick brown fox jumps over the lazy dog
+    height_mm: 3.0
+    wrap: true
   - name: house          # an SVG drawing, relative to the repository root
     kind: svg
     file: examples/house.svg

@@ -21,7 +21,7 @@ EXAMPLE = Path("examples/my_text.yaml")
 def test_example_config_plans_every_path(quick_reg, caplog):
     cfg = C.load_config([Path("configs/config.yaml"), EXAMPLE])
     names = [p.name for p in cfg.paths]
-    assert names == ["triangle", "logo", "hello", "gram", "house"]
+    assert names == ["triangle", "logo", "hello", "gram", "fox", "house"]
     with caplog.at_level(logging.INFO, logger="rich_ocp.paths"):
         plans = {n: make_plan(cfg, quick_reg, n) for n in names}
     fitted = [r.getMessage() for r in caplog.records if "to fit the writing area" in r.getMessage()]
@@ -29,6 +29,10 @@ def test_example_config_plans_every_path(quick_reg, caplog):
     for n, pl in plans.items():
         assert pl.pen_down.any(), n
         assert np.abs(pl.paper_xy[pl.pen_down]).max() <= max(cfg.writing.area_mm) + 1e-3, n
+    # fox: four lines of 3 mm letters (wrap: true), not scaled
+    fox = plans["fox"]
+    ys = fox.paper_xy[fox.pen_down, 1]
+    assert ys.max() - ys.min() > 3 * 1.8 * 3.0
     # house.svg: walls+roof, door, window, smoke = 4 strokes, 20 mm wide
     house = plans["house"]
     strokes = set(house.stroke[house.pen_down].tolist())
