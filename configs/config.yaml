@@ -131,7 +131,8 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   transcription: collocation   # collocation (minimal coordinates, inverse dynamics) | multiple_shooting (RK4, small N)
   collocation: legendre # legendre | radau: node family per interval
   degree: 3             # int, [1, 9]: nodes per interval (collocation degree)
-  n_intervals: 200      # int, [2, 4000]: knot intervals over the path
+  n_intervals: null     # int, [2, 4000]: knot intervals over the path; null: knots_per_s x its duration
+  knots_per_s: 52.0     # 1/s: knot intervals per second of the path (the default triangle: 200 over 3.85 s)
   rk4_steps: 4          # int, [1, 50]: multiple shooting: RK4 substeps per interval
   solver: ipopt         # ipopt (the reference, default) | fatrop (structure-exploiting Riccati)
   w_tau: 1.0            # 1/(N m)^2 s: weight of the integrated squared joint torques

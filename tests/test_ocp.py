@@ -532,3 +532,23 @@ def test_fig_ocp_data_matches_reference(setup, solved, traj, cfg, quick_reg_file
             err = np.abs(h["value"].to_numpy() - ref_v).max()
             assert err <= tol, f"fig_ocp {key}.value: max deviation {err:.3g} > {tol:.3g}"
     assert len(got) == len(ref)
+
+
+def test_the_knots_follow_the_path_s_duration():
+    """``ocp.n_intervals: null`` gives ``round(knots_per_s · T)`` knot intervals: the default
+    triangle (3.85 s) keeps its 200, a path twice as long gets twice as many, an explicit
+    ``n_intervals`` wins, and a path too long for a full-horizon OCP is refused in one line that
+    names the key and points to the MPC."""
+    from rich_ocp import config as C
+    from rich_ocp.ocp.problem import OCPError
+    from rich_ocp.ocp.transcription import MAX_INTERVALS, n_intervals
+
+    oc = C.load_config([Path("configs/config.yaml")]).ocp
+    assert oc.n_intervals is None
+    assert n_intervals(oc, 3.8500004742883487) == 200
+    assert n_intervals(oc, 2 * 3.85) == 400
+    assert n_intervals(C.load_config(QUICK).ocp, 60.0) == 10
+    with pytest.raises(OCPError) as e:
+        n_intervals(oc, (MAX_INTERVALS + 10) / oc.knots_per_s)
+    msg = str(e.value)
+    assert "\n" not in msg and "ocp.knots_per_s" in msg and "rich-ocp mpc" in msg

@@ -465,7 +465,10 @@ class OcpConfig:
         "legendre", "node family per interval (collocation nodes; shooting's control nodes)")
     degree: int = param(3, "nodes per interval: collocation degree; shooting's control polynomials have "
                         "degree - 1", range="[1, 9]")
-    n_intervals: int = param(200, "knot intervals over the path (uniform)", range="[2, 4000]")
+    n_intervals: int | None = param(None, "knot intervals over the path (uniform); null: ocp.knots_per_s times the "
+                                    "path's duration", range="[2, 4000]")
+    knots_per_s: float = param(52.0, "knot intervals per second of the path when n_intervals is null (52: the "
+                               "default triangle's 200 over its 3.85 s)", unit="1/s", range="(0, 1000]")
     rk4_steps: int = param(4, "multiple shooting: RK4 substeps per interval", range="[1, 50]")
     solver: Literal["ipopt", "fatrop"] = param(
         "ipopt", "NLP solver: ipopt (MUMPS; the reference, the default: fewer iterations here) or fatrop "

@@ -197,6 +197,25 @@ def _tips(ca, pb: Problem, q):
     return ca.vertcat(*[pb.kin.fk_tip[fg](q[4 * i:4 * i + 4]) for i, fg in enumerate(pb.fingers)])
 
 
+MAX_INTERVALS = 4000
+"""The most knot intervals a full-horizon OCP gets (``ocp.knots_per_s`` times a long path's
+duration): beyond it the problem is refused with its duration (the MPC re-plans a long path
+window by window at a constant cost per second)."""
+
+
+def n_intervals(oc, duration_s: float) -> int:
+    """The OCP's knot intervals over a path of ``duration_s``: ``ocp.n_intervals`` when given, else
+    ``round(ocp.knots_per_s · duration_s)`` (at least 2, at most :data:`MAX_INTERVALS`)."""
+    if oc.n_intervals is not None:
+        return int(oc.n_intervals)
+    n = max(2, int(round(float(oc.knots_per_s) * float(duration_s))))
+    if n > MAX_INTERVALS:
+        raise OCPError(f"ocp.knots_per_s = {oc.knots_per_s:g} gives {n} knot intervals over the path's "
+                       f"{duration_s:.1f} s, more than {MAX_INTERVALS}: give ocp.n_intervals (at most {MAX_INTERVALS}), "
+                       f"a smaller ocp.knots_per_s, or write the path with the MPC (rich-ocp mpc)")
+    return n
+
+
 class Transcription:
     """Common parts: knots, nodes, the pen at the nodes, the contact-tracking joint guess,
     stage parameters, bounds, packing."""
@@ -209,12 +228,12 @@ class Transcription:
     def __init__(self, pb: Problem, N: int | None = None):
         oc = pb.oc
         self.pb = pb
-        self.N = int(N or oc.n_intervals)
+        T = float(pb.plan.duration)
+        self.N = int(N or n_intervals(oc, T))
         if self.N < 2:
             raise OCPError(f"ocp.n_intervals = {self.N}: at least 2 intervals are needed")
         self.sch = Scheme(oc.collocation, oc.degree)
         self.d = self.sch.d
-        T = float(pb.plan.duration)
         self.t = np.linspace(0.0, T, self.N + 1)
         self.h = float(self.t[1] - self.t[0])
         self.path = PenPath(pb.plan, self.t)

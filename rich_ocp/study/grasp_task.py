@@ -120,6 +120,11 @@ ROLES = ("top", "random")
 # --------------------------------------------------------------------------------------
 # Points and their grasps
 # --------------------------------------------------------------------------------------
+def _intervals_text(n, oc) -> int | str:
+    """An OCP's knot intervals for the summary: the fixed ``n_intervals``, or its rate."""
+    return int(n) if n is not None else f"{float(oc.knots_per_s):g} per s of the path"
+
+
 def point_ids(k_top: int, k_random: int) -> list[str]:
     """The study's points: ``top01..`` (``k_top`` of them), then ``rnd01..`` (``k_random``)."""
     width = max(2, len(str(max(k_top, k_random))))
@@ -567,8 +572,8 @@ def run_summary(cfg, out_dir: Path, *, study_dir: Path) -> dict[str, Any]:
     summary = {
         "counts": counts, "k_top": gt.k_top, "k_random": gt.k_random, "paths": list(gt.paths),
         "ocp_overrides": dict(gt.ocp), "seed": cfg.seed,
-        "ocp_n_intervals": int(dict(gt.ocp).get("n_intervals", cfg.ocp.n_intervals)),
-        "main_ocp_n_intervals": int(cfg.ocp.n_intervals),
+        "ocp_n_intervals": _intervals_text(dict(gt.ocp).get("n_intervals", cfg.ocp.n_intervals), cfg.ocp),
+        "main_ocp_n_intervals": _intervals_text(cfg.ocp.n_intervals, cfg.ocp),
         "spearman": {p: {r.metric: {"rho": r.rho, "p_value": r.p_value, "n": int(r.n)}
                          for r in sp[sp["path"] == p].itertuples(index=False)} for p in dict.fromkeys(sp["path"])},
         **opt,
