@@ -29,9 +29,9 @@ ocp:
 disturbance:            # a coarser search (the default triangle's table needs the defaults)
   resolution_N: 0.2
   window_s: 0.3
-robustness:             # three model-error cases, the in-plane pulse directions
-  cases: [nominal, pen_mass_x1.5, torque_noise_2pct]
-  directions: [off_palm, lateral_pos]
+robustness:             # two model-error cases, one pulse direction (the quick workflow runs it three times in tests)
+  cases: [nominal, pen_mass_x1.5]
+  directions: [off_palm]
 hypothesis:             # fewer pulse magnitudes and sweep points, a coarser search
   minimal:
     pulse_points: 16

@@ -334,8 +334,8 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | No
         elif ch.rounding and rel.suffix == ".json":
             from rich_ocp.core.io import strip_run
 
-            problems += compare_json(strip_run(json.loads(pa.read_text())), strip_run(json.loads(pb.read_text())),
-                                     str(rel))[0]
+            problems += compare_json(_json_without_run(strip_run(json.loads(pa.read_text())), ch.columns),
+                                     _json_without_run(strip_run(json.loads(pb.read_text())), ch.columns), str(rel))[0]
         elif rel.suffix == ".csv":
             ra = _csv_without_run(pa.read_text(), ch.columns)
             rb = _csv_without_run(pb.read_text(), ch.columns)

@@ -435,8 +435,7 @@ def grasp_task_dir(quick_reg_file, quick_grasp_file, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def robustness_dir(cfg, quick_reg_file, quick_grasp_file, tmp_path_factory):
-    """The robustness stage at quick size (configs/quick.yaml: pulses along off_palm and
-    lateral_pos), the LP and the MPC on the nominal plant and the heavier pen (the closed-loop
+    """The robustness stage at quick size (configs/quick.yaml: pulses along off_palm), the LP and the MPC on the nominal plant and the heavier pen (the closed-loop
     optimal-control row reads those two; tests/test_robustness.py runs the others)."""
     from rich_ocp.study import robustness
 
@@ -481,8 +480,8 @@ NOT_REPRODUCED = {
                    "xi* ~ 0.06 N of pre-load changes nothing measurable",
     "robust_ocp": "partly reproduced: on the quick triangle in hand mode the MPC holds the pen in 2 of 2 model-error "
                   "cases (nominal, pen mass x1.5) at 0.039 x the LP's torque effort (0.0148 vs 0.376 N^2 m^2 s), but "
-                  "survives smaller pulses than the LP along both directions tried (lateral_pos 0.59 vs 1.56 N, "
-                  "off_palm 2.34 vs 10 N): the plan's fingertip forces are small, and so is the grip's reserve",
+                  "survives a smaller pulse than the LP along the direction tried (off_palm 2.34 vs 10 N): the "
+                  "plan's fingertip forces are small, and so is the grip's reserve",
     "grasp_task": "partly reproduced: over the 3 holdable grasps of the quick grid Spearman's rho(Q_g, OCP torque "
                   "effort) on the quick triangle is +0.50 (n = 3), above -0.5: a higher Q_g does not go with less "
                   "writing effort; the task optimum (Q_g rank 3) needs 5.7 % less OCP effort than the Q_g optimum, "

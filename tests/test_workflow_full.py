@@ -144,7 +144,9 @@ def _changed_since():
         # carries that to the 9th digit. Compared within the rounding tolerances instead.
         "ocp/*/trajectory.csv": Changed("one kinematics API (last bit)", rounding=True),
         "ocp/*/replay.csv": Changed("one kinematics API (last bit, carried by the replay)", rounding=True),
-        "ocp/*/summary.json": Changed("one kinematics API (last bit)", rounding=True),
+        "ocp/*/summary.json": Changed("one kinematics API (last bit); its settings gained ocp.knots_per_s (the "
+                                      "knots per second of the path, used when n_intervals is null; quick.yaml "
+                                      "fixes n_intervals: 10)", rounding=True, columns={"knots_per_s"}),
         "figures/fig_ocp_*.csv": Changed("drawn from the OCP's outputs", rounding=True),
         "figures/fig_ocp_*.png": Changed("drawn from the OCP's outputs (their CSV is compared)", drawn=True),
         # a knot inside a touch-down interval lies between two equidistant nodes: the force there
