@@ -142,7 +142,7 @@ def draw(rows, figure: Path) -> None:
     ax.plot(T, m, "s-", label="MPC (sum of its solves)")
     for t, r in zip(T, rows):
         if r["ocp"].get("N"):
-            ax.annotate(f"N = {r['ocp']['N']}", (t, r["ocp"]["solve_s"]), textcoords="offset points", xytext=(4, -12),
+            ax.annotate(f"N = {r['ocp']['N']}", (t, r["ocp"]["solve_s"]), textcoords="offset points", xytext=(6, 4),
                         fontsize=8)
     ax.set_xlabel("duration of the path T [s]")
     ax.set_ylabel("solve time [s] (wall clock, one run)")
