@@ -551,6 +551,11 @@ class RenderConfig:
                                  "over speed)")
 
 
+PULSE_DIRECTIONS = ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper")
+"""The named pulse directions (rich_ocp/study/disturbance.py ``directions``), the default of
+``disturbance.directions`` and ``robustness.directions``."""
+
+
 @block
 class DisturbanceConfig:
     """The hypothesis under disturbance (rich_ocp/study/disturbance.py): external force pulses on the writing pen."""
@@ -560,7 +565,7 @@ class DisturbanceConfig:
                                                          distinct=True)
     directions: tuple[Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"],
                       ...] = param(
-        ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper"),
+        PULSE_DIRECTIONS,
         "pulse directions in the object frame at the registered pose: +-x_o (towards/away from the palm contact), "
         "+-y_o, -+ the paper normal", min_length=1, distinct=True)
     t_pulse_s: float = param(0.5, "plan time at which the pulse starts", unit="s", range="[0, 600]")
@@ -624,7 +629,6 @@ Direction = Literal["into_palm", "off_palm", "lateral_pos", "lateral_neg", "into
 ROBUSTNESS_CONTROLLERS = ("lp_rich", "ocp_replay", "mpc")
 ROBUSTNESS_CASES = ("nominal", "pen_mass_x0.5", "pen_mass_x1.5", "mu_x0.7", "pen_radius_+0.5mm", "contact_offset_1mm",
                     "torque_noise_2pct")
-PULSE_DIRECTIONS = ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper")
 
 
 @block

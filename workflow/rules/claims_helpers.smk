@@ -42,13 +42,12 @@ def claims_inputs(wildcards):
     }
     if DISTURBANCE_PATH in SIM_PATHS:
         inputs["disturbance"] = rules.disturbance.output.table
+        inputs["robustness"] = f"{RESULTS}/robustness/{DISTURBANCE_PATH}/summary.json"
     if "triangle" in SIM_PATHS:
         inputs["ocp"] = f"{RESULTS}/ocp/triangle/comparison.csv"
     inputs["hypothesis"] = f"{RESULTS}/hypothesis/{config['hypothesis']['path']}/table.csv"   # the Fig. 2 row
     if GRASP_TASK_TARGETS:
         inputs["grasp_task"] = rules.grasp_task_summary.output.summary
-    if DISTURBANCE_PATH in SIM_PATHS:
-        inputs["robustness"] = f"{RESULTS}/robustness/{DISTURBANCE_PATH}/summary.json"
     return inputs
 
 
