@@ -37,7 +37,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DIRECTIONS", "directions", "pulse_table", "search", "run", "window_plan"]
+__all__ = ["DIRECTIONS", "directions", "largest_survived", "pulse_table", "search", "run", "window_plan"]
 
 DIRECTIONS = ("into_palm", "off_palm", "lateral_pos", "lateral_neg", "into_paper", "off_paper")
 
@@ -87,6 +87,27 @@ def _response(log_rows, t_end_pulse: float, recovery_mm: float) -> dict:
     return out
 
 
+def largest_survived(ok, hi: float, resolution: float, *, hi_first: bool = False) -> tuple[float, bool]:
+    """The largest magnitude in ``[0, hi]`` that ``ok(F)`` survives, by bisection to ``resolution``:
+    ``0`` is tried first (not survived: 0), then ``hi`` (survived: ``hi``, the second value True),
+    then the bisection. ``hi_first`` tries ``hi`` before ``0`` (a value expected to be survived,
+    e.g. another controller's limit: one trial when it is). Returns ``(F, F is hi)``."""
+    if hi_first and hi > 0 and ok(hi):
+        return hi, True
+    if not ok(0.0):
+        return 0.0, False
+    if not hi_first and ok(hi):
+        return hi, True
+    lo = 0.0
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, False
+
+
 def search(ses, mode_ref, plan, pm, direction, dc, *, k0: int | None = None, wrench=None, judge=None,
            monitors=None) -> tuple[float, bool, list[dict]]:
     """Bisection of the largest survivable pulse for one session (mode and variant) and
@@ -111,18 +132,8 @@ def search(ses, mode_ref, plan, pm, direction, dc, *, k0: int | None = None, wre
                        **_response(rows[rows["writing"] > 0.5], t0 + dur, float(dc.recovery_mm)), **extra})
         return bool(ok)
 
-    if not trial(0.0):
-        return 0.0, False, trials
-    if trial(float(dc.max_N)):
-        return float(dc.max_N), True, trials
-    lo, hi = 0.0, float(dc.max_N)
-    while hi - lo > float(dc.resolution_N):
-        mid = 0.5 * (lo + hi)
-        if trial(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo, False, trials
+    F, cap = largest_survived(trial, float(dc.max_N), float(dc.resolution_N))
+    return F, cap, trials
 
 
 def run(cfg, out_dir: Path, *, registration: Path, grasp: Path | None, base_dir: Path = Path(".")) -> dict:

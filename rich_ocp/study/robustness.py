@@ -268,6 +268,8 @@ def pulse_search(runner, direction, cfg, *, lp_max: float | None = None) -> tupl
     (``robustness.pulses: from_lp``) tried there first, a lower bound when survived; otherwise a
     bisection on ``[0, lp_max or max_N]`` to ``resolution_N``. Returns the ``pulses.csv`` row's
     search part and the trials."""
+    from rich_ocp.study.disturbance import largest_survived
+
     dc = cfg.disturbance
     u = np.asarray(direction, float)
     trials: list[dict] = []
@@ -282,20 +284,9 @@ def pulse_search(runner, direction, cfg, *, lp_max: float | None = None) -> tupl
                     float("nan"))
 
     hi = float(dc.max_N) if lp_max is None else float(lp_max)
-    if lp_max is not None and hi > 0 and ok(hi):
-        return {"max_pulse_N": hi, "bound": "lower", "at_cap": False, "max_tip_dev_mm": best_dev(hi)}, trials
-    if not ok(0.0):
-        return {"max_pulse_N": 0.0, "bound": "exact", "at_cap": False, "max_tip_dev_mm": float("nan")}, trials
-    if lp_max is None and ok(hi):
-        return {"max_pulse_N": hi, "bound": "lower", "at_cap": True, "max_tip_dev_mm": best_dev(hi)}, trials
-    lo = 0.0
-    while hi - lo > float(dc.resolution_N):
-        mid = 0.5 * (lo + hi)
-        if ok(mid):
-            lo = mid
-        else:
-            hi = mid
-    return {"max_pulse_N": lo, "bound": "exact", "at_cap": False, "max_tip_dev_mm": best_dev(lo)}, trials
+    F, at_hi = largest_survived(ok, hi, float(dc.resolution_N), hi_first=lp_max is not None)
+    return {"max_pulse_N": F, "bound": "lower" if at_hi else "exact", "at_cap": at_hi and lp_max is None,
+            "max_tip_dev_mm": best_dev(F)}, trials
 
 
 def pulse_table(inputs, cfg, controllers, ocp: _OcpPlan | None, *, search: str = "from_lp",
