@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from rich_ocp.ocp import declaration as D
+
 __all__ = ["active", "friction_rows_per_contact", "n_point_params", "n_rows", "points", "stage_params",
            "stage_rows", "layout", "measure"]
 
-NPF = 81        # per point: f0 (9), B (45, column-major), e_r, e_theta, e_z (9 each); then the d weights,
-                # the flag and the margin
 OFF = 1e3       # a flagged-off row's constant value: above every bound (margin <= 10 N, floor <= 100 N)
 
 
@@ -70,7 +70,7 @@ def points(tr) -> np.ndarray:
 
 
 def n_point_params(tr) -> int:
-    return NPF + tr.d + 2
+    return D.margin_point(tr.d).size
 
 
 def n_params(tr) -> int:
@@ -138,8 +138,8 @@ def stage_params(tr, k: int) -> np.ndarray:
     st = tr.pb.pen_states(t, tr.path)
     W, flag = _weights(tr, k, t, s, np.asarray(st.down, bool))
     n = len(s)
-    P = np.concatenate([st.f0, st.B.transpose(0, 2, 1).reshape(n, 45), st.ER.reshape(n, 9), st.ETH.reshape(n, 9),
-                        st.EZ.reshape(n, 9), W, flag[:, None], np.full((n, 1), _margin(tr.pb))], axis=1)
+    P = D.margin_point(tr.d).pack(n, f0=st.f0, B=st.B, ER=st.ER, ETH=st.ETH, EZ=st.EZ, w=W, flag=flag,
+                                  margin=np.full(n, _margin(tr.pb)))
     return P.reshape(-1)
 
 
@@ -148,13 +148,12 @@ def stage_rows(ca, tr, Z, pm):
     margin parameters (:func:`stage_params`)."""
     pb, d = tr.pb, tr.d
     mu = pb.mu_d
-    npp = n_point_params(tr)
+    lay = D.margin_point(d)
     rows = []
     for i_pt in range(len(points(tr))):
-        p = pm[npp * i_pt:npp * (i_pt + 1)]
-        f0, B = p[0:9], ca.reshape(p[9:54], 9, 5)
-        ER, ETH, EZ = p[54:63], p[63:72], p[72:81]
-        w, flag, m = p[81:81 + d], p[81 + d], p[82 + d]
+        P = lay.view(ca, pm, base=lay.size * i_pt)
+        f0, B, ER, ETH, EZ = P["f0"], P["B"], P["ER"], P["ETH"], P["EZ"]
+        w, flag, m = P["w"], P["flag"], P["margin"]
         z = sum(w[j] * Z[j] for j in range(d))
         f = f0 + ca.mtimes(B, z)
         for i in range(3):

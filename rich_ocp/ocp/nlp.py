@@ -44,7 +44,8 @@ __all__ = ["StageGroup", "StagedNLP", "OCP_CFLAGS"]
 OCP_CFLAGS = ("-O0", "-fPIC", "-shared")
 _ASSEMBLY_SOURCE = hashlib.sha256(b"".join(
     (Path(__file__).parent.parent / f).read_bytes()
-    for f in ("ocp/nlp.py", "ocp/transcription.py", "ocp/problem.py", "ocp/margin.py", "core/codegen.py"))).hexdigest()
+    for f in ("ocp/nlp.py", "ocp/transcription.py", "ocp/problem.py", "ocp/margin.py", "ocp/declaration.py",
+              "core/codegen.py"))).hexdigest()
 """The hash of the code that makes the stage functions' derivatives and assembles them (part of
 the compiled library's input key)."""
 """Compiler flags of the OCP library. The stage Hessians are straight-line functions of tens

@@ -171,7 +171,10 @@ class Problem:
         from rich_ocp.model import wrench
         from rich_ocp.model.hand import HandKinematics
 
+        from rich_ocp.ocp.declaration import COST_TERMS
+
         self.cfg, self.oc = cfg, cfg.ocp
+        self.cost_terms = COST_TERMS       # the cost integrand's terms (rich_ocp.ocp.declaration)
         self.desc, self.reg, self.plan = desc, reg, plan
         self.fingers = tuple(reg.fingers)
         self.joint_names = [n for f in self.fingers for n in desc.finger(f).joint_names]

@@ -64,7 +64,9 @@ import numpy as np
 
 from rich_ocp.core import decide
 from rich_ocp.model import kinematics
+from rich_ocp.ocp import declaration as D
 from rich_ocp.ocp import margin
+from rich_ocp.ocp.declaration import A_SCALE, L_STICK, NZ, TAU_SCALE, n_friction_rows
 from rich_ocp.ocp.nlp import StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 
@@ -77,15 +79,8 @@ equally near (rounding of the node times is ~1e-15 s, node spacing > 1e-3 s)."""
 __all__ = ["Scheme", "Transcription", "Collocation", "Shooting", "make_transcription", "Solution", "Dense",
            "A_SCALE", "TAU_SCALE", "L_STICK"]
 
-A_SCALE = 10.0        # rad/s^2: collocation's accelerations are optimised as A / A_SCALE
-TAU_SCALE = 0.1       # N m: torque rows / shooting's null-space force controls as tau / TAU_SCALE
-L_STICK = 0.01        # m: sticking rows in cm
-NZ = 5                # internal-force coordinates per node: lambda (3), xi, fn
-W_FN_UP = 1.0         # 1/N^2 s: regularisation of fn while the pen is up
-NP0 = 10              # stage parameters before the nodes: p_local (9, unused: in the SX), cost scale
-NPN = 130             # stage parameters per node (see Transcription._node_params)
-NPI = 25              # atom parameters (per node and finger)
-NPR = 81              # shooting: parameters per RK4 time (C, Cd, Cdd, f0, B)
+NP0 = D.HEAD.size     # stage parameters before the nodes (declaration.HEAD)
+NPN = D.NODE.size     # stage parameters per node (declaration.NODE)
 
 
 class Scheme:
@@ -161,38 +156,6 @@ def _lagrange(sch: Scheme, vals, s: float):
     return sum(float(ell[m]) * vals[m] for m in range(sch.d))
 
 
-def n_friction_rows(pb: Problem) -> int:
-    return 4 if pb.friction_model == "pyramid" else 1
-
-
-def _cone_expr(ca, pb: Problem, c_r, c_t, c_z):
-    """The friction rows of one contact (each ``>= 0``, with the row ``c_r,min ≤ c_r ≤
-    c_max``, ``c_r ≥ 0``; docs/conventions.md, "Friction constraints"): ``friction.model:
-    pyramid`` (the default, as in the paper, A.3–A.4) the linearised pyramid
-    ``μ_d c_r ∓ c_θ``, ``μ_d c_r ∓ c_z`` (linear in the forces, so in ``z``); ``cone`` the
-    exact cone ``μ_d² c_r² − c_θ² − c_z²`` [N²]. The pyramid with the design coefficient
-    ``μ_d = 0.5 μ`` lies inside the true cone (``√2 μ_d < μ``). Measured:
-    the smoothed cone ``μ_d c_r − sqrt(c_θ² + c_z² + ε²)`` (curvature ~1/ε at zero tangential
-    force) stalled FATROP (no convergence in 1000 iterations at N = 20); the squared cone
-    converged there but lost IPOPT on the logo at N = 400 (its gradient vanishes with the
-    force); the pyramid has neither problem."""
-    if pb.friction_model == "pyramid":
-        m = pb.mu_d * c_r
-        return ca.vertcat(m - c_t, m + c_t, m - c_z, m + c_z)
-    return pb.mu_d ** 2 * c_r ** 2 - c_t ** 2 - c_z ** 2
-
-
-def _cone_rows(ca, pb: Problem, f, ER, ETH, EZ):
-    cone, cr = [], []
-    for i in range(3):
-        fi = f[3 * i:3 * i + 3]
-        er, eth, ez = ER[3 * i:3 * i + 3], ETH[3 * i:3 * i + 3], EZ[3 * i:3 * i + 3]
-        c_r, c_t, c_z = -ca.dot(er, fi), ca.dot(eth, fi), ca.dot(ez, fi)
-        cone.append(_cone_expr(ca, pb, c_r, c_t, c_z))
-        cr.append(c_r)
-    return ca.vertcat(*cone), ca.vertcat(*cr)
-
-
 def _tips(ca, pb: Problem, q):
     return ca.vertcat(*[pb.kin.fk_tip[fg](q[4 * i:4 * i + 4]) for i, fg in enumerate(pb.fingers)])
 
@@ -224,6 +187,8 @@ class Transcription:
     nx = 0
     nv = 0           # node controls per node besides z (and collocation's q_a)
     v_scale = 1.0
+    start = "rest"       # first stage: "rest" (the declared rest rows) | "state" (x_0 given, :mod:`.mpc`)
+    end_rest = True      # last stage and terminal: the declared end rest rows
 
     def __init__(self, pb: Problem, N: int | None = None):
         oc = pb.oc
@@ -255,24 +220,52 @@ class Transcription:
         self.t_track, self.Q_track = t_all[keep], Qt[keep]
 
     # ---- parameters
+    @property
+    def terms(self) -> tuple:
+        """The cost terms (:data:`rich_ocp.ocp.declaration.COST_TERMS`, the problem's)."""
+        return self.pb.cost_terms
+
+    def stage_layout(self, first: bool) -> D.Layout:
+        """The parameters of one stage by name: ``head`` (:data:`~rich_ocp.ocp.declaration.HEAD`),
+        ``node0..`` (:data:`~rich_ocp.ocp.declaration.NODE`), the transcription's own fields and,
+        in the first stage, ``start`` (the start posture or state)."""
+        f = [D.Field("head", D.HEAD.size)] + [D.Field(f"node{j}", D.NODE.size) for j in range(self.d)]
+        f += [x for x in self._extra_fields() if x.size]
+        if first:
+            f.append(D.Field("start", len(self._first_params())))
+        return D.Layout(f"stage_{self.kind}", f)
+
+    def _extra_fields(self) -> list:
+        return []
+
+    def _node(self, ca, pk, lay: D.Layout, j: int) -> dict:
+        """Node ``j``'s parameters of a stage (SX views by name)."""
+        return D.NODE.view(ca, pk, base=lay.offset[f"node{j}"])
+
+    def _boundary(self, ca, bexpr: dict, where: str):
+        """The declared boundary rows of ``where`` (:meth:`boundary_layout`), in order, from their
+        expressions ``bexpr`` (name -> thunk); None if there are none."""
+        names = [b[0] for b in self.boundary_layout(where)]
+        return ca.vertcat(*[bexpr[n]() for n in names]) if names else None
+
     def _node_params(self, st: PenStates, sl=slice(None), qref=None) -> np.ndarray:
-        """(n, NPN): per node C, Cd, Cdd, S, f0, B (column-major), ER, ETH, EZ, pen-up flag,
-        the posture reference (12: the contact-tracking IK)."""
+        """(n, NODE.size): the nodes' parameters (:data:`~rich_ocp.ocp.declaration.NODE`)."""
         n = len(st.t[sl])
         qref = np.zeros((n, NQ)) if qref is None else qref
-        return np.concatenate([st.C[sl].reshape(n, 9), st.Cd[sl].reshape(n, 9), st.Cdd[sl].reshape(n, 9),
-                               st.S[sl].reshape(n, 9), st.f0[sl], st.B[sl].transpose(0, 2, 1).reshape(n, 45),
-                               st.ER[sl].reshape(n, 9), st.ETH[sl].reshape(n, 9), st.EZ[sl].reshape(n, 9),
-                               (~st.down[sl]).astype(float)[:, None], qref], axis=1)
-
-    @staticmethod
-    def _unpack_node(ca, pn):
-        return {"C": pn[0:9], "Cd": pn[9:18], "Cdd": pn[18:27], "S": pn[27:36], "f0": pn[36:45],
-                "B": ca.reshape(pn[45:90], 9, 5), "ER": pn[90:99], "ETH": pn[99:108], "EZ": pn[108:117],
-                "up": pn[117], "qref": pn[118:130]}
+        return D.NODE.pack(n, C=st.C[sl], Cd=st.Cd[sl], Cdd=st.Cdd[sl], S=st.S[sl], f0=st.f0[sl], B=st.B[sl],
+                           ER=st.ER[sl], ETH=st.ETH[sl], EZ=st.EZ[sl], up=(~st.down[sl]).astype(float), qref=qref)
 
     def _head(self) -> np.ndarray:
-        return np.concatenate([self.pb.p_local.reshape(-1), [self.cost_scale]])
+        return D.HEAD.pack(1, p_local=self.pb.p_local.reshape(1, -1), cost_scale=[self.cost_scale])[0]
+
+    def boundary_layout(self, where: str) -> list:
+        """The declared boundary rows (:data:`~rich_ocp.ocp.declaration.BOUNDARY_ROWS`) of the
+        first stage (``start``), the last (``end``) or the terminal stage, as row layout."""
+        when = self.start if where == "start" else ("rest" if self.end_rest else None)
+        return [(b.name, self.boundary_size(b.name), 0.0, 0.0) for b in D.boundary_rows(where, when)]
+
+    def boundary_size(self, name: str) -> int:
+        raise NotImplementedError
 
     def _first_params(self) -> np.ndarray:
         raise NotImplementedError
@@ -300,8 +293,8 @@ class Transcription:
         return gs
 
     def terminal_layout(self) -> list:
-        """The terminal stage's rows: the free coordinates' velocities at rest."""
-        return [("rest_dq_end", 3, 0.0, 0.0)]
+        """The terminal stage's rows: the free coordinates' velocities at rest (if ``end_rest``)."""
+        return self.boundary_layout("terminal")
 
     def stage_group(self, name: str, first: bool, last: bool, count: int) -> StageGroup:
         return StageGroup(name, self.stage_fun(first=first, last=last), count)
@@ -341,6 +334,15 @@ class Transcription:
 
     def nu(self) -> int:
         return self.d * (self.nv + NZ)
+
+    def path_layout(self, counts: dict) -> list:
+        """The declared path rows (:data:`~rich_ocp.ocp.declaration.PATH_ROWS`) of a stage:
+        ``counts[on]`` points per finger of the rows acting ``on`` dynamics or forces."""
+        lay = []
+        for r in D.PATH_ROWS:
+            lo, hi = r.bounds(self.pb)
+            lay.append((r.name, 3 * counts[r.on] * r.size(self.pb), lo, hi))
+        return lay
 
     # ---- packing
     def pack(self, sol: Solution) -> np.ndarray:
@@ -400,8 +402,6 @@ class Collocation(Transcription):
     nx = 6
     nv = 3
     v_scale = A_SCALE
-    start = "rest"       # first stage: "rest" (q_r = start posture, q̇_r = 0, q̈_r = 0) | "state" (x_0 given, :mod:`.mpc`)
-    end_rest = True      # last stage: q̈_r = 0 at the end and the terminal q̇_r = 0
 
     def __init__(self, pb: Problem, N: int | None = None):
         super().__init__(pb, N)
@@ -423,6 +423,16 @@ class Collocation(Transcription):
     def _extra_params(self, k: int) -> np.ndarray:
         return margin.stage_params(self, k)
 
+    def _extra_fields(self) -> list:
+        return [D.Field("margin", margin.n_params(self))]
+
+    def boundary_size(self, name: str) -> int:
+        return {"rest_q0": 3, "rest_dq0": 3, "rest_ddq0": 3, "start_x": 6, "rest_ddq_end": 3, "rest_dq_end": 3}[name]
+
+    def atom_rows(self) -> list:
+        """One atom's row blocks ``(name, rows)``: sticking, then the declared path rows."""
+        return [("sticking", 3)] + [(r.name, r.size(self.pb)) for r in D.PATH_ROWS]
+
     # ---- the stage through per-(node, finger) atoms and the chain rule
     def atoms(self):
         """Per finger the SX atom ``φ_i(y, π) -> (rows, l)`` of one node: ``y = (q_i (4),
@@ -439,18 +449,14 @@ class Collocation(Transcription):
         for i, fg in enumerate(pb.fingers):
             r = int(self.red[i])
             y = ca.SX.sym("y", 9)
-            par = ca.SX.sym("pi", NPI)
+            par = ca.SX.sym("pi", D.ATOM.size)
             qi, dqr, ddqr, fi = y[0:4], y[4], y[5], y[6:9]
-            C, Cd, Cdd, S = par[0:3], par[3:6], par[6:9], par[9:12]
-            ER, ETH, EZ, qref = par[12:15], par[15:18], par[18:21], par[21:25]
-            nd = pb.finger_node(ca, i, r, qi, dqr, ddqr, fi, Cd, Cdd)
-            c, tau, dq, ddq = nd["c"], nd["tau"], nd["dq"], nd["ddq"]
-            c_r, c_t, c_z = -ca.dot(ER, fi), ca.dot(ETH, fi), ca.dot(EZ, fi)
-            cone = _cone_expr(ca, pb, c_r, c_t, c_z)
-            cen = nd["tip"] - S
-            l = (oc.w_tau * ca.sumsqr(tau) + oc.w_force * ca.sumsqr(fi) + oc.w_dq * ca.sumsqr(dq)
-                 + oc.w_ddq * ca.sumsqr(ddq) + oc.w_centre * ca.sumsqr(cen) + oc.w_posture * ca.sumsqr(qi - qref))
-            rows = ca.vertcat((c - C) / L_STICK, tau / TAU_SCALE, c_r, cone)
+            P = D.ATOM.view(ca, par)
+            nd = pb.finger_node(ca, i, r, qi, dqr, ddqr, fi, P["Cd"], P["Cdd"])
+            v = D.Vars(q=qi, dq=nd["dq"], ddq=nd["ddq"], tau=nd["tau"], f=fi, qref=P["qref"], tip=nd["tip"],
+                       S=P["S"], ER=P["ER"], ETH=P["ETH"], EZ=P["EZ"])
+            l = D.integrand(ca, oc, v, self.terms)
+            rows = ca.vertcat((nd["c"] - P["C"]) / L_STICK, *[row.expr(ca, pb, v) for row in D.PATH_ROWS])
             sig = ca.SX.sym("sigma")
             lam = ca.SX.sym("lam", rows.shape[0])
             H, _ = ca.hessian(sig * l + ca.dot(lam, rows), y)
@@ -463,10 +469,11 @@ class Collocation(Transcription):
         self._atoms = out
         return out
 
-    def _maps(self, ca, z, pk, first: bool):
-        """SX: the atom inputs of a stage, ``Y_i`` (9 x d) and ``Π_i`` (21 x d) per finger,
-        as functions of ``z = (x, u)`` and the stage parameters; and the stage's linear parts
-        (next state ``F z``, first/last rest rows, the ``f_n`` regulariser's weights)."""
+    def _maps(self, ca, z, pk, first: bool, lay: D.Layout):
+        """SX: the atom inputs of a stage, ``Y_i`` (9 x d) and ``Π_i`` (ATOM x d) per finger,
+        as functions of ``z = (x, u)`` and the stage parameters (layout ``lay``); and the
+        stage's linear parts (next state ``F z``, the declared first and last boundary rows, the
+        node terms of the cost)."""
         d, h, sch = self.d, self.h, self.sch
         nz = z.shape[0]
         iA = lambda m, i: 6 + 3 * m + i                      # noqa: E731  (scaled q̈_r of node m, finger i)
@@ -476,9 +483,12 @@ class Collocation(Transcription):
         a_int2 = sch.basis_int2(sch.tau)
         Y = [[None] * d for _ in range(3)]
         PI = [[None] * d for _ in range(3)]
+        node_cost = 0
         for j in range(d):
-            P = self._unpack_node(ca, pk[NP0 + NPN * j:NP0 + NPN * (j + 1)])
+            P = self._node(ca, pk, lay, j)
             zj = z[iZ(j, 0):iZ(j, 0) + NZ]
+            node_cost = node_cost + float(h * sch.b[j]) * D.integrand(ca, self.pb.oc, D.Vars(z=zj, up=P["up"]),
+                                                                     self.terms, on="node")
             f = P["f0"] + ca.mtimes(P["B"], zj)
             for i in range(3):
                 r = int(self.red[i])
@@ -491,27 +501,22 @@ class Collocation(Transcription):
                 dqr = z[3 + i] + sum(h * a_int[j, m] * A_SCALE * z[iA(m, i)] for m in range(d))
                 ddqr = A_SCALE * z[iA(j, i)]
                 Y[i][j] = ca.vertcat(*q, dqr, ddqr, f[3 * i:3 * i + 3])
-                PI[i][j] = ca.vertcat(*[P[k][3 * i:3 * i + 3] for k in ("C", "Cd", "Cdd", "S", "ER", "ETH", "EZ")],
-                                      P["qref"][4 * i:4 * i + 4])
+                PI[i][j] = D.ATOM.vertcat(ca, {k: P[k][n * i:n * (i + 1)] for k, n in D.FINGER_FIELDS.items()})
         b1 = sch.basis_int(1.0)[0]
         b2 = sch.basis_int2(1.0)[0]
         F = ca.vertcat(*[z[i] + h * z[3 + i] + sum(h * h * b2[m] * A_SCALE * z[iA(m, i)] for m in range(d))
                          for i in range(3)],
                        *[z[3 + i] + sum(h * b1[m] * A_SCALE * z[iA(m, i)] for m in range(d)) for i in range(3)])
-        rows_first = rows_last = None
-        if first and self.start == "state":
-            npk = pk.shape[0]
-            rows_first = z[0:6] - pk[npk - 6:npk]
-        elif first:
-            l0 = sch.basis(0.0)[0]
-            npk = pk.shape[0]
-            rows_first = ca.vertcat(z[0:3] - pk[npk - 3:npk], z[3:6],
-                                    *[sum(l0[m] * z[iA(m, i)] for m in range(d)) for i in range(3)])
-        l1 = sch.basis(1.0)[0]
-        rows_last = ca.vertcat(*[sum(l1[m] * z[iA(m, i)] for m in range(d)) for i in range(3)])
-        fn = ca.vertcat(*[z[iZ(j, 4)] for j in range(d)])
-        fn_w = ca.vertcat(*[h * sch.b[j] * W_FN_UP * pk[NP0 + NPN * j + 117] for j in range(d)])
-        return Y, PI, F, rows_first, rows_last, fn, fn_w
+        l0, l1 = sch.basis(0.0)[0], sch.basis(1.0)[0]
+        bexpr = {"rest_ddq_end": lambda: ca.vertcat(*[sum(l1[m] * z[iA(m, i)] for m in range(d)) for i in range(3)])}
+        if first:
+            x0 = pk[lay.slice("start")]
+            bexpr.update({"start_x": lambda: z[0:6] - x0, "rest_q0": lambda: z[0:3] - x0, "rest_dq0": lambda: z[3:6],
+                          "rest_ddq0": lambda: ca.vertcat(*[sum(l0[m] * z[iA(m, i)] for m in range(d))
+                                                            for i in range(3)])})
+        rows_first = self._boundary(ca, bexpr, "start") if first else None
+        rows_last = self._boundary(ca, bexpr, "end")
+        return Y, PI, F, rows_first, rows_last, node_cost
 
     def stage_group(self, name: str, first: bool, last: bool, count: int) -> StageGroup:
         """The stage as MX: one SX *gather* (atom inputs from ``z`` and ``p``), the atoms
@@ -524,43 +529,42 @@ class Collocation(Transcription):
         d, sch = self.d, self.sch
         nx, nu = self.nx, self.nu()
         nz = nx + nu
-        npm = margin.n_params(self)
-        npk = NP0 + NPN * d + npm + (len(self._first_params()) if first else 0)
+        lay = self.stage_layout(first)
+        npk = lay.size
         zs, ps = ca.SX.sym("z", nz), ca.SX.sym("p", npk)
-        Y, PI, F, rf, rl, fn, fn_w = self._maps(ca, zs, ps, first)
-        if not (last and self.end_rest):
+        Y, PI, F, rf, rl, node_cost = self._maps(ca, zs, ps, first, lay)
+        if not last:
             rl = None
         mrows = None
-        if npm:
+        if "margin" in lay:
             # the margin rows on the dense grid (rich_ocp.ocp.margin), linear (pyramid) in z
             Zn = [zs[6 + 12 * d + NZ * j:6 + 12 * d + NZ * (j + 1)] for j in range(d)]
-            mrows = margin.stage_rows(ca, self, Zn, ps[NP0 + NPN * d:NP0 + NPN * d + npm])
-        cs = ps[9]
+            mrows = margin.stage_rows(ca, self, Zn, ps[lay.slice("margin")])
+        cs = ps[D.HEAD.index("cost_scale", lay.offset["head"])]
         wts = [cs * h_b for h_b in (self.h * sch.b)]
         Ymat = [ca.horzcat(*Y[i]) for i in range(3)]
         Pmat = [ca.horzcat(*PI[i]) for i in range(3)]
         gather = ca.Function(f"gather_{name}", [zs, ps], Ymat + Pmat)
         T = [[ca.jacobian(Y[i][j], zs) for j in range(d)] for i in range(3)]       # ∂y/∂z (SX, p-dependent)
         # atom outputs as SX symbols, for the assembler
-        nfr = n_friction_rows(self.pb)
-        nra = 8 + nfr                                            # rows per atom
+        ablocks = self.atom_rows()                               # (name, rows) per atom
+        aoff = np.concatenate([[0], np.cumsum([n for _, n in ablocks])]).astype(int)
+        nra = int(aoff[-1])                                      # rows per atom
         R_ = [ca.SX.sym(f"R{i}", nra, d) for i in range(3)]
         L_ = [ca.SX.sym(f"L{i}", 1, d) for i in range(3)]
         Ja = [[ca.SX.sym(f"J{i}_{j}", atoms[i]["jac"].sparsity_out(0)) for j in range(d)] for i in range(3)]
         Ga = [ca.SX.sym(f"G{i}", 9, d) for i in range(3)]
         Ha = [[ca.SX.sym(f"H{i}_{j}", atoms[i]["hess"].sparsity_out(0)) for j in range(d)] for i in range(3)]
 
+        def by_block(part):
+            """Stage rows from per-atom parts (``part(i, j, a, b)``: atom (finger i, node j)'s
+            rows a:b): block by block of :meth:`atom_rows`, each node by node, finger by finger."""
+            return [ca.vertcat(*[part(i, j, aoff[q], aoff[q + 1]) for j in range(d) for i in range(3)])
+                    for q in range(len(ablocks))]
+
         def rows_of(Rm):
-            blocks = {"stick": [], "tau": [], "cr": [], "cone": []}
-            for j in range(d):
-                for i in range(3):
-                    col = Rm[i][:, j]
-                    blocks["stick"].append(col[0:3])
-                    blocks["tau"].append(col[3:7])
-                    blocks["cr"].append(col[7])
-                    blocks["cone"].append(col[8:8 + nfr])
             c = [] if rf is None else [rf]
-            c += [ca.vertcat(*blocks[k]) for k in ("stick", "tau", "cr", "cone")]
+            c += by_block(lambda i, j, a, b: Rm[i][a:b, j])
             if mrows is not None:
                 c.append(mrows)
             if rl is not None:
@@ -568,22 +572,14 @@ class Collocation(Transcription):
             return ca.vertcat(*c)
 
         c_expr = rows_of(R_)
-        l_expr = sum(ca.dot(ca.horzcat(*[wts[j] for j in range(d)]), L_[i]) for i in range(3)) + cs * ca.dot(fn_w, fn * fn)
+        l_expr = sum(ca.dot(ca.horzcat(*[wts[j] for j in range(d)]), L_[i]) for i in range(3)) + cs * node_cost
         nc = c_expr.shape[0]
         lin = [zs, ps]
         asm_eval = ca.Function(f"asm_eval_{name}", lin + R_ + L_, [l_expr, F, c_expr])
         # Jacobian rows: atom rows J_a T_a, linear rows exact
         JT = [[ca.mtimes(Ja[i][j], T[i][j]) for j in range(d)] for i in range(3)]
-        blocks = {"stick": [], "tau": [], "cr": [], "cone": []}
-        for j in range(d):
-            for i in range(3):
-                Jm = JT[i][j]
-                blocks["stick"].append(Jm[0:3, :])
-                blocks["tau"].append(Jm[3:7, :])
-                blocks["cr"].append(Jm[7, :])
-                blocks["cone"].append(Jm[8:8 + nfr, :])
         Jc = [] if rf is None else [ca.jacobian(rf, zs)]
-        Jc += [ca.vertcat(*blocks[k]) for k in ("stick", "tau", "cr", "cone")]
+        Jc += by_block(lambda i, j, a, b: JT[i][j][a:b, :])
         if mrows is not None:
             Jc.append(ca.jacobian(mrows, zs))
         if rl is not None:
@@ -591,12 +587,12 @@ class Collocation(Transcription):
         Jc = ca.vertcat(*Jc)
         JF = ca.jacobian(F, zs)
         grad_l = sum(wts[j] * ca.mtimes(T[i][j].T, Ga[i][:, j]) for i in range(3) for j in range(d))
-        grad_l = grad_l + ca.gradient(cs * ca.dot(fn_w, fn * fn), zs)
+        grad_l = grad_l + ca.gradient(cs * node_cost, zs)
         sig = ca.SX.sym("sigma")
         lF = ca.SX.sym("lam_F", F.shape[0])
         lc = ca.SX.sym("lam_c", nc)
         Hs = sum(ca.mtimes(T[i][j].T, ca.mtimes(Ha[i][j], T[i][j])) for i in range(3) for j in range(d))
-        Hs = Hs + ca.hessian(sig * cs * ca.dot(fn_w, fn * fn), zs)[0]
+        Hs = Hs + ca.hessian(sig * cs * node_cost, zs)[0]
         if mrows is not None and self.pb.friction_model != "pyramid":
             m_off = nc - mrows.shape[0] - (rl.shape[0] if rl is not None else 0)
             Hs = Hs + ca.hessian(ca.dot(lc[m_off:m_off + mrows.shape[0]], mrows), zs)[0]
@@ -608,16 +604,14 @@ class Collocation(Transcription):
                                + [ca.vertcat(*[ca.vec(Ha[i][j]) for j in range(d)]) for i in range(3)] + Ga + [
                                    ca.vertcat(*[ca.vec(Ja[i][j]) for j in range(d)]) for i in range(3)],
                                [Hs, gL])
-        # multipliers of each atom's rows from the stage's row multipliers, and the Hessian weights
-        n0 = int(rf.shape[0]) if rf is not None else 0
-        lam_idx = []
-        for i in range(3):
-            idx = []
-            for j in range(d):
-                ks = 3 * j + i
-                idx.append([n0 + 3 * ks + m for m in range(3)] + [n0 + 9 * d + 4 * ks + m for m in range(4)]
-                           + [n0 + 21 * d + ks] + [n0 + 24 * d + nfr * ks + m for m in range(nfr)])
-            lam_idx.append(np.array(idx).T)          # (nra, d)
+        # multipliers of each atom's rows from the stage's row multipliers (the row blocks of
+        # rows_of), and the Hessian weights
+        blk = D.RowBlocks()
+        blk.add("boundary", int(rf.shape[0]) if rf is not None else 0)
+        for name, n in ablocks:
+            blk.add(name, n, 3 * d)
+        lam_idx = [np.array([sum((blk.rows(name, 3 * j + i) for name, _ in ablocks), []) for j in range(d)]).T
+                   for i in range(3)]                   # (nra, d) per finger
 
         def derivs(has_prev: bool, fname: str):
             z = ca.MX.sym("z", nz)
@@ -654,7 +648,7 @@ class Collocation(Transcription):
             return {"eval": fe, "jac": fj, "hess": fh, "gradp": fp, "grad": fg}
 
         def wts_mx(pk, j):
-            return pk[9] * float(self.h * sch.b[j])
+            return pk[D.HEAD.index("cost_scale", lay.offset["head"])] * float(self.h * sch.b[j])
 
         xs, us = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
         pm = ca.MX.sym("p", npk)
@@ -667,25 +661,16 @@ class Collocation(Transcription):
         import casadi as ca
 
         x = ca.SX.sym("x", self.nx)
-        rows = x[3:] if self.end_rest else ca.SX(0, 1)
+        rows = self._boundary(ca, {"rest_dq_end": lambda: x[3:]}, "terminal")
+        rows = ca.SX(0, 1) if rows is None else rows
         return ca.Function("terminal", [x, ca.SX.sym("u", 0), ca.SX.sym("p", 0)], [ca.SX(0, 1), rows, ca.SX(0)])
 
-    def terminal_layout(self) -> list:
-        return super().terminal_layout() if self.end_rest else []
-
     def row_layout(self, first: bool, last: bool) -> list:
-        pb, d = self.pb, self.d
-        lay = []
-        if first and self.start == "state":
-            lay += [("start_x", 6, 0.0, 0.0)]
-        elif first:
-            lay += [("rest_q0", 3, 0.0, 0.0), ("rest_dq0", 3, 0.0, 0.0), ("rest_ddq0", 3, 0.0, 0.0)]
-        lay += [("sticking", 9 * d, 0.0, 0.0),
-                ("torque", NQ * d, -pb.tau_max / TAU_SCALE, pb.tau_max / TAU_SCALE),
-                ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d * n_friction_rows(pb), 0.0, np.inf)]
+        lay = self.boundary_layout("start") if first else []
+        lay += [("sticking", 9 * self.d, 0.0, 0.0)] + self.path_layout({"dynamics": self.d, "force": self.d})
         lay += margin.layout(self)
-        if last and self.end_rest:
-            lay.append(("rest_ddq_end", 3, 0.0, 0.0))
+        if last:
+            lay += self.boundary_layout("end")
         return lay
 
     def _x_bounds(self):
@@ -849,10 +834,16 @@ class Shooting(Transcription):
     def _first_params(self) -> np.ndarray:
         return self.pb.q_start
 
+    def boundary_size(self, name: str) -> int:
+        return {"rest_q0": NQ, "rest_dq0": NQ, "rest_ddq0": 3, "start_x": self.nx, "rest_ddq_end": 3,
+                "rest_dq_end": 3}[name]
+
+    def _extra_fields(self) -> list:
+        return [D.Field(f"rk{i}", D.RK.size) for i in range(2 * self.M + 1)]
+
     def _rk_params(self, st: PenStates, sl) -> np.ndarray:
         n = len(st.t[sl])
-        return np.concatenate([st.C[sl].reshape(n, 9), st.Cd[sl].reshape(n, 9), st.Cdd[sl].reshape(n, 9),
-                               st.f0[sl], st.B[sl].transpose(0, 2, 1).reshape(n, 45)], axis=1)
+        return D.RK.pack(n, C=st.C[sl], Cd=st.Cd[sl], Cdd=st.Cdd[sl], f0=st.f0[sl], B=st.B[sl])
 
     def _extra_params(self, k: int) -> np.ndarray:
         n = 2 * self.M + 1
@@ -871,42 +862,37 @@ class Shooting(Transcription):
             taus.append(t_)
         return ca.vertcat(*ddq), ca.vertcat(*taus)
 
-    def _rk_unpack(self, ca, pr):
-        return (pr[0:9], pr[9:18], pr[18:27], pr[27:36], ca.reshape(pr[36:81], 9, 5))
-
     def stage_fun(self, first: bool, last: bool):
+        """The stage ``(x, u, p) -> (x_next, rows, l)``: RK4 on the substep grid; the declared
+        cost integrand (finger terms by the trapezoid rule on the substep grid, node terms at
+        the nodes), the declared path rows (dynamics rows at the substep starts and, in the
+        last stage, the end; force rows at the nodes) and the declared boundary rows."""
         import casadi as ca
 
         pb, oc, d, h, sch, M = self.pb, self.pb.oc, self.d, self.h, self.sch, self.M
+        lay = self.stage_layout(first)
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu())
-        n_rk = 2 * M + 1
-        npk = NP0 + NPN * d + NPR * n_rk + (NQ if first else 0)
-        pk = ca.SX.sym("p", npk)
+        pk = ca.SX.sym("p", lay.size)
         q, dq = x[:NQ], x[NQ:]
         Un = [TAU_SCALE * u[3 * m:3 * (m + 1)] for m in range(d)]
         Zs = [u[3 * d + NZ * m:3 * d + NZ * (m + 1)] for m in range(d)]
-        rk0 = NP0 + NPN * d
-
-        def at(i_rk, xx):
-            C, Cd, Cdd, f0, B = self._rk_unpack(ca, pk[rk0 + NPR * i_rk:rk0 + NPR * (i_rk + 1)])
-            s = float(self.s_rk[i_rk])
-            f = f0 + B @ _lagrange(sch, Zs, s)
-            ddq, tau = self.accel(ca, xx[:NQ], xx[NQ:], _lagrange(sch, Un, s), f, C, Cd, Cdd)
-            return ddq, tau, f
+        rk = [D.RK.view(ca, pk, base=lay.offset[f"rk{i}"]) for i in range(2 * M + 1)]
+        nodes = [self._node(ca, pk, lay, j) for j in range(d)]
 
         def ode(xx, i_rk):
-            ddq, tau, f = at(i_rk, xx)
+            P = rk[i_rk]
+            f = P["f0"] + P["B"] @ _lagrange(sch, Zs, float(self.s_rk[i_rk]))
+            ddq, tau = self.accel(ca, xx[:NQ], xx[NQ:], _lagrange(sch, Un, float(self.s_rk[i_rk])), f,
+                                  P["C"], P["Cd"], P["Cdd"])
             return ca.vertcat(xx[NQ:], ddq), tau, f, ddq
 
         hs = h / M
         xs = x
-        taus, cost = [], 0
         samples = []
         for m in range(M):
             i0 = 2 * m
             k1, tau, f, ddq = ode(xs, i0)
-            taus.append(tau / TAU_SCALE)
             samples.append((xs, tau, f, ddq))
             k2 = ode(xs + hs / 2 * k1, i0 + 1)[0]
             k3 = ode(xs + hs / 2 * k2, i0 + 1)[0]
@@ -914,80 +900,68 @@ class Shooting(Transcription):
             xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         _, tau1, f1, ddq1 = ode(xs, 2 * M)
         samples.append((xs, tau1, f1, ddq1))
-        if last:
-            taus.append(tau1 / TAU_SCALE)
-        # the trapezoid rule on the substep grid (posture reference: the nodes' Lagrange polynomial)
-        qrefs = [pk[NP0 + NPN * j + 118:NP0 + NPN * j + 130] for j in range(d)]
+        # the cost integrand on the substep grid (trapezoid rule); posture reference and the
+        # sphere centres' pen-fixed places (S − C rigid in the pen frame, interpolated between
+        # the nodes: it rotates with the pen by at most a few mrad over an interval)
+        qrefs = [P["qref"] for P in nodes]
+        offs = [P["S"] - P["C"] for P in nodes]
+        cost = 0
+        vs = []
         for m, (xx, tau, f, ddq) in enumerate(samples):
-            wgt = hs * (0.5 if m in (0, M) else 1.0)
-            qref = _lagrange(sch, qrefs, float(m) / M)
-            lj = (oc.w_tau * ca.sumsqr(tau) + oc.w_force * ca.sumsqr(f) + oc.w_dq * ca.sumsqr(xx[NQ:])
-                  + oc.w_ddq * ca.sumsqr(ddq) + oc.w_posture * ca.sumsqr(xx[:NQ] - qref))
-            cost = cost + wgt * lj
-        crs, cones = [], []
-        for j in range(d):
-            P = self._unpack_node(ca, pk[NP0 + NPN * j:NP0 + NPN * (j + 1)])
-            fj = P["f0"] + P["B"] @ Zs[j]
-            cone, cr = _cone_rows(ca, pb, fj, P["ER"], P["ETH"], P["EZ"])
-            cones.append(cone)
-            crs.append(cr)
-            cost = cost + h * float(sch.b[j]) * W_FN_UP * P["up"] * Zs[j][4] ** 2
-        cost = cost + self._centre_cost(ca, samples, pk, rk0, hs)
+            s_m = float(m) / M
+            v = D.Vars(q=xx[:NQ], dq=xx[NQ:], ddq=ddq, tau=tau, f=f, qref=_lagrange(sch, qrefs, s_m),
+                       tip=_tips(ca, pb, xx[:NQ]), S=rk[2 * m]["C"] + _lagrange(sch, offs, s_m))
+            vs.append(v)
+            cost = cost + hs * (0.5 if m in (0, M) else 1.0) * D.integrand(ca, oc, v, self.terms)
+        for j, P in enumerate(nodes):
+            cost = cost + h * float(sch.b[j]) * D.integrand(ca, oc, D.Vars(z=Zs[j], up=P["up"]), self.terms,
+                                                            on="node")
+        # rows: boundary (start), path rows, boundary (end)
         rows = []
         if first:
-            rows += [q - pk[npk - NQ:], dq]
-            ddq0 = samples[0][3]
-            nv = pb.f_null(q)
-            rows.append(ca.vertcat(*[ca.dot(nv[4 * i:4 * i + 4], ddq0[4 * i:4 * i + 4]) for i in range(3)]))
-        rows += [ca.vertcat(*taus), ca.vertcat(*crs), ca.vertcat(*cones)]
+            x0 = pk[lay.slice("start")]
+            nv0 = lambda: pb.f_null(q)                                                    # noqa: E731
+            rows.append(self._boundary(ca, {
+                "rest_q0": lambda: q - x0, "rest_dq0": lambda: dq, "start_x": lambda: x - x0,
+                "rest_ddq0": lambda: ca.vertcat(*[ca.dot(nv0()[4 * i:4 * i + 4], samples[0][3][4 * i:4 * i + 4])
+                                                  for i in range(3)])}, "start"))
+        grid = vs[:M] + (vs[M:] if last else [])
+        for r in D.PATH_ROWS:
+            if r.on == "dynamics":
+                rows.append(ca.vertcat(*[r.expr(ca, pb, v) for v in grid]))
+            else:
+                fv = []
+                for j, P in enumerate(nodes):
+                    fj = P["f0"] + P["B"] @ Zs[j]
+                    for i in range(3):
+                        s3 = slice(3 * i, 3 * i + 3)
+                        fv.append(r.expr(ca, pb, D.Vars(f=fj[s3], ER=P["ER"][s3], ETH=P["ETH"][s3], EZ=P["EZ"][s3])))
+                rows.append(ca.vertcat(*fv))
         if last:
-            nv = pb.f_null(xs[:NQ])
-            rows.append(ca.vertcat(*[ca.dot(nv[4 * i:4 * i + 4], ddq1[4 * i:4 * i + 4]) for i in range(3)]))
+            nv1 = lambda: pb.f_null(xs[:NQ])                                              # noqa: E731
+            end = self._boundary(ca, {"rest_ddq_end": lambda: ca.vertcat(
+                *[ca.dot(nv1()[4 * i:4 * i + 4], ddq1[4 * i:4 * i + 4]) for i in range(3)])}, "end")
+            if end is not None:
+                rows.append(end)
         name = "shoot_" + ("first" if first else "last" if last else "mid")
-        return ca.Function(name, [x, u, pk], [xs, ca.vertcat(*rows), pk[9] * cost])
-
-    def _centre_cost(self, ca, samples, pk, rk0, hs):
-        """``w_centre ∫ ‖s(q) − s_pen‖²`` by the trapezoid rule: the pen-fixed sphere centres
-        at the RK4 grid times follow from the contacts ``C`` there and the start geometry
-        (``s_pen = C + (S − C)`` at the node, which is rigid in the pen frame)."""
-        pb, oc, M = self.pb, self.pb.oc, self.M
-        if oc.w_centre == 0:
-            return 0
-        out = 0
-        for m, (xx, *_rest) in enumerate(samples):
-            pr = pk[rk0 + NPR * 2 * m:rk0 + NPR * (2 * m + 1)]
-            C = pr[0:9]
-            off = self._centre_offsets(ca, pk, m)
-            cen = _tips(ca, pb, xx[:NQ]) - (C + off)
-            out = out + hs * (0.5 if m in (0, M) else 1.0) * oc.w_centre * ca.sumsqr(cen)
-        return out
-
-    def _centre_offsets(self, ca, pk, m):
-        """``S − C`` (the sphere centre relative to its contact, 9) at substep end ``m``:
-        interpolated between the nodes' values (rigid in the pen frame, it rotates with the
-        pen by at most a few mrad over an interval)."""
-        d = self.d
-        offs = [pk[NP0 + NPN * j + 27:NP0 + NPN * j + 36] - pk[NP0 + NPN * j:NP0 + NPN * j + 9] for j in range(d)]
-        return _lagrange(self.sch, offs, float(m) / self.M)
+        cs = pk[D.HEAD.index("cost_scale", lay.offset["head"])]
+        return ca.Function(name, [x, u, pk], [xs, ca.vertcat(*rows), cs * cost])
 
     def terminal_fun(self):
         import casadi as ca
 
         x = ca.SX.sym("x", self.nx)
-        nv = self.pb.f_null(x[:NQ])
-        rows = ca.vertcat(*[ca.dot(nv[4 * i:4 * i + 4], x[NQ + 4 * i:NQ + 4 * i + 4]) for i in range(3)])
+        nv = lambda: self.pb.f_null(x[:NQ])                                               # noqa: E731
+        rows = self._boundary(ca, {"rest_dq_end": lambda: ca.vertcat(
+            *[ca.dot(nv()[4 * i:4 * i + 4], x[NQ + 4 * i:NQ + 4 * i + 4]) for i in range(3)])}, "terminal")
+        rows = ca.SX(0, 1) if rows is None else rows
         return ca.Function("terminal", [x, ca.SX.sym("u", 0), ca.SX.sym("p", 0)], [ca.SX(0, 1), rows, ca.SX(0)])
 
     def row_layout(self, first: bool, last: bool) -> list:
-        pb, d, M = self.pb, self.d, self.M
-        lay = []
-        if first:
-            lay += [("rest_q0", NQ, 0.0, 0.0), ("rest_dq0", NQ, 0.0, 0.0), ("rest_ddq0", 3, 0.0, 0.0)]
-        nt = M + (1 if last else 0)
-        lay += [("torque", NQ * nt, -pb.tau_max / TAU_SCALE, pb.tau_max / TAU_SCALE),
-                ("c_r", 3 * d, pb.c_r_min, pb.c_max), ("cone", 3 * d * n_friction_rows(pb), 0.0, np.inf)]
+        lay = self.boundary_layout("start") if first else []
+        lay += self.path_layout({"dynamics": self.M + (1 if last else 0), "force": self.d})
         if last:
-            lay.append(("rest_ddq_end", 3, 0.0, 0.0))
+            lay += self.boundary_layout("end")
         return lay
 
     def _x_bounds(self):
@@ -1025,7 +999,7 @@ class Shooting(Transcription):
         d, M = self.d, self.M
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu())
-        prs = ca.SX.sym("prs", NPR * 3)
+        prs = ca.SX.sym("prs", D.RK.size * 3)
         s0 = ca.SX.sym("s0")
         hs = self.h / M
         Un = [TAU_SCALE * u[3 * m:3 * (m + 1)] for m in range(d)]
@@ -1043,7 +1017,8 @@ class Shooting(Transcription):
             return out
 
         def ode(xx, i, s):
-            C, Cd, Cdd, f0, B = self._rk_unpack(ca, prs[NPR * i:NPR * (i + 1)])
+            P = D.RK.view(ca, prs, base=D.RK.size * i)
+            C, Cd, Cdd, f0, B = (P[k] for k in ("C", "Cd", "Cdd", "f0", "B"))
             f = f0 + B @ lag(Zs, s)
             ddq, tau = self.accel(ca, xx[:NQ], xx[NQ:], lag(Un, s), f, C, Cd, Cdd)
             return ca.vertcat(xx[NQ:], ddq), tau, f
@@ -1055,8 +1030,9 @@ class Shooting(Transcription):
         xn = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         step = ca.Function("rk_step", [x, u, prs, s0], [xn])
         # state derivative, torque and forces at a state and time (one RK4 time's pen data)
-        pr1 = ca.SX.sym("pr", NPR)
-        C, Cd, Cdd, f0, B = self._rk_unpack(ca, pr1)
+        pr1 = ca.SX.sym("pr", D.RK.size)
+        P = D.RK.view(ca, pr1)
+        C, Cd, Cdd, f0, B = (P[k] for k in ("C", "Cd", "Cdd", "f0", "B"))
         f = f0 + B @ lag(Zs, s0)
         ddq, tau = self.accel(ca, x[:NQ], x[NQ:], lag(Un, s0), f, C, Cd, Cdd)
         at = ca.Function("rk_at", [x, u, pr1, s0], [ddq, tau, f])
@@ -1076,7 +1052,7 @@ class Shooting(Transcription):
         grid = {}
         for kk in np.unique(k):
             u = self._pack_u(sol, kk)
-            prs = self._extra_params(kk).reshape(nrk, NPR)
+            prs = self._extra_params(kk).reshape(nrk, D.RK.size)
             xs = [sol.X[kk]]
             for m in range(M):
                 xs.append(np.asarray(step(xs[-1], u, prs[2 * m:2 * m + 3].reshape(-1), m / M)).ravel())
