@@ -104,3 +104,28 @@ def test_margin_rows_derivatives_are_exact(model, quick_reg, quick_grasp):
     assert np.allclose(np.asarray(F["nlp_hess_l"](x, p, 0.7, lg)[1]), H, rtol=0, atol=1e-10 * np.abs(H).max())
     _, _, groups = tr.bounds_g()
     assert any(name == "margin" for name, *_ in groups)
+
+
+def test_the_margin_study_writes_its_table_and_summary(tmp_path, quick_reg_file, quick_grasp_file):
+    """``rich-ocp ocp-margin`` (the rule behind fig_ocp_margin) at quick sizes, two margins on the
+    triangle: both outputs the workflow declares (table.csv, summary.json), one row per margin,
+    the effort rising with the margin and the dense margin reached (within DENSE_TOL_N)."""
+    import json
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    out = tmp_path / "ocp_margin"
+    p = subprocess.run(
+        [sys.executable, "-m", "rich_ocp.cli", "ocp-margin", "--paths", "triangle", "--margins", "0", str(MARGIN_N),
+         "--config", str(QUICK[0]), "--config", str(QUICK[1]), "--registration", str(quick_reg_file),
+         "--grasp", str(quick_grasp_file), "--set", "ocp.guess=ik_lp", "--out", str(out), "-q"],
+        capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-2000:]
+    df = pd.read_csv(out / "table.csv")
+    sm = json.loads((out / "summary.json").read_text())
+    assert list(df["margin_N"]) == [0.0, MARGIN_N] and df["success"].all() and sm["n_failed"] == 0
+    assert df["effort_ratio"].iloc[1] > 1.0
+    assert df["min_friction_margin_design_mu_N"].iloc[1] >= MARGIN_N - DENSE_TOL_N
+    assert len(sm["rows"]) == 2

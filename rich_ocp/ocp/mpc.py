@@ -10,6 +10,9 @@ The window
     conditions, and its last stage imposes nothing (``end_rest = False``): the window ends
     where the next one takes over. The redundant joints are those of the whole plan, so
     every window has the same compiled NLP (built once; its parameters carry the window).
+    With ``ocp.transcription: multiple_shooting`` the window is :class:`ShootingWindow`
+    (the shooting transcription, state ``(q, q̇)`` given, no margin rows); both read the
+    problem's one declaration (:mod:`rich_ocp.ocp.declaration`).
 
 Starting from a measured state
     The OCP's state is the redundant joint of each finger and its velocity; the other nine
@@ -48,11 +51,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rich_ocp.ocp.problem import NQ, PenPath, Problem
-from rich_ocp.ocp.transcription import Collocation, Scheme, Solution
+from rich_ocp.ocp.transcription import Collocation, Scheme, Shooting, Solution
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Window", "PostureReference", "MPC", "SolveRecord", "cold_z_guess", "SUCCESS"]
+__all__ = ["Window", "ShootingWindow", "make_window", "PostureReference", "MPC", "SolveRecord", "cold_z_guess", "SUCCESS"]
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "FATROP_Success")
 CAPPED = ("Maximum_Iterations_Exceeded", "FATROP_Failed_1")
@@ -76,25 +79,23 @@ class PostureReference:
         return self.spline(np.clip(np.asarray(t, float), 0.0, self.T), nu)
 
 
-class Window(Collocation):
-    """The collocation transcription over a window of the plan (see the module docstring)."""
+class _Receding:
+    """A transcription over a window of the plan (see the module docstring): ``knots``
+    intervals of ``h`` from any plan time ``t_0``, the first stage's declared ``start_x`` row
+    (``x_0`` a parameter) instead of the rest rows, no end rows. Mixed into a transcription
+    class (:class:`Window`: collocation; :class:`ShootingWindow`: multiple shooting), which
+    supplies the stage functions, the cost and the rows."""
 
     start = "state"
     end_rest = False
 
-    def __init__(self, pb: Problem, ref: PostureReference, knots: int, h: float):
+    def _init_window(self, pb: Problem, ref: PostureReference, knots: int, h: float) -> None:
         oc = pb.oc
         self.pb, self.ref = pb, ref
         self.N, self.h = int(knots), float(h)
         self.sch = Scheme(oc.collocation, oc.degree)
         self.d = self.sch.d
-        self.red = ref.red
-        self.red_smin = np.full(3, np.nan)
-        self.jr = np.array([4 * i + self.red[i] for i in range(3)])
-        self.ja = np.array([j for j in range(NQ) if j not in set(self.jr)])
         self.cost_scale = 1.0
-        self.x0 = np.concatenate([pb.q_start[self.jr], np.zeros(3)])
-        self.set_start(0.0)
 
     def set_start(self, t0: float) -> None:
         """Move the window to start at plan time ``t0``."""
@@ -110,12 +111,33 @@ class Window(Collocation):
         tt = np.concatenate([self.t[:-1, None], self.t_nodes], axis=1).reshape(-1)
         self.t_track = np.append(tt, self.t[-1])
         self.Q_track = self.ref(self.t_track)
+        self._window_moved()
+
+    def _window_moved(self) -> None:
+        pass
 
     def _first_params(self) -> np.ndarray:
         return self.x0
 
     def _name_suffix(self) -> str:
-        return "_window"
+        return super()._name_suffix() + "_window"
+
+    def state_of(self, q, dq) -> np.ndarray:
+        """The window's state from the joints' angles and velocities (12 each)."""
+        raise NotImplementedError
+
+
+class Window(_Receding, Collocation):
+    """The collocation transcription over a window of the plan (see the module docstring)."""
+
+    def __init__(self, pb: Problem, ref: PostureReference, knots: int, h: float):
+        self._init_window(pb, ref, knots, h)
+        self.red = ref.red
+        self.red_smin = np.full(3, np.nan)
+        self.jr = np.array([4 * i + self.red[i] for i in range(3)])
+        self.ja = np.array([j for j in range(NQ) if j not in set(self.jr)])
+        self.x0 = np.concatenate([pb.q_start[self.jr], np.zeros(3)])
+        self.set_start(0.0)
 
     def guess(self, Zn: np.ndarray) -> Solution:
         """The posture reference's redundant joints (velocities and accelerations from its
@@ -126,6 +148,50 @@ class Window(Collocation):
         U = self.ref(self.t_nodes.reshape(-1), 2)[:, self.jr].reshape(N, d, 3)
         Qa = self.Q_nodes[:, :, self.ja]
         return Solution(X, U, np.asarray(Zn, float).reshape(N, d, 5), Qa)
+
+    def state_of(self, q, dq) -> np.ndarray:
+        return np.concatenate([np.asarray(q, float)[self.jr], np.asarray(dq, float)[self.jr]])
+
+
+class ShootingWindow(_Receding, Shooting):
+    """The multiple-shooting transcription over a window of the plan: the state ``x_0 = (q,
+    q̇)`` (24) given, RK4 with ``ocp.rk4_steps`` substeps on the window's intervals."""
+
+    def __init__(self, pb: Problem, ref: PostureReference, knots: int, h: float):
+        self._init_window(pb, ref, knots, h)
+        self.M = int(pb.oc.rk4_steps)
+        self.beta = self.M / self.h
+        self.s_rk = np.arange(2 * self.M + 1) / (2 * self.M)
+        self._rk_fun = None
+        self.x0 = np.concatenate([pb.q_start, np.zeros(NQ)])
+        self.set_start(0.0)
+
+    def _window_moved(self) -> None:
+        self.rk = self.pb.pen_states((self.t[:-1, None] + self.h * self.s_rk[None, :]).reshape(-1), self.path)
+
+    def guess(self, Zn: np.ndarray) -> Solution:
+        sol = Shooting.guess(self, Zn)
+        sol.X[0] = self.x0
+        return sol
+
+    def state_of(self, q, dq) -> np.ndarray:
+        return np.concatenate([np.asarray(q, float), np.asarray(dq, float)])
+
+
+def make_window(pb: Problem, ref: PostureReference, knots: int, h: float):
+    """The receding-horizon window of ``ocp.transcription`` (collocation: :class:`Window`;
+    multiple_shooting: :class:`ShootingWindow`, without the margin rows)."""
+    from rich_ocp.ocp import margin
+    from rich_ocp.ocp.problem import OCPError
+
+    if pb.oc.transcription == "multiple_shooting":
+        if margin.active(pb):
+            raise OCPError("ocp.min_friction_margin_N and ocp.min_normal_force_N need ocp.transcription: collocation "
+                           "(multiple_shooting has no margin rows)")
+        return ShootingWindow(pb, ref, knots, h)
+    if pb.oc.transcription != "collocation":
+        raise OCPError(f"ocp.transcription: {pb.oc.transcription!r} is not one of ['collocation', 'multiple_shooting']")
+    return Window(pb, ref, knots, h)
 
 
 @dataclass
@@ -175,7 +241,7 @@ class MPC:
         mc = pb.oc.mpc
         h = float(mc.horizon_s) / int(mc.knots)
         ref = PostureReference(pb, h)
-        win = Window(pb, ref, int(mc.knots), h)
+        win = make_window(pb, ref, int(mc.knots), h)
         nlp = win.build(compile=compile)
         solvers = {}
         for kind, it, tol, warm in (("cold", int(pb.oc.max_iter), float(pb.oc.tol), False),
@@ -222,11 +288,12 @@ class MPC:
         return x, lamx, lamg
 
     def solve(self, t0: float, x0: np.ndarray, z_guess) -> tuple[dict, SolveRecord]:
-        """Solve the window from plan time ``t0`` and state ``x0`` (6). ``z_guess(win)`` gives the
-        internal-force coordinates at the window's nodes for a cold start."""
+        """Solve the window from plan time ``t0`` and state ``x0`` (the window's, :meth:`Window.state_of`).
+        ``z_guess(win)`` gives the internal-force coordinates at the window's nodes for a cold start."""
         win = self.win
+        nx = win.nx
         win.set_start(t0)
-        win.x0 = np.clip(np.asarray(x0, float), self.lbx[:6] + 1e-9, self.ubx[:6] - 1e-9)
+        win.x0 = np.clip(np.asarray(x0, float), self.lbx[:nx] + 1e-9, self.ubx[:nx] - 1e-9)
         lbx, ubx = win.bounds_x()
         lbg, ubg, _ = win.bounds_g()
         warm = None
@@ -239,7 +306,7 @@ class MPC:
         else:
             x_init, lamx, lamg = warm
         x_init = x_init.copy()
-        x_init[:6] = win.x0
+        x_init[:nx] = win.x0
         x_init = np.clip(x_init, lbx, ubx)
         if win.cost_scale == 1.0 and self.last is None:
             from rich_ocp.ocp.solver import OBJ_SCALE

@@ -68,7 +68,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     t_grid = np.arange(n_plan) * dt
 
     # ---- the first window from the rest start (before the run: not against the deadline)
-    out0, rec0 = M.solve(0.0, np.concatenate([pb.q_start[win.jr], np.zeros(3)]), zg)
+    out0, rec0 = M.solve(0.0, win.state_of(pb.q_start, np.zeros(NQ)), zg)
     if not out0["ok"]:
         from rich_ocp.core.errors import StageFailure
 
@@ -142,11 +142,12 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
         t_k = k * dt
         q = np.asarray(data.qpos[qadr], float)
         dq = np.asarray(data.qvel[dadr], float)
-        x0 = np.concatenate([q[win.jr], dq[win.jr]])
-        pred = RP.REF.get(ref_table()[n_settle + k], "q_ref")[win.jr]
+        x0 = win.state_of(q, dq)
+        nq = win.nx // 2
+        pred = win.state_of(RP.REF.get(ref_table()[n_settle + k], "q_ref"), np.zeros(NQ))[:nq]
         out, rec = M.solve(t_k, x0, zg)
         state["solves"] += 1
-        rec.x0_prediction_error_rad = float(np.abs(pred - x0[:3]).max())
+        rec.x0_prediction_error_rad = float(np.abs(pred - x0[:nq]).max())
         rec.late = rec.wall_s > period
         M.records.append(rec)
         use = out["ok"] and not (rec.late and mc.deadline == "enforce")

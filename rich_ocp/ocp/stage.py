@@ -256,11 +256,13 @@ def margin_study(cfg, out_dir: Path, *, paths, margins, registration: Path, gras
     ``ocp.guess`` with ``sim_dir/<path>/object_rich.csv``), its torque effort on the dense
     trajectory at the control period, the effort's ratio to the first margin's, and the margins
     reached there (:func:`rich_ocp.ocp.margin.measure`). Writes ``table.csv`` (``MARGIN_COLUMNS``)
-    and returns the summary. A failed solve is a row with its status and NaN quantities."""
+    and ``summary.json`` and returns the summary. A failed solve is a row with its status and NaN
+    quantities."""
     import dataclasses
 
     import pandas as pd
 
+    from rich_ocp.core.io import write_json
     from rich_ocp.ocp import dense, guess, margin, problem, solver, transcription
 
     rows = []
@@ -297,6 +299,8 @@ def margin_study(cfg, out_dir: Path, *, paths, margins, registration: Path, gras
         pb.oc = oc0
     df = pd.DataFrame(rows).reindex(columns=MARGIN_COLUMNS)
     df.to_csv(out_dir / "table.csv", index=False, float_format="%.9g")
-    return {"paths": list(paths), "margins_N": [float(m) for m in margins], "n_failed": int((~df["success"]).sum()),
-            "rows": df.drop(columns=["solve_time_s"]).to_dict(orient="records"),
-            "timing_s": {"solves": float(df["solve_time_s"].sum())}}
+    summary = {"paths": list(paths), "margins_N": [float(m) for m in margins], "n_failed": int((~df["success"]).sum()),
+               "rows": df.drop(columns=["solve_time_s"]).to_dict(orient="records"),
+               "timing_s": {"solves": float(df["solve_time_s"].sum())}}
+    write_json(out_dir / "summary.json", summary)
+    return summary
