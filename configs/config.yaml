@@ -161,14 +161,15 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan
   print_level: 0        # int, [0, 12]: solver print level (progress is logged at INFO either way)
   mpc:                  # receding-horizon re-planning in MuJoCo hand mode (rich_ocp/ocp/mpc.py, rich-ocp mpc)
-    horizon_s: 0.2      # s: window length
-    knots: 10           # int: knot intervals per window
+    horizon_s: 0.1      # s: window length
+    knots: 5            # int: knot intervals per window
     rate_hz: 50.0       # 1/s: re-planning rate (its period: a whole number of knot intervals)
     solver: ipopt       # ipopt | fatrop (primal warm start only)
     warm_start: true    # previous solution shifted by the period (IPOPT: also the multipliers)
     max_iter: 10        # int: iteration cap per solve (first window: ocp.max_iter)
     tol: 1.0e-06        # solver tolerance per solve
     accept_violation: 1.0e-06   # a capped solve is used when its largest row violation is at most this
+    optimize: O1        # O0 | O1 | O2: the window's compiled NLP (O1: Hessian ~2.4x faster, ~60 s compile once, cached)
     deadline: count     # count (late solves logged, plan used: deterministic) | enforce (late = discarded)
 
 render:                 # offscreen MuJoCo renders: videos and Fig. 6 (rich_ocp/sim/render.py)

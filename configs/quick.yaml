@@ -26,6 +26,8 @@ writing:
 ocp:
   n_intervals: 10       # small OCP for tests
   rk4_steps: 3          # multiple shooting: fewer substeps (its symbolic Hessian grows with them)
+  mpc:
+    optimize: O0        # the tests' windows: compiled in seconds (O1 is for real-time solves)
 disturbance:            # a coarser search (the default triangle's table needs the defaults)
   resolution_N: 0.2
   window_s: 0.3

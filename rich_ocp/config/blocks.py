@@ -425,8 +425,8 @@ def _path_blocks():
 class MpcConfig:
     """Receding-horizon re-planning in MuJoCo hand mode (rich_ocp/ocp/mpc.py, `rich-ocp mpc`)."""
 
-    horizon_s: float = param(0.2, "length of each window of the plan", unit="s", range="(0, 10]")
-    knots: int = param(10, "knot intervals per window (collocation as ocp.collocation, ocp.degree)",
+    horizon_s: float = param(0.1, "length of each window of the plan", unit="s", range="(0, 10]")
+    knots: int = param(5, "knot intervals per window (collocation as ocp.collocation, ocp.degree)",
                        range="[2, 200]")
     rate_hz: float = param(50.0, "re-planning rate; its period must be a whole number of knot intervals "
                            "(horizon_s / knots)", unit="1/s", range="(0, 1000]")
@@ -439,6 +439,9 @@ class MpcConfig:
     accept_violation: float = param(
         1e-6, "a solve stopped by the iteration cap is used when its largest constraint violation is at most "
         "this (rows in their scaled units), else it counts as failed", range="(0, 1]")
+    optimize: Literal["O0", "O1", "O2"] = param(
+        "O1", "C optimisation level of the window's compiled NLP (cached on disk by its flags): O1 evaluates the "
+        "Hessian ~2.4x faster but compiles ~60 s instead of ~15 s, once (docs/fatrop.md, \"The MPC's solve time\")")
     deadline: Literal["count", "enforce"] = param(
         "count", "late solves (wall time > period): count = counted and logged, their plan used (the run is "
         "deterministic); enforce = counted, logged and discarded like a failed solve (the run then depends on "

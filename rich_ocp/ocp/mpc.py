@@ -242,11 +242,12 @@ class MPC:
         h = float(mc.horizon_s) / int(mc.knots)
         ref = PostureReference(pb, h)
         win = make_window(pb, ref, int(mc.knots), h)
-        nlp = win.build(compile=compile)
+        nlp = win.build(compile=compile, optimize=mc.optimize)
         solvers = {}
         for kind, it, tol, warm in (("cold", int(pb.oc.max_iter), float(pb.oc.tol), False),
                                     ("warm", int(mc.max_iter), float(mc.tol), bool(mc.warm_start))):
             opts = solver_options(nlp, mc.solver, pb.oc)
+            opts["calc_lam_p"] = False          # the parameters' multipliers: unused (5 ms a solve here)
             if mc.solver == "ipopt":
                 opts.update({"ipopt.print_level": 0, "ipopt.max_iter": it, "ipopt.tol": tol})
                 if kind == "warm":

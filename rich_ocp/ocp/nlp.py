@@ -112,7 +112,7 @@ class StagedNLP:
 
     # ---- assembly
     @classmethod
-    def build(cls, groups: list, name: str, compile: bool = True) -> StagedNLP:
+    def build(cls, groups: list, name: str, compile: bool = True, cflags: tuple = OCP_CFLAGS) -> StagedNLP:
         import casadi as ca
 
         t0 = time.perf_counter()
@@ -242,10 +242,10 @@ class StagedNLP:
         out.build_time_s = time.perf_counter() - t0
         if compile:
             out._input_key = hashlib.sha256("\0".join(key).encode()).hexdigest()
-            out._compile(name)
+            out._compile(name, tuple(cflags))
         return out
 
-    def _compile(self, name: str) -> None:
+    def _compile(self, name: str, cflags: tuple = OCP_CFLAGS) -> None:
         import casadi as ca
 
         from rich_ocp.core import codegen
@@ -254,7 +254,7 @@ class StagedNLP:
             return
         t0 = time.perf_counter()
         try:
-            path = codegen.casadi_library(list(self.functions.values()), name, flags=OCP_CFLAGS,
+            path = codegen.casadi_library(list(self.functions.values()), name, flags=cflags,
                                           input_key=getattr(self, "_input_key", None))
         except codegen.CompileError as exc:
             log.warning("%s: %s; running interpreted", name, exc)

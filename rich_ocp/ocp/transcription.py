@@ -299,9 +299,12 @@ class Transcription:
     def stage_group(self, name: str, first: bool, last: bool, count: int) -> StageGroup:
         return StageGroup(name, self.stage_fun(first=first, last=last), count)
 
-    def build(self, compile: bool = True) -> StagedNLP:
+    def build(self, compile: bool = True, optimize: str = "O0") -> StagedNLP:
+        """The stage-structured NLP, compiled at the C optimisation level ``optimize``."""
+        from rich_ocp.ocp.nlp import OCP_CFLAGS
+
         name = f"ocp_{self.kind}_{self.sch.kind}{self.d}_N{self.N}" + self._name_suffix()
-        self.nlp = StagedNLP.build(self.groups(), name, compile=compile)
+        self.nlp = StagedNLP.build(self.groups(), name, compile=compile, cflags=(f"-{optimize}",) + OCP_CFLAGS[1:])
         return self.nlp
 
     def _name_suffix(self) -> str:
