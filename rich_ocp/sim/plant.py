@@ -8,7 +8,13 @@ feedback). Its fields, each off by default (``Plant()`` builds the nominal scene
 * ``pen_mass_scale``: the pen's mass (and with it its inertia) times this;
 * ``mu_scale``: the fingertips' friction coefficient (every hand geom and the pen barrel, as
   :func:`rich_ocp.model.hand.build_spec` sets them from ``friction.mu``) times this;
-* ``pen_radius_delta_m``: the pen barrel's radius plus this (the inertia follows);
+* ``pen_radius_delta_m``: the pen barrel's radius plus this (the inertia follows). The OCP
+  replay and the MPC start (:func:`rich_ocp.sim.replay.prepare`) with the fingertips
+  ``sim.hand.initial_gap_mm`` off the plant's barrel, radially out from the planned contacts,
+  as a grasp closes until contact: started on the model's barrel, 0.5 mm inside the plant's,
+  the fingertips' penetration shot the pen out at t ≈ 0.06 s, before the plan acted. Their
+  plans keep the model's radius. The LP's hand mode starts at its grasp posture on the model's
+  barrel (:func:`rich_ocp.sim.hand_mode.initial_state`) and ramps its grip in; it holds so;
 * ``tip_offset_m``: per writing finger (rows, registration order) a displacement of its
   fingertip sphere in its distal link's frame: the real contact is off the model's by it. The
   fingertip *site* stays where the model has it (the sphere centre that the joint encoders and

@@ -230,7 +230,13 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
         centres = d.site_xpos[sc.tip_site].copy()
         v = centres - tip0
         v = v - np.outer(v @ z, z)
-        on_pen = centres - float(desc.tip_radius) * v / np.linalg.norm(v, axis=1, keepdims=True)
+        u = v / np.linalg.norm(v, axis=1, keepdims=True)
+        on_pen = centres - float(desc.tip_radius) * u
+        dr = float(getattr(plant, "pen_radius_delta_m", 0.0)) if plant is not None else 0.0
+        if dr:
+            # a plant's thicker (thinner) barrel: the fingertips start off its surface, as a grasp
+            # closes until contact, not inside it where the planned contacts are
+            on_pen = on_pen + dr * u
         q_in, _ = env.grasp_posture(desc, sc.fingers, on_pen, tip0, z, np.asarray(traj.q[0], float).reshape(3, 4),
                                     depth=-hc.initial_gap_mm * 1e-3)
         d.qpos[sc.qadr] = q_in
