@@ -17,7 +17,7 @@ The model
     material points (``p_local`` in the distal links' frames) and at the fingertip-sphere
     centres; the material points at the start posture are checked against the pen's contacts.
 
-The problem (per window: 10 knots of ``h`` = 0.02 s, the same knot times as ours)
+The problem (per window: ``ocp.mpc.knots`` knots of ``h`` = 0.02 s, the same knot times as ours)
     ``IntegratedActionModelEuler`` of ``DifferentialActionModelContactFwdDynamics``
     (``ActuationModelFull``) with a ``ContactModel3D`` per fingertip material point
     (``LOCAL_WORLD_ALIGNED``). The contact's acceleration constraint is ``a_c = −K_p (p − x_ref)
