@@ -198,6 +198,8 @@ def compare_json(a, b, where: str) -> tuple[list[str], float]:
             if not texts_agree(va, vb):
                 problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
         elif va != vb:
+            if isinstance(va, int) and isinstance(vb, int) and rule_for(leaf)[0] == "skip":
+                continue          # a count of wall-clock decisions (the MPC's late solves)
             problems.append(f"{where}:{key}: {va!r} vs {vb!r}")
     return problems, worst
 
