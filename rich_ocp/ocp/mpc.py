@@ -12,7 +12,10 @@ The window
     every window has the same compiled NLP (built once; its parameters carry the window).
     With ``ocp.transcription: multiple_shooting`` the window is :class:`ShootingWindow`
     (the shooting transcription, state ``(q, q̇)`` given, no margin rows); both read the
-    problem's one declaration (:mod:`rich_ocp.ocp.declaration`).
+    problem's one declaration (:mod:`rich_ocp.ocp.declaration`). Measured at the full config
+    (``rk4_steps`` 4, 5 knots): gcc ran out of memory on the shooting window's library
+    (``cc1`` killed; the NLP then runs interpreted, 2.9 s a solve), so the MPC's practical
+    transcription is collocation; the shooting window is tested at the quick sizes.
 
 Starting from a measured state
     The OCP's state is the redundant joint of each finger and its velocity; the other nine
