@@ -63,14 +63,14 @@ def test_margin_and_floor_hold_on_the_dense_grid(quick_reg, quick_grasp):
 def test_without_margin_the_nlp_is_unchanged(quick_reg, quick_grasp):
     """Both keys 0: no margin group, and exactly the head, node and first-stage parameters."""
     from rich_ocp.ocp import margin
-    from rich_ocp.ocp.transcription import NP0, NPN
+    from rich_ocp.ocp.declaration import HEAD, NODE
 
     cfg = _cfg()
     pb, tr, _ = _setup(cfg, quick_reg, quick_grasp)
     assert not margin.active(pb) and margin.n_params(tr) == 0
     _, _, groups = tr.bounds_g()
     assert "margin" not in {g[0] for g in groups}
-    assert len(tr.stage_params()) == tr.N * (NP0 + NPN * tr.d) + 3
+    assert len(tr.stage_params()) == tr.N * (HEAD.size + NODE.size * tr.d) + 3
     on = _cfg("ocp.min_normal_force_N=0.1")
     pb1, tr1, _ = _setup(on, quick_reg, quick_grasp)
     n_pts = len(margin.points(tr1))

@@ -43,6 +43,7 @@ from typing import Callable
 import numpy as np
 
 __all__ = ["Layout", "Field", "HEAD", "NODE", "RK", "ATOM", "margin_point", "Vars", "Term", "COST_TERMS",
+           "contact_components", "cone_expr", "n_friction_rows",
            "Row", "PATH_ROWS", "Boundary", "BOUNDARY_ROWS", "boundary_rows", "integrand", "path_rows",
            "RowBlocks", "A_SCALE", "TAU_SCALE", "L_STICK", "W_FN_UP", "NZ"]
 
@@ -143,7 +144,6 @@ ATOM = Layout("atom", [("C", 3), ("Cd", 3), ("Cdd", 3), ("S", 3), ("ER", 3), ("E
                        ("qref", 4)])
 """Collocation: one finger at one node (the per-finger part of :data:`NODE`)."""
 
-FINGER_FIELDS = {"C": 3, "Cd": 3, "Cdd": 3, "S": 3, "ER": 3, "ETH": 3, "EZ": 3, "qref": 4}
 
 
 def margin_point(d: int) -> Layout:
@@ -215,7 +215,7 @@ def integrand(ca, oc, v: Vars, terms, on: str = "finger"):
     return out
 
 
-def _contact(ca, v: Vars):
+def contact_components(ca, v: Vars):
     """``(c_r, c_θ, c_z)`` of one contact's force in its cylindrical frame."""
     return -ca.dot(v.ER, v.f), ca.dot(v.ETH, v.f), ca.dot(v.EZ, v.f)
 
@@ -255,8 +255,8 @@ class Row:
 PATH_ROWS = (
     Row("torque", "dynamics", lambda pb: 4, lambda ca, pb, v: v.tau / TAU_SCALE,
         lambda pb: (-pb.tau_max / TAU_SCALE, pb.tau_max / TAU_SCALE)),
-    Row("c_r", "force", lambda pb: 1, lambda ca, pb, v: _contact(ca, v)[0], lambda pb: (pb.c_r_min, pb.c_max)),
-    Row("cone", "force", n_friction_rows, lambda ca, pb, v: cone_expr(ca, pb, *_contact(ca, v)),
+    Row("c_r", "force", lambda pb: 1, lambda ca, pb, v: contact_components(ca, v)[0], lambda pb: (pb.c_r_min, pb.c_max)),
+    Row("cone", "force", n_friction_rows, lambda ca, pb, v: cone_expr(ca, pb, *contact_components(ca, v)),
         lambda pb: (0.0, np.inf)),
 )
 """The path rows: the torque limits (scaled by :data:`TAU_SCALE`), the normal force between

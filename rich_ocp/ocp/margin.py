@@ -157,14 +157,15 @@ def stage_rows(ca, tr, Z, pm):
         z = sum(w[j] * Z[j] for j in range(d))
         f = f0 + ca.mtimes(B, z)
         for i in range(3):
-            fi = f[3 * i:3 * i + 3]
-            c_r = -ca.dot(ER[3 * i:3 * i + 3], fi)
-            c_t, c_z = ca.dot(ETH[3 * i:3 * i + 3], fi), ca.dot(EZ[3 * i:3 * i + 3], fi)
+            s3 = slice(3 * i, 3 * i + 3)
+            v = D.Vars(f=f[s3], ER=ER[s3], ETH=ETH[s3], EZ=EZ[s3])
+            c_r, c_t, c_z = D.contact_components(ca, v)
             ex = []
             if _margin(pb) > 0:
                 if pb.friction_model == "pyramid":
-                    a = mu * c_r
-                    ex += [a - c_t, a + c_t, a - c_z, a + c_z]
+                    # the node rows' pyramid (declaration.cone_expr), its margin in the bounds
+                    cone = D.cone_expr(ca, pb, c_r, c_t, c_z)
+                    ex += [cone[k] for k in range(4)]
                 else:
                     a = mu * c_r - m
                     ex += [a, a * a - c_t * c_t - c_z * c_z]

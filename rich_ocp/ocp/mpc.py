@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rich_ocp.ocp.problem import NQ, PenPath, Problem
-from rich_ocp.ocp.transcription import Collocation, Scheme, Shooting, Solution
+from rich_ocp.ocp.transcription import Collocation, Scheme, Shooting, Solution, check_transcription
 
 log = logging.getLogger(__name__)
 
@@ -184,17 +184,7 @@ class ShootingWindow(_Receding, Shooting):
 def make_window(pb: Problem, ref: PostureReference, knots: int, h: float):
     """The receding-horizon window of ``ocp.transcription`` (collocation: :class:`Window`;
     multiple_shooting: :class:`ShootingWindow`, without the margin rows)."""
-    from rich_ocp.ocp import margin
-    from rich_ocp.ocp.problem import OCPError
-
-    if pb.oc.transcription == "multiple_shooting":
-        if margin.active(pb):
-            raise OCPError("ocp.min_friction_margin_N and ocp.min_normal_force_N need ocp.transcription: collocation "
-                           "(multiple_shooting has no margin rows)")
-        return ShootingWindow(pb, ref, knots, h)
-    if pb.oc.transcription != "collocation":
-        raise OCPError(f"ocp.transcription: {pb.oc.transcription!r} is not one of ['collocation', 'multiple_shooting']")
-    return Window(pb, ref, knots, h)
+    return (ShootingWindow if check_transcription(pb) == "multiple_shooting" else Window)(pb, ref, knots, h)
 
 
 @dataclass

@@ -66,8 +66,8 @@ from rich_ocp.core import decide
 from rich_ocp.model import kinematics
 from rich_ocp.ocp import declaration as D
 from rich_ocp.ocp import margin
-from rich_ocp.ocp.declaration import A_SCALE, L_STICK, NZ, TAU_SCALE, n_friction_rows
-from rich_ocp.ocp.nlp import StageGroup, StagedNLP
+from rich_ocp.ocp.declaration import A_SCALE, L_STICK, NZ, TAU_SCALE
+from rich_ocp.ocp.nlp import OCP_CFLAGS, StageGroup, StagedNLP
 from rich_ocp.ocp.problem import NQ, OCPError, PenPath, PenStates, Problem, redundant_joints
 
 log = logging.getLogger(__name__)
@@ -78,10 +78,6 @@ equally near (rounding of the node times is ~1e-15 s, node spacing > 1e-3 s)."""
 
 __all__ = ["Scheme", "Transcription", "Collocation", "Shooting", "make_transcription", "Solution", "Dense",
            "A_SCALE", "TAU_SCALE", "L_STICK"]
-
-NP0 = D.HEAD.size     # stage parameters before the nodes (declaration.HEAD)
-NPN = D.NODE.size     # stage parameters per node (declaration.NODE)
-
 
 class Scheme:
     """Nodes ``τ_1..τ_d`` in (0, 1] and the polynomial integrals of both transcriptions:
@@ -238,6 +234,11 @@ class Transcription:
     def _extra_fields(self) -> list:
         return []
 
+    @staticmethod
+    def _cost_scale(pk, lay: D.Layout):
+        """The objective's scale among a stage's parameters ``pk`` (layout ``lay``)."""
+        return pk[D.HEAD.index("cost_scale", lay.offset["head"])]
+
     def _node(self, ca, pk, lay: D.Layout, j: int) -> dict:
         """Node ``j``'s parameters of a stage (SX views by name)."""
         return D.NODE.view(ca, pk, base=lay.offset[f"node{j}"])
@@ -301,8 +302,6 @@ class Transcription:
 
     def build(self, compile: bool = True, optimize: str = "O0") -> StagedNLP:
         """The stage-structured NLP, compiled at the C optimisation level ``optimize``."""
-        from rich_ocp.ocp.nlp import OCP_CFLAGS
-
         name = f"ocp_{self.kind}_{self.sch.kind}{self.d}_N{self.N}" + self._name_suffix()
         self.nlp = StagedNLP.build(self.groups(), name, compile=compile, cflags=(f"-{optimize}",) + OCP_CFLAGS[1:])
         return self.nlp
@@ -504,7 +503,7 @@ class Collocation(Transcription):
                 dqr = z[3 + i] + sum(h * a_int[j, m] * A_SCALE * z[iA(m, i)] for m in range(d))
                 ddqr = A_SCALE * z[iA(j, i)]
                 Y[i][j] = ca.vertcat(*q, dqr, ddqr, f[3 * i:3 * i + 3])
-                PI[i][j] = D.ATOM.vertcat(ca, {k: P[k][n * i:n * (i + 1)] for k, n in D.FINGER_FIELDS.items()})
+                PI[i][j] = D.ATOM.vertcat(ca, {f.name: P[f.name][f.size * i:f.size * (i + 1)] for f in D.ATOM.fields})
         b1 = sch.basis_int(1.0)[0]
         b2 = sch.basis_int2(1.0)[0]
         F = ca.vertcat(*[z[i] + h * z[3 + i] + sum(h * h * b2[m] * A_SCALE * z[iA(m, i)] for m in range(d))
@@ -543,7 +542,7 @@ class Collocation(Transcription):
             # the margin rows on the dense grid (rich_ocp.ocp.margin), linear (pyramid) in z
             Zn = [zs[6 + 12 * d + NZ * j:6 + 12 * d + NZ * (j + 1)] for j in range(d)]
             mrows = margin.stage_rows(ca, self, Zn, ps[lay.slice("margin")])
-        cs = ps[D.HEAD.index("cost_scale", lay.offset["head"])]
+        cs = self._cost_scale(ps, lay)
         wts = [cs * h_b for h_b in (self.h * sch.b)]
         Ymat = [ca.horzcat(*Y[i]) for i in range(3)]
         Pmat = [ca.horzcat(*PI[i]) for i in range(3)]
@@ -651,7 +650,7 @@ class Collocation(Transcription):
             return {"eval": fe, "jac": fj, "hess": fh, "gradp": fp, "grad": fg}
 
         def wts_mx(pk, j):
-            return pk[D.HEAD.index("cost_scale", lay.offset["head"])] * float(self.h * sch.b[j])
+            return self._cost_scale(pk, lay) * float(self.h * sch.b[j])
 
         xs, us = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
         pm = ca.MX.sym("p", npk)
@@ -947,8 +946,7 @@ class Shooting(Transcription):
             if end is not None:
                 rows.append(end)
         name = "shoot_" + ("first" if first else "last" if last else "mid")
-        cs = pk[D.HEAD.index("cost_scale", lay.offset["head"])]
-        return ca.Function(name, [x, u, pk], [xs, ca.vertcat(*rows), cs * cost])
+        return ca.Function(name, [x, u, pk], [xs, ca.vertcat(*rows), self._cost_scale(pk, lay) * cost])
 
     def terminal_fun(self):
         import casadi as ca
@@ -1083,13 +1081,16 @@ class Shooting(Transcription):
         return Dense(t, q, dq, ddq, tau, f, z, st)
 
 
-def make_transcription(pb: Problem, N: int | None = None) -> Transcription:
+def check_transcription(pb: Problem) -> str:
+    """``ocp.transcription``, checked against the rest of the ``ocp`` block (full horizon and window)."""
     kind = pb.oc.transcription
-    if kind == "collocation":
-        return Collocation(pb, N)
-    if kind == "multiple_shooting":
-        if margin.active(pb):
-            raise OCPError("ocp.min_friction_margin_N and ocp.min_normal_force_N need ocp.transcription: collocation "
-                           "(multiple_shooting has no margin rows)")
-        return Shooting(pb, N)
-    raise OCPError(f"ocp.transcription: {kind!r} is not one of ['collocation', 'multiple_shooting']")
+    if kind not in ("collocation", "multiple_shooting"):
+        raise OCPError(f"ocp.transcription: {kind!r} is not one of ['collocation', 'multiple_shooting']")
+    if kind == "multiple_shooting" and margin.active(pb):
+        raise OCPError("ocp.min_friction_margin_N and ocp.min_normal_force_N need ocp.transcription: collocation "
+                       "(multiple_shooting has no margin rows)")
+    return kind
+
+
+def make_transcription(pb: Problem, N: int | None = None) -> Transcription:
+    return (Shooting if check_transcription(pb) == "multiple_shooting" else Collocation)(pb, N)

@@ -232,7 +232,7 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
         v = v - np.outer(v @ z, z)
         u = v / np.linalg.norm(v, axis=1, keepdims=True)
         on_pen = centres - float(desc.tip_radius) * u
-        dr = float(getattr(plant, "pen_radius_delta_m", 0.0)) if plant is not None else 0.0
+        dr = float(plant.pen_radius_delta_m) if plant is not None else 0.0
         if dr:
             # a plant's thicker (thinner) barrel: the fingertips start off its surface, as a grasp
             # closes until contact, not inside it where the planned contacts are
