@@ -155,7 +155,10 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
   guess: lp_run         # lp_run (forces, xi_pred of sim/<path>/object_rich.csv at the nodes; falls back to ik_lp) | ik_lp
   replay: true          # replay the optimum in the MuJoCo hand mode
   replay_law: object_fb # object_fb (joint PD + the LP controller's object-level PD wrench through the contact Jacobians) | pd (joint PD only)
-  replay_squeeze_N: 0.5 # N, [0, 10]: object_fb: internal squeeze in the null space of G_f (0.25 lost a fingertip on the logo)
+  replay_squeeze_N: 0.5 # N, [0, 10]: object_fb: floor of the internal squeeze in the null space of G_f (0.25 lost a fingertip on the logo)
+  replay_grip_margin_N: 1.0   # N, [0, 10]: the squeeze rises until the commanded forces keep this friction margin (0: off)
+  replay_slip_margin_N: 0.25  # N, [0, 10]: slip reflex on the measured forces' friction margin (0: off)
+  replay_grip_decay_s: 0.1    # s: the slip reflex's decay
   replay_kp: 0.5        # N m/rad: replay joint PD stiffness towards the optimal trajectory
   replay_kd: 0.02       # N m s/rad: replay joint PD damping
   replay_settle_s: 0.1  # s, [0, 5]: replay holds the first knot this long before the plan

@@ -529,6 +529,17 @@ class OcpConfig:
         0.5, "replay (object_fb): internal squeeze added along the inward contact normals, projected onto the null "
         "space of G_f (it moves no wrench): keeps every fingertip pressed where the optimum's normal force is near zero",
         unit="N", range="[0, 10]")
+    replay_grip_margin_N: float = param(
+        1.0, "replay and MPC (object_fb): the squeeze rises above replay_squeeze_N until the commanded fingertip "
+        "forces (plan, object-level feedback, squeeze) keep this margin on every row of each touching fingertip's "
+        "inner friction pyramid mu f_n +- f_theta +- f_z (mu = friction.mu, capped at friction.c_max; "
+        "rich_ocp.sim.replay.Grip); 0: off", unit="N", range="[0, 10]")
+    replay_slip_margin_N: float = param(
+        0.25, "replay and MPC (object_fb): slip reflex: the squeeze also rises by half of what the measured fingertip "
+        "forces lack for this margin on the same rows, every control step, and decays with replay_grip_decay_s once "
+        "they have it; 0: off", unit="N", range="[0, 10]")
+    replay_grip_decay_s: float = param(
+        0.1, "replay and MPC (object_fb): time constant of the slip reflex's decay", unit="s", range="(0, 10]")
     replay_kp: float = param(0.5, "replay: joint PD stiffness towards the optimal joint trajectory",
                              unit="N m/rad", range="[0, 1000]")
     replay_kd: float = param(0.02, "replay: joint PD damping", unit="N m s/rad", range="[0, 100]")

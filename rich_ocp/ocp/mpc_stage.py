@@ -98,7 +98,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     law = oc.replay_law
     pr = RP.prepare(traj, pb.desc, pb.reg, pb.plan, cfg, kp=float(oc.replay_kp), kd=float(oc.replay_kd),
                     settle_s=float(oc.replay_settle_s), law=law,
-                    squeeze=float(oc.replay_squeeze_N) if law == "object_fb" else 0.0, plant=plant)
+                    grip=RP.Grip.from_config(cfg), plant=plant)
     sc, act, n_settle = pr.scene, pr.act, pr.n_settle
     plan_solve = np.full(n_settle + n_plan, -1, int)
     plan_solve[n_settle:] = 0

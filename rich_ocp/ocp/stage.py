@@ -54,15 +54,17 @@ def replay_hook(traj, pb, cfg) -> dict:
     ``tip``, ``tip_des``, ``n_touch`` arrays) for ``replay.csv``. Today: the simulation
     package's replay (:func:`rich_ocp.sim.replay.replay`): the dense torques as feedforward, a
     joint PD ``ocp.replay_kp``, ``replay_kd`` towards the dense joints, and with
-    ``ocp.replay_law: object_fb`` the object-level feedback and ``ocp.replay_squeeze_N``). The
+    ``ocp.replay_law: object_fb`` the object-level feedback and the grip's squeeze,
+    :class:`rich_ocp.sim.replay.Grip` from ``ocp.replay_squeeze_N``, ``replay_grip_margin_N``,
+    ``replay_slip_margin_N``). The
     ``_rows`` entry (the replay's log, :mod:`rich_ocp.sim.schema` layout ``replay``) feeds the
     comparison's ``ocp_replay`` row."""
-    from rich_ocp.sim.replay import Trajectory, replay
+    from rich_ocp.sim.replay import Grip, Trajectory, replay
 
     oc = cfg.ocp
     return replay(Trajectory(traj.t, traj.q, traj.dq, traj.tau, traj.f), pb.desc, pb.reg, pb.plan, cfg,
                   kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
-                  law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0)
+                  law=oc.replay_law, grip=Grip.from_config(cfg))
 
 
 MARGIN_KEYS = ("min_friction_margin_N", "min_normal_force_N", "margin_points")

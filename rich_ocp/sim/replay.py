@@ -29,6 +29,7 @@ the pen for more than ten control steps of the trajectory), ``unstable``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,12 +40,12 @@ from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 from rich_ocp.sim.schema import TIP_REF, WRENCH, Layout, finger_force, finger_joints
 
-__all__ = ["Trajectory", "Prepared", "prepare", "replay", "PAR", "REF", "STATE"]
+__all__ = ["Grip", "Trajectory", "Prepared", "prepare", "replay", "PAR", "REF", "STATE"]
 
 REF = TIP_REF.extend("replay reference", [("q_ref", 12), ("dq_ref", 12), ("tau_ff", 12), ("f_ref", 9)])
 """A reference row: the tip's (:data:`rich_ocp.sim.schema.TIP_REF`), the trajectory's joint angles and
 velocities, its feed-forward torques and the fingertip forces it expects (logged)."""
-STATE = Layout("replay state", [("last_pen", (3, 3))])
+STATE = Layout("replay state", [("last_pen", (3, 3)), ("grip", 1)])
 """The replay's internal state: per finger (rows) its last contact point in the pen frame."""
 PAR = Layout("replay parameters", [])
 """The replay has no parameters."""
@@ -96,9 +97,80 @@ def reference(traj: Trajectory, plan, n_settle: int, dt: float) -> np.ndarray:
 LAWS = ("object_fb", "pd")
 
 
+@dataclass(frozen=True)
+class Grip:
+    """The internal squeeze of the law ``object_fb`` [N]: the inward contact normals projected
+    onto the null space of ``G_f`` (it moves no wrench), scaled by ``s``, the largest of
+
+    * ``squeeze_N``, a floor (the squeeze of a fixed grip);
+    * the *commanded margin*: the least ``s`` for which the commanded forces (the plan's
+      ``f_ref``, the object-level feedback ``G_f^# w_fb`` and the squeeze) keep at least
+      ``margin_N`` on every row of each touching fingertip's inner friction pyramid
+      ``μ f_n ± f_θ ± f_z`` (``μ`` = ``mu``, inside the cone ``|f_t| ≤ μ f_n``); 0: off;
+    * the *slip reflex*: the previous step's squeeze plus ``gain`` times the squeeze the
+      measured forces lack for ``slip_margin_N`` on the same rows (a push shows in the
+      measured forces before it shows in the pose), held with the decay ``exp(−dt/decay_s)``
+      once the margin is back; 0: off,
+
+    capped at ``max_N``. Each row ``a·f ≥ m`` with ``a·v > 0`` (``v`` the squeeze direction)
+    gives ``s ≥ (m − a·f)/(a·v)``: the squeeze is the smallest that closes every row, a
+    one-dimensional version of the per-step LP's internal forces (eqs. 18–22), which maximise
+    the margin up to ``c_max`` instead. Rows whose ``a·v ≤ 10⁻⁶`` (the squeeze cannot open
+    them) and fingertips off the pen are left out."""
+
+    squeeze_N: float = 0.0
+    margin_N: float = 0.0
+    slip_margin_N: float = 0.0
+    decay_s: float = 0.1
+    gain: float = 0.5
+    mu: float = 1.0
+    max_N: float = 10.0
+
+    @classmethod
+    def from_config(cls, cfg) -> "Grip":
+        """The grip of the ``ocp`` block (``replay_squeeze_N``, ``replay_grip_margin_N``,
+        ``replay_slip_margin_N``, ``replay_grip_decay_s``) with ``friction.mu`` and
+        ``friction.c_max``; a fixed zero squeeze for ``replay_law: pd``."""
+        oc = cfg.ocp
+        if oc.replay_law != "object_fb":
+            return cls(mu=float(cfg.friction.mu), max_N=float(cfg.friction.c_max))
+        return cls(squeeze_N=float(oc.replay_squeeze_N), margin_N=float(oc.replay_grip_margin_N),
+                   slip_margin_N=float(oc.replay_slip_margin_N), decay_s=float(oc.replay_grip_decay_s),
+                   mu=float(cfg.friction.mu), max_N=float(cfg.friction.c_max))
+
+    def lacking(self, ca, frames, v, have, forces, margin: float):
+        """The largest ``(m − a·f)/(a·v)`` over the pyramid rows of the touching fingertips
+        (``frames``: per fingertip ``(e_r, e_θ, e_z)``, ``e_r`` outward; ``forces``, ``v``: (9,)
+        on the pen); −10⁹ when no row counts."""
+        out = ca.SX(-1e9)
+        for i in range(3):
+            e_r, e_t, e_z = frames[i]
+            fi, vi = forces[finger_force(i)], v[finger_force(i)]
+            for s1 in (1, -1):
+                for s2 in (1, -1):
+                    a = -self.mu * e_r + s1 * e_t + s2 * e_z
+                    den = ca.dot(a, vi)
+                    need = (margin - ca.dot(a, fi)) / ca.fmax(den, 1e-6)
+                    out = ca.fmax(out, ca.if_else(ca.logic_and(have[i] > 0, den > 1e-6), need, -1e9))
+        return out
+
+    def squeeze(self, ca, frames, v, have, f_cmd, f_meas, s_prev, dt: float):
+        """This step's squeeze ``s`` (see the class docstring) from the commanded forces without
+        squeeze ``f_cmd``, the measured ones ``f_meas`` and the previous step's ``s_prev``."""
+        s = ca.SX(self.squeeze_N)
+        if self.margin_N > 0:
+            s = ca.fmax(s, self.lacking(ca, frames, v, have, f_cmd, self.margin_N))
+        if self.slip_margin_N > 0:
+            held = s_prev * math.exp(-dt / self.decay_s)
+            s = ca.fmax(s, ca.fmax(held, s_prev + self.gain * self.lacking(ca, frames, v, have, f_meas,
+                                                                           self.slip_margin_N)))
+        return ca.fmin(s, self.max_N)
+
+
 def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
-          squeeze: float = 0.0) -> tuple[Actuation, int]:
-    """The replay's :class:`Actuation` (see the module docstring for the laws)."""
+          grip: Grip | None = None) -> tuple[Actuation, int]:
+    """The replay's :class:`Actuation` (see the module docstring for the laws; ``grip``: the
+    squeeze of ``object_fb``, none when not given)."""
     import casadi as ca
 
     from rich_ocp.sim.controller import fused_graph
@@ -106,6 +178,7 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
 
     if law not in LAWS:
         raise ValueError(f"replay law {law!r} is not one of: {', '.join(LAWS)}")
+    grip = Grip() if grip is None else grip
     m = scene.model
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
@@ -133,21 +206,27 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
         w_fb = g0["w_fb"]
         G = ca.vertcat(ca.horzcat(*[ca.DM.eye(3)] * 3), ca.horzcat(*[ca.skew(p - x) for p in pts]))
         f_fb = G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), w_fb)
-        if squeeze > 0:
-            # an internal squeeze: inward normals (towards the pen axis) projected onto the null space of G_f
-            zax = R[:, 2]
-            nin = []
-            for p in pts:
-                r = p - x
-                r = r - ca.dot(r, zax) * zax
-                nin.append(-squeeze * r / ca.sqrt(ca.dot(r, r) + 1e-12))
-            v = ca.vertcat(*nin)
-            f_fb = f_fb + v - G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), G @ v)
+        # the internal squeeze (Grip): inward normals (towards the pen axis) projected onto the
+        # null space of G_f, per newton of squeeze; its size from the commanded and measured forces
+        zax = R[:, 2]
+        nin, frames_c = [], []
+        for p in pts:
+            r = p - x
+            r = r - ca.dot(r, zax) * zax
+            e_r = r / ca.sqrt(ca.dot(r, r) + 1e-12)
+            nin.append(-e_r)
+            frames_c.append((e_r, ca.cross(zax, e_r), zax))
+        v = ca.vertcat(*nin)
+        v = v - G.T @ ca.solve(G @ G.T + 1e-9 * ca.DM.eye(6), G @ v)
+        s_grip = grip.squeeze(ca, frames_c, v, have, ref["f_ref"] + f_fb, ca.vertcat(*f_meas), state["grip"], dt)
+        f_sq = s_grip * v
         parts = []
         for i, fg in enumerate(scene.fingers):
             frames = kinematics.frames(kinematics.CASADI, desc.finger(fg).chain, q[finger_joints(i)])
             Jc = kinematics.point_jacobian(kinematics.CASADI, frames, pts[i])
-            parts.append(have[i] * (Jc.T @ f_fb[finger_force(i)]))
+            # a fingertip off the pen keeps its squeeze along its last contact normal: it closes
+            # back onto the pen (as hand mode's LP forces do); the feedback only where it touches
+            parts.append(Jc.T @ (have[i] * f_fb[finger_force(i)] + f_sq[finger_force(i)]))
         tau_obj = ca.vertcat(*parts) * ref["writing"]   # while the trajectory runs (not while settling)
         tau_fb = tau_fb + tau_obj
     tau = tau_ff + tau_fb
@@ -164,7 +243,12 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
     else:
         xfrc = ca.SX.zeros(WRENCH.size)
     f = ref["f_ref"]
-    state_new = STATE.pack({"last_pen": sn["c_local"]})
+    if law == "object_fb":
+        # while settling the squeeze is not applied (nor remembered): the reflex starts from the floor
+        s_log, s_next = s_grip, ref["writing"] * s_grip + (1 - ref["writing"]) * grip.squeeze_N
+    else:
+        s_log = s_next = ca.SX(0)
+    state_new = STATE.pack({"last_pen": sn["c_local"], "grip": s_next})
     row = row_vector("replay", {
         "t": ref["t"], "tip_des_x": ref["p"], "tip_x": tip, "pen_down": ref["pen_down"],
         "p1x": ca.vertcat(*[ca.if_else(have[i], pts[i], ca.DM(np.full(3, np.nan))) for i in range(3)]),
@@ -172,7 +256,7 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
         "f1": ca.vertcat(*[ca.norm_2(f[finger_force(i)]) for i in range(3)]),
         "fm1x": ca.vertcat(*f_meas), "fm1": ca.vertcat(*[ca.norm_2(v) for v in f_meas]), "tau0": tau_c,
         "n_contacts": ca.sum1(ca.vertcat(*have)), "link_force": sn["link_n"], "tau_ff_norm": ca.norm_2(tau_ff),
-        "tau_fb_norm": ca.norm_2(tau_fb), "writing": ref["writing"], "rich_active": ca.SX(0),
+        "tau_fb_norm": ca.norm_2(tau_fb), "squeeze_N": s_log, "writing": ref["writing"], "rich_active": ca.SX(0),
         "clipped": ca.mmax(ca.fabs(tau_c - tau)) > 0, "flags": ca.SX(0), "lp_status": ca.SX(0),
     })
     command = ca.Function("rich_command", sym.command_inputs(), [ca.vertcat(tau_c, ring), xfrc, state_new, row])
@@ -197,7 +281,7 @@ class Prepared:
 
 
 def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-            law: str = "pd", squeeze: float = 0.0, plant=None) -> Prepared:
+            law: str = "pd", grip: Grip | None = None, plant=None) -> Prepared:
     """The replay of ``traj`` up to its run (see the module docstring): :func:`replay` runs it;
     the receding-horizon loop (:mod:`rich_ocp.ocp.mpc_stage`) runs it with its own hook.
     ``plant`` (a :class:`rich_ocp.sim.plant.Plant`) changes the scene only; its torque noise is
@@ -241,10 +325,11 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
                                     depth=-hc.initial_gap_mm * 1e-3)
         d.qpos[sc.qadr] = q_in
         mujoco.mj_forward(m, d)
-    act, n_sub = build(sc, desc, cfg, dw, kp=kp, kd=kd, law=law, squeeze=squeeze)
+    act, n_sub = build(sc, desc, cfg, dw, kp=kp, kd=kd, law=law, grip=grip)
     c0 = np.array([sc.read(d.sensordata, f"tip{i}", "pos") for i in range(3)])
     R0 = d.xmat[sc.pen_body].reshape(3, 3)
-    act.state0 = STATE.pack({"last_pen": (c0 - d.xpos[sc.pen_body]) @ R0})   # the contact points in the pen frame
+    act.state0 = STATE.pack({"last_pen": (c0 - d.xpos[sc.pen_body]) @ R0,     # the contact points in the pen frame
+                             "grip": grip.squeeze_N if grip is not None else 0.0})
     n_settle = int(round(settle_s / dt))
     act.ref = reference(traj, plan, n_settle, dt)
     act.k0 = -n_settle
@@ -255,7 +340,7 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
 
 
 def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-           law: str = "pd", squeeze: float = 0.0, plant=None) -> dict:
+           law: str = "pd", grip: Grip | None = None, plant=None) -> dict:
     """Replay ``traj`` in hand mode (see the module docstring) on the nominal scene or on
     ``plant`` (:func:`prepare`). Returns a summary dict; its ``_trace`` entry holds ``t, tip,
     tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
@@ -263,7 +348,7 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
     from rich_ocp.sim.schema import to_frame
 
     dt = 1.0 / cfg.sim.control_hz
-    pr = prepare(traj, desc, reg, plan, cfg, kp=kp, kd=kd, settle_s=settle_s, law=law, squeeze=squeeze,
+    pr = prepare(traj, desc, reg, plan, cfg, kp=kp, kd=kd, settle_s=settle_s, law=law, grip=grip,
                  plant=plant)
     act, n_settle = pr.act, pr.n_settle
     if plant is not None:
@@ -286,7 +371,10 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
         "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
         "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
         "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)), "kp": float(kp), "kd": float(kd), "law": law,
-        "squeeze_N": float(squeeze),
+        "squeeze_N": float(grip.squeeze_N) if grip is not None else 0.0,
+        "grip_margin_N": float(grip.margin_N) if grip is not None else 0.0,
+        "slip_margin_N": float(grip.slip_margin_N) if grip is not None else 0.0,
+        "squeeze_max_N": float(np.max(wl["squeeze_N"])) if len(wl) else float("nan"),
         "settle_s": n_settle * dt, "wall_time_s": res.wall_s, "stepper": "native" if stepper.native else "python",
         "_trace": {"t": df["t"].to_numpy(), "tip": tip, "tip_des": des, "n_touch": df["n_contacts"].to_numpy()},
         "_rows": df,

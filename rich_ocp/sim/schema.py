@@ -342,7 +342,7 @@ HAND_COLUMNS: tuple[str, ...] = ("slip1", "slip2", "slip3", "drift1", "drift2", 
                                  "link_force")
 """Hand mode's extra columns (after :data:`BASE_COLUMNS`)."""
 
-REPLAY_COLUMNS: tuple[str, ...] = ("n_contacts", "link_force", "tau_ff_norm", "tau_fb_norm")
+REPLAY_COLUMNS: tuple[str, ...] = ("n_contacts", "link_force", "tau_ff_norm", "tau_fb_norm", "squeeze_N")
 """The OCP replay's extra columns."""
 
 INTERNAL: tuple[str, ...] = ("writing", "rich_active", "clipped", "flags", "axis_err", "palm_gap",

@@ -179,14 +179,14 @@ def _run_controller(controller: str, plant, inputs, cfg, ocp: _OcpPlan | None, *
         return sr.summary["status"], sr.summary["failure_reason"], sr.rows, {}
     oc = cfg.ocp
     if controller == "ocp_replay":
-        from rich_ocp.sim.replay import Trajectory, replay
+        from rich_ocp.sim.replay import Grip, Trajectory, replay
 
         tj = ocp.traj
         n = len(tj.t) if t_end is None else int(np.searchsorted(tj.t, float(t_end) + 1e-9, side="right"))
         rp = replay(Trajectory(tj.t[:n], tj.q[:n], tj.dq[:n], tj.tau[:n], tj.f[:n] if tj.f is not None else None),
                     inputs.desc, inputs.reg, inputs.plan, cfg,
                     kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
-                    law=oc.replay_law, squeeze=float(oc.replay_squeeze_N) if oc.replay_law == "object_fb" else 0.0,
+                    law=oc.replay_law, grip=Grip.from_config(cfg),
                     plant=plant)
         return rp["status"], rp["failure_reason"], rp["_rows"], {}
     from rich_ocp.ocp.mpc_stage import run_mpc
