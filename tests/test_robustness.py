@@ -193,12 +193,12 @@ def test_the_mpc_s_forked_trial_is_its_own_run(setup, ocp_plan):
     cfg, inp = setup
     u = directions(inp.reg)["off_palm"]
     run = pulse_runner("mpc", inp, cfg, ocp_plan)
-    big, small = run(8.0 * u), run(0.5 * u)
+    big, small = run(15.0 * u), run(0.5 * u)     # 8 N off the palm is survived since the inner loop's grip
     assert small["status"] == "ok" and big["status"] != "ok", (small, big)
     own = pulse_trial("mpc", 0.5 * u, inp, cfg, ocp_plan)
     assert own["status"] == small["status"]
     assert abs(own["max_tip_dev_mm"] - small["max_tip_dev_mm"]) < 1e-9, (own, small)
-    assert run(8.0 * u) == big
+    assert run(15.0 * u) == big
 
 
 def test_the_pulse_search_brackets_the_limit():
