@@ -478,10 +478,6 @@ NOT_REPRODUCED = {
                    "same for the LP with and without RICH (quick triangle, object mode, unique LP optimum: into_palm "
                    "1.41 N, off_palm 0.78 N, lateral 0.55 N both ways): the palm's reaction acts in both runs, and "
                    "xi* ~ 0.06 N of pre-load changes nothing measurable",
-    "robust_ocp": "partly reproduced: on the quick triangle in hand mode the MPC holds the pen in 2 of 2 model-error "
-                  "cases (nominal, pen mass x1.5) at 0.039 x the LP's torque effort (0.0148 vs 0.376 N^2 m^2 s), but "
-                  "survives a smaller pulse than the LP along the direction tried (off_palm 2.34 vs 10 N): the "
-                  "plan's fingertip forces are small, and so is the grip's reserve",
     "grasp_task": "partly reproduced: over the 3 holdable grasps of the quick grid Spearman's rho(Q_g, OCP torque "
                   "effort) on the quick triangle is +0.50 (n = 3), above -0.5: a higher Q_g does not go with less "
                   "writing effort; the task optimum (Q_g rank 3) needs 5.7 % less OCP effort than the Q_g optimum, "
