@@ -227,8 +227,13 @@ class _LagrangeAccel:
             J = pb.kin.jac_point[fg](q[sl], ca.DM(pb.p_local[i]))
             acc.append(ca.solve(M, tau[sl] - J.T @ f[3 * i:3 * i + 3] - b))
             pts.append(pb.kin.fk_point[fg](q[sl], ca.DM(pb.p_local[i])))
-        self.f = ca.Function("lagrange_acc", [q, dq, tau, f], [ca.vertcat(*acc)])
-        self.fp = ca.Function("lagrange_pts", [q], [ca.vertcat(*pts)])
+        from rich_ocp.core import codegen
+
+        fns = codegen.compiled_functions([ca.Function("lagrange_acc", [q, dq, tau, f], [ca.vertcat(*acc)]),
+                                          ca.Function("lagrange_pts", [q], [ca.vertcat(*pts)])], "ocp_lagrange_acc")
+        # compiled (cached by its C text), the interpreted SX functions otherwise: 2.6 s of the
+        # triangle's verification interpreted, 0.1 s compiled
+        self.f, self.fp = fns["lagrange_acc"], fns["lagrange_pts"]
 
     def batch(self, q, dq, tau, f):
         n = q.shape[0]
