@@ -118,7 +118,7 @@ def trajectory_table(traj):
     return df
 
 
-REPLAY_EXTRA = ("fm1", "fm2", "fm3", "xi_meas", "tau_ff_norm", "tau_fb_norm")
+REPLAY_EXTRA = ("fm1", "fm2", "fm3", "xi_meas", "tau_ff_norm", "tau_fb_norm", "squeeze_N")
 """``replay.csv``'s columns taken from the replay's log (when given)."""
 
 
@@ -127,7 +127,7 @@ def replay_table(trace: dict, traj=None, rows=None):
     ``n_fingertips``, (with the dense trajectory ``traj`` it replayed) ``pen_down``, and (with
     the replay's log ``rows``) the measured fingertip-force magnitudes ``fm1..3`` [N], the
     palm's measured normal force ``xi_meas`` [N], the feedforward and feedback torque norms
-    ``tau_ff_norm``, ``tau_fb_norm`` [N m]."""
+    ``tau_ff_norm``, ``tau_fb_norm`` [N m], the grip's squeeze ``squeeze_N`` [N]."""
     import pandas as pd
 
     df = pd.DataFrame({"t": trace["t"], **{f"tip_des_{a}": trace["tip_des"][:, i] for i, a in enumerate("xyz")},
