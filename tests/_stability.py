@@ -291,13 +291,23 @@ class Changed:
     to the first run's file), ``drawn`` (a PNG drawn from data compared elsewhere: left out),
     ``new`` (a file the second run adds: nothing to compare it with), ``added_rows`` (CSV rows of
     the second run whose first cell starts with one of these: left out), ``derived`` (a text file
-    built from outputs compared elsewhere: left out)."""
+    built from outputs compared elsewhere: left out), ``changed_rows`` (``{column: values}``: the
+    CSV rows of both runs whose cell in that column is one of the values: left out)."""
 
     def __init__(self, reason: str, *, columns=(), rounding: bool = False, replace=(), drawn: bool = False,
-                 new: bool = False, added_rows=(), derived: bool = False):
+                 new: bool = False, added_rows=(), derived: bool = False, changed_rows=None):
         self.reason, self.columns, self.rounding = reason, frozenset(columns), rounding
         self.replace, self.drawn = tuple(replace), drawn
         self.new, self.added_rows, self.derived = new, tuple(added_rows), derived
+        self.changed_rows = {k: frozenset(v) for k, v in (changed_rows or {}).items()}
+
+
+def _without_changed_rows(rows: list[list[str]], changed_rows) -> list[list[str]]:
+    """CSV rows (header first) without those whose cell in a ``changed_rows`` column is one of its values."""
+    if not rows or not changed_rows:
+        return rows
+    idx = {rows[0].index(c): v for c, v in changed_rows.items() if c in rows[0]}
+    return [rows[0]] + [r for r in rows[1:] if not any(i < len(r) and r[i] in v for i, v in idx.items())]
 
 
 def _changed_for(rel: Path, changed) -> Changed:
@@ -332,6 +342,8 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | No
         ch = _changed_for(rel, changed)
         if ch.rounding and rel.suffix == ".csv":
             fa, fb = (pd.read_csv(x, comment="#").drop(columns=list(ch.columns), errors="ignore") for x in (pa, pb))
+            for col, vals in ch.changed_rows.items():
+                fa, fb = (f[~f[col].astype(str).isin(vals)].reset_index(drop=True) if col in f else f for f in (fa, fb))
             problems += compare_frames(fa, fb, str(rel))[0]
         elif ch.rounding and rel.suffix == ".json":
             from rich_ocp.core.io import strip_run
@@ -339,8 +351,8 @@ def identical_results(dir_a: Path, dir_b: Path, changed: dict[str, Changed] | No
             problems += compare_json(_json_without_run(strip_run(json.loads(pa.read_text())), ch.columns),
                                      _json_without_run(strip_run(json.loads(pb.read_text())), ch.columns), str(rel))[0]
         elif rel.suffix == ".csv":
-            ra = _csv_without_run(pa.read_text(), ch.columns)
-            rb = _csv_without_run(pb.read_text(), ch.columns)
+            ra = _without_changed_rows(_csv_without_run(pa.read_text(), ch.columns), ch.changed_rows)
+            rb = _without_changed_rows(_csv_without_run(pb.read_text(), ch.columns), ch.changed_rows)
             if ch.added_rows:
                 rb = [r for r in rb if not (r and r[0].startswith(ch.added_rows))]
             if ra != rb:

@@ -79,3 +79,41 @@ def test_input_key_finds_the_library_without_generating_c(cache, monkeypatch):
     # a removed library is rebuilt, not returned from a stale alias
     lib.unlink()
     assert codegen.casadi_library(fns, "cg_key", input_key="k1").exists() and calls == [1, 1]
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+@pytest.mark.parametrize("parts", [2, 3])
+def test_a_library_compiled_in_parts_gives_the_same_numbers(cache, monkeypatch, parts):
+    """A large generated library is compiled as several translation units in parallel
+    (codegen.split_casadi_source): an MX function calling SX functions through map, compiled in
+    ``parts`` parts, gives the numbers of the same library compiled as one file, bit for bit, and
+    only its entry points are exported."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", 4)
+    p = ca.SX.sym("p", 2)
+    atom = ca.Function("atom", [x, p], [ca.sin(x) * p[0] + ca.sumsqr(x) * p[1]])
+    hess = ca.Function("atom_h", [x, p], [ca.hessian(ca.sum1(atom(x, p)), x)[0]])
+    X = ca.MX.sym("X", 4, 7)
+    P = ca.MX.sym("P", 2)
+    top = ca.Function("split_top", [X, P], [ca.sum2(atom.map(7)(X, ca.repmat(P, 1, 7))),
+                                            ca.sum2(ca.horzcat(*[hess(X[:, k], P) for k in range(7)]))])
+    src = codegen.casadi_source([top], "split_top")
+    split = codegen.split_casadi_source(src, parts)
+    assert len(split) == parts and all("int split_top(" not in s for s in split[1:])
+    whole = codegen.build_shared("split_whole", {"split_top.c": src})
+    multi = codegen.build_shared("split_parts", {f"p{k}.c": s for k, s in enumerate(split)},
+                                 flags=(*codegen.DEFAULT_FLAGS, "-fvisibility=hidden", "-DGCC_HASCLASSVISIBILITY"))
+    fa, fb = ca.external("split_top", str(whole)), ca.external("split_top", str(multi))
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        Xv, Pv = rng.normal(size=(4, 7)), rng.normal(size=2)
+        for a, b, c in zip(fa(Xv, Pv), fb(Xv, Pv), top(Xv, Pv)):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+            np.testing.assert_allclose(np.asarray(b), np.asarray(c), rtol=1e-13, atol=1e-14)
+    import subprocess
+
+    nm = subprocess.run(["nm", "-D", "--defined-only", str(multi)], capture_output=True, text=True)
+    if nm.returncode == 0:
+        names = {ln.split()[-1] for ln in nm.stdout.splitlines() if ln.strip()}
+        assert "split_top" in names and not any("_f0" in n or n.endswith("_copy") for n in names), names

@@ -133,8 +133,19 @@ def _changed_since():
         "mpc/*": Changed("the MPC on the triangle, added to rule all", new=True),
         "robustness/*": Changed("the robustness stage, added to rule all", new=True),
         "figures/fig_robustness.*": Changed("fig_robustness, added to rule all", new=True),
-        "claims/claims.csv": Changed("one row more: the closed-loop optimal-control claim",
-                                     added_rows=["(beyond the paper) optimal control in closed loop"]),
+        "claims/claims.csv": Changed("one row more: the closed-loop optimal-control claim; the OCP claim's "
+                                     "replay numbers (the replay's grip)",
+                                     added_rows=["(beyond the paper) optimal control in closed loop"],
+                                     changed_rows={"claim": [GRIP_CLAIM]}),
+        "claims/headline.csv": Changed("the replay's grip: the replay's effort and tip error",
+                                       changed_rows={"quantity": ["OCP replay torque effort (applied in MuJoCo)",
+                                                                  "OCP replay RMS tip error"]}),
+        # the replay's grip (rich_ocp.sim.replay.Grip: the squeeze follows the commanded and
+        # measured friction margins instead of a fixed 0.5 N): every measured series of the
+        # replay changes; the plan does not (compared as before). The replay is compared with
+        # tests/reference/fig_ocp_triangle.csv in tests/test_ocp.py instead.
+        "ocp/*/comparison.csv": Changed("the replay's grip: the replay's row, and the tip errors of the plan's row "
+                                        "(measured in its replay)", changed_rows={"method": ["ocp", "ocp_replay"]}),
         "claims/summary.json": Changed("the same row's verdict among the verdicts and their counts",
                                        columns={"verdicts", "counts"}),
         "claims/report.rst": Changed("the report's first page, built from claims.csv and summary.json (compared)",
@@ -143,11 +154,18 @@ def _changed_since():
         # stage's IK does (R @ p, where it had einsum: the last bit of a 3-term sum); the replay
         # carries that to the 9th digit. Compared within the rounding tolerances instead.
         "ocp/*/trajectory.csv": Changed("one kinematics API (last bit)", rounding=True),
-        "ocp/*/replay.csv": Changed("one kinematics API (last bit, carried by the replay)", rounding=True),
+        "ocp/*/replay.csv": Changed("one kinematics API (last bit, carried by the replay); the replay's grip: "
+                                    "its measured columns, and the squeeze per step (new)", rounding=True,
+                                    columns={"tip_x", "tip_y", "tip_z", "n_fingertips", "fm1", "fm2", "fm3",
+                                             "xi_meas", "tau_fb_norm", "squeeze_N"}),
         "ocp/*/summary.json": Changed("one kinematics API (last bit); its settings gained ocp.knots_per_s (the "
                                       "knots per second of the path, used when n_intervals is null; quick.yaml "
-                                      "fixes n_intervals: 10)", rounding=True, columns={"knots_per_s"}),
-        "figures/fig_ocp_*.csv": Changed("drawn from the OCP's outputs", rounding=True),
+                                      "fixes n_intervals: 10) and the grip's keys; the replay's grip: its replay "
+                                      "summary", rounding=True,
+                                      columns={"knots_per_s", "replay", "replay_grip_margin_N", "replay_slip_margin_N",
+                                               "replay_grip_decay_s"}),
+        "figures/fig_ocp_*.csv": Changed("drawn from the OCP's outputs; the replay's grip: the replay's series",
+                                         rounding=True, changed_rows={"series": ["ocp_replay", "ocp_replay_palm"]}),
         "figures/fig_ocp_*.png": Changed("drawn from the OCP's outputs (their CSV is compared)", drawn=True),
         # a knot inside a touch-down interval lies between two equidistant nodes: the force there
         # was the nearer node's by rounding, now the later node's (ocp/transcription.py NODE_TIE_BAND_S)
@@ -157,6 +175,8 @@ def _changed_since():
     }
 
 
+GRIP_CLAIM = "(future work) trajectory optimisation with finger dynamics needs less effort than the per-step LP"
+"""The claims row that quotes the OCP replay's numbers."""
 CHANGED_SINCE = _changed_since()
 """Outputs changed on purpose since :data:`CODE_BEFORE`, with the reason: these columns and keys
 are left out of the comparison, everything else must match."""

@@ -12,7 +12,11 @@ library in milliseconds and any change of the graphs rebuilds it.
   ``~/.cache/rich_ocp``;
 * compiler: ``$CC``, else ``cc`` or ``gcc`` on the ``PATH``;
 * ``RICH_OCP_NO_COMPILE=1`` disables compilation: callers fall back to their interpreted
-  path (same formulas, slower). So does a missing compiler, with one logged warning.
+  path (same formulas, slower). So does a missing compiler, with one logged warning;
+* a large generated library (at least ``SPLIT_MIN_CHARS`` of C, the OCP's) is compiled as
+  several translation units in parallel (:func:`split_casadi_source`;
+  ``$RICH_OCP_COMPILE_JOBS``, default the usable CPUs, at most 8; 1 compiles one file), then
+  linked: the same code, so the same numbers (tests/test_codegen.py compares them bit for bit).
 
 Builds are atomic (compiled in a temporary directory, then renamed into the cache), so
 concurrent processes building the same library never see a partial file.
@@ -24,6 +28,7 @@ import hashlib
 import logging
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -131,7 +136,30 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
             if fname.endswith(".c"):
                 files.append(str(p))
         so = Path(tmp) / out.name
-        cmd = [cc, *flags, *(f"-I{d}" for d in include_dirs), *files, "-o", str(so),
+        incl = [f"-I{d}" for d in include_dirs]
+        if len(files) > 1:
+            # one compiler process per translation unit, at most compile_jobs() at a time, then one link
+            cflags = [f for f in flags if f != "-shared"]
+            objs, running, queue = [], [], list(files)
+            while queue or running:
+                while queue and len(running) < compile_jobs():
+                    src = queue.pop(0)
+                    obj = src[:-2] + ".o"
+                    cmd = [cc, *cflags, *incl, "-c", src, "-o", obj]
+                    running.append((cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                                          text=True)))
+                    objs.append(obj)
+                cmd, proc = running.pop(0)
+                log_out = proc.communicate()[0]
+                if proc.returncode != 0:
+                    for _, other in running:
+                        other.kill()
+                    msg = "\n".join((log_out or "").splitlines()[:20])
+                    raise CompileError(f"compiling {name} failed ({' '.join(cmd[:3])} ...):\n{msg}")
+            inputs = objs
+        else:
+            inputs = files
+        cmd = [cc, *flags, *incl, *inputs, "-o", str(so),
                *(f"-L{d}" for d in lib_dirs), *(f"-Wl,-rpath,{d}" for d in rpath), *link_args,
                *(lib if lib.startswith(("-", "/")) else f"-l{lib}" for lib in libs), "-lm"]
         res = subprocess.run(cmd, capture_output=True, text=True)
@@ -140,6 +168,90 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
             raise CompileError(f"compiling {name} failed ({' '.join(cmd[:3])} ...):\n{msg}")
         os.replace(so, out)
     log.info("compiled %s in %.1f s -> %s", name, time.perf_counter() - t0, out)
+    return out
+
+
+_FN_DEF = re.compile(r"^static int (casadi_f\d+)\((.*)\) \{$")
+_FN_DECL = re.compile(r"^static int (casadi_f\d+)\((.*)\);$")
+_HELPER = re.compile(r"^(void|casadi_real|casadi_int|int) casadi_\w+\(")
+SPLIT_MIN_CHARS = 1_000_000
+"""Generated sources at least this long are compiled in parts (:func:`split_casadi_source`)."""
+
+
+def compile_jobs() -> int:
+    """Parallel compiler processes: ``$RICH_OCP_COMPILE_JOBS``, else the CPUs this process may
+    use (at most 8)."""
+    env = os.environ.get("RICH_OCP_COMPILE_JOBS", "")
+    if env:
+        return max(1, int(env))
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:            # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(8, n))
+
+
+def split_casadi_source(text: str, parts: int) -> list[str]:
+    """CasADi's generated C text as ``parts`` translation units that link into the same
+    library, so that they compile in parallel: the generated functions (``static int
+    casadi_fN(...)``, the bulk of a large library) are distributed by size (largest first, to
+    the least loaded part) and made global (hidden by ``-fvisibility=hidden``), with a
+    prototype in the other parts; the runtime helpers become ``static`` in every part; the
+    constant data is repeated in every part; the exported entry points stay in part 0. The
+    code of every function is the generated code unchanged (the arithmetic is the same)."""
+    lines = text.split("\n")
+    items: list[tuple[str, object]] = []        # ("text", line) | ("fn", (name, sig, lines)) | ("export", lines)
+    i = 0
+    while i < len(lines):
+        ln = lines[i]
+        m = _FN_DEF.match(ln)
+        if m:
+            j = lines.index("}", i + 1)
+            items.append(("fn", (m.group(1), m.group(2), lines[i:j + 1])))
+            i = j + 1
+            continue
+        if ln.startswith("CASADI_SYMBOL_EXPORT"):
+            if "{" in ln and ln.count("{") == ln.count("}") or "{" not in ln:
+                items.append(("export", [ln]))
+                i += 1
+            else:
+                j = lines.index("}", i + 1)
+                items.append(("export", lines[i:j + 1]))
+                i = j + 1
+            continue
+        m = _FN_DECL.match(ln)
+        if m:
+            items.append(("text", f"int {m.group(1)}({m.group(2)});"))
+        elif _HELPER.match(ln):
+            items.append(("text", "static " + ln))
+        else:
+            items.append(("text", ln))
+        i += 1
+    fns = [it[1] for it in items if it[0] == "fn"]
+    load = [0] * parts
+    load[0] = sum(len(it[1]) if it[0] == "text" else sum(map(len, it[1])) for it in items if it[0] != "fn")
+    owner = {}
+    for name, _, body in sorted(fns, key=lambda f: -sum(map(len, f[2]))):
+        k = min(range(parts), key=lambda q: load[q])
+        owner[name] = k
+        load[k] += sum(map(len, body))
+    out = []
+    for k in range(parts):
+        buf = []
+        for kind, v in items:
+            if kind == "text":
+                buf.append(v)
+            elif kind == "export":
+                if k == 0:
+                    buf.extend(v)
+            else:
+                name, sig, body = v
+                if owner[name] == k:
+                    buf.append(body[0][len("static "):])
+                    buf.extend(body[1:])
+                else:
+                    buf.append(f"int {name}({sig});")
+        out.append("\n".join(buf))
     return out
 
 
@@ -174,8 +286,15 @@ def casadi_library(functions: Sequence, name: str, flags: Sequence[str] = DEFAUL
             lib = cache_dir() / alias.read_text().strip()
             if lib.exists():
                 return lib
-    src = casadi_source(functions, name)
-    out = build_shared(name, {f"{name}.c": f"/* casadi {ca.__version__} */\n" + src}, flags=flags)
+    src = f"/* casadi {ca.__version__} */\n" + casadi_source(functions, name)
+    jobs = compile_jobs()
+    if jobs > 1 and len(src) >= SPLIT_MIN_CHARS:
+        parts = split_casadi_source(src, jobs)
+        sources = {f"{name}_part{k}.c": t for k, t in enumerate(parts)}
+        flags = (*flags, "-fvisibility=hidden", "-DGCC_HASCLASSVISIBILITY")   # the entry points stay visible
+    else:
+        sources = {f"{name}.c": src}
+    out = build_shared(name, sources, flags=flags)
     if alias is not None:
         fd, tmp = tempfile.mkstemp(prefix=alias.name + ".", dir=alias.parent)
         with os.fdopen(fd, "w") as fh:
