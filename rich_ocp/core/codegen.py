@@ -174,6 +174,7 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
 _FN_DEF = re.compile(r"^static int (casadi_f\d+)\((.*)\) \{$")
 _FN_DECL = re.compile(r"^static int (casadi_f\d+)\((.*)\);$")
 _HELPER = re.compile(r"^(void|casadi_real|casadi_int|int) casadi_\w+\(")
+_DATA = re.compile(r"^static const (casadi_int|casadi_real) (casadi_\w+)\[(\d+)\] =")
 SPLIT_MIN_CHARS = 1_000_000
 """Generated sources at least this long are compiled in parts (:func:`split_casadi_source`)."""
 
@@ -197,7 +198,8 @@ def split_casadi_source(text: str, parts: int) -> list[str]:
     casadi_fN(...)``, the bulk of a large library) are distributed by size (largest first, to
     the least loaded part) and made global (hidden by ``-fvisibility=hidden``), with a
     prototype in the other parts; the runtime helpers become ``static`` in every part; the
-    constant data is repeated in every part; the exported entry points stay in part 0. The
+    constant data (sparsity patterns, constants) is defined in part 0 and declared ``extern``
+    in the others; the exported entry points stay in part 0. The
     code of every function is the generated code unchanged (the arithmetic is the same)."""
     lines = text.split("\n")
     items: list[tuple[str, object]] = []        # ("text", line) | ("fn", (name, sig, lines)) | ("export", lines)
@@ -219,6 +221,14 @@ def split_casadi_source(text: str, parts: int) -> list[str]:
                 items.append(("export", lines[i:j + 1]))
                 i = j + 1
             continue
+        m = _DATA.match(ln)
+        if m:
+            j = i
+            while not lines[j].rstrip().endswith(";"):
+                j += 1
+            items.append(("data", (f"extern const {m.group(1)} {m.group(2)}[{m.group(3)}];", lines[i:j + 1])))
+            i = j + 1
+            continue
         m = _FN_DECL.match(ln)
         if m:
             items.append(("text", f"int {m.group(1)}({m.group(2)});"))
@@ -229,7 +239,9 @@ def split_casadi_source(text: str, parts: int) -> list[str]:
         i += 1
     fns = [it[1] for it in items if it[0] == "fn"]
     load = [0] * parts
-    load[0] = sum(len(it[1]) if it[0] == "text" else sum(map(len, it[1])) for it in items if it[0] != "fn")
+    # compile time per character: constant data ~1/5 of code (measured with gcc -O0 on the OCP's library)
+    load[0] = sum(len(v) if kind == "text" else sum(map(len, v)) if kind == "export" else sum(map(len, v[1])) // 5
+                  for kind, v in items if kind != "fn")
     owner = {}
     for name, _, body in sorted(fns, key=lambda f: -sum(map(len, f[2]))):
         k = min(range(parts), key=lambda q: load[q])
@@ -244,6 +256,13 @@ def split_casadi_source(text: str, parts: int) -> list[str]:
             elif kind == "export":
                 if k == 0:
                     buf.extend(v)
+            elif kind == "data":
+                decl, body = v
+                if k == 0:
+                    buf.append(body[0][len("static "):])
+                    buf.extend(body[1:])
+                else:
+                    buf.append(decl)
             else:
                 name, sig, body = v
                 if owner[name] == k:
