@@ -230,7 +230,8 @@ class _LagrangeAccel:
         from rich_ocp.core import codegen
 
         fns = codegen.compiled_functions([ca.Function("lagrange_acc", [q, dq, tau, f], [ca.vertcat(*acc)]),
-                                          ca.Function("lagrange_pts", [q], [ca.vertcat(*pts)])], "ocp_lagrange_acc")
+                                          ca.Function("lagrange_pts", [q], [ca.vertcat(*pts)])], "ocp_lagrange_acc",
+                                         flags=("-O0", "-fPIC", "-shared"))
         # compiled (cached by its C text), the interpreted SX functions otherwise: 2.6 s of the
         # triangle's verification interpreted, 0.1 s compiled
         self.f, self.fp = fns["lagrange_acc"], fns["lagrange_pts"]
