@@ -117,3 +117,29 @@ def test_a_library_compiled_in_parts_gives_the_same_numbers(cache, monkeypatch, 
     if nm.returncode == 0:
         names = {ln.split()[-1] for ln in nm.stdout.splitlines() if ln.strip()}
         assert "split_top" in names and not any("_f0" in n or n.endswith("_copy") for n in names), names
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_concurrent_builds_of_one_library_compile_it_once(cache, monkeypatch):
+    """Two builders of the same library at once (two workflow rules): the second waits for the
+    first one's build (a lock beside the library) and loads it instead of compiling it again."""
+    import threading
+    import time
+
+    calls = []
+    real = codegen._compile_into
+
+    def slow(*args, **kw):
+        calls.append(1)
+        time.sleep(0.5)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(codegen, "_compile_into", slow)
+    src = {"lock_test.c": "double lock_test(double x) { return 2 * x; }\n"}
+    paths = []
+    threads = [threading.Thread(target=lambda: paths.append(codegen.build_shared("lock_test", src))) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and len(paths) == 2 and paths[0] == paths[1] and paths[0].exists()

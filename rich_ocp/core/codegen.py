@@ -35,6 +35,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -127,6 +128,32 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
+    with _build_lock(out):
+        if out.exists():                    # another process built it while this one waited
+            log.info("%s: built by another process meanwhile -> %s", name, out)
+            return out
+        _compile_into(out, name, sources, cc, include_dirs, lib_dirs, libs, rpath, flags, link_args)
+    return out
+
+
+@contextmanager
+def _build_lock(out: Path):
+    """An exclusive lock on ``<library>.lock`` while it is built: processes that need the same
+    library (two workflow rules at once) wait for the first one's build instead of repeating it."""
+    try:
+        import fcntl
+    except ImportError:                     # no advisory locks here: builds stay atomic, maybe repeated
+        yield
+        return
+    with open(out.with_name(out.name + ".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _compile_into(out: Path, name, sources, cc, include_dirs, lib_dirs, libs, rpath, flags, link_args) -> None:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"{name}-", dir=out.parent) as tmp:
         files = []
@@ -168,7 +195,6 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
             raise CompileError(f"compiling {name} failed ({' '.join(cmd[:3])} ...):\n{msg}")
         os.replace(so, out)
     log.info("compiled %s in %.1f s -> %s", name, time.perf_counter() - t0, out)
-    return out
 
 
 _FN_DEF = re.compile(r"^static int (casadi_f\d+)\((.*)\) \{$")
