@@ -17,6 +17,9 @@ library in milliseconds and any change of the graphs rebuilds it.
   several translation units in parallel (:func:`split_casadi_source`;
   ``$RICH_OCP_COMPILE_JOBS``, default the usable CPUs, at most 8; 1 compiles one file), then
   linked: the same code, so the same numbers (tests/test_codegen.py compares them bit for bit).
+  Measured here (2 cores): the OCP's library at -O0 in 5.7 s instead of 11 s, the MPC window's
+  at -O1 in ~41 s instead of ~95 s; at -O1 the window's Hessian evaluates ~4 % slower in parts
+  (1.53 against 1.48 ms: a function in another part cannot be inlined).
 
 Builds are atomic (compiled in a temporary directory, then renamed into the cache), so
 concurrent processes building the same library never see a partial file.
