@@ -84,10 +84,8 @@ def test_the_ocp_replay_plans_on_the_model(setup, ocp_plan):
     cfg, inp = setup
     pb, tj = ocp_plan.pb, ocp_plan.traj
     assert pb.pen.mass == float(inp.reg.pen_mass) and pb.mu == cfg.friction.mu
-    oc = cfg.ocp
     pr = RP.prepare(RP.Trajectory(tj.t, tj.q, tj.dq, tj.tau, tj.f), inp.desc, inp.reg, inp.plan, cfg,
-                    kp=oc.replay_kp, kd=oc.replay_kd, settle_s=oc.replay_settle_s, law=oc.replay_law,
-                    grip=RP.Grip.from_config(cfg), plant=Plant(pen_mass_scale=0.5))
+                    **RP.law_options(cfg), plant=Plant(pen_mass_scale=0.5))
     assert pr.scene.model.body_mass[pr.scene.pen_body] == pytest.approx(0.5 * float(inp.reg.pen_mass))
 
 

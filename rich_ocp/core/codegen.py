@@ -228,10 +228,11 @@ def split_casadi_source(text: str, parts: int) -> list[str]:
     the least loaded part) and made global (hidden by ``-fvisibility=hidden``), with a
     prototype in the other parts; the runtime helpers become ``static`` in every part; the
     constant data (sparsity patterns, constants) is defined in part 0 and declared ``extern``
-    in the others; the exported entry points stay in part 0. The
-    code of every function is the generated code unchanged (the arithmetic is the same)."""
+    in the others; the exported entry points stay in part 0. The code of every function is the
+    generated code unchanged (the arithmetic is the same)."""
     lines = text.split("\n")
-    items: list[tuple[str, object]] = []        # ("text", line) | ("fn", (name, sig, lines)) | ("export", lines)
+    # ("text", line) | ("fn", (name, signature, lines)) | ("export", lines) | ("data", (extern declaration, lines))
+    items: list[tuple[str, object]] = []
     i = 0
     while i < len(lines):
         ln = lines[i]
@@ -266,16 +267,23 @@ def split_casadi_source(text: str, parts: int) -> list[str]:
         else:
             items.append(("text", ln))
         i += 1
-    fns = [it[1] for it in items if it[0] == "fn"]
+    def cost(kind, v) -> int:
+        """Compile effort of an item in characters: constant data counts ~1/5 of code (measured
+        with gcc -O0 on the OCP's library)."""
+        if kind == "text":
+            return len(v)
+        if kind == "data":
+            return sum(map(len, v[1])) // 5
+        return sum(map(len, v if kind == "export" else v[2]))
+
+    fns = [v for kind, v in items if kind == "fn"]
     load = [0] * parts
-    # compile time per character: constant data ~1/5 of code (measured with gcc -O0 on the OCP's library)
-    load[0] = sum(len(v) if kind == "text" else sum(map(len, v)) if kind == "export" else sum(map(len, v[1])) // 5
-                  for kind, v in items if kind != "fn")
+    load[0] = sum(cost(kind, v) for kind, v in items if kind != "fn")     # part 0 holds everything but the functions
     owner = {}
-    for name, _, body in sorted(fns, key=lambda f: -sum(map(len, f[2]))):
+    for fn in sorted(fns, key=lambda f: -cost("fn", f)):
         k = min(range(parts), key=lambda q: load[q])
-        owner[name] = k
-        load[k] += sum(map(len, body))
+        owner[fn[0]] = k
+        load[k] += cost("fn", fn)
     out = []
     for k in range(parts):
         buf = []

@@ -145,7 +145,6 @@ ATOM = Layout("atom", [("C", 3), ("Cd", 3), ("Cdd", 3), ("S", 3), ("ER", 3), ("E
 """Collocation: one finger at one node (the per-finger part of :data:`NODE`)."""
 
 
-
 def margin_point(d: int) -> Layout:
     """The margin rows' parameters at one point (:mod:`rich_ocp.ocp.margin`): the pen's
     Newton–Euler solution and contact frames there, the weights of the ``d`` node values, the

@@ -49,7 +49,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     from rich_ocp.sim import loop, replay as RP
     from rich_ocp.sim.schema import to_frame
 
-    oc, mc, s = cfg.ocp, cfg.ocp.mpc, cfg.sim
+    mc, s = cfg.ocp.mpc, cfg.sim
     dt = 1.0 / s.control_hz
     period = 1.0 / float(mc.rate_hz)
     n_per = int(round(period / dt))
@@ -95,10 +95,7 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
     f_plan = np.repeat(tr0.f[-1:], n_plan, axis=0)
     q_plan[sel], dq_plan[sel], tau_plan[sel], f_plan[sel] = tr0.q, tr0.dq, tr0.tau, tr0.f
     traj = RP.Trajectory(t_grid, q_plan, dq_plan, tau_plan, f_plan)
-    law = oc.replay_law
-    pr = RP.prepare(traj, pb.desc, pb.reg, pb.plan, cfg, kp=float(oc.replay_kp), kd=float(oc.replay_kd),
-                    settle_s=float(oc.replay_settle_s), law=law,
-                    grip=RP.Grip.from_config(cfg), plant=plant)
+    pr = RP.prepare(traj, pb.desc, pb.reg, pb.plan, cfg, **RP.law_options(cfg), plant=plant)
     sc, act, n_settle = pr.scene, pr.act, pr.n_settle
     plan_solve = np.full(n_settle + n_plan, -1, int)
     plan_solve[n_settle:] = 0

@@ -59,12 +59,10 @@ def replay_hook(traj, pb, cfg) -> dict:
     ``replay_slip_margin_N``). The
     ``_rows`` entry (the replay's log, :mod:`rich_ocp.sim.schema` layout ``replay``) feeds the
     comparison's ``ocp_replay`` row."""
-    from rich_ocp.sim.replay import Grip, Trajectory, replay
+    from rich_ocp.sim.replay import Trajectory, law_options, replay
 
-    oc = cfg.ocp
     return replay(Trajectory(traj.t, traj.q, traj.dq, traj.tau, traj.f), pb.desc, pb.reg, pb.plan, cfg,
-                  kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
-                  law=oc.replay_law, grip=Grip.from_config(cfg))
+                  **law_options(cfg))
 
 
 MARGIN_KEYS = ("min_friction_margin_N", "min_normal_force_N", "margin_points")

@@ -232,8 +232,9 @@ class _LagrangeAccel:
         fns = codegen.compiled_functions([ca.Function("lagrange_acc", [q, dq, tau, f], [ca.vertcat(*acc)]),
                                           ca.Function("lagrange_pts", [q], [ca.vertcat(*pts)])], "ocp_lagrange_acc",
                                          flags=("-O0", "-fPIC", "-shared"))
-        # compiled (cached by its C text), the interpreted SX functions otherwise: 2.6 s of the
-        # triangle's verification interpreted, 0.1 s compiled
+        # compiled at -O0 (cached by its C text; the interpreted SX functions without a compiler):
+        # the triangle's Lagrangian re-integration takes 2.6 s interpreted, 1.2 s compiled at -O0
+        # (0.6 s to compile) and 0.7 s at -O2 (3.7 s to compile)
         self.f, self.fp = fns["lagrange_acc"], fns["lagrange_pts"]
 
     def batch(self, q, dq, tau, f):

@@ -11,14 +11,15 @@ Laws: ``law="pd"``: the feed-forward torques plus a joint PD (``kp``, ``kd``) to
 trajectory's joints, clipped to the actuator range. ``law="object_fb"``: in addition, the LP
 controller's object-level PD wrench (``wrench.pos_hz``, ``rot_hz``) on the pen's pose error
 from the pose map at the plan's tip, as least-norm fingertip forces ``G_f^# w_fb`` at the sensed
-contacts through the contact Jacobians (``J_cᵀ``), plus an optional internal ``squeeze`` [N]
-(inward contact normals projected onto the null space of ``G_f``). Both: the ring finger is curled by hand mode's
-PD; eq. (17)'s tangential friction at the tip while it touches the paper (hand mode's
-frictionless paper). No force controller: the pen is driven only by what the torques do
+contacts through the contact Jacobians (``J_cᵀ``), plus the internal squeeze of the
+:class:`Grip` (inward contact normals projected onto the null space of ``G_f``, as large as
+the commanded and measured forces' friction margins need). Both: the ring finger is curled by
+hand mode's PD; eq. (17)'s tangential friction at the tip while it touches the paper (hand
+mode's frictionless paper). No force controller: the pen is driven only by what the torques do
 through the contacts (with ``pd`` there is no feedback on the pen at all). Measured on the
-default triangle and logo (N = 200): ``pd`` 2.7 mm RMS with fingertips lost; ``object_fb``
-0.13 and 0.06 mm RMS, all three fingertips in contact with a squeeze of 0.5 N (0.25 N lost
-one on the logo for 4 ms). Initial state: the trajectory's first joint state,
+default triangle and logo: ``pd`` 2.7 mm RMS with fingertips lost; ``object_fb`` 0.13 and
+0.07 mm RMS, all three fingertips in contact. :func:`law_options` gives the law, gains and grip
+of a config's ``ocp`` block. Initial state: the trajectory's first joint state,
 the pen on the pose map at the plan's first point; for ``settle_s`` the first sample's torques
 and the PD towards its posture hold the pen while the contacts establish (rows with ``t < 0``),
 then the trajectory runs.
@@ -40,13 +41,14 @@ from rich_ocp.sim.actuation import Actuation, Symbols, row_vector
 from rich_ocp.sim.loop import ThresholdRunMonitor, TipDropMonitor, UnstableMonitor
 from rich_ocp.sim.schema import TIP_REF, WRENCH, Layout, finger_force, finger_joints
 
-__all__ = ["Grip", "Trajectory", "Prepared", "prepare", "replay", "PAR", "REF", "STATE"]
+__all__ = ["Grip", "Trajectory", "Prepared", "law_options", "prepare", "replay", "PAR", "REF", "STATE"]
 
 REF = TIP_REF.extend("replay reference", [("q_ref", 12), ("dq_ref", 12), ("tau_ff", 12), ("f_ref", 9)])
 """A reference row: the tip's (:data:`rich_ocp.sim.schema.TIP_REF`), the trajectory's joint angles and
 velocities, its feed-forward torques and the fingertip forces it expects (logged)."""
 STATE = Layout("replay state", [("last_pen", (3, 3)), ("grip", 1)])
-"""The replay's internal state: per finger (rows) its last contact point in the pen frame."""
+"""The replay's internal state: per finger (rows) its last contact point in the pen frame, and
+the previous step's squeeze [N] (the :class:`Grip`'s slip reflex)."""
 PAR = Layout("replay parameters", [])
 """The replay has no parameters."""
 
@@ -167,10 +169,18 @@ class Grip:
         return ca.fmin(s, self.max_N)
 
 
+def law_options(cfg) -> dict:
+    """The keyword arguments of :func:`prepare` and :func:`replay` that a config's ``ocp`` block
+    sets: ``kp``, ``kd``, ``settle_s``, ``law`` and ``grip`` (:meth:`Grip.from_config`)."""
+    oc = cfg.ocp
+    return {"kp": float(oc.replay_kp), "kd": float(oc.replay_kd), "settle_s": float(oc.replay_settle_s),
+            "law": oc.replay_law, "grip": Grip.from_config(cfg)}
+
+
 def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
-          grip: Grip | None = None) -> tuple[Actuation, int]:
+          grip: Grip = Grip()) -> tuple[Actuation, int]:
     """The replay's :class:`Actuation` (see the module docstring for the laws; ``grip``: the
-    squeeze of ``object_fb``, none when not given)."""
+    squeeze of ``object_fb``, none by default)."""
     import casadi as ca
 
     from rich_ocp.sim.controller import fused_graph
@@ -178,7 +188,6 @@ def build(scene, desc, cfg, dw, *, kp: float, kd: float, law: str = "pd",
 
     if law not in LAWS:
         raise ValueError(f"replay law {law!r} is not one of: {', '.join(LAWS)}")
-    grip = Grip() if grip is None else grip
     m = scene.model
     s, hc = cfg.sim, cfg.sim.hand
     dt = 1.0 / s.control_hz
@@ -281,7 +290,7 @@ class Prepared:
 
 
 def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-            law: str = "pd", grip: Grip | None = None, plant=None) -> Prepared:
+            law: str = "pd", grip: Grip = Grip(), plant=None) -> Prepared:
     """The replay of ``traj`` up to its run (see the module docstring): :func:`replay` runs it;
     the receding-horizon loop (:mod:`rich_ocp.ocp.mpc_stage`) runs it with its own hook.
     ``plant`` (a :class:`rich_ocp.sim.plant.Plant`) changes the scene only; its torque noise is
@@ -329,7 +338,7 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
     c0 = np.array([sc.read(d.sensordata, f"tip{i}", "pos") for i in range(3)])
     R0 = d.xmat[sc.pen_body].reshape(3, 3)
     act.state0 = STATE.pack({"last_pen": (c0 - d.xpos[sc.pen_body]) @ R0,     # the contact points in the pen frame
-                             "grip": grip.squeeze_N if grip is not None else 0.0})
+                             "grip": grip.squeeze_N})
     n_settle = int(round(settle_s / dt))
     act.ref = reference(traj, plan, n_settle, dt)
     act.k0 = -n_settle
@@ -340,7 +349,7 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
 
 
 def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
-           law: str = "pd", grip: Grip | None = None, plant=None) -> dict:
+           law: str = "pd", grip: Grip = Grip(), plant=None) -> dict:
     """Replay ``traj`` in hand mode (see the module docstring) on the nominal scene or on
     ``plant`` (:func:`prepare`). Returns a summary dict; its ``_trace`` entry holds ``t, tip,
     tip_des, n_touch`` arrays and ``_rows`` the CSV table."""
@@ -371,9 +380,8 @@ def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, sett
         "rms_tip_error_all_mm": float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan"),
         "min_fingertips_in_contact": int(df["n_contacts"].min()) if len(df) else 0,
         "torque_clipped_steps": int(np.sum(wl["clipped"] > 0.5)), "kp": float(kp), "kd": float(kd), "law": law,
-        "squeeze_N": float(grip.squeeze_N) if grip is not None else 0.0,
-        "grip_margin_N": float(grip.margin_N) if grip is not None else 0.0,
-        "slip_margin_N": float(grip.slip_margin_N) if grip is not None else 0.0,
+        "squeeze_N": float(grip.squeeze_N), "grip_margin_N": float(grip.margin_N),
+        "slip_margin_N": float(grip.slip_margin_N),
         "squeeze_max_N": float(np.max(wl["squeeze_N"])) if len(wl) else float("nan"),
         "settle_s": n_settle * dt, "wall_time_s": res.wall_s, "stepper": "native" if stepper.native else "python",
         "_trace": {"t": df["t"].to_numpy(), "tip": tip, "tip_des": des, "n_touch": df["n_contacts"].to_numpy()},

@@ -177,17 +177,13 @@ def _run_controller(controller: str, plant, inputs, cfg, ocp: _OcpPlan | None, *
         inp = inputs if t_end is None else dataclasses.replace(inputs, plan=window_plan(inputs.plan, t_end))
         sr = hand_mode.simulate(inp, cfg, rich=True, plant=plant)
         return sr.summary["status"], sr.summary["failure_reason"], sr.rows, {}
-    oc = cfg.ocp
     if controller == "ocp_replay":
-        from rich_ocp.sim.replay import Grip, Trajectory, replay
+        from rich_ocp.sim.replay import Trajectory, law_options, replay
 
         tj = ocp.traj
         n = len(tj.t) if t_end is None else int(np.searchsorted(tj.t, float(t_end) + 1e-9, side="right"))
         rp = replay(Trajectory(tj.t[:n], tj.q[:n], tj.dq[:n], tj.tau[:n], tj.f[:n] if tj.f is not None else None),
-                    inputs.desc, inputs.reg, inputs.plan, cfg,
-                    kp=float(oc.replay_kp), kd=float(oc.replay_kd), settle_s=float(oc.replay_settle_s),
-                    law=oc.replay_law, grip=Grip.from_config(cfg),
-                    plant=plant)
+                    inputs.desc, inputs.reg, inputs.plan, cfg, **law_options(cfg), plant=plant)
         return rp["status"], rp["failure_reason"], rp["_rows"], {}
     from rich_ocp.ocp.mpc_stage import run_mpc
 
