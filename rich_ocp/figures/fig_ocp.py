@@ -165,7 +165,7 @@ def _replay_force_panel(ax, ocp: dict, replay: dict | None) -> list[dict]:
             rows += _rows("f", "ocp_replay_palm", tr_, r["xi_meas"].to_numpy())
         for i in range(3):
             ax.plot(ocp["t"], ocp["fo"][:, i], "--", color=COLOURS[i], lw=1.5, label=f"OCP finger {i + 1}")
-    _finish(ax, title="(f) replay: measured forces vs the OCP's", xlabel="t [s]", ylabel="[N]")
+    _finish(ax, title="(f) replay's measured forces (with its grip) vs the OCP's", xlabel="t [s]", ylabel="[N]")
     return rows
 
 
