@@ -35,6 +35,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "paths": (r"^ +n +plan_wall_s +plan_cpu_s +ms/seg_wall", r"^ +200 +[\d.]+ +[\d.]+ +[\d.]+ +[\d.]+ +[\d.]+ +\d+",
               r"^growth ratio .*: [\d.]+ \(linear: ~1\)$"),
     "long_writing": (r"^ +T_s +N +ocp_solve_s +iter", r"^ +[\d.]+ +10 +[\d.]+ +\d+ .* 'hi'$", r"^figure: "),
+    "ocp_stage": (r"^compiler +cache +wall_s +stage_s +solve_s", r"^median \S+ empty: wall [\d.]+ s, stage [\d.]+ s",
+                  r"^objective: 1 distinct value\(s\) over \d+ runs"),
     "mpc": (r"^window [\d.]+ s, \d+ knots", r"^ +triangle +ipopt +5 ", r"^ +triangle +fatrop +5 ",
             r"^ipopt: 5 solves, mean [\d.]+ ms, p95 [\d.]+ ms, max [\d.]+ ms, p95/period [\d.]+"),
 }

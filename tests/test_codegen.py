@@ -143,3 +143,57 @@ def test_concurrent_builds_of_one_library_compile_it_once(cache, monkeypatch):
     for t in threads:
         t.join()
     assert len(calls) == 1 and len(paths) == 2 and paths[0] == paths[1] and paths[0].exists()
+
+
+def test_unoptimised_builds_take_the_fast_compiler(monkeypatch):
+    """codegen.toolchain: ``-O0`` builds go to the fast compiler (``$RICH_OCP_FAST_CC``, else tcc
+    on the PATH), optimised ones to the ordinary compiler; ``RICH_OCP_FAST_CC=none`` turns it off."""
+    cc = codegen.compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("RICH_OCP_FAST_CC", cc)             # any compiler with gcc's command line
+    assert codegen.toolchain(("-O0", "-fPIC", "-shared")) == (cc, True)
+    assert codegen.toolchain(("-fPIC", "-shared")) == (cc, True)              # gcc's default level
+    assert codegen.toolchain(("-O0", "-O2", "-fPIC")) == (cc, False)          # the last -O counts
+    assert codegen.toolchain(codegen.DEFAULT_FLAGS) == (cc, False)
+    for off in ("none", "0", ""):
+        monkeypatch.setenv("RICH_OCP_FAST_CC", off)
+        assert codegen.fast_compiler() is None and codegen.toolchain(("-O0",)) == (cc, False)
+
+
+@pytest.mark.skipif(codegen.compiler() is None or codegen.fast_compiler() is None,
+                    reason="needs both the C compiler and the fast one (tcc: `apt install tcc`)")
+def test_the_fast_compiler_gives_the_ordinary_compiler_s_numbers_bit_for_bit(cache, monkeypatch):
+    """The OCP's libraries are built at -O0 by tcc where it is installed, by gcc elsewhere (CI):
+    both must give the same numbers, bit for bit, or results would depend on the machine. A
+    function with the operations CasADi's generated code uses (trigonometry, exp, log, sqrt,
+    pow, division, fmin/fmax, conditionals, many 17-digit constants) and its Hessian: tcc's
+    library equals gcc's -O0 library exactly, and the interpreted function to rounding."""
+    import casadi as ca
+
+    rng = np.random.default_rng(7)
+    x = ca.SX.sym("x", 6)
+    p = ca.SX.sym("p", 3)
+    c = rng.normal(size=(40, 6)) * 10.0 ** rng.integers(-8, 8, size=(40, 1))
+    terms = []
+    for k in range(40):
+        a = ca.dot(ca.DM(c[k]), x) + float(rng.normal()) * p[k % 3]
+        op = k % 8
+        terms.append([ca.sin(a) * ca.cos(x[k % 6]), ca.exp(-a * a), ca.log(1 + a * a), ca.sqrt(1 + a * a),
+                      ca.fmin(a, p[0]) * ca.fmax(x[k % 6], p[1]), ca.if_else(a > p[2], a * a, -a) / (2 + ca.cos(a)),
+                      ca.atan2(a, 1 + x[k % 6] ** 2), (1.5 + ca.tanh(a)) ** p[k % 3]][op])
+    y = ca.vertcat(*terms)
+    L = ca.dot(ca.DM(rng.normal(size=40)), y)
+    fns = [ca.Function("fastcc_f", [x, p], [y]), ca.Function("fastcc_h", [x, p], [ca.hessian(L, x)[0]])]
+    flags = ("-O0", "-fPIC", "-shared")
+    fast = codegen.casadi_library(fns, "fastcc", flags=flags)
+    monkeypatch.setenv("RICH_OCP_FAST_CC", "none")
+    slow = codegen.casadi_library(fns, "fastcc", flags=flags)
+    assert fast != slow
+    for f in fns:
+        a, b = ca.external(f.name(), str(fast)), ca.external(f.name(), str(slow))
+        for _ in range(50):
+            xv, pv = rng.normal(size=6) * 3, rng.normal(size=3)
+            va, vb, vi = (np.asarray(g(xv, pv)) for g in (a, b, f))
+            assert np.array_equal(va, vb), f.name()
+            np.testing.assert_allclose(va, vi, rtol=1e-12, atol=1e-12)

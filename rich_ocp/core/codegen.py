@@ -10,7 +10,12 @@ library in milliseconds and any change of the graphs rebuilds it.
 
 * cache directory: ``$RICH_OCP_CACHE``, else ``$XDG_CACHE_HOME/rich_ocp``, else
   ``~/.cache/rich_ocp``;
-* compiler: ``$CC``, else ``cc`` or ``gcc`` on the ``PATH``;
+* compiler: ``$CC``, else ``cc`` or ``gcc`` on the ``PATH``; for unoptimised builds (``-O0``,
+  the OCP's libraries) the Tiny C Compiler where it is installed (:func:`fast_compiler`;
+  ``$RICH_OCP_FAST_CC``, ``none`` turns it off). It compiles the triangle's OCP library (10 MB
+  of C) in 0.3 s instead of gcc's 11 s (5.7 s in two parallel parts), and its code gives the same
+  numbers bit for bit (IEEE arithmetic in source order, the same libm; tests/test_codegen.py
+  compares the two), evaluating ~15 % slower than gcc -O0 (measured here);
 * ``RICH_OCP_NO_COMPILE=1`` disables compilation: callers fall back to their interpreted
   path (same formulas, slower). So does a missing compiler, with one logged warning;
 * a large generated library (at least ``SPLIT_MIN_CHARS`` of C, the OCP's) is compiled as
@@ -48,8 +53,11 @@ __all__ = [
     "CompileError",
     "cache_dir",
     "compiler",
+    "fast_compiler",
     "compilation_enabled",
     "build_shared",
+    "build_shared_in_background",
+    "shared_path",
     "casadi_source",
     "casadi_library",
     "compiled_functions",
@@ -92,6 +100,34 @@ def compiler() -> str | None:
     return None
 
 
+def fast_compiler() -> str | None:
+    """The compiler of unoptimised (``-O0``) builds: ``$RICH_OCP_FAST_CC`` (a name on the
+    ``PATH`` or a path; ``none``, ``0`` or empty-but-set turn it off), else ``tcc`` on the
+    ``PATH``, else None (the ordinary :func:`compiler`). Only compilers that take gcc's
+    command line for ``-c``, ``-shared``, ``-I``, ``-L``, ``-l`` and ``-Wl,`` qualify."""
+    env = os.environ.get("RICH_OCP_FAST_CC")
+    if env is not None:
+        if env.strip().lower() in ("", "0", "none", "off", "false"):
+            return None
+        return shutil.which(env) or (env if Path(env).exists() else None)
+    return shutil.which("tcc")
+
+
+def _opt_level(flags: Sequence[str]) -> str:
+    """The last ``-O`` flag (gcc's rule), ``-O0`` when there is none."""
+    return next((f for f in reversed(list(flags)) if f.startswith("-O")), "-O0")
+
+
+def toolchain(flags: Sequence[str]) -> tuple[str | None, bool]:
+    """``(compiler, fast)`` for a build with ``flags``: the fast compiler for ``-O0`` where
+    there is one (its single file needs no parallel parts), else :func:`compiler`."""
+    if _opt_level(flags) == "-O0":
+        fast = fast_compiler()
+        if fast is not None:
+            return fast, True
+    return compiler(), False
+
+
 _warned: set[str] = set()
 
 
@@ -121,13 +157,11 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
                  flags: Sequence[str] = DEFAULT_FLAGS, link_args: Sequence[str] = ()) -> Path:
     """Compile the C ``sources`` (file name -> text) into ``<cache>/<name>-<hash>.so`` unless
     it is there already; return its path. Raises :class:`CompileError` on failure."""
-    cc = compiler()
+    cc, _ = toolchain(flags)
     if cc is None:
         raise CompileError("no C compiler found (set CC)")
-    key = _digest([name, _compiler_version(cc), platform.machine(), sys.platform, *flags, *link_args,
-                   *map(str, include_dirs), *map(str, lib_dirs), *libs, *map(str, rpath),
-                   *(k + "\n" + v for k, v in sorted(sources.items()))])
-    out = cache_dir() / f"{name}-{key}.so"
+    out = shared_path(name, sources, include_dirs=include_dirs, lib_dirs=lib_dirs, libs=libs, rpath=rpath,
+                      flags=flags, link_args=link_args)
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -137,6 +171,46 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
             return out
         _compile_into(out, name, sources, cc, include_dirs, lib_dirs, libs, rpath, flags, link_args)
     return out
+
+
+def shared_path(name: str, sources: Mapping[str, str], *, include_dirs: Sequence[str | Path] = (),
+                lib_dirs: Sequence[str | Path] = (), libs: Sequence[str] = (), rpath: Sequence[str | Path] = (),
+                flags: Sequence[str] = DEFAULT_FLAGS, link_args: Sequence[str] = ()) -> Path:
+    """Where :func:`build_shared` puts (or finds) the library of these arguments: the cache
+    directory, the name and the hash of everything that determines the binary."""
+    cc, _ = toolchain(flags)
+    key = _digest([name, _compiler_version(cc) if cc else "", platform.machine(), sys.platform, *flags, *link_args,
+                   *map(str, include_dirs), *map(str, lib_dirs), *libs, *map(str, rpath),
+                   *(k + "\n" + v for k, v in sorted(sources.items()))])
+    return cache_dir() / f"{name}-{key}.so"
+
+
+def build_shared_in_background(name: str, sources: Mapping[str, str], **kw):
+    """Start :func:`build_shared` in a forked child process and return it (``join()`` it when
+    done), or None where there is nothing to build (the library is cached, or compilation is
+    off) or no ``fork``. For a library needed later while the caller computes something else
+    (the OCP stage compiles its replay's law during the solve: a CasADi call holds the GIL, so
+    a thread would not run). A later :func:`build_shared` of the same library waits for the
+    child's build (the lock beside the library) and loads it; if the child failed, it builds the
+    library itself and reports the error."""
+    import multiprocessing
+
+    if not compilation_enabled(name) or shared_path(name, sources, **kw).exists():
+        return None
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:                      # no fork here (Windows)
+        return None
+    proc = ctx.Process(target=_build_quietly, args=(name, dict(sources), kw), name=f"build {name}", daemon=True)
+    proc.start()
+    return proc
+
+
+def _build_quietly(name: str, sources: dict, kw: dict) -> None:
+    try:
+        build_shared(name, sources, **kw)
+    except CompileError:                    # the caller's own build reports it
+        raise SystemExit(1) from None
 
 
 @contextmanager
@@ -197,7 +271,7 @@ def _compile_into(out: Path, name, sources, cc, include_dirs, lib_dirs, libs, rp
             msg = "\n".join((res.stderr or res.stdout).splitlines()[:20])
             raise CompileError(f"compiling {name} failed ({' '.join(cmd[:3])} ...):\n{msg}")
         os.replace(so, out)
-    log.info("compiled %s in %.1f s -> %s", name, time.perf_counter() - t0, out)
+    log.info("compiled %s with %s in %.1f s -> %s", name, Path(cc).name, time.perf_counter() - t0, out)
 
 
 _FN_DEF = re.compile(r"^static int (casadi_f\d+)\((.*)\) \{$")
@@ -337,14 +411,15 @@ def casadi_library(functions: Sequence, name: str, flags: Sequence[str] = DEFAUL
 
     alias = None
     if input_key is not None:
-        alias = cache_dir() / f"{name}-in-{_digest([input_key, compiler() or '', *flags, ca.__version__])}.ref"
+        cc, _ = toolchain(flags)
+        alias = cache_dir() / f"{name}-in-{_digest([input_key, cc or '', *flags, ca.__version__])}.ref"
         if alias.exists():
             lib = cache_dir() / alias.read_text().strip()
             if lib.exists():
                 return lib
     src = f"/* casadi {ca.__version__} */\n" + casadi_source(functions, name)
     jobs = compile_jobs()
-    if jobs > 1 and len(src) >= SPLIT_MIN_CHARS:
+    if jobs > 1 and len(src) >= SPLIT_MIN_CHARS and not toolchain(flags)[1]:
         parts = split_casadi_source(src, jobs)
         sources = {f"{name}_part{k}.c": t for k, t in enumerate(parts)}
         flags = (*flags, "-fvisibility=hidden", "-DGCC_HASCLASSVISIBILITY")   # the entry points stay visible

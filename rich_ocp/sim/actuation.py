@@ -191,6 +191,24 @@ def _mujoco_paths() -> tuple[Path, Path, str]:
 
 def build_library(act: Actuation) -> Path:
     """Generate the actuation's functions and compile them with the glue; returns the .so."""
+    from rich_ocp.core import codegen
+
+    name, sources, kw = library_sources(act)
+    return codegen.build_shared(name, sources, **kw)
+
+
+def prebuild_library(act: Actuation):
+    """Start compiling the actuation's library in the background
+    (:func:`rich_ocp.core.codegen.build_shared_in_background`); None when it is cached."""
+    from rich_ocp.core import codegen
+
+    name, sources, kw = library_sources(act)
+    return codegen.build_shared_in_background(name, sources, **kw)
+
+
+def library_sources(act: Actuation) -> tuple[str, dict, dict]:
+    """The actuation's library as :func:`rich_ocp.core.codegen.build_shared` arguments: its
+    name, its C sources (the generated functions and the stepper's glue) and the keywords."""
     import casadi as ca
 
     from rich_ocp.core import codegen
@@ -206,8 +224,8 @@ def build_library(act: Actuation) -> Path:
                "lp.h": (NATIVE_DIR / "lp.h").read_text()}
     flags = (*codegen.DEFAULT_FLAGS, f"-DRICH_HAS_LP={int(act.lp_rows is not None)}",
              f"-DRICH_HAS_POST={int(act.post is not None)}")
-    return codegen.build_shared(f"rich_sim_{act.name}", sources, include_dirs=[inc, "."], libs=[str(lib)],
-                                rpath=[lib.parent], flags=flags)
+    return f"rich_sim_{act.name}", sources, {"include_dirs": [inc, "."], "libs": [str(lib)], "rpath": [lib.parent],
+                                              "flags": flags}
 
 
 def _ptr(a: np.ndarray) -> int:

@@ -348,6 +348,25 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
     return Prepared(sc, d, act, n_sub, mons, n_settle)
 
 
+def prebuild(desc, reg, cfg, *, kp: float, kd: float, law: str = "pd", grip: Grip = Grip(), **_):
+    """Start compiling the replay law's native library in the background, before the
+    trajectory exists (the law depends on the scene and the options, not on the trajectory):
+    the OCP stage calls it before its solve, so that on an empty compile cache the ~1.5 s of gcc
+    run beside IPOPT instead of after it. Returns the child process (``join()`` it after the
+    replay) or None when the library is cached or compilation is off. Costs ~0.2 s (the scene
+    and the law's graph, built again by :func:`prepare`)."""
+    from rich_ocp.core import codegen
+    from rich_ocp.model.wrench import build_desired_wrench
+    from rich_ocp.sim.actuation import prebuild_library
+    from rich_ocp.sim.scene import build_scene
+
+    if not codegen.compilation_enabled("the replay's law"):
+        return None
+    sc = build_scene(desc, reg, cfg, "hand")
+    act, _ = build(sc, desc, cfg, build_desired_wrench(reg, cfg), kp=kp, kd=kd, law=law, grip=grip)
+    return prebuild_library(act)
+
+
 def replay(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, settle_s: float,
            law: str = "pd", grip: Grip = Grip(), plant=None) -> dict:
     """Replay ``traj`` in hand mode (see the module docstring) on the nominal scene or on
