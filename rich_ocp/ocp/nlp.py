@@ -44,9 +44,11 @@ __all__ = ["StageGroup", "StagedNLP", "OCP_CFLAGS"]
 OCP_CFLAGS = ("-O0", "-fPIC", "-shared")
 """Compiler flags of the OCP library. The stage Hessians are straight-line functions of tens
 of thousands of instructions: gcc's register allocation makes -O1 take ~100 s for them
-(measured here), -O0 ~8 s, with ~2.6x slower evaluation (20 vs 54 us per atom Hessian). The
-library's C is compiled in parallel parts (:func:`rich_ocp.core.codegen.split_casadi_source`):
-the triangle's (N = 200) in 5.7 s on two cores, 11 s as one file."""
+(measured here), -O0 ~8 s, with ~2.6x slower evaluation (20 vs 54 us per atom Hessian). At
+-O0 the Tiny C Compiler builds it where installed (:func:`rich_ocp.core.codegen.fast_compiler`):
+the triangle's (N = 200) in 0.3 s, the same numbers bit for bit; with gcc the C is compiled in
+parallel parts (:func:`rich_ocp.core.codegen.split_casadi_source`), 5.7-10 s on two cores,
+11 s as one file."""
 _ASSEMBLY_SOURCE = hashlib.sha256(b"".join(
     (Path(__file__).parent.parent / f).read_bytes()
     for f in ("ocp/nlp.py", "ocp/transcription.py", "ocp/problem.py", "ocp/margin.py", "ocp/declaration.py",
