@@ -15,7 +15,7 @@ library in milliseconds and any change of the graphs rebuilds it.
   ``$RICH_OCP_FAST_CC``, ``none`` turns it off). It compiles the triangle's OCP library (10 MB
   of C) in 0.3 s instead of gcc's 11 s (5.7 s in two parallel parts), and its code gives the same
   numbers bit for bit (IEEE arithmetic in source order, the same libm; tests/test_codegen.py
-  compares the two), evaluating ~15 % slower than gcc -O0 (measured here);
+  compares the two), evaluating as fast as gcc -O0 (the NLP Hessian 99.9 against 99.1 ms, measured here);
 * ``RICH_OCP_NO_COMPILE=1`` disables compilation: callers fall back to their interpreted
   path (same formulas, slower). So does a missing compiler, with one logged warning;
 * a large generated library (at least ``SPLIT_MIN_CHARS`` of C, the OCP's) is compiled as
