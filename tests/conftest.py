@@ -16,6 +16,28 @@ import pytest
 
 QUICK = [Path("configs/config.yaml"), Path("configs/quick.yaml")]
 
+LONG_FIRST = [
+    # files whose tests take longest, longest first (seconds on 2 cores, an empty compile cache,
+    # gcc): pytest-xdist hands out whole files (``--dist loadfile``) in collection order
+    # (``--no-loadscope-reorder``), so a long file that started last would keep one worker busy
+    # while the other idles
+    "test_workflow_full.py",    # ~520: three quick workflows
+    "test_slurm.py",            # ~145: a one-node SLURM cluster
+    "test_benchmarks.py",       # ~130: every benchmark at its tiny size
+    "test_ocp.py",              # ~100
+    "test_workflow.py",         # ~100
+    "test_sweep.py",            # ~90
+    "test_claims.py",           # ~60
+    "test_ocp_declaration.py",  # ~50
+    "test_workflow_sim.py",     # ~50
+]
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The files of :data:`LONG_FIRST` first, in that order; the rest as collected."""
+    rank = {name: k for k, name in enumerate(LONG_FIRST)}
+    items[:] = sorted(items, key=lambda it: rank.get(Path(str(it.fspath)).name, len(LONG_FIRST)))
+
 
 @pytest.fixture(scope="session")
 def quick_reg_file(tmp_path_factory) -> Path:
