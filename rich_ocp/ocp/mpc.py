@@ -14,8 +14,10 @@ The window
     (the shooting transcription, state ``(q, q̇)`` given, no margin rows); both read the
     problem's one declaration (:mod:`rich_ocp.ocp.declaration`). Measured at the full config
     (``rk4_steps`` 4, 5 knots): gcc ran out of memory on the shooting window's library
-    (``cc1`` killed; the NLP then runs interpreted, 2.9 s a solve), so the MPC's practical
-    transcription is collocation; the shooting window is tested at the quick sizes.
+    (``cc1`` killed; the NLP then runs interpreted, 2.9 s a solve); with ``optimize: O0`` tcc
+    compiles it, into a 1.5 GB library (10 GB of memory) that takes 7-10 s a solve (7-9
+    iterations, 20 solves on the triangle). So the MPC's practical transcription is collocation;
+    the shooting window is tested at the quick sizes.
 
 Starting from a measured state
     The OCP's state is the redundant joint of each finger and its velocity; the other nine
