@@ -197,3 +197,30 @@ def test_the_fast_compiler_gives_the_ordinary_compiler_s_numbers_bit_for_bit(cac
             va, vb, vi = (np.asarray(g(xv, pv)) for g in (a, b, f))
             assert np.array_equal(va, vb), f.name()
             np.testing.assert_allclose(va, vi, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_a_library_built_in_the_background_is_found_by_the_foreground_build(cache):
+    """codegen.build_shared_in_background (the OCP stage compiles its replay's law during the
+    solve): the child's library is the one the later build_shared returns; once it is cached
+    nothing more is started; a child whose compile fails exits 1 and the foreground build then
+    reports the compiler's error itself."""
+    import ctypes
+
+    src = {"bg_test.c": "double bg_test(double x) { return 3 * x; }\n"}
+    proc = codegen.build_shared_in_background("bg_test", src)
+    assert proc is not None
+    path = codegen.build_shared("bg_test", src)            # waits for the child's lock, or builds
+    proc.join(timeout=120)
+    assert proc.exitcode == 0 and path.exists()
+    assert path == codegen.shared_path("bg_test", src)
+    lib = ctypes.CDLL(str(path))
+    lib.bg_test.restype, lib.bg_test.argtypes = ctypes.c_double, [ctypes.c_double]
+    assert lib.bg_test(2.0) == 6.0
+    assert codegen.build_shared_in_background("bg_test", src) is None
+    bad = {"bg_broken.c": "int f( { return 0; }"}
+    proc = codegen.build_shared_in_background("bg_broken", bad)
+    proc.join(timeout=120)
+    assert proc.exitcode == 1
+    with pytest.raises(codegen.CompileError, match="bg_broken"):
+        codegen.build_shared("bg_broken", bad)
