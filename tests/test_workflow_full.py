@@ -202,7 +202,10 @@ def before_run(tmp_path_factory):
     archive = subprocess.run([git, "-C", str(root), "archive", full.stdout.strip()], capture_output=True, check=True)
     subprocess.run(["tar", "-x", "-C", str(dst)], input=archive.stdout, check=True)
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "UV_PROJECT_ENVIRONMENT")}
-    r = subprocess.run([uv, "sync", "--frozen", "--quiet"], cwd=dst, env=env, capture_output=True, text=True, timeout=900)
+    # its environment compiled to bytecode as the current pyproject.toml asks: its workflow's
+    # jobs then start as fast as today's (the old pyproject.toml predates the setting)
+    r = subprocess.run([uv, "sync", "--frozen", "--quiet"], cwd=dst, env={**env, "UV_COMPILE_BYTECODE": "1"},
+                       capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     env["PATH"] = f"{dst / '.venv' / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     env.setdefault("MUJOCO_GL", "egl")
