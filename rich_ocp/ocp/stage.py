@@ -70,12 +70,9 @@ def replay_prebuild(pb, cfg):
     :func:`rich_ocp.sim.replay.prebuild`; None when it is cached."""
     from rich_ocp.sim.replay import law_options, prebuild
 
-    return prebuild(pb.desc, pb.reg, cfg, **law_options(cfg))
-
-
-def _reap(proc) -> None:
-    if proc is not None:
-        proc.join()
+    opts = law_options(cfg)
+    opts.pop("settle_s")                    # the replay's, not its law's
+    return prebuild(pb.desc, pb.reg, cfg, **opts)
 
 
 MARGIN_KEYS = ("min_friction_margin_N", "min_normal_force_N", "margin_points")
@@ -184,15 +181,15 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     nlp = tr.build(compile=tr.kind == "collocation")
     log.info("ocp %s: NLP %d variables, %d constraints; built in %.1f s, compiled/loaded in %.1f s (%s)", path,
              nlp.nw, nlp.ngt, nlp.build_time_s, nlp.compile_time_s, "compiled" if nlp.compiled else "interpreted")
-    # the replay's law compiles (empty cache) beside the solve, in a child process
+    # the replay's law compiles (empty cache) beside the solve, in a child process (~1.5 s of
+    # gcc, shorter than the solve: joining it afterwards costs nothing)
     pre = replay_prebuild(pb, cfg) if oc.replay else None
     try:
         res = solver.solve(tr, nlp, sol0)
-    except BaseException:
-        _reap(pre)
-        raise
+    finally:
+        if pre is not None:
+            pre.join()
     if not res.success:
-        _reap(pre)
         raise StageFailure(f"ocp {path}: {res.solver.upper()} returned {res.status} after {res.iterations} iterations "
                            f"({res.solve_time_s:.1f} s): no trajectory satisfies the constraints from this guess "
                            f"(check friction.mu, ocp.mu_scale, torque limits and the path)")
@@ -247,7 +244,6 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
         log.info("ocp %s: replay %s, RMS tip error %.2f mm, max %.2f mm, min fingertips %d (%.1f s)", path,
                  rp.get("status"), rp.get("rms_tip_error_mm", np.nan), rp.get("max_tip_error_mm", np.nan),
                  rp.get("min_fingertips_in_contact", -1), time.perf_counter() - t0)
-        _reap(pre)
     else:
         # ocp.replay: false: the header only (the workflow's output list stays the same)
         empty = {"t": np.zeros(0), "tip_des": np.zeros((0, 3)), "tip": np.zeros((0, 3)), "n_touch": np.zeros(0)}

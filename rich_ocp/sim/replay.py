@@ -348,11 +348,11 @@ def prepare(traj: Trajectory, desc, reg, plan, cfg, *, kp: float, kd: float, set
     return Prepared(sc, d, act, n_sub, mons, n_settle)
 
 
-def prebuild(desc, reg, cfg, *, kp: float, kd: float, law: str = "pd", grip: Grip = Grip(), **_):
+def prebuild(desc, reg, cfg, *, kp: float, kd: float, law: str = "pd", grip: Grip = Grip()):
     """Start compiling the replay law's native library in the background, before the
     trajectory exists (the law depends on the scene and the options, not on the trajectory):
     the OCP stage calls it before its solve, so that on an empty compile cache the ~1.5 s of gcc
-    run beside IPOPT instead of after it. Returns the child process (``join()`` it after the
+    run beside IPOPT instead of after it. Returns the child process (``join()`` it before the
     replay) or None when the library is cached or compilation is off. Costs ~0.2 s (the scene
     and the law's graph, built again by :func:`prepare`)."""
     from rich_ocp.core import codegen
