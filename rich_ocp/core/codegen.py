@@ -160,7 +160,7 @@ def _fast_args(cc: str) -> _Args | None:
     own = Path(cc).resolve().parent.parent / "lib" / "tcc"
     if (own / "libtcc1.a").is_file():
         variants.append(_Args((f"-B{own}",), (), "B"))
-        arch = sysconfig.get_config_var("MULTIARCH") or ""
+        arch = sysconfig.get_config_var("MULTIARCH") or _gcc_multiarch()
         if arch and Path(f"/usr/include/{arch}").is_dir():
             variants.append(_Args((f"-B{own}", f"-I/usr/include/{arch}"),
                                   ("-nostdlib", f"-L/usr/lib/{arch}", f"-L/lib/{arch}", "-lc", str(own / "libtcc1.a")),
@@ -186,6 +186,16 @@ def _fast_args(cc: str) -> _Args | None:
 
 
 _NO_ARGS = _Args((), (), "")
+
+
+def _gcc_multiarch() -> str:
+    """The multiarch triplet the ordinary compiler reports (``gcc -print-multiarch``), or ""."""
+    cc = compiler()
+    try:
+        out = subprocess.run([cc, "-print-multiarch"], capture_output=True, text=True, timeout=30) if cc else None
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out is not None and out.returncode == 0 else ""
 
 
 def _opt_level(flags: Sequence[str]) -> str:
