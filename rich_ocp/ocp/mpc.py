@@ -45,6 +45,18 @@ The loop (:func:`rich_ocp.ocp.mpc_stage.run_mpc`, the module that uses the simul
 Warm start: the previous used solution shifted by the period (whole stages, the period being
 a whole number of knot intervals), ``x_0`` replaced by the measurement; with IPOPT also the
 multipliers (``warm_start_init_point``); FATROP 1.1.8 takes no multipliers.
+
+Where a warm solve's time goes (IPOPT, the default window at ``-O1``, measured on the triangle)
+    A typical warm solve takes 2 iterations, ~10 ms on a quiet host (``results/mpc/<path>/
+    solves.csv``: 2 iterations 10.4 ms mean, each further one ~2.6 ms). IPOPT's timing statistics
+    of one such solve: the functions ~40 % (the Lagrangian Hessian, 2 evaluations, ~60 % of that;
+    the constraint Jacobian, 4 evaluations, ~25 %); the MUMPS analysis of the KKT pattern ~2 ms,
+    repeated every call (CasADi hands IPOPT a new problem each solve); back-solves and the
+    adaptive barrier update (its quality function) most of the rest. IPOPT options tried on 100
+    loop solves, two rounds each, none better than the host's noise (the default's mean was 15.1
+    and 12.1 ms in the two rounds): ``mu_oracle`` probing or loqo, ``fast_step_computation`` with
+    ``min_refinement_steps 0``, no NLP scaling, MUMPS with AMD ordering or without scaling;
+    ``mu_strategy monotone`` needs 7.8 iterations (44-47 ms). So the defaults stay.
 """
 
 from __future__ import annotations
