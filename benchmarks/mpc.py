@@ -12,7 +12,8 @@ solves, the tracking RMS, the fingertips in contact and the applied torque effor
 same statistics pooled over the paths (``solvers`` in the JSON). ``ratio_to_first`` is each run's
 mean solve time over the first run's (the baseline measured in this run). The first window (from
 rest, before the run) is reported apart (``first_solve``): it is not timed against the period. Times are wall-clock on a shared
-machine; single-threaded solvers, one process. ``--json`` prints the runs as JSON (to FILE if given).
+machine; single-threaded solvers, one process. ``cpuT`` is the p95 of the solver thread's CPU
+time over the period: wall time above it is time other processes held the cores. ``--json`` prints the runs as JSON (to FILE if given).
 """
 
 from __future__ import annotations
@@ -51,18 +52,21 @@ def one(cfg, reg, grasp_summary, path: str, solver: str, max_solves: int | None)
             "torque_effort_Nm2s": sm["torque_effort_Nm2s"],
             "iterations": [int(i) for i in sv["iterations"].iloc[1:]],
             "solve_wall_s": [float(t) for t in sv["wall_s"].iloc[1:]],
+            "solve_cpu_s": [float(t) for t in sv["cpu_s"].iloc[1:]], "cpu_p95_s": w["cpu_p95_s"],
+            "cpu_p95_over_period": w["cpu_p95_over_period"],
             "loop_statuses": [str(t) for t in sv["status"].iloc[1:]]}
 
 
 def per_solver(runs: list[dict]) -> dict:
     """Per solver, its runs' loop solves pooled (over the paths): the wall-time statistics and
-    their ratios to the period, the iterations, the statuses counted, late and failed solves."""
+    their ratios to the period, the solver thread's CPU time (mean, p95, p95 / period), the iterations, the statuses counted, late and failed solves."""
     import numpy as np
 
     out = {}
     for s in dict.fromkeys(r["solver"] for r in runs):
         rs = [r for r in runs if r["solver"] == s]
         wt = np.array([t for r in rs for t in r["solve_wall_s"]], float)
+        ct = np.array([t for r in rs for t in r["solve_cpu_s"]], float)
         it = np.array([i for r in rs for i in r["iterations"]], int)
         period = rs[0]["period_s"]
         statuses: dict[str, int] = {}
@@ -77,6 +81,9 @@ def per_solver(runs: list[dict]) -> dict:
                   "solve_mean_s": mean, "solve_p95_s": p95, "solve_max_s": mx,
                   "p95_over_period": p95 / period, "mean_over_period": mean / period, "max_over_period": mx / period,
                   "real_time": bool(n and p95 <= period),
+                  "cpu_mean_s": float(np.mean(ct)) if n else nan,
+                  "cpu_p95_s": float(np.percentile(ct, 95)) if n else nan,
+                  "cpu_p95_over_period": float(np.percentile(ct, 95)) / period if n else nan,
                   "iterations_mean": float(it.mean()) if n else nan, "iterations_max": int(it.max()) if n else 0,
                   "statuses": dict(sorted(statuses.items())),
                   "late": int(sum(r["solves"]["late"] for r in rs)),
@@ -116,7 +123,7 @@ def run_all(args, cfg, results: Path) -> None:
     print(f"window {mc.horizon_s:g} s, {mc.knots} knots, {mc.rate_hz:g} Hz (period {1e3 / mc.rate_hz:g} ms), "
           f"max_iter {mc.max_iter}, warm start {mc.warm_start}", flush=True)
     print(f"{'path':>9} {'solver':>7} {'solves':>6} {'mean_ms':>8} {'p50_ms':>7} {'p95_ms':>7} {'max_ms':>7} "
-          f"{'p95/T':>6} {'iter':>5} {'late':>5} {'fail':>5} {'ratio':>6} {'rms_mm':>7} tips status", flush=True)
+          f"{'p95/T':>6} {'cpuT':>5} {'iter':>5} {'late':>5} {'fail':>5} {'ratio':>6} {'rms_mm':>7} tips status", flush=True)
     for path in args.paths:
         for s in args.solvers:
             r = one(cfg, reg, grasp, path, s, args.max_solves)
@@ -126,12 +133,13 @@ def run_all(args, cfg, results: Path) -> None:
             sv = r["solves"]
             print(f"{path:>9} {s:>7} {sv['count']:>6} {r['solve_mean_s'] * 1e3:8.1f} {r['solve_p50_s'] * 1e3:7.1f} "
                   f"{r['solve_p95_s'] * 1e3:7.1f} {r['solve_max_s'] * 1e3:7.1f} {r['p95_over_period']:6.2f} "
-                  f"{sv['iterations_mean']:5.1f} {sv['late']:>5} {sv['failed']:>5} {r['ratio_to_first']:6.2f} "
+                  f"{r['cpu_p95_over_period']:5.2f} {sv['iterations_mean']:5.1f} {sv['late']:>5} {sv['failed']:>5} {r['ratio_to_first']:6.2f} "
                   f"{r['rms_tip_error_mm']:7.3f} {r['min_fingertips_in_contact']:>4} {r['status']}", flush=True)
     solvers = per_solver(runs)
     for s, a in solvers.items():
         print(f"{s}: {a['solves']} solves, mean {a['solve_mean_s'] * 1e3:.1f} ms, p95 {a['solve_p95_s'] * 1e3:.1f} ms, "
-              f"max {a['solve_max_s'] * 1e3:.1f} ms, p95/period {a['p95_over_period']:.2f}, "
+              f"max {a['solve_max_s'] * 1e3:.1f} ms, p95/period {a['p95_over_period']:.2f} "
+              f"(CPU time: p95 {a['cpu_p95_s'] * 1e3:.1f} ms, {a['cpu_p95_over_period']:.2f}), "
               f"iterations {a['iterations_mean']:.1f} (max {a['iterations_max']}), "
               f"statuses {', '.join(f'{k} {v}' for k, v in a['statuses'].items())}", flush=True)
     if args.json:

@@ -40,6 +40,9 @@ def test_a_few_solves_hold_the_pen(quick_reg, quick_grasp):
     assert sm["solves"]["count"] == 4 and len(sv) == 5          # the first window (before the run) + 4
     assert sv["used"].all() and not sv["failed"].any(), sv
     assert (sv["wall_s"] > 0).all() and (sv["iterations"] >= 1).all()
+    # the solver thread's CPU time: positive, and within the call's wall time (1 ms: the two
+    # clocks' resolutions)
+    assert (sv["cpu_s"] > 0).all() and (sv["cpu_s"] <= sv["wall_s"] + 1e-3).all(), sv[["wall_s", "cpu_s"]]
     assert sv["warm"].iloc[1:].all() and not sv["warm"].iloc[0]
     assert np.isfinite(sv["plan_margin_N"]).all()
     # solve j (j >= 1) measures at t = (j - 1) period and its plan applies from one period later
@@ -53,6 +56,7 @@ def test_a_few_solves_hold_the_pen(quick_reg, quick_grasp):
     assert ps[-1] == 4
     w = sm["wall"]
     assert w["p95_over_period"] == pytest.approx(w["solve_p95_s"] / per)
+    assert w["cpu_p95_over_period"] == pytest.approx(w["cpu_p95_s"] / per)
 
 
 def test_a_failed_solve_keeps_the_previous_plan(quick_reg, quick_grasp):

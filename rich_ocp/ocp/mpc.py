@@ -57,6 +57,15 @@ Where a warm solve's time goes (IPOPT, the default window at ``-O1``, measured o
     and 12.1 ms in the two rounds): ``mu_oracle`` probing or loqo, ``fast_step_computation`` with
     ``min_refinement_steps 0``, no NLP scaling, MUMPS with AMD ordering or without scaling;
     ``mu_strategy monotone`` needs 7.8 iterations (44-47 ms). So the defaults stay.
+
+An SQP instead of IPOPT (CasADi 3.8.2's ``sqpmethod`` on the same window, exact Hessian, the
+window's own derivative functions; 20 loop solves of the triangle, tried by hand, not offered)
+    with HPIPM as its QP solver (the window's stage structure, as FATROP's): 19 of 20 converged in
+    2.15 iterations on average to IPOPT's objectives (1e-8 relative), one stopped with
+    ``Search_Direction_Becomes_Too_Small``, but at 52 ms a solve (mean) against IPOPT's ~12 ms;
+    with ``qrqp`` (no convexification) 5 of 20 failed and single QPs took up to 130 s; with
+    ``eigen-clip`` convexification ``sqpmethod`` returned no status at all. So the MPC's
+    solvers stay IPOPT and FATROP.
 """
 
 from __future__ import annotations
@@ -208,6 +217,7 @@ class SolveRecord:
     index: int
     t_sim_s: float
     wall_s: float
+    cpu_s: float
     iterations: int
     status: str
     used: bool
@@ -326,9 +336,9 @@ class MPC:
         args = {"x0": x_init, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if lamx is not None and self.pb.oc.mpc.solver == "ipopt":
             args.update({"lam_x0": lamx, "lam_g0": lamg})
-        t_w = time.perf_counter()
+        t_w, c_w = time.perf_counter(), time.thread_time()
         sol = S(**args)
-        wall = time.perf_counter() - t_w
+        wall, cpu = time.perf_counter() - t_w, time.thread_time() - c_w
         st = S.stats()
         if self.pb.oc.mpc.solver == "fatrop":
             rs = st.get("return_status", -1)
@@ -343,7 +353,7 @@ class MPC:
             status in CAPPED and viol <= float(self.pb.oc.mpc.accept_violation)))
         out = {"w": w, "lam_x": np.asarray(sol["lam_x"]).reshape(-1), "lam_g": np.asarray(sol["lam_g"]).reshape(-1),
                "t0": float(t0), "sol": win.unpack(w), "ok": ok}
-        rec = SolveRecord(index=len(self.records), t_sim_s=float(t0), wall_s=wall,
+        rec = SolveRecord(index=len(self.records), t_sim_s=float(t0), wall_s=wall, cpu_s=cpu,
                           iterations=int(st.get("iter_count", -1)), status=status, used=False,
                           late=False, failed=not ok, objective=float(sol["f"]) / win.cost_scale, max_violation=viol,
                           plan_margin_N=float("nan"), plan_min_normal_N=float("nan"), dense_wall_s=0.0,

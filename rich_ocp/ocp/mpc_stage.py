@@ -242,11 +242,13 @@ def _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall,
     dt = 1.0 / cfg.sim.control_hz
     loop_s = solves.iloc[1:] if len(solves) > 1 else solves.iloc[0:0]
     wt = loop_s["wall_s"].to_numpy(float)
+    ct = loop_s["cpu_s"].to_numpy(float)
 
-    def stat(f):
-        return float(f(wt)) if len(wt) else float("nan")
+    def stat(f, a=wt):
+        return float(f(a)) if len(a) else float("nan")
 
     p95 = stat(lambda a: np.percentile(a, 95))
+    cpu_p95 = stat(lambda a: np.percentile(a, 95), ct)
     return {
         "status": res.status, "failure_reason": res.reason, "held": bool(res.status == "ok"),
         "completed": bool(res.status == "ok" and len(df) == n_plan), "steps": int(len(df)),
@@ -278,6 +280,10 @@ def _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall,
             "mean_over_period": stat(np.mean) / period if len(wt) else float("nan"),
             "max_over_period": stat(np.max) / period if len(wt) else float("nan"),
             "real_time": bool(len(wt) and p95 <= period), "build_s": build_s, "run_s": run_wall,
+            # the solver thread's CPU time: what the solve cost without the time other processes
+            # held the cores (wall above CPU: the host, not the solver)
+            "cpu_mean_s": stat(np.mean, ct), "cpu_p95_s": cpu_p95,
+            "cpu_p95_over_period": cpu_p95 / period if len(ct) else float("nan"),
         },
     }
 
