@@ -140,6 +140,25 @@ def test_mpc_holds_with_the_contacts_off(setup, ocp_plan):
     assert row["solves"] > 0 and row["solves_failed"] == 0
 
 
+def test_the_cases_in_parallel_give_the_serial_rows(setup, ocp_plan, monkeypatch):
+    """robustness._run_cases: the model-error cases in forked processes give the rows of the same
+    cases one after another, in the pairs' order (the wall time aside)."""
+    from rich_ocp.study import robustness as R
+
+    cfg, inp = setup
+    pairs = [("lp_rich", "nominal"), ("ocp_replay", "pen_mass_x0.5"), ("lp_rich", "torque_noise_2pct"),
+             ("ocp_replay", "nominal")]
+    monkeypatch.setattr(R, "case_jobs", lambda: 2)
+    par = list(R._run_cases(pairs, inp, cfg, 0, ocp_plan))
+    monkeypatch.setattr(R, "case_jobs", lambda: 1)
+    ser = list(R._run_cases(pairs, inp, cfg, 0, ocp_plan))
+    assert [(r["controller"], r["case"]) for r in par] == pairs
+    for a, b in zip(par, ser):
+        a, b = dict(a), dict(b)
+        a.pop("wall_time_s"), b.pop("wall_time_s")
+        assert a == b
+
+
 # --------------------------------------------------------------------------------------
 # Pulses: the plant's pulse, the MPC's forked trials, the search
 # --------------------------------------------------------------------------------------

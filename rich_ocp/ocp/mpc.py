@@ -81,7 +81,8 @@ from rich_ocp.ocp.transcription import Collocation, Scheme, Shooting, Solution, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Window", "ShootingWindow", "make_window", "PostureReference", "MPC", "SolveRecord", "cold_z_guess", "SUCCESS"]
+__all__ = ["Window", "ShootingWindow", "make_window", "PostureReference", "MPC", "SolveRecord", "cold_z_guess", "prebuild",
+           "SUCCESS"]
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "FATROP_Success")
 CAPPED = ("Maximum_Iterations_Exceeded", "FATROP_Failed_1")
@@ -364,6 +365,35 @@ class MPC:
 
     def accept(self, out: dict) -> None:
         self.last = out
+
+
+def prebuild(pb: Problem):
+    """Compile the window's library in a forked child process while the caller goes on (the
+    robustness stage solves the OCP and runs the other controllers meanwhile); returns the
+    process (``join()`` it) or None where there is nothing to compile here (compilation off,
+    the window interpreted, no ``fork``). A later :meth:`MPC.build` finds the library, or waits
+    on its build lock (``rich_ocp.core.codegen``); if the child failed, it builds it itself and
+    reports the error. The child builds exactly what :meth:`MPC.build` builds, so the library
+    and its numbers are the same."""
+    import multiprocessing
+
+    from rich_ocp.core import codegen
+
+    if not codegen.compilation_enabled("MPC window"):
+        return None
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:                      # no fork here (Windows)
+        return None
+    proc = ctx.Process(target=_build_window_quietly, args=(pb,), name="build MPC window", daemon=True)
+    proc.start()
+    return proc
+
+
+def _build_window_quietly(pb: Problem) -> None:
+    mc = pb.oc.mpc
+    h = float(mc.horizon_s) / int(mc.knots)
+    make_window(pb, PostureReference(pb, h), int(mc.knots), h).build(compile=True, optimize=mc.optimize)
 
 
 def cold_z_guess(pb):

@@ -28,6 +28,14 @@ in the loop, those late (wall time above the period: machine-dependent) and fail
 wall time. ``summary.json`` holds the cases' plants
 and the table by ``controller/case``.
 
+Time: the cases are independent runs, so they run in forked processes, one per CPU this
+process may use (:func:`case_jobs`: 2 here; 1 under a one-CPU SLURM allocation), with the
+same rows as one after another (tests/test_robustness.py compares them). The MPC's window
+(gcc -O1, ~60-75 s on an empty compile cache) compiles in a forked child from the moment the
+problem is built (:func:`rich_ocp.ocp.mpc.prebuild`), beside the OCP's solve and the other
+controllers' cases. Measured alone on an empty cache, default config, 2 cores: 121 s against
+~230 s one case after another with the compile in line (the same tables, the late solves aside).
+
 Pulses (``pulses.csv``, ``PULSE_COLUMNS``; ``robustness.pulses``, along ``robustness.directions``):
 the disturbance stage's pulse (the ``disturbance`` block: ``t_pulse_s``, ``duration_s``,
 ``point``, ``window_s``, ``max_N``, ``resolution_N``)
@@ -45,6 +53,7 @@ every controller on ``[0, max_N]``.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -146,12 +155,15 @@ def row_of(controller: str, case: str, status: str, reason: str, df, mu_plant: f
 class _OcpPlan:
     """The OCP's problem and its plan (dense at the control period), solved once on the nominal model."""
 
-    def __init__(self, cfg, inputs, sim_dir: Path | None):
+    def __init__(self, cfg, inputs, sim_dir: Path | None, prebuild_mpc: bool = False):
         from rich_ocp.core.errors import StageFailure
-        from rich_ocp.ocp import dense, guess, problem, solver, transcription
+        from rich_ocp.ocp import dense, guess, mpc, problem, solver, transcription
 
         pb = problem.build_problem(cfg, inputs.reg, inputs.plan, inputs.grasp.contacts, inputs.grasp.q,
                                    desc=inputs.desc)
+        # the MPC's window compiles (gcc -O1, about a minute on an empty cache) beside the OCP's
+        # solve and the other controllers' runs
+        self.mpc_build = mpc.prebuild(pb) if prebuild_mpc else None
         tr = transcription.make_transcription(pb)
         lp_run, why = guess.load_lp_run(Path(sim_dir) / "object_rich.csv" if sim_dir is not None else None)
         Zn, self.guess_info = guess.z_guess(pb, tr.nodes, lp_run, why)
@@ -316,6 +328,51 @@ def pulse_table(inputs, cfg, controllers, ocp: _OcpPlan | None, *, search: str =
     return rows, trials
 
 
+_CASE_ARGS: tuple = ()
+"""What the forked case workers of :func:`_run_cases` read (inherited by ``fork``, not pickled)."""
+
+
+def _case_worker(k: int) -> dict:
+    pairs, inputs, cfg, seed, ocp = _CASE_ARGS
+    c, case = pairs[k]
+    return run_case(c, case, inputs, cfg, seed=seed, ocp=ocp)
+
+
+def case_jobs() -> int:
+    """Processes for the model-error cases: the CPUs this process may use (at most 4; under
+    SLURM or ``taskset`` the ones allotted)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:            # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(4, n))
+
+
+def _run_cases(pairs, inputs, cfg, seed: int, ocp):
+    """The rows of ``run_case`` for every ``(controller, case)`` pair, in the pairs' order. The
+    cases are independent (each its own plant and run), so they run in :func:`case_jobs`
+    forked processes where there are several CPUs: the same numbers as one after another, as
+    every run starts from the same inputs."""
+    global _CASE_ARGS
+    import multiprocessing
+
+    jobs = min(case_jobs(), len(pairs))
+    try:
+        ctx = multiprocessing.get_context("fork") if jobs > 1 else None
+    except ValueError:                      # no fork here (Windows)
+        ctx = None
+    if ctx is None:
+        for c, case in pairs:
+            yield run_case(c, case, inputs, cfg, seed=seed, ocp=ocp)
+        return
+    _CASE_ARGS = (pairs, inputs, cfg, seed, ocp)
+    try:
+        with ctx.Pool(jobs) as pool:
+            yield from pool.imap(_case_worker, range(len(pairs)))
+    finally:
+        _CASE_ARGS = ()
+
+
 def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None = None,
         controllers=None, cases=None, seed: int = 0, sim_dir: Path | None = None,
         base_dir: Path = Path("."), pulses: str | None = None) -> dict:
@@ -344,22 +401,23 @@ def run(cfg, out_dir: Path, *, path: str, registration: Path, grasp: Path | None
     inputs = load_inputs(cfg, registration, grasp, path, base_dir)
     ocp, ocp_info = None, {}
     if any(c != "lp_rich" for c in controllers):
-        ocp = _OcpPlan(cfg, inputs, sim_dir)
+        ocp = _OcpPlan(cfg, inputs, sim_dir, prebuild_mpc="mpc" in controllers)
         ocp_info = {"status": ocp.status, "solve_time_s": ocp.solve_time_s, "guess": ocp.guess_info,
                     "torque_effort_Nm2s": float(np.trapezoid(np.sum(ocp.traj.tau ** 2, axis=1), ocp.traj.t))}
     if pulses is not None and pulses not in PULSE_SEARCHES:
         raise UserError(f"robustness: pulse search {pulses!r} is unknown; allowed: {', '.join(PULSE_SEARCHES)}")
     n_pulse = len(controllers) * len(rc.directions) if pulses is not None else 0
-    rows = []
-    with Progress(len(controllers) * len(cases) + n_pulse, f"robustness {path}") as prog:
-        for c in controllers:
-            for case in cases:
-                r = run_case(c, case, inputs, cfg, seed=seed, ocp=ocp)
-                log.info("robustness %s %s: %s, RMS %.3f mm, min margin %.3g N, min fingertips %d", c, case,
-                         r["status"], r["rms_tip_error_mm"], r["min_friction_margin_N"],
-                         r["min_fingertips_in_contact"])
-                rows.append(r)
-                prog.update(1)
+    pairs = [(c, case) for c in controllers for case in cases]
+    with Progress(len(pairs) + n_pulse, f"robustness {path}") as prog:
+        rows = []
+        for r in _run_cases(pairs, inputs, cfg, seed, ocp):
+            log.info("robustness %s %s: %s, RMS %.3f mm, min margin %.3g N, min fingertips %d", r["controller"],
+                     r["case"], r["status"], r["rms_tip_error_mm"], r["min_friction_margin_N"],
+                     r["min_fingertips_in_contact"])
+            rows.append(r)
+            prog.update(1)
+        if ocp is not None and ocp.mpc_build is not None:
+            ocp.mpc_build.join()
         p_rows, p_trials = (pulse_table(inputs, cfg, controllers, ocp, search=pulses, progress=prog)
                             if pulses is not None else ([], []))
     df = pd.DataFrame(rows).reindex(columns=COLUMNS)
