@@ -33,8 +33,10 @@ process may use (:func:`case_jobs`: 2 here; 1 under a one-CPU SLURM allocation),
 same rows as one after another (tests/test_robustness.py compares them). The MPC's window
 (gcc -O1, ~60-75 s on an empty compile cache) compiles in a forked child from the moment the
 problem is built (:func:`rich_ocp.ocp.mpc.prebuild`), beside the OCP's solve and the other
-controllers' cases. Measured alone on an empty cache, default config, 2 cores: 121 s against
-~230 s one case after another with the compile in line (the same tables, the late solves aside).
+controllers' cases. Measured on an empty compile cache, default config, 2 cores: 121 s alone; in
+the default reproduction (beside the other rules) 169 s, against 231 and 238 s before, one case
+after another with the compile in line, on the same host the same day (the same tables, the
+late solves aside).
 
 Pulses (``pulses.csv``, ``PULSE_COLUMNS``; ``robustness.pulses``, along ``robustness.directions``):
 the disturbance stage's pulse (the ``disturbance`` block: ``t_pulse_s``, ``duration_s``,
