@@ -141,6 +141,9 @@ class _Args(NamedTuple):
     tag: str                    # what of them goes into the cache key (no install path)
 
 
+_NO_ARGS = _Args((), (), "")
+
+
 @lru_cache(maxsize=None)
 def _fast_args(cc: str) -> _Args | None:
     """The extra arguments with which ``cc`` builds a shared library that loads and computes,
@@ -156,7 +159,7 @@ def _fast_args(cc: str) -> _Args | None:
     import math
     import sysconfig
 
-    variants = [_Args((), (), "")]
+    variants = [_NO_ARGS]
     own = Path(cc).resolve().parent.parent / "lib" / "tcc"
     if (own / "libtcc1.a").is_file():
         variants.append(_Args((f"-B{own}",), (), "B"))
@@ -185,9 +188,6 @@ def _fast_args(cc: str) -> _Args | None:
     return None
 
 
-_NO_ARGS = _Args((), (), "")
-
-
 def _gcc_multiarch() -> str:
     """The multiarch triplet the ordinary compiler reports (``gcc -print-multiarch``), or ""."""
     cc = compiler()
@@ -201,6 +201,12 @@ def _gcc_multiarch() -> str:
 def _opt_level(flags: Sequence[str]) -> str:
     """The last ``-O`` flag (gcc's rule), ``-O0`` when there is none."""
     return next((f for f in reversed(list(flags)) if f.startswith("-O")), "-O0")
+
+
+def _extra_args(cc: str | None, fast: bool) -> _Args:
+    """The extra arguments of :func:`toolchain`'s compiler: the fast one's (:func:`_fast_args`,
+    cached), none for the ordinary one."""
+    return (_fast_args(cc) or _NO_ARGS) if fast and cc else _NO_ARGS
 
 
 def toolchain(flags: Sequence[str]) -> tuple[str | None, bool]:
@@ -255,7 +261,7 @@ def build_shared(name: str, sources: Mapping[str, str], *, include_dirs: Sequenc
             log.info("%s: built by another process meanwhile -> %s", name, out)
             return out
         _compile_into(out, name, sources, cc, include_dirs, lib_dirs, libs, rpath, flags, link_args,
-                      (_fast_args(cc) or _NO_ARGS) if fast else _NO_ARGS)
+                      _extra_args(cc, fast))
     return out
 
 
@@ -265,7 +271,7 @@ def shared_path(name: str, sources: Mapping[str, str], *, include_dirs: Sequence
     """Where :func:`build_shared` puts (or finds) the library of these arguments: the cache
     directory, the name and the hash of everything that determines the binary."""
     cc, fast = toolchain(flags)
-    tag = (_fast_args(cc) or _NO_ARGS).tag if fast else ""
+    tag = _extra_args(cc, fast).tag
     key = _digest([name, _compiler_version(cc) if cc else "", platform.machine(), sys.platform, *flags, *link_args,
                    *((tag,) if tag else ()),
                    *map(str, include_dirs), *map(str, lib_dirs), *libs, *map(str, rpath),
@@ -281,17 +287,11 @@ def build_shared_in_background(name: str, sources: Mapping[str, str], **kw):
     a thread would not run). A later :func:`build_shared` of the same library waits for the
     child's build (the lock beside the library) and loads it; if the child failed, it builds the
     library itself and reports the error."""
-    import multiprocessing
+    from rich_ocp.core.processes import start_in_background
 
     if not compilation_enabled(name) or shared_path(name, sources, **kw).exists():
         return None
-    try:
-        ctx = multiprocessing.get_context("fork")
-    except ValueError:                      # no fork here (Windows)
-        return None
-    proc = ctx.Process(target=_build_quietly, args=(name, dict(sources), kw), name=f"build {name}", daemon=True)
-    proc.start()
-    return proc
+    return start_in_background(_build_quietly, (name, dict(sources), kw), f"build {name}")
 
 
 def _build_quietly(name: str, sources: dict, kw: dict) -> None:
@@ -319,8 +319,8 @@ def _build_lock(out: Path):
 
 
 def _compile_into(out: Path, name, sources, cc, include_dirs, lib_dirs, libs, rpath, flags, link_args,
-                  extra: _Args | None = None) -> None:
-    pre, post, _ = extra or _NO_ARGS
+                  extra: _Args = _NO_ARGS) -> None:
+    pre, post, _ = extra
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"{name}-", dir=out.parent) as tmp:
         files = []
@@ -375,14 +375,12 @@ SPLIT_MIN_CHARS = 1_000_000
 def compile_jobs() -> int:
     """Parallel compiler processes: ``$RICH_OCP_COMPILE_JOBS``, else the CPUs this process may
     use (at most 8)."""
+    from rich_ocp.core.processes import usable_cpus
+
     env = os.environ.get("RICH_OCP_COMPILE_JOBS", "")
     if env:
         return max(1, int(env))
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:            # not on Linux
-        n = os.cpu_count() or 1
-    return max(1, min(8, n))
+    return min(8, usable_cpus())
 
 
 def split_casadi_source(text: str, parts: int) -> list[str]:

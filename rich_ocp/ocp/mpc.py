@@ -257,10 +257,7 @@ class MPC:
         from rich_ocp.ocp.solver import solver_options
 
         mc = pb.oc.mpc
-        h = float(mc.horizon_s) / int(mc.knots)
-        ref = PostureReference(pb, h)
-        win = make_window(pb, ref, int(mc.knots), h)
-        nlp = win.build(compile=compile, optimize=mc.optimize)
+        win, nlp = _window_nlp(pb, compile)
         solvers = {}
         for kind, it, tol, warm in (("cold", int(pb.oc.max_iter), float(pb.oc.tol), False),
                                     ("warm", int(mc.max_iter), float(mc.tol), bool(mc.warm_start))):
@@ -282,7 +279,7 @@ class MPC:
         lbx, ubx = win.bounds_x()
         lbg, ubg, _ = win.bounds_g()
         period = 1.0 / float(mc.rate_hz)
-        return cls(pb, win, nlp, solvers, lbx, ubx, lbg, ubg, int(round(period / h)))
+        return cls(pb, win, nlp, solvers, lbx, ubx, lbg, ubg, int(round(period / win.h)))
 
     # ---- warm start
     def _shifted(self, n: int):
@@ -375,25 +372,21 @@ def prebuild(pb: Problem):
     on its build lock (``rich_ocp.core.codegen``); if the child failed, it builds it itself and
     reports the error. The child builds exactly what :meth:`MPC.build` builds, so the library
     and its numbers are the same."""
-    import multiprocessing
-
     from rich_ocp.core import codegen
+    from rich_ocp.core.processes import start_in_background
 
     if not codegen.compilation_enabled("MPC window"):
         return None
-    try:
-        ctx = multiprocessing.get_context("fork")
-    except ValueError:                      # no fork here (Windows)
-        return None
-    proc = ctx.Process(target=_build_window_quietly, args=(pb,), name="build MPC window", daemon=True)
-    proc.start()
-    return proc
+    return start_in_background(_window_nlp, (pb, True), "build MPC window")
 
 
-def _build_window_quietly(pb: Problem) -> None:
+def _window_nlp(pb: Problem, compile: bool):
+    """The window of ``ocp.mpc`` and its NLP, built (and compiled) as :meth:`MPC.build` and
+    :func:`prebuild` use them."""
     mc = pb.oc.mpc
     h = float(mc.horizon_s) / int(mc.knots)
-    make_window(pb, PostureReference(pb, h), int(mc.knots), h).build(compile=True, optimize=mc.optimize)
+    win = make_window(pb, PostureReference(pb, h), int(mc.knots), h)
+    return win, win.build(compile=compile, optimize=mc.optimize)
 
 
 def cold_z_guess(pb):

@@ -55,7 +55,6 @@ every controller on ``[0, max_N]``.
 from __future__ import annotations
 
 import logging
-import os
 import time
 from pathlib import Path
 
@@ -343,11 +342,9 @@ def _case_worker(k: int) -> dict:
 def case_jobs() -> int:
     """Processes for the model-error cases: the CPUs this process may use (at most 4; under
     SLURM or ``taskset`` the ones allotted)."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:            # not on Linux
-        n = os.cpu_count() or 1
-    return max(1, min(4, n))
+    from rich_ocp.core.processes import usable_cpus
+
+    return min(4, usable_cpus())
 
 
 def _run_cases(pairs, inputs, cfg, seed: int, ocp):
@@ -356,13 +353,10 @@ def _run_cases(pairs, inputs, cfg, seed: int, ocp):
     forked processes where there are several CPUs: the same numbers as one after another, as
     every run starts from the same inputs."""
     global _CASE_ARGS
-    import multiprocessing
+    from rich_ocp.core.processes import fork_context
 
     jobs = min(case_jobs(), len(pairs))
-    try:
-        ctx = multiprocessing.get_context("fork") if jobs > 1 else None
-    except ValueError:                      # no fork here (Windows)
-        ctx = None
+    ctx = fork_context() if jobs > 1 else None
     if ctx is None:
         for c, case in pairs:
             yield run_case(c, case, inputs, cfg, seed=seed, ocp=ocp)
