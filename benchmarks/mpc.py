@@ -77,13 +77,12 @@ def per_solver(runs: list[dict]) -> dict:
         nan = float("nan")
         mean, p95, mx = ((float(np.mean(wt)), float(np.percentile(wt, 95)), float(np.max(wt))) if n
                          else (nan, nan, nan))
+        cpu_mean, cpu_p95 = (float(np.mean(ct)), float(np.percentile(ct, 95))) if n else (nan, nan)
         out[s] = {"paths": [r["path"] for r in rs], "solves": n, "period_s": period,
                   "solve_mean_s": mean, "solve_p95_s": p95, "solve_max_s": mx,
                   "p95_over_period": p95 / period, "mean_over_period": mean / period, "max_over_period": mx / period,
                   "real_time": bool(n and p95 <= period),
-                  "cpu_mean_s": float(np.mean(ct)) if n else nan,
-                  "cpu_p95_s": float(np.percentile(ct, 95)) if n else nan,
-                  "cpu_p95_over_period": float(np.percentile(ct, 95)) / period if n else nan,
+                  "cpu_mean_s": cpu_mean, "cpu_p95_s": cpu_p95, "cpu_p95_over_period": cpu_p95 / period,
                   "iterations_mean": float(it.mean()) if n else nan, "iterations_max": int(it.max()) if n else 0,
                   "statuses": dict(sorted(statuses.items())),
                   "late": int(sum(r["solves"]["late"] for r in rs)),
