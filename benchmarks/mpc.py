@@ -13,7 +13,10 @@ same statistics pooled over the paths (``solvers`` in the JSON). ``ratio_to_firs
 mean solve time over the first run's (the baseline measured in this run). The first window (from
 rest, before the run) is reported apart (``first_solve``): it is not timed against the period. Times are wall-clock on a shared
 machine; single-threaded solvers, one process. ``cpuT`` is the p95 of the solver thread's CPU
-time over the period: wall time above it is time other processes held the cores. ``--json`` prints the runs as JSON (to FILE if given).
+time over the period: wall time above it is time other processes held the cores. ``loopT`` is
+the p95 of the loop's whole work per period over the period: the window moved to the measured
+state with its warm start, the solve, and the new plan sampled at the control rate (``prep_wall_s
++ wall_s + dense_wall_s`` in ``solves.csv``). ``--json`` prints the runs as JSON (to FILE if given).
 """
 
 from __future__ import annotations
@@ -53,7 +56,8 @@ def one(cfg, reg, grasp_summary, path: str, solver: str, max_solves: int | None)
             "iterations": [int(i) for i in sv["iterations"].iloc[1:]],
             "solve_wall_s": [float(t) for t in sv["wall_s"].iloc[1:]],
             "solve_cpu_s": [float(t) for t in sv["cpu_s"].iloc[1:]], "cpu_p95_s": w["cpu_p95_s"],
-            "cpu_p95_over_period": w["cpu_p95_over_period"],
+            "cpu_p95_over_period": w["cpu_p95_over_period"], "loop_p95_s": w["loop_p95_s"],
+            "loop_p95_over_period": w["loop_p95_over_period"],
             "loop_statuses": [str(t) for t in sv["status"].iloc[1:]]}
 
 
@@ -122,7 +126,7 @@ def run_all(args, cfg, results: Path) -> None:
     print(f"window {mc.horizon_s:g} s, {mc.knots} knots, {mc.rate_hz:g} Hz (period {1e3 / mc.rate_hz:g} ms), "
           f"max_iter {mc.max_iter}, warm start {mc.warm_start}", flush=True)
     print(f"{'path':>9} {'solver':>7} {'solves':>6} {'mean_ms':>8} {'p50_ms':>7} {'p95_ms':>7} {'max_ms':>7} "
-          f"{'p95/T':>6} {'cpuT':>5} {'iter':>5} {'late':>5} {'fail':>5} {'ratio':>6} {'rms_mm':>7} tips status", flush=True)
+          f"{'p95/T':>6} {'cpuT':>5} {'loopT':>5} {'iter':>5} {'late':>5} {'fail':>5} {'ratio':>6} {'rms_mm':>7} tips status", flush=True)
     for path in args.paths:
         for s in args.solvers:
             r = one(cfg, reg, grasp, path, s, args.max_solves)
@@ -132,7 +136,7 @@ def run_all(args, cfg, results: Path) -> None:
             sv = r["solves"]
             print(f"{path:>9} {s:>7} {sv['count']:>6} {r['solve_mean_s'] * 1e3:8.1f} {r['solve_p50_s'] * 1e3:7.1f} "
                   f"{r['solve_p95_s'] * 1e3:7.1f} {r['solve_max_s'] * 1e3:7.1f} {r['p95_over_period']:6.2f} "
-                  f"{r['cpu_p95_over_period']:5.2f} {sv['iterations_mean']:5.1f} {sv['late']:>5} {sv['failed']:>5} {r['ratio_to_first']:6.2f} "
+                  f"{r['cpu_p95_over_period']:5.2f} {r['loop_p95_over_period']:5.2f} {sv['iterations_mean']:5.1f} {sv['late']:>5} {sv['failed']:>5} {r['ratio_to_first']:6.2f} "
                   f"{r['rms_tip_error_mm']:7.3f} {r['min_fingertips_in_contact']:>4} {r['status']}", flush=True)
     solvers = per_solver(runs)
     for s, a in solvers.items():

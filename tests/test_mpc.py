@@ -57,6 +57,11 @@ def test_a_few_solves_hold_the_pen(quick_reg, quick_grasp):
     w = sm["wall"]
     assert w["p95_over_period"] == pytest.approx(w["solve_p95_s"] / per)
     assert w["cpu_p95_over_period"] == pytest.approx(w["cpu_p95_s"] / per)
+    # the loop's work per period: the window's move and warm start, the solve, the plan sampled
+    loop = (sv["prep_wall_s"] + sv["wall_s"] + sv["dense_wall_s"]).iloc[1:]
+    assert (sv["prep_wall_s"] > 0).all() and (sv["dense_wall_s"].iloc[1:] > 0).all()
+    assert w["loop_p95_s"] == pytest.approx(np.percentile(loop, 95)) and w["loop_p95_s"] > w["solve_p95_s"]
+    assert w["loop_p95_over_period"] == pytest.approx(w["loop_p95_s"] / per)
 
 
 def test_a_failed_solve_keeps_the_previous_plan(quick_reg, quick_grasp):
@@ -84,6 +89,31 @@ def test_the_window_starts_at_the_given_state(quick_reg, quick_grasp):
     assert out["ok"], rec.status
     assert np.abs(out["sol"].X[0] - x0).max() <= 1e-9
     assert M.win.t[0] == pytest.approx(0.1) and M.win.t[-1] == pytest.approx(0.1 + cfg.ocp.mpc.horizon_s)
+
+
+def test_the_window_degree_and_either_barrier_update_reach_the_same_plan(quick_reg, quick_grasp):
+    """``ocp.mpc.degree`` sets the window's nodes per interval (null: ``ocp.degree``); the warm
+    solve's barrier update (monotone from ``mu_init``, or IPOPT's adaptive one) changes the path
+    to the window's optimum, not the optimum: the same objective and plan within the tolerance."""
+    from rich_ocp.ocp.mpc import MPC, cold_z_guess
+
+    res = {}
+    for deg, mu in (("2", "monotone"), ("2", "adaptive"), ("null", "monotone")):
+        cfg = _cfg(f"ocp.mpc.degree={deg}", f"ocp.mpc.mu_strategy={mu}")
+        pb = _problem(cfg, quick_reg, quick_grasp)
+        M = MPC.build(pb)
+        assert M.win.d == (cfg.ocp.degree if deg == "null" else 2)
+        zg = cold_z_guess(pb)
+        out0, _ = M.solve(0.0, M.win.state_of(pb.q_start, np.zeros(12)), zg)
+        M.accept(out0)
+        x1 = out0["sol"].X[M.shift]                 # the plan's own state one period on
+        out, rec = M.solve(M.shift * M.win.h, x1, zg)
+        assert out["ok"] and rec.warm and rec.status == "Solve_Succeeded", rec
+        res[(deg, mu)] = (rec.objective, out["sol"].X)
+    (j_m, X_m), (j_a, X_a) = res[("2", "monotone")], res[("2", "adaptive")]
+    assert j_m == pytest.approx(j_a, rel=1e-5)
+    assert np.abs(X_m - X_a).max() <= 1e-5
+    assert res[("null", "monotone")][1].shape == X_m.shape      # the same knots, more nodes
 
 
 def test_the_period_must_be_whole_knot_intervals():

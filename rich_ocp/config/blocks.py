@@ -426,8 +426,11 @@ class MpcConfig:
     """Receding-horizon re-planning in MuJoCo hand mode (rich_ocp/ocp/mpc.py, `rich-ocp mpc`)."""
 
     horizon_s: float = param(0.1, "length of each window of the plan", unit="s", range="(0, 10]")
-    knots: int = param(5, "knot intervals per window (collocation as ocp.collocation, ocp.degree)",
+    knots: int = param(5, "knot intervals per window (collocation as ocp.collocation, ocp.mpc.degree nodes each)",
                        range="[2, 200]")
+    degree: int | None = param(2, "collocation nodes per knot interval of a window (null: ocp.degree); 2 against "
+                               "ocp.degree's 3 takes ~0.75x the time per solve, same tracking and robustness here "
+                               "(docs/fatrop.md, \"The MPC's solve time\")", range="[1, 9]")
     rate_hz: float = param(50.0, "re-planning rate; its period must be a whole number of knot intervals "
                            "(horizon_s / knots)", unit="1/s", range="(0, 1000]")
     solver: Literal["ipopt", "fatrop"] = param(
@@ -436,6 +439,13 @@ class MpcConfig:
                              "(primal; IPOPT also the multipliers), else from the contact-tracking guess")
     max_iter: int = param(10, "iteration cap per solve (the first window: ocp.max_iter)", range="[1, 10000]")
     tol: float = param(1e-6, "solver tolerance per solve", range="(0, 1]")
+    mu_strategy: Literal["monotone", "adaptive"] = param(
+        "monotone", "IPOPT's barrier update in a warm solve: monotone = the barrier parameter starts at mu_init and "
+        "only decreases (with mu_init at the warm start's complementarity it stays there: a Newton method on one "
+        "barrier problem); adaptive = IPOPT's quality-function oracle each iteration (~1.5x the time per warm "
+        "solve here, docs/fatrop.md, \"The MPC's solve time\")")
+    mu_init: float = param(1e-8, "IPOPT's barrier parameter in a warm solve's first iteration (FATROP's: 1e-4)",
+                           range="(0, 1]")
     accept_violation: float = param(
         1e-6, "a solve stopped by the iteration cap is used when its largest constraint violation is at most "
         "this (rows in their scaled units), else it counts as failed", range="(0, 1]")

@@ -47,16 +47,30 @@ a whole number of knot intervals), ``x_0`` replaced by the measurement; with IPO
 multipliers (``warm_start_init_point``); FATROP 1.1.8 takes no multipliers.
 
 Where a warm solve's time goes (IPOPT, the default window at ``-O1``, measured on the triangle)
-    A typical warm solve takes 2 iterations, ~10 ms on a quiet host (``results/mpc/<path>/
-    solves.csv``: 2 iterations 10.4 ms mean, each further one ~2.6 ms). IPOPT's timing statistics
-    of one such solve: the functions ~40 % (the Lagrangian Hessian, 2 evaluations, ~60 % of that;
-    the constraint Jacobian, 4 evaluations, ~25 %); the MUMPS analysis of the KKT pattern ~2 ms,
-    repeated every call (CasADi hands IPOPT a new problem each solve); back-solves and the
-    adaptive barrier update (its quality function) most of the rest. IPOPT options tried on 100
-    loop solves, two rounds each, none better than the host's noise (the default's mean was 15.1
-    and 12.1 ms in the two rounds): ``mu_oracle`` probing or loqo, ``fast_step_computation`` with
-    ``min_refinement_steps 0``, no NLP scaling, MUMPS with AMD ordering or without scaling;
-    ``mu_strategy monotone`` needs 7.8 iterations (44-47 ms). So the defaults stay.
+    Counted in instructions (valgrind's callgrind over the 193 warm solves of the triangle's loop,
+    each solver call on its captured arguments: repeatable, unlike wall time on a shared host),
+    with IPOPT's options of the previous default (adaptive barrier, MUMPS's scaling and NLP
+    scaling on), 13.3 G instructions: MUMPS 38 % (its analysis is repeated every call: CasADi
+    hands IPOPT a new problem each solve), the generated NLP functions 26 % (the Lagrangian
+    Hessian most of it), OpenBLAS under MUMPS 10 %, IPOPT itself 8 %. What changed, each step on
+    the same 193 calls, the same iterations:
+
+    * :data:`WARM_IPOPT` (no MUMPS scaling or permutation, no NLP scaling: its gradient-based
+      scaling evaluates the Jacobian once more per call; no residual check of the step):
+      9.4 G (0.71x), the same iterations and objectives;
+    * ``mu_strategy: monotone`` from ``mu_init`` 1e-8, about the warm start's complementarity,
+      so the barrier stays there (a Newton method on one barrier problem; from 1e-4 it needs ~8
+      iterations): 8.5 G (0.64x), no quality-function search, iterations 2.3 (max 7, was 10),
+      objectives within 1.8e-5 of a 1e-9-tolerance solve (the adaptive update's: 1.1e-4);
+    * ``ocp.mpc.degree`` 2 (the full OCP's ``ocp.degree`` is 3): 206 variables instead of 291;
+      paired wall times (every window solved by both, alternating, best of 3) 0.74x mean and
+      0.75x p95, the same tracking and robustness tables to 1e-4 (docs/fatrop.md, "The MPC's
+      solve time").
+
+    Not taken: MUMPS's AMD, METIS or QAMD orderings (more instructions), SPRAL (in CasADi's
+    IPOPT: ~2x MUMPS's time here), ``mu_oracle`` probing or loqo (more iterations),
+    ``quality_function_max_section_steps`` 2 (more iterations), ``-O2`` for the window (no faster
+    than ``-O1``, ~100 s to compile), a 4-knot window (0.92x p95 more, with less look-ahead).
 
 An SQP instead of IPOPT (CasADi 3.8.2's ``sqpmethod`` on the same window, exact Hessian, the
 window's own derivative functions; 20 loop solves of the triangle, tried by hand, not offered)
@@ -83,6 +97,16 @@ log = logging.getLogger(__name__)
 
 __all__ = ["Window", "ShootingWindow", "make_window", "PostureReference", "MPC", "SolveRecord", "cold_z_guess", "prebuild",
            "SUCCESS"]
+
+WARM_IPOPT = {"ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0, "ipopt.nlp_scaling_method": "none",
+              "ipopt.fast_step_computation": "yes", "ipopt.min_refinement_steps": 0}
+"""IPOPT's linear-algebra options of a warm solve (the module docstring, "Where a warm solve's time
+goes"): no MUMPS scaling or permutation, no NLP scaling, no residual check of the step."""
+
+FATROP_WARM_MU_INIT = 1e-4
+"""FATROP's first barrier parameter in a warm solve (its default 1e2 is far from a warm start's
+complementarity; from 1e-8, as IPOPT's monotone update, 113 of the triangle's 193 solves hit the
+iteration cap, against 25 from 1e-4)."""
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "FATROP_Success")
 CAPPED = ("Maximum_Iterations_Exceeded", "FATROP_Failed_1")
@@ -120,7 +144,7 @@ class _Receding:
         oc = pb.oc
         self.pb, self.ref = pb, ref
         self.N, self.h = int(knots), float(h)
-        self.sch = Scheme(oc.collocation, oc.degree)
+        self.sch = Scheme(oc.collocation, oc.mpc.degree or oc.degree)
         self.d = self.sch.d
         self.cost_scale = 1.0
 
@@ -229,6 +253,7 @@ class SolveRecord:
     plan_margin_N: float
     plan_min_normal_N: float
     dense_wall_s: float
+    prep_wall_s: float
     eval_wall_s: float
     x0_prediction_error_rad: float
     warm: bool
@@ -268,13 +293,14 @@ class MPC:
                 if kind == "warm":
                     opts["ipopt.constr_viol_tol"] = tol
                 if warm:
-                    opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                    opts.update(WARM_IPOPT)
+                    opts.update({"ipopt.mu_strategy": mc.mu_strategy, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": float(mc.mu_init),
                                  "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
                                  "ipopt.warm_start_slack_bound_push": 1e-6})
             else:
                 opts["fatrop"] = {"tol": tol, "max_iter": it, "print_level": 0}
                 if warm:
-                    opts["fatrop"]["mu_init"] = 1e-4
+                    opts["fatrop"]["mu_init"] = FATROP_WARM_MU_INIT
             solvers[kind] = ca.nlpsol(f"mpc_{kind}", mc.solver, nlp.oracle(), opts)
         lbx, ubx = win.bounds_x()
         lbg, ubg, _ = win.bounds_g()
@@ -306,6 +332,7 @@ class MPC:
     def solve(self, t0: float, x0: np.ndarray, z_guess) -> tuple[dict, SolveRecord]:
         """Solve the window from plan time ``t0`` and state ``x0`` (the window's, :meth:`Window.state_of`).
         ``z_guess(win)`` gives the internal-force coordinates at the window's nodes for a cold start."""
+        t_p = time.perf_counter()
         win = self.win
         nx = win.nx
         win.set_start(t0)
@@ -335,6 +362,7 @@ class MPC:
         if lamx is not None and self.pb.oc.mpc.solver == "ipopt":
             args.update({"lam_x0": lamx, "lam_g0": lamg})
         t_w, c_w = time.perf_counter(), time.thread_time()
+        prep = t_w - t_p
         sol = S(**args)
         wall, cpu = time.perf_counter() - t_w, time.thread_time() - c_w
         st = S.stats()
@@ -355,6 +383,7 @@ class MPC:
                           iterations=int(st.get("iter_count", -1)), status=status, used=False,
                           late=False, failed=not ok, objective=float(sol["f"]) / win.cost_scale, max_violation=viol,
                           plan_margin_N=float("nan"), plan_min_normal_N=float("nan"), dense_wall_s=0.0,
+                          prep_wall_s=prep,
                           eval_wall_s=float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp")
                                                 and isinstance(v, (int, float)))),
                           x0_prediction_error_rad=float("nan"), warm=warm is not None)

@@ -83,7 +83,8 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
         sel = np.flatnonzero((t_grid >= t_from - 1e-9) & (t_grid <= t_end + 1e-9))
         if not len(sel):
             return sel, None
-        win.set_start(t0w)
+        if win.t0 != t0w:               # the solve left the window there (set_start: ~8 ms)
+            win.set_start(t0w)
         tr = dense_trajectory(win, out["sol"], t=t_grid[sel])
         return sel, tr
 
@@ -243,12 +244,16 @@ def _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall,
     loop_s = solves.iloc[1:] if len(solves) > 1 else solves.iloc[0:0]
     wt = loop_s["wall_s"].to_numpy(float)
     ct = loop_s["cpu_s"].to_numpy(float)
+    # the loop's own work per period: the window moved and its warm start (prep), the solve,
+    # the plan sampled at the control rate (dense)
+    lt = (loop_s["prep_wall_s"] + loop_s["wall_s"] + loop_s["dense_wall_s"]).to_numpy(float)
 
     def stat(f, a=wt):
         return float(f(a)) if len(a) else float("nan")
 
     p95 = stat(lambda a: np.percentile(a, 95))
     cpu_p95 = stat(lambda a: np.percentile(a, 95), ct)
+    loop_p95 = stat(lambda a: np.percentile(a, 95), lt)
     return {
         "status": res.status, "failure_reason": res.reason, "held": bool(res.status == "ok"),
         "completed": bool(res.status == "ok" and len(df) == n_plan), "steps": int(len(df)),
@@ -284,6 +289,9 @@ def _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall,
             # held the cores (wall above CPU: the host, not the solver)
             "cpu_mean_s": stat(np.mean, ct), "cpu_p95_s": cpu_p95,
             "cpu_p95_over_period": cpu_p95 / period if len(ct) else float("nan"),
+            # the whole per-period work of the loop (prep + solve + dense), its p95 against the period
+            "loop_mean_s": stat(np.mean, lt), "loop_p95_s": loop_p95,
+            "loop_p95_over_period": loop_p95 / period if len(lt) else float("nan"),
         },
     }
 
