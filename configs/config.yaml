@@ -172,8 +172,8 @@ ocp:                    # CasADi trajectory optimisation (rich_ocp/ocp/)
     warm_start: true    # previous solution shifted by the period (IPOPT: also the multipliers)
     max_iter: 10        # int: iteration cap per solve (first window: ocp.max_iter)
     tol: 1.0e-06        # solver tolerance per solve
-    mu_strategy: monotone   # monotone | adaptive: IPOPT's barrier update in a warm solve (monotone from mu_init: ~1.5x faster here)
-    mu_init: 1.0e-08    # IPOPT's barrier parameter in a warm solve's first iteration (FATROP's: 1e-4)
+    mu_strategy: monotone   # monotone (from mu_init; an unusable solve is re-solved with the adaptive update) | adaptive
+    mu_init: 1.0e-08    # IPOPT's barrier parameter in a warm solve's first iteration (the fallback's and FATROP's: 1e-4)
     accept_violation: 1.0e-06   # a capped solve is used when its largest row violation is at most this
     optimize: O1        # O0 | O1 | O2: the window's compiled NLP (O1: Hessian ~2.4x faster, ~60 s compile once, cached)
     deadline: count     # count (late solves logged, plan used: deterministic) | enforce (late = discarded)

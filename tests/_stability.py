@@ -28,7 +28,7 @@ EXACT = 0.0
 COLUMN_RULES: list[tuple[str, str, float, str]] = [
     (r"^(ctrl_us|cmd_us|phys_us|(wall|cpu|solve|build|compile|transcribe|nlpsol_build)_time_s|real_time_factor.*|"
      r".*_wall_s|solve_s|build_s|t_wall_.*|ocp_solve_time_s)$", "skip", 0.0, "wall-clock measurements"),
-    (r"^(wall_s|cpu_s|cpu_(mean|p95)_s|late|solves_late|real_time|.*_over_period|solve_(mean|p50|p95|max)_s|run_s|"
+    (r"^(wall_s|cpu_s|cpu_(mean|p95)_s|loop_(mean|p95)_s|late|solves_late|real_time|.*_over_period|solve_(mean|p50|p95|max)_s|run_s|"
      r"stage_s)$", "skip", 0.0,
      "the MPC's wall-clock and CPU solve times and what they decide on the machine (late: wall time above the period; "
      "with ocp.mpc.deadline: count a late plan is used, so the simulation does not depend on it)"),

@@ -44,6 +44,7 @@ def test_a_few_solves_hold_the_pen(quick_reg, quick_grasp):
     # clocks' resolutions)
     assert (sv["cpu_s"] > 0).all() and (sv["cpu_s"] <= sv["wall_s"] + 1e-3).all(), sv[["wall_s", "cpu_s"]]
     assert sv["warm"].iloc[1:].all() and not sv["warm"].iloc[0]
+    assert not sv["fallback"].any()             # the monotone barrier converged every time
     assert np.isfinite(sv["plan_margin_N"]).all()
     # solve j (j >= 1) measures at t = (j - 1) period and its plan applies from one period later
     per = sm["period_s"]
@@ -76,6 +77,26 @@ def test_a_failed_solve_keeps_the_previous_plan(quick_reg, quick_grasp):
     assert sm["solves"]["failed"] == 3 and sm["solves"]["used"] == 0, sv
     assert (sv["status"].iloc[1:] == "Maximum_Iterations_Exceeded").all()
     assert (out["rows"]["plan_solve"].to_numpy() == 0).all()
+
+
+def test_a_stalled_monotone_solve_is_solved_again_with_the_adaptive_update(quick_reg, quick_grasp):
+    """The monotone barrier from mu_init = 1 does not always reach the tolerance within the
+    10-iteration cap, and no capped iterate is accepted: such a solve is solved again from the
+    same start with IPOPT's adaptive update, which converges; both calls are counted and the
+    plan is used. A solve the monotone barrier finishes has no second call."""
+    from rich_ocp.ocp.mpc_stage import run_mpc
+
+    cfg = _cfg("ocp.mpc.mu_init=1.0", "ocp.mpc.accept_violation=1e-15")
+    pb = _problem(cfg, quick_reg, quick_grasp)
+    out = run_mpc(pb, cfg, max_solves=4)
+    sm, sv = out["summary"], out["solves"].iloc[1:]
+    fb = sv[sv["fallback"]]
+    assert len(fb) >= 1 and sm["solves"]["fallback"] == len(fb), sv
+    assert sv["used"].all() and not sv["failed"].any()
+    assert (sv["status"] == "Solve_Succeeded").all()
+    assert (fb["iterations"] > cfg.ocp.mpc.max_iter).all()      # both calls counted
+    assert (sv[~sv["fallback"]]["iterations"] <= cfg.ocp.mpc.max_iter).all()
+    assert not out["solves"]["fallback"].iloc[0]                # the first window: the cold solver
 
 
 def test_the_window_starts_at_the_given_state(quick_reg, quick_grasp):

@@ -441,11 +441,12 @@ class MpcConfig:
     tol: float = param(1e-6, "solver tolerance per solve", range="(0, 1]")
     mu_strategy: Literal["monotone", "adaptive"] = param(
         "monotone", "IPOPT's barrier update in a warm solve: monotone = the barrier parameter starts at mu_init and "
-        "only decreases (with mu_init at the warm start's complementarity it stays there: a Newton method on one "
-        "barrier problem); adaptive = IPOPT's quality-function oracle each iteration (~1.5x the time per warm "
-        "solve here, docs/fatrop.md, \"The MPC's solve time\")")
-    mu_init: float = param(1e-8, "IPOPT's barrier parameter in a warm solve's first iteration (FATROP's: 1e-4)",
-                           range="(0, 1]")
+        "only decreases (from 1e-8, about the warm start's complementarity, a Newton method on one barrier "
+        "problem), and a solve that ends unusable (it stalls where the pen lifts or lands) is solved again from "
+        "the same start with the adaptive update (counted: solves.csv's fallback); adaptive = IPOPT's "
+        "quality-function oracle each iteration, no second try (docs/fatrop.md, \"The MPC's solve time\")")
+    mu_init: float = param(1e-8, "IPOPT's barrier parameter in a warm solve's first iteration (the fallback's and "
+                           "FATROP's: 1e-4)", range="(0, 1]")
     accept_violation: float = param(
         1e-6, "a solve stopped by the iteration cap is used when its largest constraint violation is at most "
         "this (rows in their scaled units), else it counts as failed", range="(0, 1]")

@@ -44,7 +44,9 @@ The loop (:func:`rich_ocp.ocp.mpc_stage.run_mpc`, the module that uses the simul
 
 Warm start: the previous used solution shifted by the period (whole stages, the period being
 a whole number of knot intervals), ``x_0`` replaced by the measurement; with IPOPT also the
-multipliers (``warm_start_init_point``); FATROP 1.1.8 takes no multipliers.
+multipliers (``warm_start_init_point``); FATROP 1.1.8 takes no multipliers. IPOPT's warm solves
+use :data:`WARM_IPOPT` and, by default, the monotone barrier from ``ocp.mpc.mu_init`` with the
+adaptive one as a second try (below).
 
 Where a warm solve's time goes (IPOPT, the default window at ``-O1``, measured on the triangle)
     Counted in instructions (valgrind's callgrind over the 193 warm solves of the triangle's loop,
@@ -61,7 +63,13 @@ Where a warm solve's time goes (IPOPT, the default window at ``-O1``, measured o
     * ``mu_strategy: monotone`` from ``mu_init`` 1e-8, about the warm start's complementarity,
       so the barrier stays there (a Newton method on one barrier problem; from 1e-4 it needs ~8
       iterations): 8.5 G (0.64x), no quality-function search, iterations 2.3 (max 7, was 10),
-      objectives within 1.8e-5 of a 1e-9-tolerance solve (the adaptive update's: 1.1e-4);
+      objectives within 1.8e-5 of a 1e-9-tolerance solve (the adaptive update's: 1.1e-4). Alone
+      it stalls where the active set changes much (the pen lifts or lands: on the wrapped
+      sentence of examples/my_text.yaml the first stall came at 1.4 s, 408 of the first 480
+      solves failed and the pen dropped at 9.6 s), so a warm solve that ends unusable is solved
+      again at once from the same start with the adaptive update (the ``fallback`` solver; the
+      record's ``fallback``): on that sentence 25 of 3,948 solves, 1 failed, the pen held at
+      0.107 mm RMS; on the triangle none;
     * ``ocp.mpc.degree`` 2 (the full OCP's ``ocp.degree`` is 3): 206 variables instead of 291;
       paired wall times (every window solved by both, alternating, best of 3) 0.74x mean and
       0.75x p95, the same tracking and robustness tables to 1e-4 (docs/fatrop.md, "The MPC's
@@ -102,6 +110,10 @@ WARM_IPOPT = {"ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0, "ipo
               "ipopt.fast_step_computation": "yes", "ipopt.min_refinement_steps": 0}
 """IPOPT's linear-algebra options of a warm solve (the module docstring, "Where a warm solve's time
 goes"): no MUMPS scaling or permutation, no NLP scaling, no residual check of the step."""
+
+FALLBACK_MU_INIT = 1e-4
+"""IPOPT's first barrier parameter of a warm solve with the adaptive update (the previous
+default; the adaptive update's first iteration sets its own, so it barely matters)."""
 
 FATROP_WARM_MU_INIT = 1e-4
 """FATROP's first barrier parameter in a warm solve (its default 1e2 is far from a warm start's
@@ -254,6 +266,7 @@ class SolveRecord:
     plan_min_normal_N: float
     dense_wall_s: float
     prep_wall_s: float
+    fallback: bool
     eval_wall_s: float
     x0_prediction_error_rad: float
     warm: bool
@@ -284,17 +297,21 @@ class MPC:
         mc = pb.oc.mpc
         win, nlp = _window_nlp(pb, compile)
         solvers = {}
-        for kind, it, tol, warm in (("cold", int(pb.oc.max_iter), float(pb.oc.tol), False),
-                                    ("warm", int(mc.max_iter), float(mc.tol), bool(mc.warm_start))):
+        kinds = [("cold", int(pb.oc.max_iter), float(pb.oc.tol), False, None, None),
+                 ("warm", int(mc.max_iter), float(mc.tol), bool(mc.warm_start), mc.mu_strategy, float(mc.mu_init))]
+        if mc.solver == "ipopt" and mc.warm_start and mc.mu_strategy == "monotone":
+            kinds.append(("fallback", int(mc.max_iter), float(mc.tol), True, "adaptive", FALLBACK_MU_INIT))
+        for kind, it, tol, warm, mu_strategy, mu_init in kinds:
             opts = solver_options(nlp, mc.solver, pb.oc)
             opts["calc_lam_p"] = False          # the parameters' multipliers: unused (5 ms a solve here)
             if mc.solver == "ipopt":
                 opts.update({"ipopt.print_level": 0, "ipopt.max_iter": it, "ipopt.tol": tol})
-                if kind == "warm":
+                if kind != "cold":
                     opts["ipopt.constr_viol_tol"] = tol
                 if warm:
                     opts.update(WARM_IPOPT)
-                    opts.update({"ipopt.mu_strategy": mc.mu_strategy, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": float(mc.mu_init),
+                    opts.update({"ipopt.mu_strategy": mu_strategy, "ipopt.warm_start_init_point": "yes",
+                                 "ipopt.mu_init": mu_init,
                                  "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
                                  "ipopt.warm_start_slack_bound_push": 1e-6})
             else:
@@ -363,8 +380,34 @@ class MPC:
             args.update({"lam_x0": lamx, "lam_g0": lamg})
         t_w, c_w = time.perf_counter(), time.thread_time()
         prep = t_w - t_p
-        sol = S(**args)
+        sol, st, status, w, viol, ok = self._call(S, args, lbx, ubx, lbg, ubg)
+        iters = int(st.get("iter_count", -1))
+        evals = _eval_wall(st)
+        fallback = False
+        if not ok and self.last is not None and "fallback" in self.solvers:
+            # the monotone barrier stalled (the active set changed: the pen lifts or lands):
+            # the same start with IPOPT's adaptive update, within the same call's time
+            fallback = True
+            sol, st, status, w, viol, ok = self._call(self.solvers["fallback"], args, lbx, ubx, lbg, ubg)
+            iters += int(st.get("iter_count", -1))
+            evals += _eval_wall(st)
         wall, cpu = time.perf_counter() - t_w, time.thread_time() - c_w
+        out = {"w": w, "lam_x": np.asarray(sol["lam_x"]).reshape(-1), "lam_g": np.asarray(sol["lam_g"]).reshape(-1),
+               "t0": float(t0), "sol": win.unpack(w), "ok": ok}
+        rec = SolveRecord(index=len(self.records), t_sim_s=float(t0), wall_s=wall, cpu_s=cpu,
+                          iterations=iters, status=status, used=False,
+                          late=False, failed=not ok, objective=float(sol["f"]) / win.cost_scale, max_violation=viol,
+                          plan_margin_N=float("nan"), plan_min_normal_N=float("nan"), dense_wall_s=0.0,
+                          prep_wall_s=prep,
+                          eval_wall_s=evals, fallback=fallback,
+                          x0_prediction_error_rad=float("nan"), warm=warm is not None)
+        return out, rec
+
+    def _call(self, S, args, lbx, ubx, lbg, ubg):
+        """One solver call: the solution, the solver's statistics, its status, ``w``, the largest
+        row or bound violation and whether the plan is usable (converged, or capped within
+        ``ocp.mpc.accept_violation``)."""
+        sol = S(**args)
         st = S.stats()
         if self.pb.oc.mpc.solver == "fatrop":
             rs = st.get("return_status", -1)
@@ -377,17 +420,7 @@ class MPC:
                          np.max(np.maximum(lbx - w, 0) + np.maximum(w - ubx, 0))))
         ok = bool(np.all(np.isfinite(w))) and (status in SUCCESS or (
             status in CAPPED and viol <= float(self.pb.oc.mpc.accept_violation)))
-        out = {"w": w, "lam_x": np.asarray(sol["lam_x"]).reshape(-1), "lam_g": np.asarray(sol["lam_g"]).reshape(-1),
-               "t0": float(t0), "sol": win.unpack(w), "ok": ok}
-        rec = SolveRecord(index=len(self.records), t_sim_s=float(t0), wall_s=wall, cpu_s=cpu,
-                          iterations=int(st.get("iter_count", -1)), status=status, used=False,
-                          late=False, failed=not ok, objective=float(sol["f"]) / win.cost_scale, max_violation=viol,
-                          plan_margin_N=float("nan"), plan_min_normal_N=float("nan"), dense_wall_s=0.0,
-                          prep_wall_s=prep,
-                          eval_wall_s=float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp")
-                                                and isinstance(v, (int, float)))),
-                          x0_prediction_error_rad=float("nan"), warm=warm is not None)
-        return out, rec
+        return sol, st, status, w, viol, ok
 
     def accept(self, out: dict) -> None:
         self.last = out
@@ -416,6 +449,11 @@ def _window_nlp(pb: Problem, compile: bool):
     h = float(mc.horizon_s) / int(mc.knots)
     win = make_window(pb, PostureReference(pb, h), int(mc.knots), h)
     return win, win.build(compile=compile, optimize=mc.optimize)
+
+
+def _eval_wall(st: dict) -> float:
+    """The NLP's function and derivative evaluations' wall time in a solver call's statistics."""
+    return float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp") and isinstance(v, (int, float))))
 
 
 def cold_z_guess(pb):

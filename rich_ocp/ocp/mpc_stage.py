@@ -152,9 +152,9 @@ def run_mpc(pb: Problem, cfg, *, compile: bool = True, max_solves: int | None = 
         state["late"] += rec.late
         state["failed"] += rec.failed
         if rec.late or rec.failed:
-            log.info("mpc solve %d at t = %.3f s: %s%s (%s, %d iterations, %.1f ms)", rec.index, t_k,
+            log.info("mpc solve %d at t = %.3f s: %s%s (%s, %d iterations%s, %.1f ms)", rec.index, t_k,
                      "late" if rec.late else "", " failed" if rec.failed else "", rec.status, rec.iterations,
-                     rec.wall_s * 1e3)
+                     ", adaptive fallback" if rec.fallback else "", rec.wall_s * 1e3)
         if use:
             M.accept(out)
             t_d = time.perf_counter()
@@ -274,6 +274,7 @@ def _summary(df, solves, res, pb, cfg, period, n_plan, build_s, first, run_wall,
             "late": int(loop_s["late"].sum()) if len(loop_s) else 0,
             "failed": int(loop_s["failed"].sum()) if len(loop_s) else 0,
             "warm": int(loop_s["warm"].sum()) if len(loop_s) else 0,
+            "fallback": int(loop_s["fallback"].sum()) if len(loop_s) else 0,
             "iterations_mean": float(loop_s["iterations"].mean()) if len(loop_s) else float("nan"),
             "iterations_max": int(loop_s["iterations"].max()) if len(loop_s) else 0,
             "statuses": {str(k): int(v) for k, v in loop_s["status"].value_counts().sort_index().items()},
