@@ -19,6 +19,11 @@ rule mpc:
         f"{RESULTS}/logs/mpc/{{path}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/mpc/{{path}}.tsv"
+    # the solves' wall times are measured against the period: the rule takes both cores of a
+    # two-core machine (the solver itself is single-threaded), so no other job shares them, and
+    # runs as soon as it can, before the long robustness stage
+    threads: min(2, workflow.cores)
+    priority: 10
     shell:
         "rich-ocp mpc --path {wildcards.path} --registration {input.registration} --grasp {input.grasp}"
         " --sim {params.sim} --config-json {params.cfg:q} --out {params.out} > {log} 2>&1"
