@@ -151,7 +151,10 @@ def compare_frames(a: pd.DataFrame, b: pd.DataFrame, where: str) -> tuple[list[s
         elif kind == "rel":
             bad = bool(np.any(diff > tol * np.maximum(1.0, np.abs(x[ok]))))
         else:
-            bad = m > tol
+            # a difference of exactly the tolerance is within it: e.g. positions near 0.1 m printed
+            # at 9 significant digits (1e-9 m, the tolerance) that round to neighbouring last digits
+            # read back as 1e-9 m plus the subtraction's rounding (~1e-8 of it)
+            bad = m > tol * (1 + 1e-6)
         if bad:
             problems.append(f"{where}:{col}: largest difference {m:.3g} beyond {tol:g} ({kind})")
     return problems, worst

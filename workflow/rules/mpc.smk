@@ -19,10 +19,11 @@ rule mpc:
         f"{RESULTS}/logs/mpc/{{path}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/mpc/{{path}}.tsv"
-    # the solves' wall times are measured against the period: the rule takes both cores of a
-    # two-core machine (the solver itself is single-threaded), so no other job shares them, and
-    # runs as soon as it can, before the long robustness stage
-    threads: min(2, workflow.cores)
+    # the solves' wall times are measured against the period: the rule takes two cores (the
+    # solver itself is single-threaded; Snakemake gives at most --cores), so on a two-core
+    # machine no other job shares them, and it runs as soon as it can, before the long
+    # robustness stage
+    threads: 2
     priority: 10
     shell:
         "rich-ocp mpc --path {wildcards.path} --registration {input.registration} --grasp {input.grasp}"
