@@ -429,7 +429,8 @@ class MpcConfig:
     knots: int = param(5, "knot intervals per window (collocation as ocp.collocation, ocp.mpc.degree nodes each)",
                        range="[2, 200]")
     degree: int | None = param(2, "collocation nodes per knot interval of a window (null: ocp.degree); 2 against "
-                               "ocp.degree's 3 takes ~0.75x the time per solve, same tracking and robustness here "
+                               "ocp.degree's 3 takes ~0.75x the time per solve, same tracking and robustness here; a "
+                               "plan's margin between nodes is worse where the pen lands inside an interval "
                                "(docs/fatrop.md, \"The MPC's solve time\")", range="[1, 9]")
     rate_hz: float = param(50.0, "re-planning rate; its period must be a whole number of knot intervals "
                            "(horizon_s / knots)", unit="1/s", range="(0, 1000]")
