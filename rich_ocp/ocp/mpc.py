@@ -325,8 +325,9 @@ class MPC:
         return cls(pb, win, nlp, solvers, lbx, ubx, lbg, ubg, int(round(period / win.h)))
 
     # ---- warm start
-    def _shifted(self, n: int):
-        """The last used solution shifted by ``n`` stages (``x``, ``lam_x``, ``lam_g``), or None."""
+    def _shifted(self, n: int, groups: list):
+        """The last used solution shifted by ``n`` stages (``x``, ``lam_x``, ``lam_g``), or None;
+        ``groups`` are the window's row groups (:meth:`bounds_g`'s third output)."""
         if self.last is None or n >= self.win.N:
             return None
         K = self.win.N
@@ -336,7 +337,6 @@ class MPC:
         x = np.concatenate([w[b * nz:(b + 1) * nz] for b in blocks] + [w[K * nz:]])
         lamx = np.concatenate([lx[b * nz:(b + 1) * nz] for b in blocks] + [lx[K * nz:]])
         lg = self.last["lam_g"]
-        _, _, groups = self.win.bounds_g()
         idx = {(name, k): (a, b) for name, k, a, b in groups}
         lamg = np.zeros_like(lg)
         for name, k, a, b in groups:
@@ -355,11 +355,11 @@ class MPC:
         win.set_start(t0)
         win.x0 = np.clip(np.asarray(x0, float), self.lbx[:nx] + 1e-9, self.ubx[:nx] - 1e-9)
         lbx, ubx = win.bounds_x()
-        lbg, ubg, _ = win.bounds_g()
+        lbg, ubg, groups = win.bounds_g()
         warm = None
         if self.last is not None and self.pb.oc.mpc.warm_start:
             n = int(round((t0 - self.last["t0"]) / win.h))
-            warm = self._shifted(n)
+            warm = self._shifted(n, groups)
         if warm is None:
             x_init = np.clip(win.pack(win.guess(z_guess(win))), lbx, ubx)
             lamx = lamg = None
